@@ -1,0 +1,78 @@
+"""The target's LVLH frame and the chaser's inertial state (paper eqs. 63-67).
+
+Axes (the paper's eq. 3 convention, used everywhere in this project)
+-------------------------------------------------------------------
+* x: radial, along O_r = r_T / |r_T| (away from the Earth),
+* y: along-track, O_theta = O_h x O_r,
+* z: orbit normal, O_h = h_T / |h_T| with h_T = r_T x rdot_T (eq. 64).
+
+The relative position is rho = r_C - r_T expressed in these axes. (The
+paper's eqs. 4, 44 and 65 use a z-radial, x-along-track, y-normal labelling
+instead; Table 1 is applied here in the eq. 3 axes.)
+
+Erratum, eq. (67)
+-----------------
+The paper's eq. (67) mixes the two labellings and repeats a unit vector. The
+correct chaser velocity, derived from r_C = (r_T + x) O_r + y O_theta + z O_h
+with dO_r/dt = omega O_theta, dO_theta/dt = -omega O_r, dO_h/dt = 0, is::
+
+    v_C = (rdot_T + xdot - omega y) O_r + (omega (r_T + x) + ydot) O_theta + zdot O_h
+
+which :func:`relative_to_eci` implements (as v_T + C^T (rhodot + w x rho)).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def lvlh_basis(r_T: np.ndarray, v_T: np.ndarray) -> np.ndarray:
+    """Rotation matrix from ECI to LVLH: its rows are O_r, O_theta, O_h (eq. 63)."""
+    r_T = np.asarray(r_T, dtype=float)
+    v_T = np.asarray(v_T, dtype=float)
+    o_r = r_T / np.linalg.norm(r_T)
+    h = np.cross(r_T, v_T)
+    o_h = h / np.linalg.norm(h)
+    o_t = np.cross(o_h, o_r)
+    return np.vstack((o_r, o_t, o_h))
+
+
+def lvlh_rate(r_T: np.ndarray, v_T: np.ndarray) -> np.ndarray:
+    """Angular velocity of the LVLH frame w.r.t. ECI, in LVLH [rad/s]: [0, 0, h/r^2]."""
+    r_T = np.asarray(r_T, dtype=float)
+    h = np.linalg.norm(np.cross(r_T, v_T))
+    return np.array([0.0, 0.0, h / float(r_T @ r_T)])
+
+
+def relative_to_eci(r_T, v_T, rho, rhodot):
+    """Chaser ECI position and velocity from the relative LVLH state (eqs. 65-67).
+
+    Parameters
+    ----------
+    r_T, v_T : array_like, shape (3,)
+        Target ECI position [m] and velocity [m/s].
+    rho, rhodot : array_like, shape (3,)
+        Relative position [m] and velocity [m/s] (derivative taken in the
+        rotating LVLH frame), LVLH components.
+
+    Returns
+    -------
+    r_C, v_C : ndarray, shape (3,)
+        Chaser ECI position [m] and velocity [m/s].
+    """
+    C = lvlh_basis(r_T, v_T)
+    w = lvlh_rate(r_T, v_T)
+    rho = np.asarray(rho, dtype=float)
+    rhodot = np.asarray(rhodot, dtype=float)
+    r_C = np.asarray(r_T, dtype=float) + C.T @ rho
+    v_C = np.asarray(v_T, dtype=float) + C.T @ (rhodot + np.cross(w, rho))
+    return r_C, v_C
+
+
+def eci_to_relative(r_T, v_T, r_C, v_C):
+    """Relative LVLH position and velocity of the chaser (inverse of :func:`relative_to_eci`)."""
+    C = lvlh_basis(r_T, v_T)
+    w = lvlh_rate(r_T, v_T)
+    rho = C @ (np.asarray(r_C, dtype=float) - np.asarray(r_T, dtype=float))
+    rhodot = C @ (np.asarray(v_C, dtype=float) - np.asarray(v_T, dtype=float)) - np.cross(w, rho)
+    return rho, rhodot

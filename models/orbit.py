@@ -1,0 +1,287 @@
+"""Target orbit: Kepler's problem for the target spacecraft (paper eqs. 7-12).
+
+Conventions
+-----------
+* SI units: m, s, rad.
+* Time ``t`` is measured from the start of the simulation; at ``t = 0`` the
+  target is at true anomaly ``theta0``.
+* The orbit's inertial orientation is given by the classical angles
+  ``raan``, ``inclination`` and ``arg_perigee`` (all 0 by default, so that the
+  perifocal frame coincides with the ECI frame: perigee on +X, orbit normal +Z).
+
+Errata handled here
+-------------------
+The paper's eq. (8) writes the orbit rate as ``sqrt(mu / r_T^3)``, which holds
+only on a circular orbit. On an ellipse the exact rate is ``h / r_T^2`` with
+``h = sqrt(mu p)``, and eq. (9) inherits the slip: the exact derivative is
+``omegadot = -2 rdot omega / r``. This module implements the exact forms
+(:meth:`KeplerOrbit.state`); :func:`paper_orbit_rate` keeps the paper's
+formula so that the difference can be shown.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .constants import MU_EARTH, R_EARTH
+from .errors import KeplerConvergenceError, ParameterError
+
+#: Largest eccentricity for which :func:`solve_kepler` is guaranteed.
+E_MAX = 0.99
+
+
+def solve_kepler(M: float, e: float, tol: float = 1e-15, maxiter: int = 60) -> float:
+    """Solve Kepler's equation ``M = E - e sin E`` (eq. 11) for ``E``.
+
+    A Newton iteration safeguarded by bisection on the bracket
+    ``[M - e, M + e]`` (which always contains the root, since
+    ``|E - M| = |e sin E| <= e``), so it converges for every
+    ``0 <= e <= 0.99`` and every ``M``.
+
+    Parameters
+    ----------
+    M : float
+        Mean anomaly [rad], any real value.
+    e : float
+        Eccentricity, ``0 <= e <= 0.99``.
+    tol : float
+        Absolute tolerance on ``E - e sin E - M`` [rad].
+    maxiter : int
+        Iteration limit.
+
+    Returns
+    -------
+    float
+        Eccentric anomaly ``E`` [rad], on the same revolution as ``M``.
+
+    Raises
+    ------
+    ParameterError
+        If ``e`` is outside ``[0, 0.99]`` or ``M`` is not finite.
+    KeplerConvergenceError
+        If the tolerance is not met in ``maxiter`` iterations (never observed
+        for valid input; raised instead of returning an inaccurate value).
+    """
+    if not (0.0 <= e <= E_MAX):
+        raise ParameterError("eccentricity", e, f"must be in [0, {E_MAX}]")
+    if not math.isfinite(M):
+        raise ParameterError("mean_anomaly", M, "must be finite")
+    if e == 0.0:
+        return M
+    # Reduce to [-pi, pi) for conditioning, restore the revolution at the end.
+    k = math.floor((M + math.pi) / (2.0 * math.pi))
+    m = M - 2.0 * math.pi * k
+    lo, hi = m - e, m + e
+    # Starting guess (Danby-like): good for all e.
+    E = m + 0.85 * e * (1.0 if math.sin(m) >= 0.0 else -1.0) if e > 0.8 else m + e * math.sin(m)
+    E = min(max(E, lo), hi)
+    scale = max(1.0, abs(m))
+    for _ in range(maxiter):
+        s, c = math.sin(E), math.cos(E)
+        f = E - e * s - m
+        if abs(f) <= tol * scale:
+            return E + 2.0 * math.pi * k
+        if f > 0.0:
+            hi = E
+        else:
+            lo = E
+        fp = 1.0 - e * c
+        E_new = E - f / fp
+        if not (lo < E_new < hi):
+            E_new = 0.5 * (lo + hi)
+        if E_new == E:
+            return E + 2.0 * math.pi * k
+        E = E_new
+    raise KeplerConvergenceError(
+        f"Kepler's equation did not converge for M = {M!r}, e = {e!r} "
+        f"in {maxiter} iterations (residual {f:.3e} rad)"
+    )
+
+
+def true_from_eccentric(E: float, e: float) -> float:
+    """True anomaly from eccentric anomaly (eq. 12), on the same revolution [rad]."""
+    k = math.floor((E + math.pi) / (2.0 * math.pi))
+    Er = E - 2.0 * math.pi * k
+    theta = 2.0 * math.atan2(math.sqrt(1.0 + e) * math.sin(Er / 2.0),
+                             math.sqrt(1.0 - e) * math.cos(Er / 2.0))
+    return theta + 2.0 * math.pi * k
+
+
+def eccentric_from_true(theta: float, e: float) -> float:
+    """Eccentric anomaly from true anomaly (eq. 12), on the same revolution [rad]."""
+    k = math.floor((theta + math.pi) / (2.0 * math.pi))
+    tr = theta - 2.0 * math.pi * k
+    E = 2.0 * math.atan2(math.sqrt(1.0 - e) * math.sin(tr / 2.0),
+                         math.sqrt(1.0 + e) * math.cos(tr / 2.0))
+    return E + 2.0 * math.pi * k
+
+
+@dataclass(frozen=True)
+class OrbitState:
+    """The target's orbit at one instant.
+
+    Attributes
+    ----------
+    t : float
+        Time since simulation start [s].
+    M, E, theta : float
+        Mean, eccentric and true anomaly [rad] (continuous, not wrapped).
+    r : float
+        Orbit radius r_T [m] (eq. 7).
+    rdot : float
+        Radial velocity [m/s].
+    omega : float
+        Orbit rate dtheta/dt = h / r^2 [rad/s] (exact form of eq. 8).
+    omegadot : float
+        Orbit angular acceleration -2 rdot omega / r [rad/s^2] (exact eq. 9).
+    """
+
+    t: float
+    M: float
+    E: float
+    theta: float
+    r: float
+    rdot: float
+    omega: float
+    omegadot: float
+
+
+@dataclass(frozen=True)
+class KeplerOrbit:
+    """A Keplerian orbit of the target about the Earth.
+
+    Parameters
+    ----------
+    a : float
+        Semi-major axis [m], > 0.
+    e : float
+        Eccentricity, ``0 <= e <= 0.99``.
+    theta0 : float
+        True anomaly at t = 0 [rad].
+    mu : float
+        Gravitational parameter [m^3/s^2], > 0.
+    raan, inclination, arg_perigee : float
+        Orientation of the orbit in ECI [rad] (3-1-3 rotation). Default 0.
+    """
+
+    a: float
+    e: float
+    theta0: float = math.pi
+    mu: float = MU_EARTH
+    raan: float = 0.0
+    inclination: float = 0.0
+    arg_perigee: float = 0.0
+
+    def __post_init__(self):
+        for name in ("a", "e", "theta0", "mu", "raan", "inclination", "arg_perigee"):
+            v = getattr(self, name)
+            if not math.isfinite(v):
+                raise ParameterError(name, v, "must be finite")
+        if self.a <= 0.0:
+            raise ParameterError("a", self.a, "semi-major axis must be > 0")
+        if self.mu <= 0.0:
+            raise ParameterError("mu", self.mu, "must be > 0")
+        if not (0.0 <= self.e <= E_MAX):
+            raise ParameterError("e", self.e, f"eccentricity must be in [0, {E_MAX}]")
+
+    @classmethod
+    def from_altitudes(cls, perigee_altitude: float, apogee_altitude: float,
+                       earth_radius: float = R_EARTH, mu: float = MU_EARTH,
+                       theta0: float = math.pi, **orientation) -> "KeplerOrbit":
+        """Build the orbit from perigee and apogee altitudes [m] above ``earth_radius``.
+
+        Raises
+        ------
+        ParameterError
+            If an altitude is not finite, the perigee radius is not positive,
+            the apogee is below the perigee, or the eccentricity exceeds 0.99.
+        """
+        for name, v in (("perigee_altitude", perigee_altitude),
+                        ("apogee_altitude", apogee_altitude),
+                        ("earth_radius", earth_radius)):
+            if not math.isfinite(v):
+                raise ParameterError(name, v, "must be finite")
+        if earth_radius <= 0:
+            raise ParameterError("earth_radius", earth_radius, "must be > 0")
+        rp = earth_radius + perigee_altitude
+        ra = earth_radius + apogee_altitude
+        if rp <= 0:
+            raise ParameterError("perigee_altitude", perigee_altitude,
+                                 "perigee radius earth_radius + perigee_altitude must be > 0")
+        if ra < rp:
+            raise ParameterError("apogee_altitude", apogee_altitude,
+                                 f"must be >= perigee_altitude ({perigee_altitude!r})")
+        e = (ra - rp) / (ra + rp)
+        if e > E_MAX:
+            raise ParameterError("apogee_altitude", apogee_altitude,
+                                 f"gives eccentricity {e:.6g} > {E_MAX}")
+        return cls(a=0.5 * (ra + rp), e=e, theta0=theta0, mu=mu, **orientation)
+
+    # -- derived constants -------------------------------------------------
+    @property
+    def p(self) -> float:
+        """Semi-latus rectum a (1 - e^2) [m]."""
+        return self.a * (1.0 - self.e * self.e)
+
+    @property
+    def n(self) -> float:
+        """Mean motion sqrt(mu / a^3) [rad/s] (eq. 10)."""
+        return math.sqrt(self.mu / self.a ** 3)
+
+    @property
+    def h(self) -> float:
+        """Specific angular momentum sqrt(mu p) [m^2/s]."""
+        return math.sqrt(self.mu * self.p)
+
+    @property
+    def period(self) -> float:
+        """Orbital period 2 pi / n [s]."""
+        return 2.0 * math.pi / self.n
+
+    @property
+    def M0(self) -> float:
+        """Mean anomaly at t = 0 [rad]."""
+        E0 = eccentric_from_true(self.theta0, self.e)
+        return E0 - self.e * math.sin(E0)
+
+    # -- state --------------------------------------------------------------
+    def state(self, t: float) -> OrbitState:
+        """Anomalies, radius, and the exact orbit rate and its derivative at ``t``."""
+        e = self.e
+        M = self.M0 + self.n * t
+        E = solve_kepler(M, e)
+        theta = true_from_eccentric(E, e)
+        r = self.a * (1.0 - e * math.cos(E))
+        rdot = math.sqrt(self.mu / self.p) * e * math.sin(theta)
+        omega = self.h / (r * r)
+        omegadot = -2.0 * rdot * omega / r
+        return OrbitState(t, M, E, theta, r, rdot, omega, omegadot)
+
+    def rotation_pqw_to_eci(self) -> np.ndarray:
+        """Rotation matrix from the perifocal (PQW) frame to ECI."""
+        cO, sO = math.cos(self.raan), math.sin(self.raan)
+        ci, si = math.cos(self.inclination), math.sin(self.inclination)
+        cw, sw = math.cos(self.arg_perigee), math.sin(self.arg_perigee)
+        return np.array([
+            [cO * cw - sO * sw * ci, -cO * sw - sO * cw * ci, sO * si],
+            [sO * cw + cO * sw * ci, -sO * sw + cO * cw * ci, -cO * si],
+            [sw * si, cw * si, ci],
+        ])
+
+    def eci(self, t: float, state: OrbitState | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Target position [m] and velocity [m/s] in ECI at ``t``."""
+        s = self.state(t) if state is None else state
+        ct, st = math.cos(s.theta), math.sin(s.theta)
+        vf = math.sqrt(self.mu / self.p)
+        r_pqw = np.array([s.r * ct, s.r * st, 0.0])
+        v_pqw = np.array([-vf * st, vf * (self.e + ct), 0.0])
+        R = self.rotation_pqw_to_eci()
+        return R @ r_pqw, R @ v_pqw
+
+
+def paper_orbit_rate(r: float, mu: float = MU_EARTH) -> float:
+    """The paper's eq. (8), ``sqrt(mu / r^3)``: exact only on a circular orbit."""
+    return math.sqrt(mu / r ** 3)

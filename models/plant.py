@@ -1,0 +1,213 @@
+"""The relative-motion plant: target orbit + relative translation + relative attitude.
+
+One component with continuous state ``[rho (3), rhodot (3)]`` (LVLH, eq. 3
+axes) and ``[q (4), w (3), wT (3)]`` (see :mod:`models.attitude`), integrated
+between communication points by the shared adaptive integrator with the
+inputs held. Translation and attitude are decoupled (as in the paper, when
+gravity-gradient coupling is neglected) and are integrated separately, each
+with its own step size.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, fields
+
+import numpy as np
+
+from . import attitude, paper
+from .constants import MU_EARTH, R_EARTH
+from .errors import NonFiniteError, ParameterError
+from .frames import relative_to_eci
+from .integrate import DormandPrince
+from .orbit import KeplerOrbit
+from .sdre import check_inertia
+from .translation import cw_rhs, nonlinear_rhs
+
+NONLINEAR, CLOHESSY_WILTSHIRE = 0, 1
+
+
+def _tuple(v):
+    return tuple(float(x) for x in np.asarray(v, dtype=float).ravel())
+
+
+@dataclass(frozen=True, eq=False)
+class PlantParams:
+    """Parameters of :class:`RelativeMotionPlant` (SI units). Defaults: the paper's case (:mod:`models.paper`).
+
+    Attributes
+    ----------
+    mu : float
+        Gravitational parameter [m^3/s^2].
+    earth_radius : float
+        [m], to turn altitudes into radii.
+    perigee_altitude, apogee_altitude : float
+        Target orbit [m].
+    theta0 : float
+        Target true anomaly at t = 0 [rad].
+    chaser_mass : float
+        [kg].
+    I_C, I_T : 3x3
+        Chaser and target inertia [kg.m^2], symmetric positive definite.
+    r0, v0 : 3
+        Initial relative position [m] and velocity [m/s], LVLH.
+    q0 : 4
+        Initial relative quaternion (scalar last), unit norm.
+    w0 : 3
+        Initial relative angular velocity [rad/s], target frame.
+    wT0 : 3
+        Initial target angular velocity [rad/s], target frame (0: non-rotating).
+    translation_model : int
+        0 = exact nonlinear (eq. 3), 1 = Clohessy-Wiltshire (eq. 4, at the
+        target's mean motion).
+    rtol : float
+        Integrator relative tolerance.
+    """
+
+    mu: float = MU_EARTH
+    earth_radius: float = R_EARTH
+    perigee_altitude: float = paper.PERIGEE_ALTITUDE
+    apogee_altitude: float = paper.APOGEE_ALTITUDE
+    theta0: float = paper.THETA0
+    chaser_mass: float = paper.CHASER_MASS
+    I_C: tuple = paper.INERTIA_C
+    I_T: tuple = paper.INERTIA_T
+    r0: tuple = paper.TABLE1_R0
+    v0: tuple = paper.TABLE1_V0
+    q0: tuple = paper.TABLE2_Q0
+    w0: tuple = paper.TABLE2_W0
+    wT0: tuple = (0.0, 0.0, 0.0)
+    translation_model: int = NONLINEAR
+    rtol: float = 1e-11
+    orbit: KeplerOrbit = field(init=False, repr=False)
+
+    def __post_init__(self):
+        for f in ("mu", "earth_radius", "perigee_altitude", "apogee_altitude", "theta0",
+                  "chaser_mass", "rtol"):
+            v = getattr(self, f)
+            if not isinstance(v, (int, float)) or not math.isfinite(v):
+                raise ParameterError(f, v, "must be a finite number")
+        if self.chaser_mass <= 0:
+            raise ParameterError("chaser_mass", self.chaser_mass, "must be > 0")
+        if not (0 < self.rtol < 1e-3):
+            raise ParameterError("rtol", self.rtol, "must be in (0, 1e-3)")
+        for name, n in (("r0", 3), ("v0", 3), ("q0", 4), ("w0", 3), ("wT0", 3)):
+            a = np.asarray(getattr(self, name), dtype=float).ravel()
+            if a.shape != (n,) or not np.all(np.isfinite(a)):
+                raise ParameterError(name, getattr(self, name), f"must be {n} finite numbers")
+            object.__setattr__(self, name, _tuple(a))
+        nq = math.sqrt(sum(x * x for x in self.q0))
+        if abs(nq - 1.0) > 1e-6:
+            raise ParameterError("q0", self.q0, f"must be a unit quaternion (norm {nq:.9g})")
+        for name in ("I_C", "I_T"):
+            I = check_inertia(name, getattr(self, name))
+            object.__setattr__(self, name, tuple(map(tuple, I)))
+        if self.translation_model not in (NONLINEAR, CLOHESSY_WILTSHIRE):
+            raise ParameterError("translation_model", self.translation_model,
+                                 "must be 0 (nonlinear) or 1 (Clohessy-Wiltshire)")
+        orbit = KeplerOrbit.from_altitudes(self.perigee_altitude, self.apogee_altitude,
+                                           self.earth_radius, self.mu, self.theta0)
+        object.__setattr__(self, "orbit", orbit)
+        r_C = np.linalg.norm(np.array([orbit.state(0.0).r, 0.0, 0.0]) + np.array(self.r0))
+        if r_C <= self.earth_radius:
+            raise ParameterError("r0", self.r0, f"puts the chaser inside the Earth (|r_C| = {r_C:.6g} m)")
+
+    def replace(self, **changes) -> "PlantParams":
+        """A copy with some parameters changed (validated again)."""
+        kw = {f.name: getattr(self, f.name) for f in fields(self) if f.init}
+        kw.update(changes)
+        return PlantParams(**kw)
+
+
+ZERO3 = np.zeros(3)
+
+
+class RelativeMotionPlant:
+    """Orbit + relative translation + relative attitude, integrated with inputs held.
+
+    Inputs (each 3 components): ``F`` [N, LVLH] control force, ``tau`` [N.m,
+    chaser frame] control torque on the body, ``h_w`` [N.m.s, chaser frame]
+    wheel momentum, ``F_dist`` [N, LVLH], ``tau_dist`` [N.m, chaser frame].
+    """
+
+    def __init__(self, params: PlantParams | None = None):
+        self.p = params or PlantParams()
+        self.orbit = self.p.orbit
+        self.I_C = np.array(self.p.I_C)
+        self.I_T = np.array(self.p.I_T)
+        self.I_C_inv = np.linalg.inv(self.I_C)
+        self.I_T_inv = np.linalg.inv(self.I_T)
+        self.mass = self.p.chaser_mass
+        self.mu = self.p.mu
+        self.n_mean = self.orbit.n
+        self.reset()
+
+    def reset(self):
+        """Back to the initial state (t = 0)."""
+        p = self.p
+        self.x_trans = np.array(p.r0 + p.v0)
+        self.x_att = attitude.pack_state(p.q0, p.w0, p.wT0)
+        self.int_trans = DormandPrince(rtol=p.rtol, atol=1e-6, first_step=1.0)
+        self.int_att = DormandPrince(rtol=p.rtol, atol=1e-13, first_step=1e-2)
+
+    # -- right-hand sides ---------------------------------------------------
+    def translation_rhs(self, t, x, accel) -> np.ndarray:
+        """d/dt of ``[rho, rhodot]`` at time ``t`` for an acceleration [m/s^2, LVLH]."""
+        if self.p.translation_model == CLOHESSY_WILTSHIRE:
+            return cw_rhs(x, self.n_mean, accel)
+        s = self.orbit.state(t)
+        return nonlinear_rhs(x, s.r, s.omega, s.omegadot, self.mu, accel)
+
+    def attitude_rhs(self, t, x, tau, tau_dist=ZERO3, h_w=ZERO3) -> np.ndarray:
+        """d/dt of the 10-component attitude state."""
+        return attitude.rhs(x, self.I_C, self.I_C_inv, self.I_T, self.I_T_inv, tau, tau_dist, h_w)
+
+    # -- stepping -----------------------------------------------------------
+    def do_step(self, t, h, F=ZERO3, tau=ZERO3, h_w=ZERO3, F_dist=ZERO3, tau_dist=ZERO3,
+                translation=True, attitude_=True):
+        """Advance the state from ``t`` to ``t + h`` with the inputs held constant.
+
+        Raises
+        ------
+        NonFiniteError
+            If an input is not finite, or the state diverges.
+        """
+        for name, v in (("F", F), ("tau", tau), ("h_w", h_w), ("F_dist", F_dist), ("tau_dist", tau_dist)):
+            if not np.all(np.isfinite(v)):
+                raise NonFiniteError(f"input {name} = {np.asarray(v).tolist()} is not finite at t = {t!r}")
+        if translation:
+            accel = (np.asarray(F, float) + np.asarray(F_dist, float)) / self.mass
+            self.x_trans = self.int_trans.integrate(lambda tt, x: self.translation_rhs(tt, x, accel),
+                                                    t, self.x_trans, t + h)
+        if attitude_:
+            self.x_att = self.int_att.integrate(lambda tt, x: self.attitude_rhs(tt, x, tau, tau_dist, h_w),
+                                                t, self.x_att, t + h)
+            # keep |q| = 1 (the integrator drifts at the tolerance level)
+            self.x_att[0:4] /= np.linalg.norm(self.x_att[0:4])
+
+    # -- outputs ------------------------------------------------------------
+    def outputs(self, t) -> dict:
+        """All plant outputs at time ``t`` (names as the FMU ports)."""
+        s = self.orbit.state(t)
+        rT, vT = self.orbit.eci(t, s)
+        rho, rhodot = self.x_trans[0:3], self.x_trans[3:6]
+        rC, vC = relative_to_eci(rT, vT, rho, rhodot)
+        return {
+            "r": rho.copy(), "v": rhodot.copy(),
+            "q": self.x_att[0:4].copy(), "w": self.x_att[4:7].copy(),
+            "range": float(np.linalg.norm(rho)),
+            "r_T": s.r, "theta_T": s.theta % (2.0 * math.pi),
+            "omega_T": s.omega, "omegadot_T": s.omegadot,
+            "rC_eci": rC, "vC_eci": vC, "rT_eci": rT, "vT_eci": vT,
+        }
+
+    def get_state(self):
+        """Everything that determines the future (for FMU state)."""
+        return (self.x_trans.copy(), self.x_att.copy(), self.int_trans.h, self.int_att.h)
+
+    def set_state(self, s):
+        xt, xa, ht, ha = s
+        self.x_trans = np.array(xt, dtype=float)
+        self.x_att = np.array(xa, dtype=float)
+        self.int_trans.h = float(ht)
+        self.int_att.h = float(ha)

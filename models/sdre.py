@@ -1,0 +1,203 @@
+"""SDRE controllers for relative position and relative attitude (paper eqs. 30-62).
+
+At each call the controller builds the SDC pair A(x), B(x) (:mod:`models.sdc`),
+solves the algebraic Riccati equation (eq. 42) from the Hamiltonian's
+stable invariant subspace (eqs. 60-61, :mod:`models.riccati`) and returns
+``u = -R^-1 B^T P x``, then applies the control constraint (eq. 62).
+
+Control constraint (eq. 62)
+---------------------------
+Per axis, ``|u_i| <= u_max``. A raw command beyond ``u_max`` is replaced by
+``+-u_max`` (saturation). The paper's rule is that the weights must be chosen
+so that the raw command stays within ``10 u_max``; a raw command beyond that
+is *reported* (``ControlResult.over_10x`` and the controller's counter
+``n_over_10x``), not hidden, since it means Q and R need redesign.
+``u_max = 0`` means unconstrained.
+
+Fallback
+--------
+If no stabilising Riccati solution exists at some state, the controller uses
+the last gain that was valid (``riccati_ok = False`` in the result); without
+any previous gain it raises :class:`~models.errors.RiccatiError`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import ParameterError, RiccatiError
+from .riccati import solve_care
+from .sdc import attitude_AB, position_A, position_B
+
+
+@dataclass(frozen=True)
+class ControlResult:
+    """One controller evaluation.
+
+    Attributes
+    ----------
+    u : ndarray (3,)
+        Applied (constrained) command [N or N.m].
+    u_raw : ndarray (3,)
+        Unconstrained SDRE command.
+    riccati_ok : bool
+        False when the stabilising solution did not exist and the last valid
+        gain was used instead.
+    saturated : bool
+        Some axis was clipped at u_max.
+    over_10x : bool
+        Some raw axis exceeded 10 u_max (eq. 62: the weights need redesign).
+    """
+
+    u: np.ndarray
+    u_raw: np.ndarray
+    riccati_ok: bool
+    saturated: bool
+    over_10x: bool
+
+
+def saturate(u_raw, u_max: float) -> tuple[np.ndarray, bool, bool]:
+    """Per-axis constraint of eq. (62): ``(u, saturated, over_10x)``; ``u_max = 0`` is unlimited."""
+    u_raw = np.asarray(u_raw, dtype=float)
+    if u_max <= 0:
+        return u_raw.copy(), False, False
+    a = np.abs(u_raw)
+    return np.clip(u_raw, -u_max, u_max), bool(np.any(a > u_max)), bool(np.any(a > 10.0 * u_max))
+
+
+def check_weights(Q, R, n, m, qname="Q", rname="R"):
+    """Validate weights: Q symmetric positive semi-definite (n x n), R symmetric positive definite (m x m)."""
+    Q = np.atleast_2d(np.asarray(Q, dtype=float))
+    R = np.atleast_2d(np.asarray(R, dtype=float))
+    if Q.shape != (n, n) or not np.all(np.isfinite(Q)):
+        raise ParameterError(qname, Q.tolist(), f"must be a finite {n}x{n} matrix")
+    if R.shape != (m, m) or not np.all(np.isfinite(R)):
+        raise ParameterError(rname, R.tolist(), f"must be a finite {m}x{m} matrix")
+    if not np.allclose(Q, Q.T, rtol=1e-12, atol=0):
+        raise ParameterError(qname, Q.tolist(), "must be symmetric")
+    if not np.allclose(R, R.T, rtol=1e-12, atol=0):
+        raise ParameterError(rname, R.tolist(), "must be symmetric")
+    if np.linalg.eigvalsh(Q).min() < -1e-12 * max(1.0, np.abs(Q).max()):
+        raise ParameterError(qname, Q.tolist(), "must be positive semi-definite")
+    if np.linalg.eigvalsh(R).min() <= 0:
+        raise ParameterError(rname, R.tolist(), "must be positive definite")
+    return Q, R
+
+
+def check_inertia(name, I):
+    """Validate an inertia matrix: finite, 3x3, symmetric, positive definite [kg.m^2]."""
+    I = np.asarray(I, dtype=float)
+    if I.shape != (3, 3) or not np.all(np.isfinite(I)):
+        raise ParameterError(name, np.asarray(I).tolist(), "must be a finite 3x3 matrix")
+    if not np.allclose(I, I.T, rtol=1e-12, atol=1e-12 * np.abs(I).max()):
+        raise ParameterError(name, I.tolist(), "must be symmetric")
+    if np.linalg.eigvalsh(I).min() <= 0:
+        raise ParameterError(name, I.tolist(), "must be positive definite")
+    return I
+
+
+class _SDREBase:
+    def __init__(self, Q, R, u_max, method, n):
+        self.Q, self.R = check_weights(Q, R, n, 3)
+        if not (math.isfinite(u_max) and u_max >= 0):
+            raise ParameterError("u_max", u_max, "must be finite and >= 0 (0 = unlimited)")
+        self.u_max = float(u_max)
+        self.method = method
+        self.R_inv = np.linalg.inv(self.R)
+        self.K_last: np.ndarray | None = None
+        self.n_over_10x = 0
+        self.n_fallback = 0
+
+    def _solve(self, A, B, x) -> ControlResult:
+        ok = True
+        try:
+            P = solve_care(A, B, self.Q, self.R, self.method)
+            K = self.R_inv @ B.T @ P
+            self.K_last = K
+        except RiccatiError:
+            if self.K_last is None:
+                raise
+            ok = False
+            self.n_fallback += 1
+            K = self.K_last
+        u_raw = -(K @ x)
+        u, sat, over = saturate(u_raw, self.u_max)
+        if over:
+            self.n_over_10x += 1
+        return ControlResult(u, u_raw, ok, sat, over)
+
+    def get_state(self):
+        """Everything that determines future outputs (for FMU state)."""
+        return (None if self.K_last is None else self.K_last.copy(), self.n_over_10x, self.n_fallback)
+
+    def set_state(self, s):
+        K, self.n_over_10x, self.n_fallback = s
+        self.K_last = None if K is None else np.array(K, dtype=float)
+
+
+class SDREPositionController(_SDREBase):
+    """SDRE relative-position controller on the exact elliptic SDC model.
+
+    Parameters
+    ----------
+    mass : float
+        Chaser mass used by the controller [kg].
+    Q : ndarray (6, 6)
+        State weight (eq. 70: diag(0.01 I3, 0.001 I3)).
+    R : ndarray (3, 3)
+        Control weight (eq. 70: 1e4 I3), u = F in N.
+    F_max : float
+        Per-axis force limit [N]; 0 = unlimited.
+    method : {"auto", "eigen", "schur"}
+        Riccati solver (:func:`models.riccati.solve_care`).
+    """
+
+    def __init__(self, mass, Q, R, F_max=0.0, method="auto"):
+        if not (math.isfinite(mass) and mass > 0):
+            raise ParameterError("mass", mass, "must be finite and > 0")
+        super().__init__(Q, R, F_max, method, 6)
+        self.mass = float(mass)
+        self.B = position_B(self.mass)
+
+    def command(self, x, r_T, omega, omegadot, mu) -> ControlResult:
+        """Force command [N, LVLH] for the relative state ``x = [r, v]`` and navigation data."""
+        x = np.asarray(x, dtype=float)
+        A = position_A(x, r_T, omega, omegadot, mu)
+        return self._solve(A, self.B, x)
+
+
+class SDREAttitudeController(_SDREBase):
+    """SDRE relative-attitude controller (non-rotating target, eqs. 49-59).
+
+    Parameters
+    ----------
+    I_C : ndarray (3, 3)
+        Chaser inertia used by the controller [kg.m^2].
+    Q : ndarray (6, 6)
+        State weight on ``[q1, q2, q3, w]`` (eq. 71: 1000 I6; eq. 72: 100 I6).
+    R : ndarray (3, 3)
+        Control weight (0.1 I3).
+    tau_max : float
+        Per-axis torque limit [N.m]; 0 = unlimited.
+    wheels : bool
+        Include the wheel momentum h_w in A(x) (eq. 52's FO term).
+    """
+
+    def __init__(self, I_C, Q, R, tau_max=0.0, wheels=False, method="auto"):
+        self.I_C = check_inertia("I_C", I_C)
+        self.I_C_inv = np.linalg.inv(self.I_C)
+        super().__init__(Q, R, tau_max, method, 6)
+        self.wheels = bool(wheels)
+
+    def command(self, q, w, h_w=None) -> ControlResult:
+        """Torque command [N.m, chaser frame] for quaternion ``q`` (4) and relative rate ``w`` (3, T frame)."""
+        q = np.asarray(q, dtype=float)
+        q = q / np.linalg.norm(q)
+        if q[3] < 0:
+            q = -q
+        x = np.concatenate((q[0:3], np.asarray(w, dtype=float)))
+        A, B = attitude_AB(x, self.I_C, self.I_C_inv, h_w if self.wheels else None)
+        return self._solve(A, B, x)

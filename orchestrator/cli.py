@@ -1,0 +1,146 @@
+"""The ``rendezvous`` command line.
+
+Subcommands
+-----------
+``rendezvous scenarios``
+    List the shipped scenarios.
+``rendezvous monolithic SCENARIO [--out DIR] [--stop-time T] [--step H]``
+    Run a scenario as one process (plant + SDRE + actuator from ``models/``,
+    no FMI): the baseline. Writes ``results.csv``, ``metrics.json`` and PNG
+    plots into DIR and prints the metrics.
+
+Exit status: 0 on success, 2 on bad input (with a one-line message per
+problem), 1 when a run fails. ``--debug`` shows the Python traceback.
+Imports are lazy per subcommand so ``--help`` is instant.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+
+
+class UsageError(Exception):
+    """Bad command-line input (exit status 2)."""
+
+
+def _positive(name):
+    def conv(s):
+        try:
+            v = float(s)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} must be a number, got {s!r}") from None
+        if not (v > 0 and v < float("inf")):
+            raise argparse.ArgumentTypeError(f"{name} must be a finite number > 0, got {s!r}")
+        return v
+
+    return conv
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="rendezvous",
+        description="Spacecraft rendezvous and docking (SDRE control, elliptic orbit) as FMI co-simulation units.")
+    p.add_argument("--debug", action="store_true", help="show Python tracebacks on errors")
+    sub = p.add_subparsers(dest="command", metavar="COMMAND")
+    sub.required = True
+    sub.add_parser("scenarios", help="list the shipped scenarios")
+    m = sub.add_parser("monolithic", help="run a scenario in one process (no FMI), the baseline")
+    m.add_argument("scenario", help="scenario name (see 'rendezvous scenarios')")
+    m.add_argument("--out", default=None, help="output folder (default results/monolithic/SCENARIO)")
+    m.add_argument("--stop-time", type=_positive("--stop-time"), default=None, help="run length [s]")
+    m.add_argument("--step", type=_positive("--step"), default=None, help="communication step [s]")
+    m.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    m.add_argument("--quiet", action="store_true", help="no progress bar")
+    return p
+
+
+def _cmd_scenarios(args) -> int:
+    from models.closedloop import paper_scenarios
+
+    for name, sc in paper_scenarios().items():
+        print(f"{name:28s} {sc.description}")
+    return 0
+
+
+def _fmt(v):
+    if v is None:
+        return "-"
+    if isinstance(v, float):
+        return f"{v:.6g}"
+    return str(v)
+
+
+def _cmd_monolithic(args) -> int:
+    from models.closedloop import paper_scenarios, simulate
+    from models.metrics import METRIC_DOCS
+
+    from .plots import attitude_plots, position_plots
+    from .progress import ProgressBar
+
+    scenarios = paper_scenarios()
+    if args.scenario not in scenarios:
+        raise UsageError(f"unknown scenario {args.scenario!r}; known: {', '.join(scenarios)}")
+    sc = scenarios[args.scenario]
+    changes = {}
+    if args.stop_time is not None:
+        changes["stop_time"] = args.stop_time
+    if args.step is not None:
+        changes["step"] = args.step
+    sc = sc.with_(**changes)
+    if sc.step > sc.stop_time:
+        raise UsageError(f"--step {sc.step} is longer than the run ({sc.stop_time} s)")
+    out = args.out or os.path.join("results", "monolithic", sc.name)
+    os.makedirs(out, exist_ok=True)
+    bar = None if args.quiet else ProgressBar(sc.name)
+    res = simulate(sc, progress=bar)
+    res.to_csv(os.path.join(out, "results.csv"))
+    doc = {"scenario": sc.name, "description": sc.description, "step_s": sc.step, "stop_time_s": sc.stop_time,
+           "wall_time_s": res.wall_time_s, "metrics": res.metrics,
+           "definitions": METRIC_DOCS}
+    with open(os.path.join(out, "metrics.json"), "w") as fh:
+        json.dump(doc, fh, indent=2)
+    files = []
+    if not args.no_plots:
+        if sc.control_position:
+            files += position_plots(res.t, res.series, out)
+        if sc.control_attitude:
+            files += attitude_plots(res.t, res.series, out, wheels=sc.actuator != "thrusters")
+    print(f"{sc.name}: {sc.description}")
+    print(f"step {sc.step:g} s, {sc.stop_time:g} s simulated in {res.wall_time_s:.2f} s wall time")
+    for k, v in res.metrics.items():
+        if v is not None:
+            print(f"  {k:28s} {_fmt(v)}")
+    print(f"results: {os.path.join(out, 'results.csv')}, {os.path.join(out, 'metrics.json')}"
+          + (f", {len(files)} plots" if files else ""))
+    return 0
+
+
+def main(argv=None) -> int:
+    parser = _parser()
+    args = parser.parse_args(argv)
+    handlers = {"scenarios": _cmd_scenarios, "monolithic": _cmd_monolithic}
+    try:
+        return handlers[args.command](args)
+    except UsageError as exc:
+        if args.debug:
+            raise
+        print(f"rendezvous: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("rendezvous: interrupted", file=sys.stderr)
+        return 130
+    except Exception as exc:  # noqa: BLE001 - the CLI's last line of defence
+        if args.debug:
+            raise
+        from models.errors import ParameterError
+
+        code = 2 if isinstance(exc, ParameterError) else 1
+        print(f"rendezvous: error: {type(exc).__name__}: {exc}", file=sys.stderr)
+        return code
+
+
+if __name__ == "__main__":
+    sys.exit(main())

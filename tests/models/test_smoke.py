@@ -1,0 +1,2 @@
+def test_import():
+    import models  # noqa: F401
