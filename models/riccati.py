@@ -31,7 +31,7 @@ import scipy.linalg as sla
 from .errors import RiccatiError
 
 #: Basis condition number above which ``"auto"`` switches to the Schur basis.
-COND_LIMIT = 1e8
+COND_LIMIT = 1e6
 
 
 def hamiltonian(A, B, Q, R) -> np.ndarray:
@@ -92,10 +92,13 @@ def solve_schur(A, B, Q, R, H=None):
     """Ordered real Schur basis of the stable subspace (Laub). Returns ``(P, cond(U11))``."""
     H = hamiltonian(A, B, Q, R) if H is None else H
     n = H.shape[0] // 2
-    T, U, sdim = sla.schur(H, output="real", sort="lhp")
+    # Diagonal balancing (a similarity: the stable subspace of H is S times that of S^-1 H S).
+    Hb, (s, _) = sla.matrix_balance(H, permute=False, separate=True)
+    T, U, sdim = sla.schur(Hb, output="real", sort="lhp")
     _count_check(np.linalg.eigvals(T[:n, :n]) if sdim == n else np.linalg.eigvals(H), n,
                  np.abs(H).max())
-    P, c = _graph(U[:n, :n], U[n:, :n], n, "Schur")
+    U = s[:, None] * U[:, :n]
+    P, c = _graph(U[:n], U[n:], n, "Schur")
     return 0.5 * (P + P.T), c
 
 
