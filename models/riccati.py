@@ -57,7 +57,9 @@ def _count_check(ev, n, scale):
 def _graph(X1, X2, n, what):
     c = np.linalg.cond(X1)
     if not np.isfinite(c) or c > 1.0 / np.finfo(float).eps:
-        raise RiccatiError(f"the {what} basis of the stable subspace is singular (cond {c:.3g})")
+        raise RiccatiError(
+            f"no stabilising solution: the stable invariant subspace is not the graph of a matrix "
+            f"(its {what} basis has a singular top block, cond {c:.3g}); (A, B) is not stabilisable")
     P = np.linalg.solve(X1.T, X2.T).T
     return P, c
 

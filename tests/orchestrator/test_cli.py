@@ -1,0 +1,144 @@
+"""Tests of the ``rendezvous`` command line, run as a subprocess (python -m orchestrator.cli)."""
+
+import csv
+import json
+import math
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+SCENARIOS = ("paper-position", "paper-attitude-thrusters", "paper-attitude-hr0610", "paper-attitude-hr12")
+
+
+def run_cli(*args, timeout=120):
+    env = dict(os.environ, MPLBACKEND="Agg")
+    return subprocess.run([sys.executable, "-m", "orchestrator.cli", *map(str, args)], cwd=ROOT, env=env,
+                          capture_output=True, text=True, timeout=timeout)
+
+
+def read_csv(path):
+    with open(path, newline="") as fh:
+        rows = list(csv.reader(fh))
+    header = rows[0]
+    data = np.array([[float(x) for x in row] for row in rows[1:]])
+    return header, data
+
+
+def test_scenarios_lists_the_four_cases():
+    p = run_cli("scenarios")
+    assert p.returncode == 0, p.stderr
+    names = [line.split()[0] for line in p.stdout.splitlines() if line.strip()]
+    assert names == list(SCENARIOS)
+    assert "Traceback" not in p.stdout + p.stderr
+
+
+@pytest.fixture(scope="module")
+def thrusters_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("thrusters")
+    p = run_cli("monolithic", "paper-attitude-thrusters", "--out", out, "--stop-time", 20, "--quiet")
+    return p, out
+
+
+def test_monolithic_exit_and_files(thrusters_run):
+    p, out = thrusters_run
+    assert p.returncode == 0, p.stderr
+    assert "Traceback" not in p.stdout + p.stderr
+    assert (out / "results.csv").is_file()
+    assert (out / "metrics.json").is_file()
+    pngs = sorted(out.glob("*.png"))
+    assert len(pngs) >= 1
+    for f in pngs:
+        assert f.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert "torque_effort_Nms" in p.stdout
+
+
+def test_monolithic_csv(thrusters_run):
+    p, out = thrusters_run
+    header, data = read_csv(out / "results.csv")
+    assert header[0] == "time"
+    for col in ("plant.q[1]", "plant.q[4]", "plant.w[3]", "actuator.tau[1]", "actuator.tau[3]",
+                "controller.tau[1]", "actuator.h_w[1]"):
+        assert col in header
+    assert len(set(header)) == len(header)
+    assert data.shape[1] == len(header)
+    t = data[:, 0]
+    # default attitude step 0.1 s over 20 s: 201 samples, t_k = k h
+    assert len(t) == 201
+    np.testing.assert_allclose(t, 0.1 * np.arange(201), rtol=0, atol=1e-12)
+    col = {name: data[:, i] for i, name in enumerate(header)}
+    q = np.column_stack([col[f"plant.q[{i}]"] for i in range(1, 5)])
+    np.testing.assert_allclose(np.linalg.norm(q, axis=1), 1.0, atol=1e-9)
+    # Table 2 start: q = (0, 0, 0, 1), w = (-0.3, 0.5, 0.1) deg/s
+    np.testing.assert_allclose(q[0], [0, 0, 0, 1], atol=1e-15)
+    np.testing.assert_allclose([col[f"plant.w[{i}]"][0] for i in (1, 2, 3)],
+                               np.radians([-0.3, 0.5, 0.1]), rtol=1e-12)
+    # ideal, unlimited thrusters: applied torque == commanded torque, no wheel momentum
+    for i in (1, 2, 3):
+        np.testing.assert_array_equal(col[f"actuator.tau[{i}]"], col[f"controller.tau[{i}]"])
+        np.testing.assert_array_equal(col[f"actuator.h_w[{i}]"], 0.0)
+
+
+def test_monolithic_metrics_json(thrusters_run):
+    p, out = thrusters_run
+    doc = json.loads((out / "metrics.json").read_text())
+    m = doc["metrics"]
+    assert isinstance(m, dict)
+    assert m["torque_effort_Nms"] > 0
+    assert doc["scenario"] == "paper-attitude-thrusters"
+    assert doc["stop_time_s"] == 20.0
+    assert doc["step_s"] == 0.1
+    # independent check against the CSV: rectangle (hold) rule over ||tau||
+    header, data = read_csv(out / "results.csv")
+    idx = [header.index(f"actuator.tau[{i}]") for i in (1, 2, 3)]
+    nt = np.linalg.norm(data[:, idx], axis=1)
+    effort = float(np.sum(nt[:-1] * np.diff(data[:, 0])))
+    assert m["torque_effort_Nms"] == pytest.approx(effort, rel=1e-9)
+    assert m["max_torque_Nm"] == pytest.approx(nt.max(), rel=1e-12)
+    # attitude only: the position metrics do not apply
+    assert m["time_to_1m_s"] is None and m["force_effort_kNs"] is None
+    assert set(doc["definitions"]) <= set(m)
+
+
+BAD = [
+    (("monolithic", "no-such-scenario"), ["no-such-scenario"]),
+    (("monolithic", "paper-attitude-thrusters", "--step", "-1"), ["--step", "-1"]),
+    (("monolithic", "paper-attitude-thrusters", "--step", "abc"), ["--step", "abc"]),
+    (("monolithic", "paper-attitude-thrusters", "--step", "nan"), ["--step", "nan"]),
+    (("monolithic", "paper-attitude-thrusters", "--stop-time", "0"), ["--stop-time", "0"]),
+    (("monolithic", "paper-attitude-thrusters", "--stop-time", "inf"), ["--stop-time", "inf"]),
+    (("monolithic", "paper-attitude-thrusters", "--stop-time", "1", "--step", "5"), ["--step", "longer"]),
+]
+
+
+@pytest.mark.parametrize("args,words", BAD, ids=[" ".join(a[1:]) for a, _ in BAD])
+def test_bad_input(tmp_path, args, words):
+    out = tmp_path / "out"
+    p = run_cli(*args, "--out", out, "--quiet", "--no-plots")
+    assert p.returncode == 2, (p.stdout, p.stderr)
+    assert "Traceback" not in p.stdout + p.stderr
+    errors = [line for line in p.stderr.splitlines() if "error:" in line]
+    assert len(errors) == 1, p.stderr           # one line for the one problem
+    for w in words:
+        assert w in errors[0], errors[0]
+    assert not (out / "results.csv").exists()   # nothing run
+
+
+@pytest.mark.xfail(reason="BUG: models/closedloop.py simulate() runs round(stop_time/step) steps, so a stop "
+                          "time that is not a multiple of the step silently ends the run before or after "
+                          "--stop-time (1 s with --step 0.6 runs to 1.2 s); the CLI does not reject it",
+                   strict=True)
+def test_stop_time_not_multiple_of_step_is_honoured_or_rejected(tmp_path):
+    p = run_cli("monolithic", "paper-attitude-thrusters", "--out", tmp_path, "--stop-time", 1, "--step", 0.6,
+                "--quiet", "--no-plots")
+    assert "Traceback" not in p.stdout + p.stderr
+    if p.returncode == 2:  # rejected as bad input: fine
+        return
+    assert p.returncode == 0, p.stderr
+    _, data = read_csv(tmp_path / "results.csv")
+    assert data[-1, 0] <= 1.0 + 1e-12                   # never simulates past the requested stop time
+    assert math.isclose(data[-1, 0], 1.0, abs_tol=1e-9)  # and reaches it
