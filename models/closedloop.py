@@ -23,6 +23,7 @@ import numpy as np
 
 from . import paper
 from .integrate import DormandPrince
+from .errors import ParameterError
 from .metrics import compute_metrics
 from .plant import PlantParams, RelativeMotionPlant
 from .sdre import SDREAttitudeController, SDREPositionController
@@ -154,6 +155,37 @@ class SimulationResult:
                 w.writerow([repr(float(x)) for x in row])
 
 
+#: Largest number of macro steps a run may have.
+MAX_STEPS = 50_000_000
+
+
+def number_of_steps(stop_time: float, step: float) -> int:
+    """The number of macro steps ``n`` with ``n * step == stop_time``.
+
+    Raises
+    ------
+    ParameterError
+        If either is not a finite positive number, the stop time is not a
+        whole number of steps (to 1e-9 relative), or the run would have more
+        than :data:`MAX_STEPS` steps.
+    """
+    if not (isinstance(step, (int, float)) and math.isfinite(step) and step > 0):
+        raise ParameterError("step", step, "must be a finite number > 0")
+    if not (isinstance(stop_time, (int, float)) and math.isfinite(stop_time) and stop_time > 0):
+        raise ParameterError("stop_time", stop_time, "must be a finite number > 0")
+    ratio = stop_time / step
+    if ratio > MAX_STEPS:
+        raise ParameterError("step", step, f"gives {ratio:.3g} steps for stop_time {stop_time!r}; "
+                             f"at most {MAX_STEPS} are allowed")
+    n = int(round(ratio))
+    if n < 1:
+        raise ParameterError("step", step, f"is longer than the run (stop_time {stop_time!r})")
+    if abs(n * step - stop_time) > 1e-9 * stop_time:
+        raise ParameterError("stop_time", stop_time, f"is not a whole number of steps of {step!r} s "
+                             f"(nearest: {n * step!r} s)")
+    return n
+
+
 def _actuator(sc: Scenario):
     if sc.actuator == "thrusters":
         return ThrusterActuator(sc.tau_max)
@@ -171,11 +203,7 @@ def simulate(sc: Scenario, progress=None) -> SimulationResult:
         Called every macro step with the step index and the number of steps.
     """
     wall0 = _time.perf_counter()
-    if not (math.isfinite(sc.step) and sc.step > 0):
-        raise ValueError(f"step = {sc.step!r}: must be a finite number > 0")
-    if not (math.isfinite(sc.stop_time) and sc.stop_time > 0):
-        raise ValueError(f"stop_time = {sc.stop_time!r}: must be a finite number > 0")
-    n = int(round(sc.stop_time / sc.step))
+    n = number_of_steps(sc.stop_time, sc.step)
     h = sc.step
     plant = RelativeMotionPlant(sc.plant)
     pos = att = None

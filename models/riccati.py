@@ -104,7 +104,34 @@ def solve_schur(A, B, Q, R, H=None):
     return 0.5 * (P + P.T), c
 
 
-def solve_care(A, B, Q, R, method: str = "auto") -> np.ndarray:
+#: Relative residual above which :func:`solve_care` refines with a Newton step.
+REFINE_ABOVE = 1e-14
+
+
+def newton_refine(P, A, B, Q, R, steps: int = 4) -> np.ndarray:
+    """Newton (Kleinman) correction of an approximate stabilising solution.
+
+    Solves ``Ak^T X + X Ak = -Res(P)`` with ``Ak = A - B R^-1 B^T P`` and
+    returns ``P + X`` (repeated ``steps`` times while the residual drops).
+    """
+    A = np.asarray(A, float)
+    S = B @ np.linalg.solve(np.asarray(R, float), np.asarray(B, float).T)
+    res0 = riccati_residual(P, A, B, Q, R)
+    for _ in range(steps):
+        Ak = A - S @ P
+        Res = P @ A + A.T @ P - P @ S @ P + Q
+        X = sla.solve_continuous_lyapunov(Ak.T, -Res)
+        Pn = P + 0.5 * (X + X.T)
+        res = riccati_residual(Pn, A, B, Q, R)
+        if not res < res0:
+            break
+        P, res0 = Pn, res
+        if res0 <= REFINE_ABOVE:
+            break
+    return P
+
+
+def solve_care(A, B, Q, R, method: str = "auto", refine: bool = True) -> np.ndarray:
     """Stabilising solution P of the algebraic Riccati equation (eq. 42).
 
     Parameters
@@ -114,6 +141,10 @@ def solve_care(A, B, Q, R, method: str = "auto") -> np.ndarray:
     Q : ndarray, (n, n), symmetric positive semi-definite
     R : ndarray, (m, m), symmetric positive definite
     method : {"auto", "eigen", "schur"}
+    refine : bool
+        Apply a Newton correction (:func:`newton_refine`) when the relative
+        residual exceeds :data:`REFINE_ABOVE` (ill-conditioned problems only;
+        the paper's problems are solved to ~1e-16 without it).
 
     Returns
     -------
@@ -128,6 +159,13 @@ def solve_care(A, B, Q, R, method: str = "auto") -> np.ndarray:
     ValueError
         For an unknown ``method``.
     """
+    P = _solve(A, B, Q, R, method)
+    if refine and riccati_residual(P, A, B, Q, R) > REFINE_ABOVE:
+        P = newton_refine(P, A, B, Q, R)
+    return P
+
+
+def _solve(A, B, Q, R, method):
     if method == "schur":
         return solve_schur(A, B, Q, R)[0]
     if method == "eigen":

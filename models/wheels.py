@@ -105,7 +105,7 @@ class WheelParams:
             if not (math.isfinite(v) and v >= 0):
                 raise ParameterError(nm, v, "must be finite and >= 0")
         n = G.shape[1]
-        h0 = np.zeros(n) if self.h0 is None else _vec("h_w0", self.h0, n)
+        h0 = np.zeros(n) if self.h0 is None else _vec("h0", self.h0, n)
         object.__setattr__(self, "h0", h0)
 
     @property

@@ -90,8 +90,14 @@ def _cmd_monolithic(args) -> int:
     if args.step is not None:
         changes["step"] = args.step
     sc = sc.with_(**changes)
-    if sc.step > sc.stop_time:
-        raise UsageError(f"--step {sc.step} is longer than the run ({sc.stop_time} s)")
+    from models.closedloop import number_of_steps
+    from models.errors import ParameterError
+
+    try:
+        number_of_steps(sc.stop_time, sc.step)
+    except ParameterError as exc:
+        opt = {"step": "--step", "stop_time": "--stop-time"}[exc.name]
+        raise UsageError(f"{opt} {exc.value!r} {exc.reason}") from None
     out = args.out or os.path.join("results", "monolithic", sc.name)
     os.makedirs(out, exist_ok=True)
     bar = None if args.quiet else ProgressBar(sc.name)

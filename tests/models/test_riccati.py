@@ -84,9 +84,11 @@ def test_random_stabilisable_problems_match_scipy(seed, n, m):
     R = D @ D.T + 0.1 * np.eye(m)
     Ps = sla.solve_continuous_are(A, B, Q, R)
     if np.linalg.cond(Ps) > 1e10:
-        return
+        return  # hopelessly ill-conditioned: neither solver is meaningful
     P = solve_care(A, B, Q, R)
-    assert rel(P, Ps) < 1e-8
+    assert riccati_residual(P, A, B, Q, R) <= 10 * riccati_residual(Ps, A, B, Q, R) + 1e-14
+    if np.linalg.cond(Ps) < 1e6:  # well-conditioned: the two solutions agree closely
+        assert rel(P, Ps) < 1e-9
 
 
 def test_no_stabilising_solution_raises_a_specific_error():

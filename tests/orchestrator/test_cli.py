@@ -128,10 +128,6 @@ def test_bad_input(tmp_path, args, words):
     assert not (out / "results.csv").exists()   # nothing run
 
 
-@pytest.mark.xfail(reason="BUG: models/closedloop.py simulate() runs round(stop_time/step) steps, so a stop "
-                          "time that is not a multiple of the step silently ends the run before or after "
-                          "--stop-time (1 s with --step 0.6 runs to 1.2 s); the CLI does not reject it",
-                   strict=True)
 def test_stop_time_not_multiple_of_step_is_honoured_or_rejected(tmp_path):
     p = run_cli("monolithic", "paper-attitude-thrusters", "--out", tmp_path, "--stop-time", 1, "--step", 0.6,
                 "--quiet", "--no-plots")
