@@ -20,6 +20,20 @@ def _plt():
     return plt
 
 
+def _saver(plt, outdir, prefix, files):
+    """A function that writes a figure as ``outdir/prefix+name`` and records the path in ``files``."""
+    os.makedirs(outdir, exist_ok=True)
+
+    def save(fig, name):
+        p = os.path.join(outdir, prefix + name)
+        fig.tight_layout()
+        fig.savefig(p, dpi=110)
+        plt.close(fig)
+        files.append(p)
+
+    return save
+
+
 def _lines(ax, t, y, labels, ylabel, title):
     for i, lab in enumerate(labels):
         ax.plot(t, y[:, i], label=lab)
@@ -31,22 +45,26 @@ def _lines(ax, t, y, labels, ylabel, title):
 
 
 def position_plots(t, s, outdir, prefix="") -> list[str]:
-    """Relative position, control force, 3-D relative trajectory, relative velocity, ECI trajectories."""
+    """Relative position, range (log), control force, 3-D relative trajectory, relative velocity, ECI trajectories."""
     plt = _plt()
-    os.makedirs(outdir, exist_ok=True)
     files = []
-
-    def save(fig, name):
-        p = os.path.join(outdir, prefix + name)
-        fig.tight_layout()
-        fig.savefig(p, dpi=110)
-        plt.close(fig)
-        files.append(p)
+    save = _saver(plt, outdir, prefix, files)
 
     xyz = ["x (radial)", "y (along-track)", "z (normal)"]
     fig, ax = plt.subplots(figsize=(8, 4.5))
     _lines(ax, t, s["r"] / 1e3, xyz, "relative position [km]", "Relative position of the chaser (LVLH)")
     save(fig, "relative_position.png")
+    fig, ax = plt.subplots(figsize=(8, 4.5))
+    rng = np.linalg.norm(s["r"], axis=1)
+    ax.semilogy(t, np.maximum(rng, 1e-6), label="range |r|")
+    for lvl, lab in ((1e3, "1 km"), (10.0, "10 m"), (1.0, "1 m")):
+        ax.axhline(lvl, ls=":", lw=0.8, color="gray")
+        ax.text(t[-1], lvl, lab, ha="right", va="bottom", fontsize=8, color="gray")
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("range [m]")
+    ax.set_title("Range to the target (log scale)")
+    ax.grid(True, which="both", alpha=0.3)
+    save(fig, "range.png")
     fig, ax = plt.subplots(figsize=(8, 4.5))
     _lines(ax, t, s["F"], ["F_x", "F_y", "F_z"], "force [N]", "Control force (LVLH)")
     save(fig, "control_force.png")
@@ -83,15 +101,8 @@ def position_plots(t, s, outdir, prefix="") -> list[str]:
 def attitude_plots(t, s, outdir, prefix="", wheels=True) -> list[str]:
     """Quaternions, relative angular velocity, control torque and wheel momentum."""
     plt = _plt()
-    os.makedirs(outdir, exist_ok=True)
     files = []
-
-    def save(fig, name):
-        p = os.path.join(outdir, prefix + name)
-        fig.tight_layout()
-        fig.savefig(p, dpi=110)
-        plt.close(fig)
-        files.append(p)
+    save = _saver(plt, outdir, prefix, files)
 
     fig, ax = plt.subplots(figsize=(8, 4.5))
     _lines(ax, t, s["q"][:, 0:3], ["q1", "q2", "q3"], "quaternion [-]", "Relative quaternion (vector part)")
