@@ -1,0 +1,138 @@
+"""Build the FMUs: self-contained, deterministic FMI 2.0 co-simulation archives.
+
+Each ``.fmu`` holds
+
+* ``modelDescription.xml`` generated from the component's declaration
+  (:mod:`fmus.modeldescription`),
+* pythonfmu's runtime library as ``binaries/<platform>/<modelIdentifier>``,
+* ``resources/``: the FMU script, pythonfmu's Python package, and this
+  project's ``models`` package with :mod:`fmus.slave`, bundled under a
+  package name that carries a hash of their sources (``rdv_<hash>``), so
+  that FMUs from different versions of this project can share one Python
+  interpreter without their modules colliding, while FMUs of one build share
+  one copy,
+* ``documentation/index.html``: the variables table.
+
+Building is deterministic: same sources, same bytes, same GUID (fixed
+timestamps and file order in the archive; the GUID is a hash of the
+content).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import io
+import re
+import zipfile
+from pathlib import Path
+
+import pythonfmu
+
+from models.components import COMPONENTS
+
+from .modeldescription import deterministic_guid, model_description, variables_table
+
+ROOT = Path(__file__).resolve().parent.parent
+FMU_DIR = Path(__file__).resolve().parent
+#: The FMUs this project ships: model name -> script in fmus/.
+FMUS = {name: FMU_DIR / f"{name}.py" for name in COMPONENTS}
+_DATE = (1980, 1, 1, 0, 0, 0)
+_PYTHONFMU = Path(pythonfmu.__file__).resolve().parent
+
+
+def _py_files(folder: Path, base: Path):
+    for p in sorted(folder.rglob("*.py")):
+        if "__pycache__" not in p.parts:
+            yield p.relative_to(base).as_posix(), p.read_bytes()
+
+
+def bundle() -> tuple[str, dict]:
+    """``(package_name, {arcname: bytes})`` of the shared Python code for ``resources/``."""
+    files = dict(_py_files(ROOT / "models", ROOT))
+    for name in ("__init__.py", "slave.py"):
+        files[f"fmus/{name}"] = (FMU_DIR / name).read_bytes()
+    for arc, data in files.items():
+        text = data.decode("utf-8")
+        if arc.startswith("models/") and re.search(r"^\s*(from|import)\s+(models|fmus|orchestrator)\b",
+                                                   text, re.MULTILINE):
+            raise RuntimeError(f"{arc}: absolute import of a project package; models/ must use relative "
+                               "imports to be bundled")
+    h = hashlib.sha256()
+    for arc in sorted(files):
+        h.update(arc.encode() + b"\0" + files[arc] + b"\0")
+    h.update(pythonfmu.__version__.encode())
+    pkg = f"rdv_{h.hexdigest()[:12]}"
+    out = {f"{pkg}/__init__.py": b'"""rendezvous-fmu models bundled into an FMU."""\n'}
+    for arc, data in files.items():
+        out[f"{pkg}/{arc}"] = data
+    for arc, data in _py_files(_PYTHONFMU, _PYTHONFMU.parent):
+        if not arc.startswith("pythonfmu/tests/"):
+            out[arc] = data
+    return pkg, out
+
+
+def _binaries(model_identifier: str) -> dict:
+    out = {}
+    src = _PYTHONFMU / "resources" / "binaries"
+    for p in sorted(src.rglob("*")):
+        if p.suffix in (".so", ".dll", ".dylib"):
+            out[f"binaries/{p.parent.name}/{model_identifier}{p.suffix}"] = p.read_bytes()
+    return out
+
+
+def fmu_contents(name: str) -> dict:
+    """Every file of FMU ``name`` as ``{arcname: bytes}``."""
+    comp = COMPONENTS[name]
+    pkg, shared = bundle()
+    module = f"{name}_{pkg[4:]}"
+    script = FMUS[name].read_text()
+    script = re.sub(r"^from (fmus|models)\.", rf"from {pkg}.\1.", script, flags=re.MULTILINE)
+    files = {f"resources/{k}": v for k, v in shared.items()}
+    files[f"resources/{module}.py"] = script.encode()
+    files["resources/slavemodule.txt"] = module.encode()
+    files.update(_binaries(name))
+    doc = (f"<html><head><meta charset='utf-8'><title>{name}</title></head><body>"
+           f"<h1>{name}</h1><p>{comp.DESCRIPTION}</p>{variables_table(comp, 'html')}</body></html>\n")
+    files["documentation/index.html"] = doc.encode()
+    tool = f"rendezvous-fmu (pythonfmu {pythonfmu.__version__})"
+    draft = model_description(comp, generation_tool=tool)
+    guid = deterministic_guid(draft.encode(), *[files[k] for k in sorted(files)])
+    files["modelDescription.xml"] = model_description(comp, guid=guid, generation_tool=tool).encode()
+    return files
+
+
+def write_zip(path: Path, files: dict):
+    """Write ``files`` as a zip archive with fixed timestamps and order (deterministic bytes)."""
+    buf = io.BytesIO()
+    order = ["modelDescription.xml"] + sorted(k for k in files if k != "modelDescription.xml")
+    with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as z:
+        for arc in order:
+            info = zipfile.ZipInfo(arc, date_time=_DATE)
+            info.compress_type = zipfile.ZIP_DEFLATED
+            info.external_attr = (0o755 if arc.startswith("binaries/") else 0o644) << 16
+            z.writestr(info, files[arc])
+    path.write_bytes(buf.getvalue())
+
+
+def build(name: str, out_dir) -> Path:
+    """Build FMU ``name`` (a key of :data:`FMUS`) into ``out_dir``; return its path."""
+    if name not in FMUS:
+        raise KeyError(f"unknown FMU {name!r}; known: {', '.join(FMUS)}")
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    path = out_dir / f"{name}.fmu"
+    tmp = path.with_suffix(".fmu.tmp")
+    write_zip(tmp, fmu_contents(name))
+    tmp.replace(path)  # atomic: never a half-written FMU
+    return path
+
+
+def build_all(out_dir="build/fmus", names=None) -> list[Path]:
+    """Build every FMU (or those in ``names``) into ``out_dir``."""
+    return [build(n, out_dir) for n in (names or FMUS)]
+
+
+def sources_mtime() -> float:
+    """Newest modification time of everything an FMU is built from."""
+    paths = list((ROOT / "models").rglob("*.py")) + list(FMU_DIR.glob("*.py"))
+    return max(p.stat().st_mtime for p in paths)

@@ -1,0 +1,149 @@
+"""The FMI 2.0 model description of a component, generated from its declaration.
+
+pythonfmu 0.7's own description lacks ``ModelStructure/InitialUnknowns``,
+output ``dependencies`` (read as "depends on every input": false algebraic
+loops for a master) and units, and carries a random GUID and a date. This one
+is complete, declares SI units, and is deterministic: its GUID is a hash of
+its own content and of the bundled sources.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import html
+import uuid
+from xml.sax.saxutils import quoteattr
+
+from .slave import fmi_attributes
+
+#: SI base-unit exponents of every unit the components use.
+UNITS = {
+    "m": dict(m=1), "m/s": dict(m=1, s=-1), "m3/s2": dict(m=3, s=-2),
+    "rad": dict(rad=1), "rad/s": dict(rad=1, s=-1), "rad/s2": dict(rad=1, s=-2),
+    "N": dict(kg=1, m=1, s=-2), "N.m": dict(kg=1, m=2, s=-2), "N.m.s": dict(kg=1, m=2, s=-1),
+    "N.m.s/rad": dict(kg=1, m=2, s=-1, rad=-1), "kg": dict(kg=1), "kg.m2": dict(kg=1, m=2),
+    "s": dict(s=1), "1": {},
+}
+
+#: pythonfmu's log categories (the ones its runtime uses).
+LOG_CATEGORIES = {
+    "logStatusWarning": "Log messages with fmi2Warning status.",
+    "logStatusDiscard": "Log messages with fmi2Discard status.",
+    "logStatusError": "Log messages with fmi2Error status.",
+    "logStatusFatal": "Log messages with fmi2Fatal status.",
+    "logAll": "Log all messages.",
+}
+
+
+def _fmt(v, typ):
+    if typ == "Real":
+        return repr(float(v))
+    if typ == "Boolean":
+        return "true" if v else "false"
+    if typ == "Integer":
+        return str(int(v))
+    return str(v)
+
+
+def scalar_variables(component):
+    """``[(index, name, var, element_index)]`` in value-reference order (index = vr + 1)."""
+    rows = []
+    for var in component.VARIABLES:
+        for i, name in enumerate(var.element_names()):
+            rows.append((len(rows) + 1, name, var, i))
+    return rows
+
+
+def model_description(component, guid: str = "{00000000-0000-0000-0000-000000000000}",
+                      generation_tool: str = "rendezvous-fmu", version: str = "") -> str:
+    """The modelDescription.xml text of ``component`` (a :class:`models.components.Component` class)."""
+    rows = scalar_variables(component)
+    index_of = {}
+    for idx, name, var, i in rows:
+        index_of.setdefault(var.name, []).append(idx)
+    units = sorted({v.unit for v in component.VARIABLES if v.type == "Real" and v.unit})
+    unknown = [u for u in units if u not in UNITS]
+    if unknown:
+        raise ValueError(f"{component.NAME}: no unit definition for {unknown}")
+    L = ['<?xml version="1.0" encoding="UTF-8"?>']
+    attrs = dict(fmiVersion="2.0", modelName=component.NAME, guid=guid,
+                 description=component.DESCRIPTION, generationTool=generation_tool,
+                 variableNamingConvention="structured", numberOfEventIndicators="0")
+    if version:
+        attrs["version"] = version
+    L.append("<fmiModelDescription " + " ".join(f"{k}={quoteattr(v)}" for k, v in attrs.items()) + ">")
+    L.append(f'  <CoSimulation modelIdentifier={quoteattr(component.NAME)} needsExecutionTool="true" '
+             'canHandleVariableCommunicationStepSize="true" canInterpolateInputs="false" '
+             'canBeInstantiatedOnlyOncePerProcess="false" canNotUseMemoryManagementFunctions="true" '
+             'canGetAndSetFMUstate="true" canSerializeFMUstate="true"/>')
+    L.append("  <UnitDefinitions>")
+    for u in units:
+        exps = " ".join(f'{k}="{e}"' for k, e in UNITS[u].items())
+        L.append(f"    <Unit name={quoteattr(u)}>" + (f"<BaseUnit {exps}/>" if exps else "") + "</Unit>")
+    L.append("  </UnitDefinitions>")
+    L.append("  <LogCategories>")
+    for k, d in LOG_CATEGORIES.items():
+        L.append(f"    <Category name={quoteattr(k)} description={quoteattr(d)}/>")
+    L.append("  </LogCategories>")
+    t0, t1, h = component.DEFAULT_EXPERIMENT
+    L.append(f'  <DefaultExperiment startTime="{t0!r}" stopTime="{t1!r}" stepSize="{h!r}"/>')
+    L.append("  <ModelVariables>")
+    for idx, name, var, i in rows:
+        caus, variab, initial = fmi_attributes(var)
+        a = f"name={quoteattr(name)} valueReference=\"{idx - 1}\" description={quoteattr(var.description)} " \
+            f"causality=\"{caus}\" variability=\"{variab}\""
+        if initial:
+            a += f' initial="{initial}"'
+        t = []
+        if var.type == "Real" and var.unit:
+            t.append(f"unit={quoteattr(var.unit)}")
+        if var.causality != "output":
+            t.append(f"start={quoteattr(_fmt(var.start_values()[i], var.type))}")
+        L.append(f"    <ScalarVariable {a}><{var.type} {' '.join(t)}/></ScalarVariable>"
+                 if t else f"    <ScalarVariable {a}><{var.type}/></ScalarVariable>")
+    L.append("  </ModelVariables>")
+    L.append("  <ModelStructure>")
+    outs = [(idx, var) for idx, name, var, i in rows if var.causality == "output"]
+    L.append("    <Outputs>")
+    for idx, var in outs:
+        deps = sorted(j for d in var.depends for j in index_of[d])
+        L.append(f'      <Unknown index="{idx}" dependencies="{" ".join(map(str, deps))}"/>')
+    L.append("    </Outputs>")
+    L.append("    <InitialUnknowns>")
+    for idx, var in outs:
+        L.append(f'      <Unknown index="{idx}"/>')
+    L.append("    </InitialUnknowns>")
+    L.append("  </ModelStructure>")
+    L.append("</fmiModelDescription>")
+    return "\n".join(L) + "\n"
+
+
+def deterministic_guid(*parts: bytes) -> str:
+    """A GUID that is a hash of the given bytes (same content, same GUID)."""
+    h = hashlib.sha256()
+    for p in parts:
+        h.update(hashlib.sha256(p).digest())
+    return "{" + str(uuid.UUID(bytes=h.digest()[:16], version=5)) + "}"
+
+
+def variables_table(component, fmt: str = "markdown") -> str:
+    """The component's variables as a table (``"markdown"`` or ``"html"``)."""
+    head = ("name", "causality", "type", "unit", "start", "description")
+    rows = []
+    for v in component.VARIABLES:
+        name = v.name + (f"[{','.join(str(n) for n in v.shape)}]" if v.shape else "")
+        start = "" if v.start is None else str(v.start)
+        extra = ""
+        if v.causality == "output":
+            extra = f" (depends on {', '.join(v.depends)})" if v.depends else " (state only)"
+        rows.append((name, v.causality, v.type, v.unit or "", start, v.description + extra))
+    if fmt == "html":
+        out = ["<table>", "<tr>" + "".join(f"<th>{h}</th>" for h in head) + "</tr>"]
+        for r in rows:
+            out.append("<tr>" + "".join(f"<td>{html.escape(str(c))}</td>" for c in r) + "</tr>")
+        out.append("</table>")
+        return "\n".join(out)
+    out = ["| " + " | ".join(head) + " |", "|" + " --- |" * len(head)]
+    for r in rows:
+        out.append("| " + " | ".join(str(c).replace("|", "/") for c in r) + " |")
+    return "\n".join(out)

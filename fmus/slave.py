@@ -1,0 +1,211 @@
+"""The one shared pythonfmu base class: registers a component's declared ports as FMI variables.
+
+An FMU file is then a few lines::
+
+    class RelativeMotionPlant(ComponentSlave):
+        component = PlantComponent
+
+Everything else (the variables, their units and start values, the model
+description, the FMU state) comes from the component's declaration in
+:mod:`models.components`. This module imports only pythonfmu and numpy, so
+that it can be bundled into each FMU next to a copy of ``models``.
+
+Behaviour, as FMI 2.0 co-simulation asks
+----------------------------------------
+* Outputs are computed at communication points from the state and the
+  current inputs (sample-and-hold), lazily: setting an input marks them
+  stale, getting an output recomputes them once. Outputs that depend on
+  inputs declare it in the model description; plant outputs depend on the
+  state only.
+* Parameters are validated when the component is built (on leaving
+  initialisation mode, or on the first output read in initialisation mode);
+  an invalid value is logged with its name and the FMU call fails.
+* ``doStep`` checks the communication point and the step, rejects NaN or
+  infinite inputs, and on any model error logs the message and returns
+  ``fmi2Discard`` (pythonfmu's status for a failed step); the instance keeps
+  its state from before the step.
+* The FMU state holds the values of every variable, the component's
+  internal state (integrator state, step size, held outputs, gains) and
+  the time: ``fmi2GetFMUstate``/``fmi2SetFMUstate`` and their serialised
+  forms restore a run exactly.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real, String
+from pythonfmu.enums import Fmi2Initial, Fmi2Status
+
+_TYPES = {"Real": Real, "Integer": Integer, "Boolean": Boolean, "String": String}
+_CAUS = {"parameter": Fmi2Causality.parameter, "input": Fmi2Causality.input, "output": Fmi2Causality.output}
+
+
+def fmi_attributes(var):
+    """(causality, variability, initial) of a declared variable, as FMI 2.0 wants them."""
+    if var.causality == "parameter":
+        return "parameter", "fixed", "exact"
+    discrete = var.type != "Real"
+    if var.causality == "input":
+        return "input", "discrete" if discrete else "continuous", None
+    return "output", "discrete" if discrete else "continuous", "calculated"
+
+
+class ComponentSlave(Fmi2Slave):
+    """pythonfmu slave over a :class:`models.components.Component` subclass (set ``component``)."""
+
+    component = None  # the Component class, set by each FMU file
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        comp = self.component
+        self.modelName = comp.NAME
+        self.description = comp.DESCRIPTION
+        self.c = comp()
+        self._t0 = 0.0
+        self._time = 0.0
+        self._stale = True
+        self._built = False
+        self._failed = None
+        self._outputs = []
+        for var in comp.VARIABLES:
+            self._register(var)
+
+    # -- registration ------------------------------------------------------------
+    def _register(self, var):
+        caus, variab, initial = fmi_attributes(var)
+        cls = _TYPES[var.type]
+        names = var.element_names()
+        starts = var.start_values()
+        for i, (name, start) in enumerate(zip(names, starts)):
+            getter, setter = self._accessors(var, i)
+            kw = dict(causality=_CAUS[caus], variability=getattr(Fmi2Variability, variab),
+                      description=var.description, getter=getter, setter=setter)
+            if initial is not None:
+                kw["initial"] = getattr(Fmi2Initial, initial)
+            if start is not None and var.causality != "output":
+                kw["start"] = start
+            self.register_variable(cls(name, **kw), nested=False)
+
+    def _accessors(self, var, i):
+        c = self.c
+        name = var.name
+        out = var.causality == "output"
+        scalar = not var.shape
+        if var.type == "Real":
+            if scalar:
+                def get():
+                    if out:
+                        self._refresh()
+                    return float(c.values[name])
+
+                def set_(x):
+                    c.values[name] = np.array(float(x))
+                    self._touched(var)
+            else:
+                def get():
+                    if out:
+                        self._refresh()
+                    return float(c.values[name].flat[i])
+
+                def set_(x):
+                    c.values[name].flat[i] = float(x)
+                    self._touched(var)
+        else:
+            conv = {"Integer": int, "Boolean": bool, "String": str}[var.type]
+
+            def get():
+                if out:
+                    self._refresh()
+                return conv(c.values[name])
+
+            def set_(x):
+                c.values[name] = conv(x)
+                self._touched(var)
+        return get, (None if out else set_)
+
+    def _touched(self, var):
+        if var.causality == "parameter":
+            self._built = False
+        self._stale = True
+
+    # -- lifecycle -------------------------------------------------------------
+    def setup_experiment(self, start_time, stop_time=None, tolerance=None):
+        self._t0 = float(start_time)
+        self._time = self._t0
+
+    def _build(self):
+        if not self._built:
+            try:
+                self.c.initialize(self._t0)
+            except Exception as exc:  # report it through the FMI logger, then fail the call
+                self._fail(f"invalid parameter: {exc}", "initialisation")
+                raise
+            self._built = True
+            self._stale = True
+
+    def _refresh(self):
+        self._build()
+        if self._stale:
+            self.c.compute_outputs(self._time)
+            self._stale = False
+
+    def exit_initialization_mode(self):
+        self._build()
+
+    def _fail(self, msg, where):
+        self._failed = msg
+        self.log(f"{self.instance_name} ({self.modelName}), {where}: {msg}", Fmi2Status.error)
+
+    def do_step(self, current_time, step_size):
+        if not (math.isfinite(step_size) and step_size > 0):
+            self._fail(f"communication step {step_size!r} must be > 0", f"doStep at t = {current_time!r}")
+            return False
+        if abs(current_time - self._time) > 1e-9 * max(1.0, abs(self._time)):
+            self._fail(f"communication point {current_time!r} is not the FMU's time {self._time!r}",
+                       "doStep")
+            return False
+        try:
+            self._build()
+            self.c.check_inputs(current_time)
+            saved = self.c.get_state()
+            try:
+                self.c.step(current_time, step_size)
+            except Exception:
+                self.c.set_state(saved)
+                raise
+        except Exception as exc:
+            self._fail(f"{type(exc).__name__}: {exc}", f"doStep at t = {current_time!r}")
+            return False
+        self._time = current_time + step_size
+        self._stale = True
+        return True
+
+    # -- FMU state -------------------------------------------------------------
+    def _get_fmu_state(self):
+        self._build()
+        vals = {}
+        for k, v in self.c.values.items():
+            vals[k] = v.tolist() if isinstance(v, np.ndarray) else v
+        return {"values": vals, "component": self.c.get_state(), "time": self._time, "t0": self._t0,
+                "stale": self._stale}
+
+    def _set_fmu_state(self, state):
+        self._build()
+        for k, v in state["values"].items():
+            cur = self.c.values[k]
+            self.c.values[k] = np.array(v, dtype=float).reshape(cur.shape) if isinstance(cur, np.ndarray) else v
+        self.c.set_state(state["component"])
+        self._time = state["time"]
+        self._t0 = state["t0"]
+        self._stale = state["stale"]
+
+    @staticmethod
+    def _fmu_state_to_bytes(state) -> bytes:
+        return json.dumps(state, allow_nan=True).encode("utf-8")
+
+    @staticmethod
+    def _fmu_state_from_bytes(data: bytes):
+        return json.loads(data.decode("utf-8"))
