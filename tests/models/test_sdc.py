@@ -25,7 +25,7 @@ def test_position_sdc_is_exact(x, v, r_T, omega, omegadot):
     A = position_A(s, r_T, omega, omegadot, MU_EARTH)
     f = position_f(s, r_T, omega, omegadot, MU_EARTH)
     scale = np.abs(A) @ np.abs(s)
-    assert np.all(np.abs(A @ s - f) <= 1e-12 * scale)
+    assert np.all(np.abs(A @ s - f) <= 1e-12 * scale + 1e-300)  # (subnormal inputs)
 
 
 def test_position_sdc_at_origin_is_the_jacobian():
