@@ -21,8 +21,15 @@ content).
 from __future__ import annotations
 
 import hashlib
+import importlib.util
 import io
+import os
 import re
+import shutil
+import subprocess
+import sys
+import sysconfig
+import tempfile
 import zipfile
 from pathlib import Path
 
@@ -71,12 +78,75 @@ def bundle() -> tuple[str, dict]:
     return pkg, out
 
 
+class BuildError(RuntimeError):
+    """The FMUs could not be built (e.g. no C compiler for the FMU binary)."""
+
+
+NATIVE_SRC = FMU_DIR / "native" / "fmi2_python.c"
+_native_cache: dict = {}
+
+
+def c_compiler() -> list[str]:
+    """The C compiler command: ``$CC``, ``cc``, ``gcc`` or ``clang``, else ziglang's (``pip install ziglang``)."""
+    if os.environ.get("CC"):
+        return os.environ["CC"].split()
+    for c in ("cc", "gcc", "clang"):
+        p = shutil.which(c)
+        if p:
+            return [p]
+    if importlib.util.find_spec("ziglang") is not None:
+        return [sys.executable, "-m", "ziglang", "cc"]
+    raise BuildError("no C compiler found for the FMU binary: install one (Debian: apt-get install gcc) "
+                     "or run 'pip install ziglang', or set CC")
+
+
+def native_binary() -> bytes:
+    """This project's FMU binary (fmus/native/fmi2_python.c) for this platform, compiled once per process."""
+    import fmpy
+
+    src = NATIVE_SRC.read_bytes()
+    key = hashlib.sha256(src).hexdigest()
+    if key in _native_cache:
+        return _native_cache[key]
+    headers = Path(fmpy.__file__).resolve().parent / "c-code"  # the standard FMI 2.0 headers
+    if not (headers / "fmi2Functions.h").exists():
+        raise BuildError(f"FMI 2.0 headers not found in {headers}")
+    cc = c_compiler()
+    with tempfile.TemporaryDirectory(prefix="rdv_native_") as d:
+        out = Path(d) / "fmi2_python.so"
+        c_file = Path(d) / "fmi2_python.c"
+        c_file.write_bytes(src)
+        cmd = cc + ["-std=c99", "-O2", "-fPIC", "-shared", "-s", "-Wall", "-I", str(headers), str(c_file),
+                    "-o", str(out), "-ldl"]
+        r = subprocess.run(cmd, capture_output=True, text=True, cwd=d)
+        if r.returncode != 0:
+            raise BuildError(f"compiling the FMU binary failed ({' '.join(cmd)}):\n{r.stderr}")
+        data = out.read_bytes()
+    _native_cache[key] = data
+    return data
+
+
+def python_config() -> bytes:
+    """resources/python.txt: the Python a non-Python host loads (libpython, home, search paths)."""
+    libdir = sysconfig.get_config_var("LIBDIR") or ""
+    soname = sysconfig.get_config_var("INSTSONAME") or sysconfig.get_config_var("LDLIBRARY") or ""
+    lines = [f"libpython={os.path.join(libdir, soname)}", f"home={sys.base_prefix}",
+             f"version={sys.version_info.major}.{sys.version_info.minor}"]
+    paths = []
+    for key in ("purelib", "platlib"):
+        p = sysconfig.get_paths()[key]
+        if p not in paths:
+            paths.append(p)
+    lines += [f"path{i}={p}" for i, p in enumerate(paths)]
+    return ("\n".join(lines) + "\n").encode()
+
+
 def _binaries(model_identifier: str) -> dict:
-    out = {}
-    src = _PYTHONFMU / "resources" / "binaries"
-    for p in sorted(src.rglob("*")):
-        if p.suffix in (".so", ".dll", ".dylib"):
-            out[f"binaries/{p.parent.name}/{model_identifier}{p.suffix}"] = p.read_bytes()
+    """linux64: this project's binary; win64: pythonfmu's runtime (with its limitations)."""
+    out = {f"binaries/linux64/{model_identifier}.so": native_binary()}
+    src = _PYTHONFMU / "resources" / "binaries" / "win64"
+    for p in sorted(src.glob("*.dll")):
+        out[f"binaries/win64/{model_identifier}.dll"] = p.read_bytes()
     return out
 
 
@@ -90,6 +160,8 @@ def fmu_contents(name: str) -> dict:
     files = {f"resources/{k}": v for k, v in shared.items()}
     files[f"resources/{module}.py"] = script.encode()
     files["resources/slavemodule.txt"] = module.encode()
+    files["resources/slaveclass.txt"] = name.encode()
+    files["resources/python.txt"] = python_config()
     files.update(_binaries(name))
     doc = (f"<html><head><meta charset='utf-8'><title>{name}</title></head><body>"
            f"<h1>{name}</h1><p>{comp.DESCRIPTION}</p>{variables_table(comp, 'html')}</body></html>\n")
@@ -134,5 +206,5 @@ def build_all(out_dir="build/fmus", names=None) -> list[Path]:
 
 def sources_mtime() -> float:
     """Newest modification time of everything an FMU is built from."""
-    paths = list((ROOT / "models").rglob("*.py")) + list(FMU_DIR.glob("*.py"))
+    paths = list((ROOT / "models").rglob("*.py")) + list(FMU_DIR.glob("*.py")) + [NATIVE_SRC]
     return max(p.stat().st_mtime for p in paths)

@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import json
 import math
+import traceback
 
 import numpy as np
 from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real, String
@@ -69,9 +70,9 @@ class ComponentSlave(Fmi2Slave):
         self._stale = True
         self._built = False
         self._failed = None
-        self._outputs = []
         for var in comp.VARIABLES:
             self._register(var)
+        self._initial_values = {k: (v.copy() if isinstance(v, np.ndarray) else v) for k, v in self.c.values.items()}
 
     # -- registration ------------------------------------------------------------
     def _register(self, var):
@@ -182,6 +183,53 @@ class ComponentSlave(Fmi2Slave):
         self._time = current_time + step_size
         self._stale = True
         return True
+
+    def reset(self):
+        """fmi2Reset: back to the state after instantiation (start values, time 0)."""
+        for k, v in self._initial_values.items():
+            self.c.values[k] = v.copy() if isinstance(v, np.ndarray) else v
+        self.c.initialized = False
+        self._built = False
+        self._stale = True
+        self._failed = None
+        self._t0 = self._time = 0.0
+
+    # -- the bridge to this project's FMU binary (fmus/native/fmi2_python.c) -----
+    def _fmi(self, name, args):
+        """Run FMI call ``name``; return ``(status, value)``, never raise (errors are logged)."""
+        try:
+            if name == "setup_experiment":
+                tol_def, tol, start, stop_def, stop = args
+                self.setup_experiment(start, stop if stop_def else None, tol if tol_def else None)
+                return 0, None
+            if name == "do_step":
+                return (0 if self.do_step(*args) else 3), None
+            if name == "get_state":
+                return 0, self._fmu_state_to_bytes(self._get_fmu_state())
+            if name == "set_state":
+                self._set_fmu_state(self._fmu_state_from_bytes(args[0]))
+                return 0, None
+            if name == "free":
+                return 0, None
+            if name in ("enter_initialization_mode", "exit_initialization_mode", "terminate", "reset"):
+                getattr(self, name)()
+                return 0, None
+            if name.startswith(("get_", "set_")):
+                return 0, getattr(self, name)(*args)
+            raise NotImplementedError(f"FMI call {name!r}")
+        except Exception as exc:  # the FMU's error handling: log it, return fmi2Error
+            if self._failed is None or name != "exit_initialization_mode":
+                self.log(f"{self.instance_name} ({self.modelName}), {name}: {type(exc).__name__}: {exc}",
+                         Fmi2Status.error)
+            self.log("".join(traceback.format_exception(exc)), Fmi2Status.ok, "logAll")  # debug logging only
+            return 3, None
+
+    def _fmi_log(self, logging_on):
+        """Take the queued log lines as ``(status, category, message)``; debug lines only when logging is on."""
+        out = [(int(m.status), m.category, m.msg) for m in self.log_queue
+               if logging_on or int(m.status) >= int(Fmi2Status.warning)]
+        self.log_queue.clear()
+        return out
 
     # -- FMU state -------------------------------------------------------------
     def _get_fmu_state(self):

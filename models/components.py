@@ -142,9 +142,9 @@ class Component:
             if v.causality == "input" and v.type == "Real":
                 a = self.values[v.name]
                 if not np.all(np.isfinite(a)):
-                    bad = [n for n, x in zip(v.element_names(), a.reshape(-1)) if not math.isfinite(x)]
-                    raise NonFiniteError(f"input {bad[0]} = {a.reshape(-1)[v.element_names().index(bad[0])]!r} "
-                                         f"is not finite at t = {t!r}")
+                    name, x = next((n, float(x)) for n, x in zip(v.element_names(), a.reshape(-1))
+                                   if not math.isfinite(x))
+                    raise NonFiniteError(f"input {name} = {x!r} is not finite at t = {t!r}")
 
     def param(self, name, positive=False, nonneg=False):
         """A scalar Real parameter, validated."""

@@ -4,6 +4,8 @@ Subcommands
 -----------
 ``rendezvous scenarios``
     List the shipped scenarios.
+``rendezvous build [--out DIR]``
+    Build every FMU (default DIR ``build/fmus``).
 ``rendezvous monolithic SCENARIO [--out DIR] [--stop-time T] [--step H]``
     Run a scenario as one process (plant + SDRE + actuator from ``models/``,
     no FMI): the baseline. Writes ``results.csv``, ``metrics.json`` and PNG
@@ -47,6 +49,9 @@ def _parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
     sub.add_parser("scenarios", help="list the shipped scenarios")
+    b = sub.add_parser("build", help="build the FMUs (FMI 2.0 co-simulation)")
+    b.add_argument("--out", default="build/fmus", help="output folder (default build/fmus)")
+    b.add_argument("names", nargs="*", help="FMUs to build (default: all)")
     m = sub.add_parser("monolithic", help="run a scenario in one process (no FMI), the baseline")
     m.add_argument("scenario", help="scenario name (see 'rendezvous scenarios')")
     m.add_argument("--out", default=None, help="output folder (default results/monolithic/SCENARIO)")
@@ -62,6 +67,22 @@ def _cmd_scenarios(args) -> int:
 
     for name, sc in paper_scenarios().items():
         print(f"{name:28s} {sc.description}")
+    return 0
+
+
+def _cmd_build(args) -> int:
+    from fmus.build import FMUS, BuildError, build
+
+    unknown = [n for n in args.names if n not in FMUS]
+    if unknown:
+        raise UsageError(f"unknown FMU {', '.join(map(repr, unknown))}; known: {', '.join(FMUS)}")
+    try:
+        for name in args.names or FMUS:
+            p = build(name, args.out)
+            print(f"built {p}")
+    except BuildError as exc:
+        print(f"rendezvous: error: {exc}", file=sys.stderr)
+        return 1
     return 0
 
 
@@ -127,7 +148,7 @@ def _cmd_monolithic(args) -> int:
 def main(argv=None) -> int:
     parser = _parser()
     args = parser.parse_args(argv)
-    handlers = {"scenarios": _cmd_scenarios, "monolithic": _cmd_monolithic}
+    handlers = {"scenarios": _cmd_scenarios, "build": _cmd_build, "monolithic": _cmd_monolithic}
     try:
         return handlers[args.command](args)
     except UsageError as exc:

@@ -1,0 +1,216 @@
+"""The built FMUs through fmpy: conformance, defaults, FMU state, instances, isolation, bad input."""
+
+import os
+import subprocess
+import sys
+import textwrap
+
+import numpy as np
+import pytest
+from fmpy import simulate_fmu
+from fmpy.validation import validate_fmu
+
+from fmus.build import FMUS, build_all
+from models.plant import PlantParams
+from models.plant import RelativeMotionPlant as Plant
+from orchestrator.fmu import FMUCallError, FMUInstance
+
+NAMES = list(FMUS)
+
+
+def path(fmu_dir, name):
+    return str(fmu_dir / f"{name}.fmu")
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_fmpy_validate_reports_no_problems(fmu_dir, name):
+    assert validate_fmu(path(fmu_dir, name)) == []
+
+
+def test_build_is_deterministic(fmu_dir, tmp_path):
+    build_all(tmp_path)
+    for name in NAMES:
+        assert (tmp_path / f"{name}.fmu").read_bytes() == (fmu_dir / f"{name}.fmu").read_bytes(), name
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_runs_alone_on_its_defaults(fmu_dir, name):
+    res = simulate_fmu(path(fmu_dir, name))
+    assert len(res) > 5
+    for col in res.dtype.names:
+        if res[col].dtype.kind == "f":
+            assert np.all(np.isfinite(res[col])), col
+
+
+def plant_outputs(f):
+    return [n for n in f.outputs()]
+
+
+def test_plant_fmu_equals_models_computation(fmu_dir):
+    with FMUInstance(path(fmu_dir, "RelativeMotionPlant"), "plant") as f:
+        f.initialize(0.0)
+        F = [25.0, -10.0, 5.0]
+        f.set({"F[1]": F[0], "F[2]": F[1], "F[3]": F[2]})
+        p = Plant(PlantParams())
+        for k in range(30):
+            f.do_step(k * 100.0, 100.0)
+            p.do_step(k * 100.0, 100.0, F=np.array(F))
+        got = f.get(["r[1]", "r[2]", "r[3]", "q[4]", "rC_eci[3]"])
+        o = p.outputs(3000.0)
+        assert [got["r[1]"], got["r[2]"], got["r[3]"]] == list(o["r"])
+        assert got["q[4]"] == o["q"][3] and got["rC_eci[3]"] == o["rC_eci"][2]
+
+
+STEPS = {"RelativeMotionPlant": (60.0, {"F[1]": 40.0, "tau[2]": 0.02}),
+         "SDREController": (1.0, {"r[1]": 1000.0, "v[2]": -1.0, "q[1]": 0.1, "q[4]": 0.99498743710662}),
+         "LQRController": (1.0, {"r[1]": 1000.0, "v[2]": -1.0, "q[1]": 0.1, "q[4]": 0.99498743710662}),
+         "ReactionWheelActuator": (0.5, {"tau_cmd[1]": 3.0, "tau_cmd[2]": -6.0}),
+         "ThrusterActuator": (0.5, {"tau_cmd[1]": 3.0})}
+
+
+def run_steps(f, k0, n, h, inputs):
+    out = []
+    names = f.outputs()
+    for k in range(k0, k0 + n):
+        f.set({kk: v * (1 + 0.01 * k) for kk, v in inputs.items()})
+        out.append(list(f.get(names).values()))
+        f.do_step(k * h, h)
+    out.append(list(f.get(names).values()))
+    return out
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_fmu_state_restores_exactly(fmu_dir, name):
+    h, inputs = STEPS[name]
+    with FMUInstance(path(fmu_dir, name), "a") as f:
+        f.initialize(0.0)
+        run_steps(f, 0, 5, h, inputs)
+        s = f.fmu.getFMUstate()
+        first = run_steps(f, 5, 5, h, inputs)
+        f.fmu.setFMUstate(s)
+        again = run_steps(f, 5, 5, h, inputs)
+        assert first == again  # bitwise
+        blob = f.fmu.serializeFMUstate(s)
+        f.fmu.freeFMUstate(s)
+        with FMUInstance(path(fmu_dir, name), "b") as g:
+            g.initialize(0.0)
+            s2 = g.fmu.deSerializeFMUstate(blob)
+            g.fmu.setFMUstate(s2)
+            g.fmu.freeFMUstate(s2)
+            assert run_steps(g, 5, 5, h, inputs) == first
+
+
+def test_two_instances_are_independent(fmu_dir):
+    p = path(fmu_dir, "RelativeMotionPlant")
+    with FMUInstance(p, "one") as a, FMUInstance(p, "two") as b:
+        a.initialize(0.0)
+        b.initialize(0.0, parameters={"r0[1]": 100.0, "r0[2]": 0.0, "r0[3]": 0.0, "v0[2]": 0.0})
+        a.set({"F[1]": 100.0})
+        for k in range(5):
+            a.do_step(k * 10.0, 10.0)
+            b.do_step(k * 10.0, 10.0)
+        ra, rb = a.get(["r[1]"])["r[1]"], b.get(["r[1]"])["r[1]"]
+        assert abs(rb - 100.0) < 1.0 and ra > 9e5
+        ref = Plant(PlantParams(r0=(100.0, 0.0, 0.0), v0=(0.0, 0.0, 0.0)))
+        for k in range(5):
+            ref.do_step(k * 10.0, 10.0)
+        assert rb == ref.x_trans[0]
+
+
+def rss_mb():
+    with open("/proc/self/statm") as fh:
+        return int(fh.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2**20
+
+
+def test_500_instantiate_free_cycles_without_growth(fmu_dir):
+    from fmpy import extract
+    p = path(fmu_dir, "SDREController")
+    d = extract(p)
+    mem = []
+    for i in range(500):
+        f = FMUInstance(p, f"c{i}", unzipdir=d)
+        f.initialize(0.0)
+        f.set({"r[1]": 10.0})
+        f.get(["F[1]"])
+        f.do_step(0.0, 1.0)
+        f.free()
+        if i in (100, 499):
+            mem.append(rss_mb())
+    print(f"RSS after 100 cycles {mem[0]:.1f} MB, after 500 {mem[1]:.1f} MB")
+    assert mem[1] - mem[0] < 20.0
+
+
+def test_invalid_parameter_is_rejected_at_initialisation_naming_it(fmu_dir):
+    cases = [("RelativeMotionPlant", {"chaser_mass": -5.0}, "chaser_mass = -5.0"),
+             ("RelativeMotionPlant", {"apogee_altitude": 100e3}, "apogee_altitude"),
+             ("RelativeMotionPlant", {"q0[4]": 2.0}, "q0"),
+             ("RelativeMotionPlant", {"I_C[1,2]": 50.0}, "I_C"),
+             ("RelativeMotionPlant", {"I_C[2,2]": -520.0}, "I_C"),
+             ("SDREController", {"R_F": 0.0}, "R_F = 0.0"),
+             ("SDREController", {"Q_q": -1.0}, "Q_q = -1.0"),
+             ("SDREController", {"mass": 0.0}, "mass"),
+             ("ReactionWheelActuator", {"preset": "HR99"}, "preset = 'HR99'"),
+             ("ReactionWheelActuator", {"preset": "HR12", "h_max": 30.0}, "h_max")]
+    for name, params, words in cases:
+        with FMUInstance(path(fmu_dir, name), "bad") as f:
+            with pytest.raises(FMUCallError) as ei:
+                f.initialize(0.0, parameters=params)
+            msg = str(ei.value)
+            assert "fmi2ExitInitializationMode returned error" in msg and words in msg, msg
+
+
+def test_nan_input_fails_the_step_with_a_message(fmu_dir):
+    with FMUInstance(path(fmu_dir, "RelativeMotionPlant"), "p") as f:
+        f.initialize(0.0)
+        f.do_step(0.0, 10.0)
+        before = f.get(["r[1]"])
+        f.set({"F[2]": float("nan")})
+        with pytest.raises(FMUCallError) as ei:
+            f.do_step(10.0, 10.0)
+        msg = str(ei.value)
+        assert "fmi2DoStep returned error" in msg and "F[2] = nan is not finite" in msg and "t = 10.0" in msg
+        assert f.get(["r[1]"]) == before  # no NaN propagated into the state
+    with FMUInstance(path(fmu_dir, "SDREController"), "c") as f:
+        f.initialize(0.0)
+        f.set({"omega_T": float("inf")})
+        with pytest.raises(FMUCallError, match="omega_T = inf"):
+            f.do_step(0.0, 1.0)
+
+
+def test_wrong_communication_point_is_rejected(fmu_dir):
+    with FMUInstance(path(fmu_dir, "ThrusterActuator"), "t") as f:
+        f.initialize(0.0)
+        f.do_step(0.0, 0.5)
+        with pytest.raises(FMUCallError, match="communication point 2.0 is not the FMU's time 0.5"):
+            f.do_step(2.0, 0.5)
+        with pytest.raises(FMUCallError, match="step -0.5 must be > 0"):
+            f.do_step(0.5, -0.5)
+
+
+@pytest.mark.slow
+def test_runs_in_a_fresh_environment_with_only_fmpy_numpy_scipy(fmu_dir, tmp_path):
+    """An FMU from this repo in a new virtual environment that has only fmpy, numpy and scipy."""
+    venv = tmp_path / "venv"
+    subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True)
+    py = str(venv / "bin" / "python")
+    r = subprocess.run([py, "-m", "pip", "install", "-q", "--disable-pip-version-check", "fmpy", "numpy",
+                        "scipy"], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    script = textwrap.dedent(f"""
+        import sys, json
+        from fmpy import simulate_fmu
+        import importlib.util
+        for pkg in ("models", "fmus", "orchestrator", "pythonfmu"):
+            assert importlib.util.find_spec(pkg) is None, pkg + " is importable: not a clean host"
+        res = simulate_fmu({path(fmu_dir, 'RelativeMotionPlant')!r}, stop_time=600.0, output_interval=60.0,
+                           start_values={{"F[1]": 25.0}})
+        print(json.dumps([float(res["r[1]"][-1]), float(res["time"][-1])]))
+    """)
+    r = subprocess.run([py, "-c", script], capture_output=True, text=True, cwd=str(tmp_path))
+    assert r.returncode == 0, r.stdout + r.stderr
+    r1, t = __import__("json").loads(r.stdout.strip().splitlines()[-1])
+    ref = Plant(PlantParams())
+    for k in range(10):
+        ref.do_step(k * 60.0, 60.0, F=np.array([25.0, 0.0, 0.0]))
+    assert t == 600.0
+    assert r1 == pytest.approx(ref.x_trans[0], rel=1e-12)
