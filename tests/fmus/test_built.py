@@ -214,3 +214,79 @@ def test_runs_in_a_fresh_environment_with_only_fmpy_numpy_scipy(fmu_dir, tmp_pat
         ref.do_step(k * 60.0, 60.0, F=np.array([25.0, 0.0, 0.0]))
     assert t == 600.0
     assert r1 == pytest.approx(ref.x_trans[0], rel=1e-12)
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_two_instances_of_each_fmu_do_not_share_state(fmu_dir, name):
+    h, inputs = STEPS[name]
+    with FMUInstance(path(fmu_dir, name), "alone") as f:
+        f.initialize(0.0)
+        alone = run_steps(f, 0, 6, h, inputs)
+    with FMUInstance(path(fmu_dir, name), "one") as a, FMUInstance(path(fmu_dir, name), "two") as b:
+        a.initialize(0.0)
+        b.initialize(0.0)
+        res_a, res_b = [], []
+        for k in range(6):  # interleaved, b driven with other inputs
+            res_a += run_steps(a, k, 1, h, inputs)[:1]
+            res_b += run_steps(b, k, 1, h, {kk: -2 * v for kk, v in inputs.items()})[:1]
+        res_a.append(list(a.get(a.outputs()).values()))
+    assert res_a == alone
+
+
+def test_runs_in_a_native_host_without_python_environment(fmu_dir, tmp_path):
+    """A C program (no Python) loads the plant FMU: the binary finds libpython and numpy by itself."""
+    import shutil
+    import zipfile
+
+    import fmpy
+
+    cc = shutil.which("cc") or shutil.which("gcc")
+    if cc is None:
+        pytest.skip("no C compiler for the test host")
+    host = tmp_path / "native_host"
+    headers = os.path.join(os.path.dirname(fmpy.__file__), "c-code")
+    src = os.path.join(os.path.dirname(__file__), "native_host.c")
+    subprocess.run([cc, "-I", headers, src, "-o", str(host), "-ldl"], check=True)
+    d = tmp_path / "plant"
+    zipfile.ZipFile(path(fmu_dir, "RelativeMotionPlant")).extractall(d)
+    with FMUInstance(path(fmu_dir, "RelativeMotionPlant"), "vr") as f:
+        vrs = f.vr(["r[1]", "r[2]", "r[3]"])
+    env = {"PATH": "/usr/bin:/bin"}  # no PYTHONPATH, no LD_PRELOAD, no virtual environment
+    r = subprocess.run([str(host), str(d / "binaries" / "linux64" / "RelativeMotionPlant.so"),
+                        (d / "resources").as_uri(), "60", "10"] + [str(v) for v in vrs],
+                       capture_output=True, text=True, env=env, timeout=120)
+    assert r.returncode == 0, r.stdout + r.stderr
+    last = [float(x) for x in r.stdout.split("\n")[-2].split()]
+    ref = Plant(PlantParams())
+    for k in range(10):
+        ref.do_step(k * 60.0, 60.0)
+    assert last == list(ref.x_trans[0:3])
+
+
+def test_controller_fmu_equals_models_computation(fmu_dir):
+    from models import paper
+    from models.constants import MU_EARTH
+    from models.sdre import SDREAttitudeController, SDREPositionController
+
+    st = PlantParams().orbit.state(0.0)
+    x = np.array(paper.TABLE1_R0 + paper.TABLE1_V0)
+    q = np.array([0.1, -0.05, 0.02, np.sqrt(1 - 0.01 - 0.0025 - 0.0004)])
+    w = np.array([0.01, -0.02, 0.005])
+    h = np.array([1.0, 2.0, -0.5])
+    with FMUInstance(path(fmu_dir, "SDREController"), "c") as f:
+        f.initialize(0.0, parameters={"wheels": True, "tau_max": 0.2})
+        vals = {f"r[{i + 1}]": x[i] for i in range(3)}
+        vals.update({f"v[{i + 1}]": x[3 + i] for i in range(3)})
+        vals.update({f"q[{i + 1}]": q[i] for i in range(4)})
+        vals.update({f"w[{i + 1}]": w[i] for i in range(3)})
+        vals.update({f"h_w[{i + 1}]": h[i] for i in range(3)})
+        vals.update({"r_T": st.r, "omega_T": st.omega, "omegadot_T": st.omegadot})
+        f.set(vals)
+        got = f.get([f"F[{i}]" for i in (1, 2, 3)] + [f"tau[{i}]" for i in (1, 2, 3)] + ["riccati_ok"])
+    F = SDREPositionController(1000.0, paper.Q_position(), paper.R_position()).command(
+        x, st.r, st.omega, st.omegadot, MU_EARTH).u
+    tau = SDREAttitudeController(520 * np.eye(3), paper.Q_attitude(), paper.R_attitude(), 0.2, True).command(
+        q, w, h).u
+    assert [got[f"F[{i}]"] for i in (1, 2, 3)] == list(F)
+    assert [got[f"tau[{i}]"] for i in (1, 2, 3)] == list(tau)
+    assert got["riccati_ok"] is True or got["riccati_ok"] == 1

@@ -149,3 +149,40 @@ def test_wheel_slave_momentum_exchange():
     for k in range(10):
         a.s.do_step(k * 0.1, 0.1)
     assert np.allclose(a.get("h_w", 3), -cmd * 1.0, rtol=1e-12)
+
+
+def test_docs_fmus_md_is_up_to_date():
+    from fmus.docs import OUT, markdown
+
+    assert OUT.read_text() == markdown(), "run: python -m fmus.docs"
+
+
+def test_lqr_slave_matches_scipy_lqr_on_cw_and_linear_attitude():
+    import scipy.linalg as sla
+
+    from models.translation import cw_matrix
+
+    a = Access(make(LQRController))
+    a.s.exit_initialization_mode()
+    n = 1.1e-3
+    x = np.array([100.0, -50.0, 20.0, 0.1, -0.2, 0.05])
+    q = np.array([0.05, 0.02, -0.03, 0.0])
+    q[3] = np.sqrt(1 - q @ q)
+    w = np.array([0.01, 0.0, -0.005])
+    a.set(r=x[:3], v=x[3:], omega_T=n, q=q, w=w)
+    B = np.zeros((6, 3))
+    B[3:] = np.eye(3) / 1000.0
+    P = sla.solve_continuous_are(cw_matrix(n), B, paper.Q_position(), paper.R_position())
+    K = np.linalg.solve(paper.R_position(), B.T @ P)
+    assert np.allclose(a.get("F", 3), -K @ x, rtol=1e-9)
+    A = np.zeros((6, 6))
+    A[0:3, 3:6] = 0.5 * np.eye(3)
+    Ba = np.zeros((6, 3))
+    Ba[3:] = np.eye(3) / 520.0
+    Pa = sla.solve_continuous_are(A, Ba, paper.Q_attitude(), paper.R_attitude())
+    Ka = np.linalg.solve(paper.R_attitude(), Ba.T @ Pa)
+    assert np.allclose(a.get("tau", 3), -Ka @ np.concatenate((q[:3], w)), rtol=1e-9)
+    # the gain is constant: a later orbit rate does not change it
+    F0 = a.get("F", 3)
+    a.set(omega_T=2 * n)
+    assert np.array_equal(a.get("F", 3), F0)
