@@ -610,32 +610,15 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noSet
 
 fmi2Status fmi2CancelStep(fmi2Component c) { return unsupported(c, "fmi2CancelStep"); }
 
-fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status *value)
-{
-    (void)s; (void)value;
-    return unsupported(c, "fmi2GetStatus");
-}
+#define STATUS_GETTER(FN, T)                                                     \
+    fmi2Status FN(fmi2Component c, const fmi2StatusKind s, T *value)             \
+    {                                                                            \
+        (void)s; (void)value;                                                    \
+        return unsupported(c, #FN);                                              \
+    }
 
-fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *value)
-{
-    (void)s; (void)value;
-    return unsupported(c, "fmi2GetRealStatus");
-}
-
-fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind s, fmi2Integer *value)
-{
-    (void)s; (void)value;
-    return unsupported(c, "fmi2GetIntegerStatus");
-}
-
-fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boolean *value)
-{
-    (void)s; (void)value;
-    return unsupported(c, "fmi2GetBooleanStatus");
-}
-
-fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2String *value)
-{
-    (void)s; (void)value;
-    return unsupported(c, "fmi2GetStringStatus");
-}
+STATUS_GETTER(fmi2GetStatus, fmi2Status)
+STATUS_GETTER(fmi2GetRealStatus, fmi2Real)
+STATUS_GETTER(fmi2GetIntegerStatus, fmi2Integer)
+STATUS_GETTER(fmi2GetBooleanStatus, fmi2Boolean)
+STATUS_GETTER(fmi2GetStringStatus, fmi2String)
