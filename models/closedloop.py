@@ -81,8 +81,11 @@ class Scenario:
         return replace(self, **changes)
 
 
-def paper_scenarios() -> dict:
-    """The paper's four cases (section 7), keyed by scenario name."""
+def scenarios() -> dict:
+    """The paper's four cases (section 7) and the 6-DOF docking case, keyed by scenario name.
+
+    The same cases as the shipped SSP scenarios (:mod:`orchestrator.scenarios`).
+    """
     att = dict(stop_time=paper.ATTITUDE_STOP_TIME, step=paper.ATTITUDE_STEP,
                control_position=False, control_attitude=True)
     return {
@@ -101,7 +104,18 @@ def paper_scenarios() -> dict:
             "paper-attitude-hr12",
             "relative attitude with HR12 wheels (0.2 N.m), Q = 100 I, R = 0.1 I (Figs. 14-17)",
             actuator="HR12", tau_max=paper.TAU_MAX_HR12, Q_att=paper.Q_attitude(hr12=True), **att),
+        "docking-6dof": Scenario(
+            "docking-6dof",
+            "final approach and docking from 60 m: position and attitude together, SDRE + HR0610 wheels, "
+            "close-range position weights Q_r = 1, Q_v = 10, R_F = 10, 600 s",
+            plant=PlantParams(r0=(30.0, -50.0, 10.0), v0=(0.0, 0.0, 0.0)), stop_time=600.0, step=0.1,
+            control_position=True, control_attitude=True, actuator="HR0610", tau_max=paper.TAU_MAX_HR0610,
+            Q_pos=np.diag([1.0] * 3 + [10.0] * 3), R_pos=10.0 * np.eye(3)),
     }
+
+
+#: Former name.
+paper_scenarios = scenarios
 
 
 @dataclass

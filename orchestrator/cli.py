@@ -4,6 +4,10 @@ Subcommands
 -----------
 ``rendezvous scenarios``
     List the shipped scenarios.
+``rendezvous run SYSTEM [--out DIR] [--stop-time T] [--step H] [--algorithm A] [--set C.V=X ...] [--replace C=FMU ...]``
+    Co-simulate a system (a scenario name or an ``.ssd``/``.ssp``): results.csv, metrics.json, plots.
+``rendezvous validate SYSTEM``
+    Only validate the system against its FMUs.
 ``rendezvous build [--out DIR]``
     Build every FMU (default DIR ``build/fmus``).
 ``rendezvous monolithic SCENARIO [--out DIR] [--stop-time T] [--step H]``
@@ -49,6 +53,28 @@ def _parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
     sub.add_parser("scenarios", help="list the shipped scenarios")
+    r = sub.add_parser("run", help="co-simulate a system (scenario name or .ssd/.ssp file)")
+    r.add_argument("system", help="scenario name (see 'rendezvous scenarios') or path to an .ssd or .ssp")
+    r.add_argument("--out", default=None, help="output folder (default results/SYSTEM)")
+    r.add_argument("--stop-time", type=_positive("--stop-time"), default=None, help="stop time [s]")
+    r.add_argument("--step", type=_positive("--step"), default=None, help="communication step [s]")
+    r.add_argument("--algorithm", choices=["gauss-seidel", "jacobi"], default=None,
+                   help="master algorithm (default: the system's, else gauss-seidel)")
+    r.add_argument("--set", action="append", default=[], metavar="COMPONENT.VARIABLE=VALUE",
+                   help="set a parameter or input start value (repeatable)")
+    r.add_argument("--replace", action="append", default=[], metavar="COMPONENT=FMU",
+                   help="replace a component's FMU (a path, or one of this project's FMU names)")
+    r.add_argument("--fmu-dir", default="build/fmus", help="where this project's FMUs are built")
+    r.add_argument("--stop-when-docked", action="store_true",
+                   help="stop once range < 0.05 m and relative speed < 1 mm/s")
+    r.add_argument("--decimation", type=int, default=1, help="record every N-th macro step")
+    r.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    r.add_argument("--quiet", action="store_true", help="no progress bar")
+    v = sub.add_parser("validate", help="validate a system against its FMUs, without running it")
+    v.add_argument("system")
+    v.add_argument("--set", action="append", default=[], metavar="COMPONENT.VARIABLE=VALUE")
+    v.add_argument("--replace", action="append", default=[], metavar="COMPONENT=FMU")
+    v.add_argument("--fmu-dir", default="build/fmus")
     b = sub.add_parser("build", help="build the FMUs (FMI 2.0 co-simulation)")
     b.add_argument("--out", default="build/fmus", help="output folder (default build/fmus)")
     b.add_argument("names", nargs="*", help="FMUs to build (default: all)")
@@ -63,10 +89,68 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def _cmd_scenarios(args) -> int:
-    from models.closedloop import paper_scenarios
+    from .scenarios import SCENARIOS
 
-    for name, sc in paper_scenarios().items():
-        print(f"{name:28s} {sc.description}")
+    for name, sc in SCENARIOS.items():
+        print(f"{name:26s} {sc.description}")
+    return 0
+
+
+def _print_metrics(metrics):
+    for k, v in metrics.items():
+        if v is not None:
+            print(f"  {k:28s} {_fmt(v)}")
+
+
+def _cmd_run(args) -> int:
+    from .run import run_system
+
+    if args.decimation < 1:
+        raise UsageError(f"--decimation {args.decimation}: must be an integer >= 1")
+    out = run_system(args.system, args.out, args.stop_time, args.step, args.algorithm, args.set, args.replace,
+                     args.fmu_dir, progress=not args.quiet, plots=not args.no_plots,
+                     stop_when_docked=args.stop_when_docked, decimation=args.decimation, logging_on=args.debug)
+    res = out.result
+    print(f"{out.spec.name}: {out.spec.description}")
+    print(f"{res.status}: {res.steps} macro steps to t = {res.end_time:g} s in {res.wall_time_s:.2f} s wall time "
+          f"({'order ' + ' -> '.join(res.order)})")
+    _print_metrics(out.metrics)
+    print("results: " + ", ".join(out.files[:2]) + (f", {len(out.files) - 2} plots" if len(out.files) > 2 else ""))
+    if res.status == "failed":
+        print(f"rendezvous: error: the run failed: {res.error}", file=sys.stderr)
+        print(f"rendezvous: results up to t = {res.end_time:g} s are in {out.files[0]}", file=sys.stderr)
+        return 1
+    if res.status == "interrupted":
+        print(f"rendezvous: {res.error}; results so far are in {out.files[0]}", file=sys.stderr)
+        return 130
+    return 0
+
+
+def _cmd_validate(args) -> int:
+    from .run import load, resolve_fmu_argument, resolve_sources
+    from .ssp import SystemSpecError
+    from .validate import parse_binding, replace_component, validate
+
+    spec = load(args.system)
+    problems, overrides = [], {}
+    for s in args.set:
+        try:
+            c, v, val = parse_binding(s)
+            overrides.setdefault(c, {})[v] = val
+        except ValueError as exc:
+            problems.append(str(exc))
+    resolve_sources(spec, args.fmu_dir, lambda m: print(m, file=sys.stderr))
+    for r in args.replace:
+        if "=" not in r:
+            problems.append(f"--replace {r!r}: expected COMPONENT=FMU")
+            continue
+        c, f = r.split("=", 1)
+        problems += replace_component(spec, c, resolve_fmu_argument(f, args.fmu_dir),
+                                      lambda m: print(f"warning: {m}", file=sys.stderr))
+    if problems:
+        raise SystemSpecError(problems)
+    validate(spec, overrides)
+    print(f"{spec.file}: valid ({len(spec.components)} components, {len(spec.connections)} connections)")
     return 0
 
 
@@ -95,13 +179,13 @@ def _fmt(v):
 
 
 def _cmd_monolithic(args) -> int:
-    from models.closedloop import paper_scenarios, simulate
+    from models.closedloop import scenarios, simulate
     from models.metrics import METRIC_DOCS
 
     from .plots import attitude_plots, position_plots
     from .progress import ProgressBar
 
-    scenarios = paper_scenarios()
+    scenarios = scenarios()
     if args.scenario not in scenarios:
         raise UsageError(f"unknown scenario {args.scenario!r}; known: {', '.join(scenarios)}")
     sc = scenarios[args.scenario]
@@ -148,22 +232,29 @@ def _cmd_monolithic(args) -> int:
 def main(argv=None) -> int:
     parser = _parser()
     args = parser.parse_args(argv)
-    handlers = {"scenarios": _cmd_scenarios, "build": _cmd_build, "monolithic": _cmd_monolithic}
+    handlers = {"scenarios": _cmd_scenarios, "run": _cmd_run, "validate": _cmd_validate, "build": _cmd_build,
+                "monolithic": _cmd_monolithic}
     try:
         return handlers[args.command](args)
-    except UsageError as exc:
-        if args.debug:
-            raise
-        print(f"rendezvous: error: {exc}", file=sys.stderr)
-        return 2
     except KeyboardInterrupt:
         print("rendezvous: interrupted", file=sys.stderr)
         return 130
-    except Exception as exc:  # noqa: BLE001 - the CLI's last line of defence
+    except Exception as exc:  # noqa: BLE001 - the CLI's last line of defence: one line per problem
         if args.debug:
             raise
         from models.errors import ParameterError
 
+        from .ssp import SystemSpecError
+
+        if isinstance(exc, UsageError):
+            print(f"rendezvous: error: {exc}", file=sys.stderr)
+            return 2
+        if isinstance(exc, SystemSpecError):
+            n = len(exc.problems)
+            print(f"rendezvous: error: {n} problem{'s' if n > 1 else ''}:", file=sys.stderr)
+            for p in exc.problems:
+                print(f"  {p}", file=sys.stderr)
+            return 2
         code = 2 if isinstance(exc, ParameterError) else 1
         print(f"rendezvous: error: {type(exc).__name__}: {exc}", file=sys.stderr)
         return code

@@ -6,14 +6,14 @@ import numpy as np
 import pytest
 
 from models import paper
-from models.closedloop import paper_scenarios, simulate
+from models.closedloop import scenarios, simulate
 from models.errors import NonFiniteError, ParameterError
 from models.plant import PlantParams, RelativeMotionPlant
 
 
 @pytest.fixture(scope="module")
 def position_run():
-    return simulate(paper_scenarios()["paper-position"])
+    return simulate(scenarios()["paper-position"])
 
 
 def test_position_case_rendezvous_within_30000_s(position_run):
@@ -34,7 +34,7 @@ def test_position_run_samples_on_integer_counted_time(position_run):
 
 
 def test_attitude_cases():
-    sc = paper_scenarios()
+    sc = scenarios()
     res = {k: simulate(sc[k]).metrics for k in ("paper-attitude-thrusters", "paper-attitude-hr0610",
                                                   "paper-attitude-hr12")}
     for k, m in res.items():
@@ -55,7 +55,7 @@ def test_attitude_cases():
 
 
 def test_step_halving_converges():
-    base = paper_scenarios()["paper-attitude-thrusters"].with_(stop_time=60.0)
+    base = scenarios()["paper-attitude-thrusters"].with_(stop_time=60.0)
     e = [simulate(base.with_(step=h)).metrics["torque_effort_Nms"] for h in (0.4, 0.2, 0.1)]
     d1, d2 = abs(e[0] - e[1]), abs(e[1] - e[2])
     assert d2 < d1 * 0.7  # first-order (sample-and-hold) convergence

@@ -12,7 +12,8 @@ import numpy as np
 import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
-SCENARIOS = ("paper-position", "paper-attitude-thrusters", "paper-attitude-hr0610", "paper-attitude-hr12")
+SCENARIOS = ("paper-position", "paper-attitude-thrusters", "paper-attitude-hr0610", "paper-attitude-hr12",
+             "docking-6dof")
 
 
 def run_cli(*args, timeout=120):
@@ -29,7 +30,7 @@ def read_csv(path):
     return header, data
 
 
-def test_scenarios_lists_the_four_cases():
+def test_scenarios_lists_the_shipped_cases():
     p = run_cli("scenarios")
     assert p.returncode == 0, p.stderr
     names = [line.split()[0] for line in p.stdout.splitlines() if line.strip()]

@@ -1,0 +1,332 @@
+"""Systems as data: reading (and writing) SSP 1.0 system structure descriptions.
+
+A system is a ``SystemStructure.ssd`` (a plain ``.ssd`` file, with FMU
+sources and ``.ssv`` parameter files relative to its folder) or an ``.ssp``
+archive (the same, zipped, FMUs usually under ``resources/``). This module
+reads the components (name, FMU source, parameter bindings inline or from
+``.ssv``), the connections, the ``DefaultExperiment`` and this project's
+master annotation (communication step, algorithm, per-component rates), and
+checks the XML against the SSP 1.0 schemas that fmpy ships.
+
+Problems are collected and reported together (:class:`SystemSpecError`),
+each naming the file and the element.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+import zipfile
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from lxml import etree
+
+NS = {
+    "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
+    "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
+    "ssv": "http://ssp-standard.org/SSP1/SystemStructureParameterValues",
+    "ssm": "http://ssp-standard.org/SSP1/SystemStructureParameterMapping",
+}
+#: Namespace and annotation type of this project's master settings.
+RDV_NS = "https://github.com/rendezvous-fmu/master"
+ANNOTATION_TYPE = "org.rendezvous-fmu.master"
+_SCHEMA_DIR = None
+
+
+class SystemSpecError(Exception):
+    """The system description is invalid; ``problems`` lists every problem found (one line each)."""
+
+    def __init__(self, problems):
+        self.problems = list(problems)
+        super().__init__("\n".join(self.problems))
+
+
+@dataclass
+class Parameter:
+    """A parameter value from a binding: FMI type name, value (as text) and optional unit."""
+
+    type: str
+    value: str
+    unit: str | None = None
+    origin: str = ""
+
+
+@dataclass
+class ComponentSpec:
+    """One component: its name, its FMU, its parameter values and its rate."""
+
+    name: str
+    source: str
+    parameters: dict = field(default_factory=dict)  # variable name -> Parameter
+    step_multiple: int = 1
+    source_text: str = ""  # the source attribute as written
+
+
+@dataclass
+class ConnectionSpec:
+    """A connection from ``start_element.start_connector`` to ``end_element.end_connector``."""
+
+    start_element: str
+    start_connector: str
+    end_element: str
+    end_connector: str
+    factor: float = 1.0
+    offset: float = 0.0
+
+    def __str__(self):
+        return f"{self.start_element}.{self.start_connector} -> {self.end_element}.{self.end_connector}"
+
+
+@dataclass
+class SystemSpec:
+    """A system read from SSP."""
+
+    name: str
+    file: str
+    description: str = ""
+    components: dict = field(default_factory=dict)  # name -> ComponentSpec
+    connections: list = field(default_factory=list)
+    start_time: float = 0.0
+    stop_time: float | None = None
+    step: float | None = None
+    algorithm: str | None = None
+    base_dir: str = ""
+    extracted: str | None = None  # temporary folder of an .ssp's contents
+
+
+def _schema(name):
+    global _SCHEMA_DIR
+    if _SCHEMA_DIR is None:
+        import fmpy
+
+        _SCHEMA_DIR = os.path.join(os.path.dirname(fmpy.__file__), "ssp", "schema")
+    return etree.XMLSchema(file=os.path.join(_SCHEMA_DIR, name))
+
+
+def _parse(path, display, problems, schema):
+    try:
+        tree = etree.parse(str(path))
+    except OSError as exc:
+        problems.append(f"{display}: cannot read: {exc}")
+        return None
+    except etree.XMLSyntaxError as exc:
+        problems.append(f"{display}: malformed XML: {exc}")
+        return None
+    if schema:
+        s = _schema(schema)
+        if not s.validate(tree):
+            for e in s.error_log:
+                problems.append(f"{display}:{e.line}: not valid SSP 1.0: {e.message}")
+            return None
+    return tree.getroot()
+
+
+def _float(text, what, problems, display):
+    try:
+        return float(text)
+    except (TypeError, ValueError):
+        problems.append(f"{display}: {what} = {text!r} is not a number")
+        return None
+
+
+def _parameter_set(ps, origin):
+    out = {}
+    for p in ps.findall("ssv:Parameters/ssv:Parameter", NS):
+        name = p.get("name")
+        for typ in ("Real", "Integer", "Boolean", "String", "Enumeration"):
+            e = p.find(f"ssv:{typ}", NS)
+            if e is not None:
+                out[name] = Parameter(typ, e.get("value"), e.get("unit"), origin)
+                break
+    return out
+
+
+def read_system(path) -> SystemSpec:
+    """Read an ``.ssd`` file or an ``.ssp`` archive.
+
+    Raises
+    ------
+    SystemSpecError
+        With every problem found: missing file, not a zip, malformed XML,
+        schema violations, unreadable ``.ssv``, bad numbers in the master
+        annotation.
+    """
+    path = Path(path)
+    problems = []
+    if not path.exists():
+        raise SystemSpecError([f"{path}: no such file"])
+    extracted = None
+    if path.suffix.lower() == ".ssp" or zipfile.is_zipfile(path):
+        if not zipfile.is_zipfile(path):
+            raise SystemSpecError([f"{path}: not an SSP archive (not a zip file)"])
+        extracted = tempfile.mkdtemp(prefix="rdv_ssp_")
+        try:
+            with zipfile.ZipFile(path) as z:
+                bad = [n for n in z.namelist() if n.startswith("/") or ".." in Path(n).parts]
+                if bad:
+                    raise SystemSpecError([f"{path}: unsafe member name {bad[0]!r}"])
+                z.extractall(extracted)
+        except zipfile.BadZipFile as exc:
+            raise SystemSpecError([f"{path}: corrupted SSP archive: {exc}"]) from None
+        ssd = Path(extracted) / "SystemStructure.ssd"
+        if not ssd.exists():
+            raise SystemSpecError([f"{path}: the archive has no SystemStructure.ssd"])
+        base, display = Path(extracted), f"{path}!SystemStructure.ssd"
+    else:
+        ssd, base, display = path, path.parent, str(path)
+    root = _parse(ssd, display, problems, "SystemStructureDescription.xsd")
+    if root is None:
+        raise SystemSpecError(problems)
+    system = root.find("ssd:System", NS)
+    spec = SystemSpec(name=root.get("name") or system.get("name"), file=str(path),
+                      description=system.get("description") or "", base_dir=str(base), extracted=extracted)
+    for c in system.findall("ssd:Elements/ssd:Component", NS):
+        name = c.get("name")
+        if name in spec.components:
+            problems.append(f"{display}: component {name!r} is defined twice")
+            continue
+        src = c.get("source")
+        typ = c.get("type")
+        if typ not in (None, "application/x-fmu-sharedlibrary"):
+            problems.append(f"{display}: component {name!r}: type {typ!r} is not an FMU")
+        comp = ComponentSpec(name=name, source=str(base / src), source_text=src)
+        for b in c.findall("ssd:ParameterBindings/ssd:ParameterBinding", NS):
+            if b.find("ssd:ParameterMapping", NS) is not None:
+                problems.append(f"{display}: component {name!r}: parameter mappings (.ssm) are not supported")
+            prefix = b.get("prefix") or ""
+            srcv = b.get("source")
+            sets = []
+            if srcv:
+                ssv = base / srcv
+                r = _parse(ssv, f"{display} -> {srcv}", problems, "SystemStructureParameterValues.xsd")
+                if r is not None:
+                    sets.append((r, srcv))
+            for ps in b.findall("ssd:ParameterValues/ssv:ParameterSet", NS):
+                sets.append((ps, display))
+            for ps, origin in sets:
+                for pname, par in _parameter_set(ps, origin).items():
+                    if prefix and pname.startswith(prefix):
+                        pname = pname[len(prefix):]
+                    comp.parameters[pname] = par
+        spec.components[name] = comp
+    for c in system.findall("ssd:Connections/ssd:Connection", NS):
+        conn = ConnectionSpec(c.get("startElement"), c.get("startConnector"), c.get("endElement"),
+                              c.get("endConnector"))
+        t = c.find("ssc:LinearTransformation", NS)
+        if t is None:
+            t = c.find("ssd:LinearTransformation", NS)
+        if t is not None:
+            conn.factor = _float(t.get("factor", "1"), "factor", problems, display) or 1.0
+            conn.offset = _float(t.get("offset", "0"), "offset", problems, display) or 0.0
+        if conn.start_element is None or conn.end_element is None:
+            problems.append(f"{display}: connection {conn}: connections to the system's own connectors are "
+                            "not supported (connect components directly)")
+            continue
+        spec.connections.append(conn)
+    de = root.find("ssd:DefaultExperiment", NS)
+    if de is not None:
+        if de.get("startTime") is not None:
+            spec.start_time = _float(de.get("startTime"), "startTime", problems, display) or 0.0
+        if de.get("stopTime") is not None:
+            spec.stop_time = _float(de.get("stopTime"), "stopTime", problems, display)
+    for a in root.findall("ssd:Annotations/ssc:Annotation", NS):
+        if a.get("type") != ANNOTATION_TYPE:
+            continue
+        m = a.find(f"{{{RDV_NS}}}Master")
+        if m is None:
+            continue
+        if m.get("step") is not None:
+            spec.step = _float(m.get("step"), "master step", problems, display)
+        spec.algorithm = m.get("algorithm")
+        for r in m.findall(f"{{{RDV_NS}}}Rate"):
+            cname, mult = r.get("component"), r.get("multiple")
+            if cname not in spec.components:
+                problems.append(f"{display}: master rate for unknown component {cname!r}")
+                continue
+            try:
+                k = int(mult)
+                if k < 1:
+                    raise ValueError
+                spec.components[cname].step_multiple = k
+            except (TypeError, ValueError):
+                problems.append(f"{display}: master rate of {cname!r}: multiple = {mult!r} is not an integer >= 1")
+    if problems:
+        raise SystemSpecError(problems)
+    return spec
+
+
+# ----------------------------------------------------------------------------
+# Writing
+# ----------------------------------------------------------------------------
+def _fmt_value(typ, v):
+    if typ == "Real":
+        return repr(float(v))
+    if typ == "Boolean":
+        return "true" if (v if isinstance(v, bool) else str(v).lower() in ("1", "true")) else "false"
+    if typ == "Integer":
+        return str(int(v))
+    return str(v)
+
+
+def write_ssd(path, name, components, connections, description="", start_time=0.0, stop_time=None,
+              step=None, algorithm=None, connector_kinds=None):
+    """Write an SSP 1.0 ``SystemStructure.ssd``.
+
+    Parameters
+    ----------
+    components : list of (name, source, {param: (type, value)}, step_multiple)
+    connections : list of (start_element, start_connector, end_element, end_connector)
+    connector_kinds : dict, optional
+        ``{(component, connector): (kind, type)}`` to declare the components' connectors.
+    """
+    E = etree.Element
+    ssd_ = "{%s}" % NS["ssd"]
+    ssc_ = "{%s}" % NS["ssc"]
+    ssv_ = "{%s}" % NS["ssv"]
+    root = E(ssd_ + "SystemStructureDescription", nsmap={k: NS[k] for k in ("ssd", "ssc", "ssv")},
+             version="1.0", name=name)
+    system = etree.SubElement(root, ssd_ + "System", name=name)
+    if description:
+        system.set("description", description)
+    elems = etree.SubElement(system, ssd_ + "Elements")
+    kinds = connector_kinds or {}
+    for cname, source, params, _mult in components:
+        ce = etree.SubElement(elems, ssd_ + "Component", name=cname, type="application/x-fmu-sharedlibrary",
+                              source=source)
+        conns = sorted(((c, k) for (comp, c), k in kinds.items() if comp == cname), key=lambda x: x[0])
+        if conns:
+            cs = etree.SubElement(ce, ssd_ + "Connectors")
+            for cn, (kind, typ) in conns:
+                x = etree.SubElement(cs, ssd_ + "Connector", name=cn, kind=kind)
+                etree.SubElement(x, ssc_ + typ)
+        if params:
+            pb = etree.SubElement(etree.SubElement(ce, ssd_ + "ParameterBindings"), ssd_ + "ParameterBinding")
+            pv = etree.SubElement(pb, ssd_ + "ParameterValues")
+            ps = etree.SubElement(pv, ssv_ + "ParameterSet", version="1.0", name=cname)
+            pars = etree.SubElement(ps, ssv_ + "Parameters")
+            for pname, (typ, val) in params.items():
+                p = etree.SubElement(pars, ssv_ + "Parameter", name=pname)
+                etree.SubElement(p, ssv_ + typ, value=_fmt_value(typ, val))
+    if connections:
+        cs = etree.SubElement(system, ssd_ + "Connections")
+        for a, b, c, d in connections:
+            etree.SubElement(cs, ssd_ + "Connection", startElement=a, startConnector=b, endElement=c,
+                             endConnector=d)
+    de = etree.SubElement(root, ssd_ + "DefaultExperiment", startTime=repr(float(start_time)))
+    if stop_time is not None:
+        de.set("stopTime", repr(float(stop_time)))
+    if step is not None or algorithm or any(m != 1 for *_, m in components):
+        ann = etree.SubElement(etree.SubElement(root, ssd_ + "Annotations"), ssc_ + "Annotation",
+                               type=ANNOTATION_TYPE)
+        m = etree.SubElement(ann, "{%s}Master" % RDV_NS, nsmap={"rdv": RDV_NS})
+        if step is not None:
+            m.set("step", repr(float(step)))
+        if algorithm:
+            m.set("algorithm", algorithm)
+        for cname, _s, _p, mult in components:
+            if mult != 1:
+                etree.SubElement(m, "{%s}Rate" % RDV_NS, component=cname, multiple=str(mult))
+    data = etree.tostring(root, pretty_print=True, xml_declaration=True, encoding="UTF-8")
+    Path(path).write_bytes(data)
+    return path
