@@ -389,10 +389,12 @@ class Simulation:
                 self.time = t
                 self.last_step = k == n
                 if gs:
-                    # consistent values at t_k: inputs from the current outputs, in order
+                    # consistent values at t_k: inputs from the current outputs, in order (a component
+                    # that is not due this macro step keeps its inputs: its outputs are held)
                     for c in self.order:
-                        for lk in self.by_dst[c]:
-                            self._transfer(lk)
+                        if k % mult[c] == 0:
+                            for lk in self.by_dst[c]:
+                                self._transfer(lk)
                 stop = False
                 for ob in self.observers:
                     stop = ob.step(self, k, t) or stop
