@@ -127,29 +127,10 @@ def _cmd_run(args) -> int:
 
 
 def _cmd_validate(args) -> int:
-    from .run import load, resolve_fmu_argument, resolve_sources
-    from .ssp import SystemSpecError
-    from .validate import parse_binding, replace_component, validate
+    from .run import prepare
 
-    spec = load(args.system)
-    problems, overrides = [], {}
-    for s in args.set:
-        try:
-            c, v, val = parse_binding(s)
-            overrides.setdefault(c, {})[v] = val
-        except ValueError as exc:
-            problems.append(str(exc))
-    resolve_sources(spec, args.fmu_dir, lambda m: print(m, file=sys.stderr))
-    for r in args.replace:
-        if "=" not in r:
-            problems.append(f"--replace {r!r}: expected COMPONENT=FMU")
-            continue
-        c, f = r.split("=", 1)
-        problems += replace_component(spec, c, resolve_fmu_argument(f, args.fmu_dir),
-                                      lambda m: print(f"warning: {m}", file=sys.stderr))
-    if problems:
-        raise SystemSpecError(problems)
-    validate(spec, overrides)
+    spec, mds, _ = prepare(args.system, args.set, args.replace, args.fmu_dir)
+    spec.cleanup()
     print(f"{spec.file}: valid ({len(spec.components)} components, {len(spec.connections)} connections)")
     return 0
 

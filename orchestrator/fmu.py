@@ -49,6 +49,7 @@ class FMUInstance:
         self.variables = {v.name: v for v in self.md.modelVariables}
         self.log: list[tuple[str, str, str]] = []
         self.time = None
+        self.worst = "ok"  # worst status an FMI call returned: after error/fatal, FMI 2.0 limits what may follow
         cs = self.md.coSimulation
         self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self.unzipdir,
                              modelIdentifier=cs.modelIdentifier, instanceName=instance_name)
@@ -79,6 +80,8 @@ class FMUInstance:
             return fn(*args)
         except FMICallException as exc:
             st = STATUS.get(exc.status, str(exc.status))
+            if st in ("error", "fatal") and self.worst != "fatal":
+                self.worst = st
             raise FMUCallError(self.name, name or fn.__name__, st, self.time, self.log[n0:] or self.log[-5:]) \
                 from None
 
@@ -151,18 +154,25 @@ class FMUInstance:
         return [v.name for v in self.md.modelVariables if v.causality == "output"]
 
     def free(self):
-        """Terminate (when possible) and free the instance, and remove the extracted files."""
+        """Terminate and free the instance as FMI 2.0 allows, and remove the extracted files.
+
+        After a call returned fmi2Error, fmi2Terminate is not allowed (only fmi2FreeInstance);
+        after fmi2Fatal, no further call is: the instance is then abandoned, not freed.
+        """
         if self._instantiated:
-            try:
-                self.fmu.terminate()
-            except Exception:
-                pass
-            try:
-                self.fmu.freeInstance()
-            except Exception:
-                pass
+            if self.worst == "ok":
+                try:
+                    self.fmu.terminate()
+                except Exception:
+                    pass
+            if self.worst != "fatal":
+                try:
+                    self.fmu.freeInstance()
+                except Exception:
+                    pass
             self._instantiated = False
-        self._cleanup_dir()
+        if self.worst != "fatal":  # a fatal FMU's library stays loaded: keep its files too
+            self._cleanup_dir()
 
     def _cleanup_dir(self):
         if self._own_dir and self.unzipdir:

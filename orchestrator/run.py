@@ -154,6 +154,26 @@ def run_system(system, out_dir=None, stop_time=None, step=None, algorithm=None, 
         On bad input (every problem listed), before any FMU is stepped.
     """
     from .master import DockedStop, ProgressObserver, Recorder, Simulation
+
+    log = log or (lambda m: print(m, file=sys.stderr))
+    spec, mds, overrides = prepare(system, sets, replaces, fmu_dir, log)
+    try:
+        return _run(spec, mds, overrides, out_dir, stop_time, step, algorithm, progress, plots, stop_when_docked,
+                    decimation, record, logging_on)
+    finally:
+        spec.cleanup()
+
+
+def prepare(system, sets=(), replaces=(), fmu_dir=DEFAULT_FMU_DIR, log=None):
+    """Load a system, apply ``--set`` and ``--replace``, find its FMUs and validate it.
+
+    Returns ``(spec, model_descriptions, overrides)``.
+
+    Raises
+    ------
+    SystemSpecError
+        With every problem found, from all the steps together.
+    """
     from .validate import parse_binding
 
     log = log or (lambda m: print(m, file=sys.stderr))
@@ -166,20 +186,37 @@ def run_system(system, out_dir=None, stop_time=None, step=None, algorithm=None, 
             overrides.setdefault(c, {})[v] = val
         except ValueError as exc:
             problems.append(str(exc))
-    resolve_sources(spec, fmu_dir, log)
-    for r in replaces:
-        if "=" not in r:
-            problems.append(f"--replace {r!r}: expected COMPONENT=FMU")
-            continue
-        cname, fmu = r.split("=", 1)
+    try:
+        resolve_sources(spec, fmu_dir, log)
+        for r in replaces:
+            if "=" not in r:
+                problems.append(f"--replace {r!r}: expected COMPONENT=FMU")
+                continue
+            cname, fmu = (x.strip() for x in r.split("=", 1))
+            try:
+                path = resolve_fmu_argument(fmu, fmu_dir, log)
+            except SystemSpecError as exc:
+                problems += exc.problems
+                continue
+            problems += replace_component(spec, cname, path, lambda m: log(f"warning: {m}"), label=fmu)
+        mds = {}
         try:
-            problems += replace_component(spec, cname.strip(), resolve_fmu_argument(fmu.strip(), fmu_dir, log),
-                                          lambda m: log(f"warning: {m}"))
+            mds = validate(spec, overrides)
         except SystemSpecError as exc:
             problems += exc.problems
+    except BaseException:
+        spec.cleanup()
+        raise
     if problems:
+        spec.cleanup()
         raise SystemSpecError(problems)
-    mds = validate(spec, overrides)
+    return spec, mds, overrides
+
+
+def _run(spec, mds, overrides, out_dir, stop_time, step, algorithm, progress, plots, stop_when_docked,
+         decimation, record, logging_on) -> RunOutput:
+    from .master import DockedStop, ProgressObserver, Recorder, Simulation
+
     H = step if step is not None else spec.step
     T = stop_time if stop_time is not None else spec.stop_time
     if H is None:

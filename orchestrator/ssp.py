@@ -94,6 +94,14 @@ class SystemSpec:
     base_dir: str = ""
     extracted: str | None = None  # temporary folder of an .ssp's contents
 
+    def cleanup(self):
+        """Remove the temporary folder an ``.ssp`` was unpacked into (its FMUs must be freed first)."""
+        if self.extracted:
+            import shutil
+
+            shutil.rmtree(self.extracted, ignore_errors=True)
+            self.extracted = None
+
 
 def _schema(name):
     global _SCHEMA_DIR
@@ -161,6 +169,8 @@ def read_system(path) -> SystemSpec:
         if not zipfile.is_zipfile(path):
             raise SystemSpecError([f"{path}: not an SSP archive (not a zip file)"])
         extracted = tempfile.mkdtemp(prefix="rdv_ssp_")
+        import shutil
+
         try:
             with zipfile.ZipFile(path) as z:
                 bad = [n for n in z.namelist() if n.startswith("/") or ".." in Path(n).parts]
@@ -168,15 +178,24 @@ def read_system(path) -> SystemSpec:
                     raise SystemSpecError([f"{path}: unsafe member name {bad[0]!r}"])
                 z.extractall(extracted)
         except zipfile.BadZipFile as exc:
+            shutil.rmtree(extracted, ignore_errors=True)
             raise SystemSpecError([f"{path}: corrupted SSP archive: {exc}"]) from None
+        except SystemSpecError:
+            shutil.rmtree(extracted, ignore_errors=True)
+            raise
         ssd = Path(extracted) / "SystemStructure.ssd"
         if not ssd.exists():
+            shutil.rmtree(extracted, ignore_errors=True)
             raise SystemSpecError([f"{path}: the archive has no SystemStructure.ssd"])
         base, display = Path(extracted), f"{path}!SystemStructure.ssd"
     else:
         ssd, base, display = path, path.parent, str(path)
     root = _parse(ssd, display, problems, "SystemStructureDescription.xsd")
     if root is None:
+        if extracted:
+            import shutil
+
+            shutil.rmtree(extracted, ignore_errors=True)
         raise SystemSpecError(problems)
     system = root.find("ssd:System", NS)
     spec = SystemSpec(name=root.get("name") or system.get("name"), file=str(path),
@@ -199,9 +218,11 @@ def read_system(path) -> SystemSpec:
             sets = []
             if srcv:
                 ssv = base / srcv
-                r = _parse(ssv, f"{display} -> {srcv}", problems, "SystemStructureParameterValues.xsd")
+                ssv_display = f"{path}!{srcv}" if extracted else str(ssv)
+                r = _parse(ssv, f"{display}: parameter values {srcv}", problems,
+                           "SystemStructureParameterValues.xsd")
                 if r is not None:
-                    sets.append((r, srcv))
+                    sets.append((r, ssv_display))
             for ps in b.findall("ssd:ParameterValues/ssv:ParameterSet", NS):
                 sets.append((ps, display))
             for ps, origin in sets:
@@ -217,8 +238,10 @@ def read_system(path) -> SystemSpec:
         if t is None:
             t = c.find("ssd:LinearTransformation", NS)
         if t is not None:
-            conn.factor = _float(t.get("factor", "1"), "factor", problems, display) or 1.0
-            conn.offset = _float(t.get("offset", "0"), "offset", problems, display) or 0.0
+            fac = _float(t.get("factor", "1"), "factor", problems, display)
+            off = _float(t.get("offset", "0"), "offset", problems, display)
+            conn.factor = 1.0 if fac is None else fac
+            conn.offset = 0.0 if off is None else off
         if conn.start_element is None or conn.end_element is None:
             problems.append(f"{display}: connection {conn}: connections to the system's own connectors are "
                             "not supported (connect components directly)")
@@ -252,6 +275,7 @@ def read_system(path) -> SystemSpec:
             except (TypeError, ValueError):
                 problems.append(f"{display}: master rate of {cname!r}: multiple = {mult!r} is not an integer >= 1")
     if problems:
+        spec.cleanup()
         raise SystemSpecError(problems)
     return spec
 

@@ -153,7 +153,7 @@ def validate(spec: SystemSpec, overrides: dict | None = None) -> dict:
                             "not an input")
         if a.type != b.type:
             problems.append(f"{where}: type mismatch, {a.type} -> {b.type}")
-        elif a.unit != b.unit and (a.unit or b.unit) and (c.factor, c.offset) == (1.0, 0.0):
+        elif a.unit and b.unit and a.unit != b.unit and (c.factor, c.offset) == (1.0, 0.0):
             problems.append(f"{where}: unit mismatch, {a.unit or 'no unit'} -> {b.unit or 'no unit'}")
         key = (c.end_element, c.end_connector)
         if key in fed:
@@ -170,15 +170,16 @@ def validate(spec: SystemSpec, overrides: dict | None = None) -> dict:
     return mds
 
 
-def replace_component(spec: SystemSpec, name: str, source: str, warn) -> list[str]:
+def replace_component(spec: SystemSpec, name: str, source: str, warn, label=None) -> list[str]:
     """Point component ``name`` at another FMU, keeping the bindings the new FMU also has.
 
     Bindings the new FMU lacks are listed through ``warn`` and dropped. Returns
     the problems (an unknown component, an unreadable FMU, a connected port the
-    new FMU lacks).
+    new FMU lacks). ``label`` is the FMU as the user wrote it, for messages.
     """
+    label = label or source
     if name not in spec.components:
-        return [f"--replace {name}={source}: no component {name!r} (components: {', '.join(spec.components)})"]
+        return [f"--replace {name}={label}: no component {name!r} (components: {', '.join(spec.components)})"]
     old = spec.components[name]
     new = ComponentSpec(name=name, source=str(source), parameters=dict(old.parameters),
                         step_multiple=old.step_multiple, source_text=str(source))
@@ -186,7 +187,7 @@ def replace_component(spec: SystemSpec, name: str, source: str, warn) -> list[st
     try:
         md = read_model_description(str(source), validate=False)
     except Exception as exc:
-        return [f"--replace {name}={source}: cannot read the FMU: {exc}"]
+        return [f"--replace {name}={label}: cannot read the FMU {source}: {exc}"]
     names = {v.name: v for v in md.modelVariables}
     dropped = [p for p in new.parameters if p not in names or names[p].causality != "parameter"]
     for p in dropped:
@@ -197,7 +198,7 @@ def replace_component(spec: SystemSpec, name: str, source: str, warn) -> list[st
     for c in spec.connections:
         for elem, conn in ((c.start_element, c.start_connector), (c.end_element, c.end_connector)):
             if elem == name and conn not in names:
-                problems.append(f"--replace {name}={source}: the new FMU has no port {conn!r}, "
+                problems.append(f"--replace {name}={label}: the new FMU has no port {conn!r}, "
                                 f"which the system connects ({c})")
     spec.components[name] = new
     return problems
