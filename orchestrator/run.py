@@ -80,15 +80,20 @@ def resolve_fmu_argument(text: str, fmu_dir=DEFAULT_FMU_DIR, log=None) -> str:
     return text
 
 
+def vector(columns: dict, prefix: str, n: int):
+    """The recorded vector ``prefix[1..n]`` as an (N, n) array, or None when not recorded."""
+    keys = [f"{prefix}[{i}]" for i in range(1, n + 1)]
+    if all(k in columns for k in keys):
+        return np.column_stack([columns[k] for k in keys])
+    return None
+
+
 def compute_metrics(columns: dict, controls=None) -> dict:
     """Run metrics (:mod:`models.metrics`) from recorded columns of the standard components."""
     from models.metrics import compute_metrics as cm
 
     def vec(prefix, n):
-        keys = [f"{prefix}[{i}]" for i in range(1, n + 1)]
-        if all(k in columns for k in keys):
-            return np.column_stack([columns[k] for k in keys])
-        return None
+        return vector(columns, prefix, n)
 
     t = columns["time"]
     r, v, F = vec("plant.r", 3), vec("plant.v", 3), vec("controller.F", 3)
@@ -263,8 +268,7 @@ def make_plots(cols, controls, out_dir) -> list:
     from .plots import attitude_plots, position_plots
 
     def vec(prefix, n):
-        keys = [f"{prefix}[{i}]" for i in range(1, n + 1)]
-        return np.column_stack([cols[k] for k in keys]) if all(k in cols for k in keys) else None
+        return vector(cols, prefix, n)
 
     s = {"r": vec("plant.r", 3), "v": vec("plant.v", 3), "F": vec("controller.F", 3),
          "rC_eci": vec("plant.rC_eci", 3), "rT_eci": vec("plant.rT_eci", 3), "q": vec("plant.q", 4),
