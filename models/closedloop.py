@@ -108,7 +108,7 @@ def scenarios() -> dict:
             "docking-6dof",
             "final approach and docking from 60 m: position and attitude together, SDRE + HR0610 wheels, "
             "close-range position weights Q_r = 1, Q_v = 10, R_F = 10, 600 s",
-            plant=PlantParams(r0=(30.0, -50.0, 10.0), v0=(0.0, 0.0, 0.0)), stop_time=600.0, step=0.1,
+            plant=PlantParams(r0=(30.0, -50.0, 10.0), v0=(0.0, 0.0, 0.0)), stop_time=600.0, step=paper.ATTITUDE_STEP,
             control_position=True, control_attitude=True, actuator="HR0610", tau_max=paper.TAU_MAX_HR0610,
             Q_pos=np.diag([1.0] * 3 + [10.0] * 3), R_pos=10.0 * np.eye(3)),
     }

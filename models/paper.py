@@ -47,7 +47,7 @@ TAU_MAX_HR0610, TAU_MAX_HR12 = 5.0, 0.2
 POSITION_STOP_TIME = 30000.0
 POSITION_STEP = 10.0
 ATTITUDE_STOP_TIME = 150.0
-ATTITUDE_STEP = 0.1
+ATTITUDE_STEP = 0.04
 #: Disturbance force [N] and torque [N.m]; state and parameter uncertainty (fraction).
 DISTURBANCE_FORCE = 1e-4
 DISTURBANCE_TORQUE = 1e-4

@@ -75,6 +75,12 @@ def _parser() -> argparse.ArgumentParser:
     v.add_argument("--set", action="append", default=[], metavar="COMPONENT.VARIABLE=VALUE")
     v.add_argument("--replace", action="append", default=[], metavar="COMPONENT=FMU")
     v.add_argument("--fmu-dir", default="build/fmus")
+    rp = sub.add_parser("report", help="reproduce the paper: run its cases and write docs/results")
+    rp.add_argument("--out", default="docs/results", help="output folder (default docs/results)")
+    rp.add_argument("--runs", type=int, default=50, help="robustness runs per case (default 50)")
+    rp.add_argument("--workers", type=int, default=2, help="worker processes (default 2)")
+    rp.add_argument("--quick", action="store_true", help="fewer robustness runs, no sensitivity sweeps")
+    rp.add_argument("--fmu-dir", default="build/fmus")
     b = sub.add_parser("build", help="build the FMUs (FMI 2.0 co-simulation)")
     b.add_argument("--out", default="build/fmus", help="output folder (default build/fmus)")
     b.add_argument("names", nargs="*", help="FMUs to build (default: all)")
@@ -132,6 +138,17 @@ def _cmd_validate(args) -> int:
     spec, mds, _ = prepare(args.system, args.set, args.replace, args.fmu_dir)
     spec.cleanup()
     print(f"{spec.file}: valid ({len(spec.components)} components, {len(spec.connections)} connections)")
+    return 0
+
+
+def _cmd_report(args) -> int:
+    from .report import generate
+
+    if args.runs < 1 or args.workers < 1:
+        raise UsageError("--runs and --workers must be integers >= 1")
+    generate(args.out, args.fmu_dir, args.runs, args.workers, args.quick,
+             log=lambda m: print(m, file=sys.stderr))
+    print(f"wrote {os.path.join(args.out, 'README.md')} and {os.path.join(args.out, 'summary.json')}")
     return 0
 
 
@@ -214,7 +231,7 @@ def main(argv=None) -> int:
     parser = _parser()
     args = parser.parse_args(argv)
     handlers = {"scenarios": _cmd_scenarios, "run": _cmd_run, "validate": _cmd_validate, "build": _cmd_build,
-                "monolithic": _cmd_monolithic}
+                "monolithic": _cmd_monolithic, "report": _cmd_report}
     try:
         return handlers[args.command](args)
     except KeyboardInterrupt:

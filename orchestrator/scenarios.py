@@ -75,7 +75,7 @@ SCENARIOS = {s.name: s for s in (
     ScenarioDef("docking-6dof",
                 "final approach and docking from 60 m: position and attitude together, SDRE + HR0610 wheels, "
                 "close-range position weights Q_r = 1, Q_v = 10, R_F = 10, 600 s",
-                600.0, 0.1,
+                600.0, paper.ATTITUDE_STEP,
                 {"control_position": (B, True), "control_attitude": (B, True), "wheels": (B, True),
                  "tau_max": (R, paper.TAU_MAX_HR0610), "Q_r": (R, 1.0), "Q_v": (R, 10.0), "R_F": (R, 10.0)},
                 "ReactionWheelActuator", {"preset": ("String", "HR0610")},

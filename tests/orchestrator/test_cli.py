@@ -68,9 +68,9 @@ def test_monolithic_csv(thrusters_run):
     assert len(set(header)) == len(header)
     assert data.shape[1] == len(header)
     t = data[:, 0]
-    # default attitude step 0.1 s over 20 s: 201 samples, t_k = k h
-    assert len(t) == 201
-    np.testing.assert_allclose(t, 0.1 * np.arange(201), rtol=0, atol=1e-12)
+    # default attitude step 0.04 s over 20 s: 501 samples, t_k = k h
+    assert len(t) == 501
+    np.testing.assert_allclose(t, 0.04 * np.arange(501), rtol=0, atol=1e-12)
     col = {name: data[:, i] for i, name in enumerate(header)}
     q = np.column_stack([col[f"plant.q[{i}]"] for i in range(1, 5)])
     np.testing.assert_allclose(np.linalg.norm(q, axis=1), 1.0, atol=1e-9)
@@ -92,7 +92,7 @@ def test_monolithic_metrics_json(thrusters_run):
     assert m["torque_effort_Nms"] > 0
     assert doc["scenario"] == "paper-attitude-thrusters"
     assert doc["stop_time_s"] == 20.0
-    assert doc["step_s"] == 0.1
+    assert doc["step_s"] == 0.04
     # independent check against the CSV: rectangle (hold) rule over ||tau||
     header, data = read_csv(out / "results.csv")
     idx = [header.index(f"actuator.tau[{i}]") for i in (1, 2, 3)]

@@ -52,6 +52,8 @@ def read_csv(path):
 
 def attitude_run(fmu_dir, out, *extra, stop=2, plots=False):
     args = ["run", "paper-attitude-thrusters", "--stop-time", stop, "--out", out, "--quiet", *extra]
+    if "--step" not in extra:
+        args += ["--step", 0.1]  # these tests were written for a 0.1 s step (the scenario's is 0.04 s)
     if not plots:
         args.append("--no-plots")
     return cli(*args, fmu_dir=fmu_dir)
@@ -217,7 +219,7 @@ def test_replace_controller_by_lqr(gs_run, fmu_dir, tmp_path):
 
 def test_replace_warns_about_dropped_bindings(fmu_dir, tmp_path):
     # paper-attitude-hr12 binds actuator.preset = HR12; ThrusterActuator has no preset
-    p = cli("run", "paper-attitude-hr12", "--stop-time", 0.5, "--out", tmp_path, "--quiet", "--no-plots",
+    p = cli("run", "paper-attitude-hr12", "--stop-time", 0.5, "--step", 0.1, "--out", tmp_path, "--quiet", "--no-plots",
             "--replace", "actuator=ThrusterActuator", fmu_dir=fmu_dir)
     assert p.returncode == 0, p.stderr
     warnings = [x for x in p.stderr.splitlines() if "warning" in x]
@@ -472,7 +474,7 @@ def failed_run(fmu_dir, boom, tmp_path_factory):
     out = tmp_path_factory.mktemp("failed")
     marker = out.parent / (out.name + ".marker")
     # jacobi: the FMU declares no output dependencies (= all), so Gauss-Seidel sees an algebraic loop
-    p = cli("run", "paper-attitude-thrusters", "--stop-time", 2, "--out", out, "--quiet", "--no-plots",
+    p = cli("run", "paper-attitude-thrusters", "--stop-time", 2, "--step", 0.1, "--out", out, "--quiet", "--no-plots",
             "--algorithm", "jacobi", "--replace", f"actuator={boom}", fmu_dir=fmu_dir,
             env={"BOOM_MARKER": str(marker)})
     return p, out, marker
@@ -518,14 +520,14 @@ def test_failing_fmu_exit_status_is_1(failed_run):
 
 
 def test_failing_fmu_debug_shows_its_log(fmu_dir, boom, tmp_path):
-    p = cli("--debug", "run", "paper-attitude-thrusters", "--stop-time", 2, "--out", tmp_path, "--quiet",
+    p = cli("--debug", "run", "paper-attitude-thrusters", "--stop-time", 2, "--step", 0.1, "--out", tmp_path, "--quiet",
             "--no-plots", "--algorithm", "jacobi", "--replace", f"actuator={boom}", fmu_dir=fmu_dir)
     assert "fmi2DoStep" in p.stderr and "boom" in p.stderr
     assert json.loads((tmp_path / "metrics.json").read_text())["status"] == "failed"
 
 
 def test_algebraic_loop_needs_jacobi(fmu_dir, boom, tmp_path):
-    p = cli("run", "paper-attitude-thrusters", "--stop-time", 2, "--out", tmp_path, "--quiet", "--no-plots",
+    p = cli("run", "paper-attitude-thrusters", "--stop-time", 2, "--step", 0.1, "--out", tmp_path, "--quiet", "--no-plots",
             "--replace", f"actuator={boom}", fmu_dir=fmu_dir)
     check_bad(p, tmp_path, [["algebraic loop", "actuator", "--algorithm jacobi"]])
 

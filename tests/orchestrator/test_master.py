@@ -50,8 +50,9 @@ def test_initialisation_propagates_start_values(fmu_dir, tmp_path):
 
 
 def test_recorder_selection_and_decimation(fmu_dir, tmp_path):
-    out = run_system("paper-attitude-thrusters", out_dir=str(tmp_path), stop_time=3.0, fmu_dir=str(fmu_dir),
-                     progress=False, plots=False, record=["plant.q[1]", "actuator.tau[2]"], decimation=5)
+    out = run_system("paper-attitude-thrusters", out_dir=str(tmp_path), stop_time=3.0, step=0.1,
+                     fmu_dir=str(fmu_dir), progress=False, plots=False, record=["plant.q[1]", "actuator.tau[2]"],
+                     decimation=5)
     assert sorted(out.columns) == ["actuator.tau[2]", "plant.q[1]", "time"]
     assert np.allclose(out.columns["time"], np.arange(0, 3.01, 0.5))
     header = (tmp_path / "results.csv").read_text().splitlines()[0]

@@ -61,10 +61,10 @@ def simple_system(path, fmus, conns=(), params=None, mults=(1, 1, 1), sources=No
 # ----------------------------------------------------------------------------
 EXPECTED = {  # name: (stop time, step, actuator FMU)
     "paper-position": (30000.0, 10.0, "ThrusterActuator"),
-    "paper-attitude-thrusters": (150.0, 0.1, "ThrusterActuator"),
-    "paper-attitude-hr0610": (150.0, 0.1, "ReactionWheelActuator"),
-    "paper-attitude-hr12": (150.0, 0.1, "ReactionWheelActuator"),
-    "docking-6dof": (600.0, 0.1, "ReactionWheelActuator"),
+    "paper-attitude-thrusters": (150.0, 0.04, "ThrusterActuator"),
+    "paper-attitude-hr0610": (150.0, 0.04, "ReactionWheelActuator"),
+    "paper-attitude-hr12": (150.0, 0.04, "ReactionWheelActuator"),
+    "docking-6dof": (600.0, 0.04, "ReactionWheelActuator"),
 }
 
 
@@ -269,7 +269,7 @@ def test_ssp_binding_reaches_the_fmu(tmp_path, fmus):
 
 def test_ssp_run_leaves_no_extracted_folder(tmp_path, fmus, own_tempdir):
     ssp = make_ssp(tmp_path / "sys.ssp", fmus, ssd_with_ssv_binding(), SSV.format(mass="1234.5", unit="kg"))
-    out = run_system(str(ssp), tmp_path / "out", stop_time=0.1, fmu_dir=fmus, progress=False, plots=False,
+    out = run_system(str(ssp), tmp_path / "out", stop_time=0.12, fmu_dir=fmus, progress=False, plots=False,
                      log=lambda m: None)
     assert out.result.status == "completed"
     assert list(own_tempdir.iterdir()) == []
