@@ -205,6 +205,14 @@ def _g(x, nd=4):
     return f"{x:.{nd}g}"
 
 
+def rewrite_markdown(out_dir="docs/results"):
+    """Regenerate README.md from an existing summary.json (no runs)."""
+    with open(os.path.join(out_dir, "summary.json")) as fh:
+        summary = json.load(fh)
+    with open(os.path.join(out_dir, "README.md"), "w") as fh:
+        fh.write(markdown(summary))
+
+
 def generate(out_dir="docs/results", fmu_dir="build/fmus", runs=50, workers=2, quick=False, log=print):
     """Run everything and write the report; return the summary dict."""
     from orchestrator.run import ensure_fmus, run_system
@@ -301,6 +309,15 @@ def _figures(out, out_dir, prefix):
     return files
 
 
+def _asym_diff(S):
+    a = S["sensitivity"].get("asymmetric_inertia")
+    if not a:
+        return "- (sweep not run)"
+    d = (a["hr0610_effort_Nms"] - a["thrusters_effort_Nms"]) / a["thrusters_effort_Nms"]
+    return (f"{100 * d:+.3f} % (thrusters {a['thrusters_effort_Nms']:.5g}, HR0610 {a['hr0610_effort_Nms']:.5g} "
+            "N.m.s)")
+
+
 def markdown(S) -> str:
     c = S["cases"]
     L = ["# Reproducing Navabi & Akhromadi: results", "",
@@ -336,15 +353,14 @@ def markdown(S) -> str:
           f"{_g(c['paper-position']['metrics']['target_periods_at_1m'])} periods) lies between the two.",
           "* **Settling time**: the paper gives no criterion. Ours with thresholds of 5, 2, 1 and 0.5 % of each "
           "signal's peak: " + ", ".join(f"{_g(v)} s" for v in S["sensitivity"].get("settling_threshold", {}).values())
-          + ". None gives 45 s; the paper's figures show the motion over before 45 s as well.",
+          + ". None gives 45 s.",
           "* **HR0610 effort (7.334 against 7.417 without wheels)**: with an isotropic inertia and the Table 2 start "
           "the chaser turns about a fixed axis, h_w stays parallel to the body rate and the wheel term omega x h_w "
           "vanishes: thrusters and HR0610 give identical trajectories (ours: both "
-          f"{_g(c['paper-attitude-thrusters']['metrics']['torque_effort_Nms'], 5)} N.m.s). With an asymmetric inertia "
-          f"diag(400, 520, 650) kg.m^2 they differ: thrusters "
-          f"{_g(S['sensitivity'].get('asymmetric_inertia', {}).get('thrusters_effort_Nms'), 5)}, HR0610 "
-          f"{_g(S['sensitivity'].get('asymmetric_inertia', {}).get('hr0610_effort_Nms'), 5)} N.m.s. The paper's 1 % "
-          "difference is more likely its eq. (56) FO term (which carries I_T and a wrong structure) than physics.",
+          f"{_g(c['paper-attitude-thrusters']['metrics']['torque_effort_Nms'], 5)} N.m.s). Even with an asymmetric "
+          f"inertia diag(400, 520, 650) kg.m^2 the wheel term changes the effort by only {_asym_diff(S)}: the "
+          "paper's 1.1 % difference does not come from the physics; its eq. (56) FO term (which carries I_T and is "
+          "not the wheels' gyroscopic term) is the likely source.",
           "* **HR12 effort** depends on how the saturated phase is counted and on the inertia (sweep below).", ""]
     L += ["## Assumptions where the paper is silent", "",
           "| item | choice | why |", "| --- | --- | --- |",
@@ -353,7 +369,9 @@ def markdown(S) -> str:
           "| inertias | chaser isotropic 520 kg.m^2, target the same | the no-wheel effort then matches 7.417 (sweep below) |",
           "| effort | integral of norm(u) dt | the definition under which the paper's numbers are consistent, whatever units it prints |",
           "| position thrust | not saturated | no force limit is stated |",
-          "| SDRE re-solution | at every communication step (10 s position, 0.1 s attitude), command held | sample-and-hold, as in the co-simulation |",
+          f"| SDRE re-solution | at every communication step ({paper.POSITION_STEP:g} s position, "
+          f"{paper.ATTITUDE_STEP:g} s attitude), command held | sample-and-hold, as in the co-simulation; "
+          "the attitude step is the one at which every headline number changes by less than 0.5 % when halved |",
           "| rendezvous criterion | first time the range is below 1 m | the paper's final spiral is about 1 m |",
           "| settling criterion | 2 % of each signal's peak | usual; the paper gives none |",
           "| attitude run length | 150 s | the paper's figures end after the transient |",

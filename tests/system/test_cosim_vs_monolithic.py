@@ -24,8 +24,8 @@ def mono(name, **kw):
 
 @pytest.mark.parametrize("name", ["paper-position", "paper-attitude-thrusters", "paper-attitude-hr0610",
                                   "paper-attitude-hr12", "docking-6dof"])
-def test_scenario_cosimulation_agrees_with_monolithic(name, fmu_dir, tmp_path):
-    stop = {"paper-position": 30000.0, "docking-6dof": 300.0}.get(name, 150.0)
+def test_scenario_cosimulation_agrees_with_monolithic(name, fmu_dir, tmp_path, documented):
+    stop = {"paper-position": 30000.0, "docking-6dof": 600.0}.get(name, 150.0)
     co = cosim(name, fmu_dir, tmp_path, stop_time=stop)
     mo = mono(name, stop_time=stop)
     c = co.columns
@@ -51,6 +51,11 @@ def test_scenario_cosimulation_agrees_with_monolithic(name, fmu_dir, tmp_path):
         a, b = co.metrics.get(key), mo.metrics.get(key)
         if a is not None or b is not None:
             assert a == pytest.approx(b, rel=2e-3), key
+    # and the co-simulation's headline numbers are the documented ones (docs/results)
+    from orchestrator.report import HEADLINE
+
+    for key in HEADLINE[name]:
+        assert co.metrics[key] == pytest.approx(documented["cases"][name]["metrics"][key], rel=PIN_TOLERANCE), key
 
 
 def error_vs_reference(name, fmu_dir, tmp_path, H, algorithm, ref, stop):
@@ -108,3 +113,27 @@ def test_multirate_controller_holds_its_command(fmu_dir, tmp_path):
     for j in range(0, len(tau), 4):
         assert np.allclose(tau[j], ctrl.command(q[j], w[j]).u, rtol=1e-12, atol=1e-15)
         assert np.array_equal(tau[j:j + 4], np.repeat(tau[j:j + 1], len(tau[j:j + 4]), axis=0))
+
+
+#: Tolerance (relative) of the pinned headline metrics against the documented values.
+PIN_TOLERANCE = 1e-3
+
+
+@pytest.fixture(scope="module")
+def documented():
+    import json
+    from pathlib import Path
+
+    return json.loads((Path(__file__).resolve().parents[2] / "docs" / "results" / "summary.json").read_text())
+
+
+@pytest.mark.parametrize("name", ["paper-position", "paper-attitude-thrusters", "paper-attitude-hr0610",
+                                  "paper-attitude-hr12", "docking-6dof"])
+def test_headline_metrics_match_the_documented_results(name, documented):
+    """docs/results/summary.json (written by `rendezvous report`) against a fresh run: a regression is caught."""
+    from orchestrator.report import HEADLINE
+
+    doc = documented["cases"][name]["metrics"]
+    got = mono(name).metrics  # the monolithic loop: equal to the co-simulation (test above)
+    for key in HEADLINE[name]:
+        assert got[key] == pytest.approx(doc[key], rel=PIN_TOLERANCE), key
