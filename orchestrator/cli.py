@@ -202,6 +202,8 @@ def _cmd_monolithic(args) -> int:
         opt = {"step": "--step", "stop_time": "--stop-time"}[exc.name]
         raise UsageError(f"{opt} {exc.value!r} {exc.reason}") from None
     out = args.out or os.path.join("results", "monolithic", sc.name)
+    if os.path.exists(out) and not os.path.isdir(out):
+        raise UsageError(f"--out {out}: exists and is not a folder")
     os.makedirs(out, exist_ok=True)
     bar = None if args.quiet else ProgressBar(sc.name)
     res = simulate(sc, progress=bar)

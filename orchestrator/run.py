@@ -230,6 +230,8 @@ def _run(spec, mds, overrides, out_dir, stop_time, step, algorithm, progress, pl
         raise SystemSpecError([f"{spec.file}: no stop time: give --stop-time"])
     algo = algorithm or spec.algorithm or "gauss-seidel"
     out_dir = out_dir or os.path.join("results", spec.name)
+    if os.path.exists(out_dir) and not os.path.isdir(out_dir):
+        raise SystemSpecError([f"--out {out_dir}: exists and is not a folder"])
     os.makedirs(out_dir, exist_ok=True)
     csv_path = os.path.join(out_dir, "results.csv")
     metrics_path = os.path.join(out_dir, "metrics.json")
