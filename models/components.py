@@ -363,14 +363,23 @@ class SDREControllerComponent(_ControllerBase):
         v = self.values
         ok = True
         if self.pos is not None:
-            x = np.concatenate((v["r"], v["v"]))
-            r = self.pos.command(x, float(v["r_T"]), float(v["omega_T"]), float(v["omegadot_T"]), self.mu)
-            v["F"] = r.u
-            ok = r.riccati_ok
+            r_T = float(v["r_T"])
+            if r_T > 0:
+                x = np.concatenate((v["r"], v["v"]))
+                r = self.pos.command(x, r_T, float(v["omega_T"]), float(v["omegadot_T"]), self.mu)
+                v["F"] = r.u
+                ok = r.riccati_ok
+            else:  # no navigation data yet (e.g. a master reading outputs before connecting): no command
+                v["F"] = np.zeros(3)
+                ok = False
         if self.att is not None:
-            r = self.att.command(v["q"], v["w"], v["h_w"])
-            v["tau"] = r.u
-            ok = ok and r.riccati_ok
+            if np.linalg.norm(v["q"]) > 0:
+                r = self.att.command(v["q"], v["w"], v["h_w"])
+                v["tau"] = r.u
+                ok = ok and r.riccati_ok
+            else:  # a zero quaternion is no attitude: no command
+                v["tau"] = np.zeros(3)
+                ok = False
         v["riccati_ok"] = bool(ok)
 
     def get_state(self):

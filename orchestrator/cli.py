@@ -75,6 +75,12 @@ def _parser() -> argparse.ArgumentParser:
     v.add_argument("--set", action="append", default=[], metavar="COMPONENT.VARIABLE=VALUE")
     v.add_argument("--replace", action="append", default=[], metavar="COMPONENT=FMU")
     v.add_argument("--fmu-dir", default="build/fmus")
+    pk = sub.add_parser("pack", help="write a system as a standard .ssp archive (SSD + FMUs in resources/)")
+    pk.add_argument("system", help="scenario name or .ssd/.ssp path")
+    pk.add_argument("--out", required=True, help="the .ssp file to write")
+    pk.add_argument("--set", action="append", default=[], metavar="COMPONENT.VARIABLE=VALUE")
+    pk.add_argument("--replace", action="append", default=[], metavar="COMPONENT=FMU")
+    pk.add_argument("--fmu-dir", default="build/fmus")
     rp = sub.add_parser("report", help="reproduce the paper: run its cases and write docs/results")
     rp.add_argument("--out", default="docs/results", help="output folder (default docs/results)")
     rp.add_argument("--runs", type=int, default=50, help="robustness runs per case (default 50)")
@@ -138,6 +144,15 @@ def _cmd_validate(args) -> int:
     spec, mds, _ = prepare(args.system, args.set, args.replace, args.fmu_dir)
     spec.cleanup()
     print(f"{spec.file}: valid ({len(spec.components)} components, {len(spec.connections)} connections)")
+    return 0
+
+
+def _cmd_pack(args) -> int:
+    from .run import pack
+
+    if not args.out.endswith(".ssp"):
+        raise UsageError(f"--out {args.out!r}: the file name must end in .ssp")
+    print(f"wrote {pack(args.system, args.out, args.fmu_dir, args.set, args.replace)}")
     return 0
 
 
@@ -233,7 +248,7 @@ def main(argv=None) -> int:
     parser = _parser()
     args = parser.parse_args(argv)
     handlers = {"scenarios": _cmd_scenarios, "run": _cmd_run, "validate": _cmd_validate, "build": _cmd_build,
-                "monolithic": _cmd_monolithic, "report": _cmd_report}
+                "monolithic": _cmd_monolithic, "report": _cmd_report, "pack": _cmd_pack}
     try:
         return handlers[args.command](args)
     except KeyboardInterrupt:

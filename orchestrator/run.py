@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import os
 import sys
+import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -291,3 +292,54 @@ def make_plots(cols, controls, out_dir) -> list:
             s["h_w"] = np.zeros((len(t), 3))
         files += attitude_plots(t, s, out_dir, wheels=wheels)
     return files
+
+
+def pack(system, out_file, fmu_dir=DEFAULT_FMU_DIR, sets=(), replaces=(), log=None) -> str:
+    """Write a standard SSP archive: ``SystemStructure.ssd`` plus the FMUs under ``resources/``.
+
+    The parameter bindings (and any ``--set`` parameter values) are written inline; the
+    FMU sources become ``resources/<file>.fmu``; the connectors are declared with their
+    kind and type from the FMUs' model descriptions.
+    """
+    import zipfile
+
+    from .ssp import write_ssd
+
+    spec, mds, overrides = prepare(system, sets, replaces, fmu_dir, log)
+    try:
+        comps, kinds, files = [], {}, {}
+        for name, c in spec.components.items():
+            fname = os.path.basename(c.source)
+            if fname in files and files[fname] != c.source:
+                fname = f"{name}_{fname}"
+            files[fname] = c.source
+            vs = {v.name: v for v in mds[name].modelVariables}
+            params = {k: (p.type, p.value) for k, p in c.parameters.items()}
+            for k, text in overrides.get(name, {}).items():
+                if vs[k].causality == "parameter":
+                    params[k] = (vs[k].type, text)
+            comps.append((name, f"resources/{fname}", params, c.step_multiple))
+        for cn in spec.connections:
+            for elem, conn, kind in ((cn.start_element, cn.start_connector, "output"),
+                                     (cn.end_element, cn.end_connector, "input")):
+                v = {x.name: x for x in mds[elem].modelVariables}[conn]
+                kinds[(elem, conn)] = (kind, v.type)
+        conns = [(c.start_element, c.start_connector, c.end_element, c.end_connector) for c in spec.connections]
+        with tempfile.TemporaryDirectory(prefix="rdv_pack_") as d:
+            ssd = os.path.join(d, "SystemStructure.ssd")
+            write_ssd(ssd, spec.name, comps, conns, spec.description, spec.start_time, spec.stop_time, spec.step,
+                      spec.algorithm, kinds)
+            out_file = str(out_file)
+            os.makedirs(os.path.dirname(os.path.abspath(out_file)), exist_ok=True)
+            tmp = out_file + ".tmp"
+            with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as z:
+                for arc, src in [("SystemStructure.ssd", ssd)] + sorted((f"resources/{f}", p) for f, p in files.items()):
+                    info = zipfile.ZipInfo(arc, date_time=(1980, 1, 1, 0, 0, 0))
+                    info.compress_type = zipfile.ZIP_DEFLATED
+                    info.external_attr = 0o644 << 16
+                    with open(src, "rb") as fh:
+                        z.writestr(info, fh.read())
+            os.replace(tmp, out_file)
+        return out_file
+    finally:
+        spec.cleanup()

@@ -417,11 +417,27 @@ fmi2Status fmi2Reset(fmi2Component c)
 }
 
 /* Values ---------------------------------------------------------------- */
+/* A value the slave returned could not be converted: clear the Python error (it must never reach
+ * the host) and fail the call. */
+static fmi2Status conversion_status(Instance *in, fmi2Status st)
+{
+    if (py.PyErr_Occurred()) {
+        py.PyErr_Clear();
+        host_log(in, fmi2Error, "logStatusError", "a value returned by the slave has the wrong type");
+        return fmi2Error;
+    }
+    return st;
+}
+
 static fmi2Status get_values(Instance *in, const char *name, const fmi2ValueReference vr[], size_t n,
                              PyObject **list)
 {
     fmi2Status st = call(in, name, py.Py_BuildValue("(N)", vr_list(vr, n)), list);
-    if (st > fmi2Warning || !*list) return st > fmi2Warning ? st : fmi2Error;
+    if (st > fmi2Warning || !*list) {
+        if (*list) py.Py_DecRef(*list); /* the value of a failed call is None: drop it */
+        *list = NULL;
+        return st > fmi2Warning ? st : fmi2Error;
+    }
     if ((size_t)py.PyList_Size(*list) != n) {
         host_log(in, fmi2Error, "logStatusError", "the slave returned the wrong number of values");
         py.Py_DecRef(*list);
@@ -439,6 +455,7 @@ fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n,
     if (l) {
         for (size_t i = 0; i < n; ++i) value[i] = py.PyFloat_AsDouble(py.PyList_GetItem(l, (long)i));
         py.Py_DecRef(l);
+        st = conversion_status(in, st);
     }
     END
 }
@@ -451,6 +468,7 @@ fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t
     if (l) {
         for (size_t i = 0; i < n; ++i) value[i] = (fmi2Integer)py.PyLong_AsLong(py.PyList_GetItem(l, (long)i));
         py.Py_DecRef(l);
+        st = conversion_status(in, st);
     }
     END
 }

@@ -290,3 +290,23 @@ def test_controller_fmu_equals_models_computation(fmu_dir):
     assert [got[f"F[{i}]"] for i in (1, 2, 3)] == list(F)
     assert [got[f"tau[{i}]"] for i in (1, 2, 3)] == list(tau)
     assert got["riccati_ok"] is True or got["riccati_ok"] == 1
+
+
+def test_a_failing_getter_is_an_fmi_error_not_a_host_exception(fmu_dir):
+    """With Q = 0 no stabilising Riccati solution exists and there is no earlier gain: reading F fails
+    cleanly (fmi2Error with the reason logged), and no Python exception leaks into the host."""
+    with FMUInstance(path(fmu_dir, "SDREController"), "c") as f:
+        f.initialize(0.0, parameters={"Q_r": 0.0, "Q_v": 0.0, "control_attitude": False})
+        with pytest.raises(FMUCallError) as ei:
+            f.get(["F[1]"])
+        msg = str(ei.value)
+        assert "fmi2GetReal returned error" in msg and "RiccatiError" in msg, msg
+        assert f.get(["r[1]"]) == {"r[1]": 0.0}  # the instance still answers
+
+
+def test_controller_without_navigation_data_gives_no_command(fmu_dir):
+    with FMUInstance(path(fmu_dir, "SDREController"), "c") as f:
+        f.initialize(0.0)
+        f.set({"r_T": 0.0, "q[4]": 0.0})
+        got = f.get(["F[1]", "tau[1]", "riccati_ok"])
+        assert got["F[1]"] == 0.0 and got["tau[1]"] == 0.0 and not got["riccati_ok"]
