@@ -1,0 +1,64 @@
+"""Component swaps: drop-in alternatives through --replace and --set, and what they change."""
+
+import numpy as np
+import pytest
+
+from orchestrator.run import run_system
+
+
+def run(tmp_path, name, tag, **kw):
+    out = run_system(name, out_dir=str(tmp_path / tag), fmu_dir=kw.pop("fmu_dir"), progress=False, plots=False,
+                     **kw)
+    assert out.result.status == "completed", out.result.error
+    return out
+
+
+def rvec(out):
+    return np.column_stack([out.columns[f"plant.r[{i}]"] for i in (1, 2, 3)])
+
+
+SMALL_CIRCULAR = ["plant.apogee_altitude=500e3", "plant.theta0=0", "plant.r0[1]=100", "plant.r0[2]=-50",
+                  "plant.r0[3]=20", "plant.v0[2]=0"]
+
+
+def test_lqr_differs_from_sdre_on_table1_and_agrees_on_a_small_circular_case(fmu_dir, tmp_path):
+    d = str(fmu_dir)
+    sdre = run(tmp_path, "paper-position", "sdre", fmu_dir=d)
+    lqr = run(tmp_path, "paper-position", "lqr", fmu_dir=d, replaces=["controller=LQRController"])
+    big = np.abs(rvec(sdre) - rvec(lqr)).max()
+    print(f"\nTable 1: SDRE {sdre.metrics['force_effort_kNs']:.1f} kN.s, LQR {lqr.metrics['force_effort_kNs']:.1f} "
+          f"kN.s; max |dr| {big:.3g} m")
+    assert big > 1e4  # thousands of km on an ellipse: the linear design is measurably different
+    assert abs(lqr.metrics["force_effort_kNs"] - sdre.metrics["force_effort_kNs"]) > 10.0
+    s2 = run(tmp_path, "paper-position", "sdre-small", fmu_dir=d, sets=SMALL_CIRCULAR, stop_time=3000.0)
+    l2 = run(tmp_path, "paper-position", "lqr-small", fmu_dir=d, sets=SMALL_CIRCULAR, stop_time=3000.0,
+             replaces=["controller=LQRController"])
+    small = np.abs(rvec(s2) - rvec(l2)).max()
+    print(f"100 m on a circle: max |dr| {small:.3g} m")
+    assert small < 1e-3 * 112.0  # agree closely: SDRE at small states is the LQR of the CW model
+
+
+def test_thrusters_and_wheels(fmu_dir, tmp_path):
+    d = str(fmu_dir)
+    thr = run(tmp_path, "paper-attitude-hr0610", "thr", fmu_dir=d, replaces=["actuator=ThrusterActuator"])
+    hr0610 = run(tmp_path, "paper-attitude-hr0610", "hr0610", fmu_dir=d)
+    hr12 = run(tmp_path, "paper-attitude-hr0610", "hr12", fmu_dir=d, sets=["actuator.preset=HR12"])
+    w = lambda o: np.column_stack([o.columns[f"plant.w[{i}]"] for i in (1, 2, 3)])  # noqa: E731
+    assert np.abs(w(thr) - w(hr0610)).max() < 1e-9            # agree closely (identical here)
+    assert np.abs(hr12.columns["actuator.tau[1]"]).max() == pytest.approx(0.2)  # HR12 saturates
+    assert hr12.metrics["settling_time_s"] > 1.5 * hr0610.metrics["settling_time_s"]
+
+
+def test_cw_and_nonlinear_translation(fmu_dir, tmp_path):
+    d = str(fmu_dir)
+    small = SMALL_CIRCULAR + ["controller.control_position=false"]
+    nl = run(tmp_path, "paper-position", "nl", fmu_dir=d, sets=small, stop_time=3000.0)
+    cw = run(tmp_path, "paper-position", "cw", fmu_dir=d, sets=small + ["plant.translation_model=1"],
+             stop_time=3000.0)
+    scale = np.abs(rvec(nl)).max()                             # (the free motion drifts to about 2 km)
+    assert np.abs(rvec(nl) - rvec(cw)).max() < 1e-3 * scale   # 100 m, circular: CW holds
+    nl = run(tmp_path, "paper-position", "nl1", fmu_dir=d, sets=["controller.control_position=false"],
+             stop_time=3000.0)
+    cw = run(tmp_path, "paper-position", "cw1", fmu_dir=d,
+             sets=["controller.control_position=false", "plant.translation_model=1"], stop_time=3000.0)
+    assert np.abs(rvec(nl) - rvec(cw)).max() > 1e5          # Table 1: they diverge
