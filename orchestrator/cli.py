@@ -8,6 +8,12 @@ Subcommands
     Co-simulate a system (a scenario name or an ``.ssd``/``.ssp``): results.csv, metrics.json, plots.
 ``rendezvous validate SYSTEM``
     Only validate the system against its FMUs.
+``rendezvous pack SYSTEM --out FILE.ssp``
+    Write a standard SSP archive (SSD with the bindings, FMUs in ``resources/``).
+``rendezvous crosscheck SYSTEM [--tool T ...] [--stop-time T] [--step H] [--out DIR]``
+    Run the packed system in other FMI tools (libcosim, Ecos in process, Ecos'
+    native ``ecos`` program, fmpy) and print their largest differences from
+    this master's Jacobi and Gauss-Seidel runs.
 ``rendezvous build [--out DIR]``
     Build every FMU (default DIR ``build/fmus``).
 ``rendezvous monolithic SCENARIO [--out DIR] [--stop-time T] [--step H]``
@@ -81,6 +87,15 @@ def _parser() -> argparse.ArgumentParser:
     pk.add_argument("--set", action="append", default=[], metavar="COMPONENT.VARIABLE=VALUE")
     pk.add_argument("--replace", action="append", default=[], metavar="COMPONENT=FMU")
     pk.add_argument("--fmu-dir", default="build/fmus")
+    x = sub.add_parser("crosscheck", help="run a system in other FMI tools (libcosim, Ecos, fmpy) and compare "
+                                          "with this master")
+    x.add_argument("system", help="scenario name or .ssd/.ssp path")
+    x.add_argument("--tool", action="append", default=None, choices=["libcosim", "ecos", "ecos-cli", "fmpy"],
+                   help="a tool to run (repeatable; default: every one installed)")
+    x.add_argument("--stop-time", type=_positive("--stop-time"), default=None, help="stop time [s]")
+    x.add_argument("--step", type=_positive("--step"), default=None, help="communication step [s]")
+    x.add_argument("--out", default=None, help="keep the archive and crosscheck.json in this folder")
+    x.add_argument("--fmu-dir", default="build/fmus")
     rp = sub.add_parser("report", help="reproduce the paper: run its cases and write docs/results")
     rp.add_argument("--out", default="docs/results", help="output folder (default docs/results)")
     rp.add_argument("--runs", type=int, default=50, help="robustness runs per case (default 50)")
@@ -154,6 +169,32 @@ def _cmd_pack(args) -> int:
         raise UsageError(f"--out {args.out!r}: the file name must end in .ssp")
     print(f"wrote {pack(args.system, args.out, args.fmu_dir, args.set, args.replace)}")
     return 0
+
+
+def _cmd_crosscheck(args) -> int:
+    from .interop import crosscheck
+
+    doc = crosscheck(args.system, args.tool, args.stop_time, args.step, args.fmu_dir, args.out,
+                     log=lambda m: print(m, file=sys.stderr))
+    print(f"{doc['system']}: {doc['variables']} Real outputs, step {doc['step_s']:g} s, to {doc['stop_time_s']:g} s")
+    print("largest difference (variable, |diff|, |diff| / max|value|):")
+    g = doc["gauss_seidel_vs_jacobi"]
+    print(f"  {'this master gauss-seidel vs jacobi':42s} {g['worst']:22s} {g['max_abs']:.3e} {g['max_rel']:.2e}")
+    failed = 0
+    for tool, r in doc["tools"].items():
+        if "error" in r:
+            failed += 1
+            print(f"  {tool:10s} error: {r['error']}")
+            continue
+        for ref in ("jacobi", "gauss_seidel"):
+            d = r[f"vs_{ref}"]
+            label = f"{tool} {r['version']} vs {ref.replace('_', '-')}"
+            print(f"  {label:42s} {d['worst']:22s} {d['max_abs']:.3e} {d['max_rel']:.2e}")
+        if r.get("note"):
+            print(f"  {'':42s} ({r['note']}; {r['samples']} samples, {r['wall_time_s']:.2f} s)")
+    if args.out:
+        print(f"wrote {os.path.join(args.out, 'crosscheck.json')}")
+    return 1 if failed else 0
 
 
 def _cmd_report(args) -> int:
@@ -248,7 +289,8 @@ def main(argv=None) -> int:
     parser = _parser()
     args = parser.parse_args(argv)
     handlers = {"scenarios": _cmd_scenarios, "run": _cmd_run, "validate": _cmd_validate, "build": _cmd_build,
-                "monolithic": _cmd_monolithic, "report": _cmd_report, "pack": _cmd_pack}
+                "monolithic": _cmd_monolithic, "report": _cmd_report, "pack": _cmd_pack,
+                "crosscheck": _cmd_crosscheck}
     try:
         return handlers[args.command](args)
     except KeyboardInterrupt:

@@ -293,6 +293,10 @@ def _fmt_value(typ, v):
     return str(v)
 
 
+PARAMETER_SET_NAME = "default"
+"""The name of every parameter set this project writes (Ecos applies only the sets it is told by name)."""
+
+
 def write_ssd(path, name, components, connections, description="", start_time=0.0, stop_time=None,
               step=None, algorithm=None, connector_kinds=None):
     """Write an SSP 1.0 ``SystemStructure.ssd``.
@@ -327,7 +331,9 @@ def write_ssd(path, name, components, connections, description="", start_time=0.
         if params:
             pb = etree.SubElement(etree.SubElement(ce, ssd_ + "ParameterBindings"), ssd_ + "ParameterBinding")
             pv = etree.SubElement(pb, ssd_ + "ParameterValues")
-            ps = etree.SubElement(pv, ssv_ + "ParameterSet", version="1.0", name=cname)
+            # one name for every component's set: Ecos applies the sets of the name it is given
+            # (`ecos simulate --parameterSet default`, `EcosSimulation.init(parameter_set="default")`)
+            ps = etree.SubElement(pv, ssv_ + "ParameterSet", version="1.0", name=PARAMETER_SET_NAME)
             pars = etree.SubElement(ps, ssv_ + "Parameters")
             for pname, (typ, val) in params.items():
                 p = etree.SubElement(pars, ssv_ + "Parameter", name=pname)

@@ -1,0 +1,154 @@
+"""The packed scenarios in other FMI tools: libcosim, Ecos (in process and its native CLI), fmpy.
+
+Every tool here uses Jacobi exchange, so each is compared with this master's
+``jacobi`` run at the same step (tight: the same FMUs and the same exchange),
+and with its ``gauss-seidel`` run (within the co-simulation error, which is
+first order in the step). No mocks: the tools are the PyPI packages.
+"""
+
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from orchestrator import interop
+from orchestrator.run import pack, prepare, run_system
+
+pytest.importorskip("libcosimpy", reason="libcosimpy is in the test extra: run .ci/setup")
+
+#: scenario, stop time [s] (short: the tools and this master are compared step by step)
+CASES = {"paper-attitude-hr12": 4.0, "paper-position": 2000.0, "docking-6dof": 20.0}
+TIGHT = 1e-12  # relative to each variable's largest magnitude, plus this absolute floor
+FLOOR = 1e-12
+
+
+class Case:
+    def __init__(self, name, stop, fmu_dir, root):
+        self.name, self.stop = name, stop
+        self.ssp = pack(name, root / f"{name}.ssp", str(fmu_dir), log=lambda m: None)
+        spec, mds, _ = prepare(self.ssp, fmu_dir=str(fmu_dir), log=lambda m: None)
+        spec.cleanup()
+        self.step = spec.step
+        self.variables = interop.real_outputs(mds)
+        self.feedthrough = interop.feedthrough_outputs(mds)
+        self.ours = {}
+        for algo in ("jacobi", "gauss-seidel"):
+            self.ours[algo] = run_system(self.ssp, out_dir=str(root / f"{name}-{algo}"), stop_time=stop,
+                                         algorithm=algo, fmu_dir=str(fmu_dir), progress=False,
+                                         plots=False, log=lambda m: None).columns
+        self.runs = {}
+
+    def tool(self, tool):
+        if tool not in self.runs:
+            self.runs[tool] = interop.run_tool(tool, self.ssp, self.stop, self.step, self.variables)
+        return self.runs[tool]
+
+    def diffs(self, tool, algo="jacobi"):
+        ahead = self.feedthrough if tool in interop.SHOWS_FEEDTHROUGH_AHEAD else ()
+        tr = self.tool(tool)
+        return interop.compare(self.ours[algo], tr.columns, [v for v in self.variables if v in tr.columns],
+                               self.step, ahead)
+
+
+@pytest.fixture(scope="module")
+def cases(fmu_dir, tmp_path_factory):
+    root = tmp_path_factory.mktemp("interop")
+    return {name: Case(name, stop, fmu_dir, root) for name, stop in CASES.items()}
+
+
+def _worst(diffs, floor):
+    bad = {v: d for v, d in diffs.items() if not v.startswith("_") and d["max_abs"] > floor + TIGHT * d["scale"]}
+    return sorted(bad.items(), key=lambda kv: -kv[1]["max_abs"])[:5]
+
+
+@pytest.mark.parametrize("tool", ["libcosim", "ecos"])
+@pytest.mark.parametrize("case", list(CASES))
+def test_tool_matches_our_jacobi_tightly(cases, case, tool):
+    c = cases[case]
+    d = c.diffs(tool)
+    n = int(round(c.stop / c.step))
+    assert d["_samples"] >= n  # every step compared (libcosim has no t = 0 row)
+    assert len([v for v in d if not v.startswith("_")]) == len(c.variables)
+    assert _worst(d, FLOOR) == []
+
+
+@pytest.mark.parametrize("case", list(CASES))
+def test_ecos_native_program_matches_to_its_print_precision(cases, case):
+    """``ecos simulate`` (C++), run with no LD_PRELOAD and no PYTHONPATH, agrees to its 6 printed decimals."""
+    c = cases[case]
+    d = c.diffs("ecos-cli")
+    assert d["_samples"] >= int(round(c.stop / c.step)) - 1
+    # half a unit in the 6th decimal, plus the rounding of a double near 1e7 m
+    assert _worst(d, 5.0e-7 + 1e-9) == []
+
+
+def test_bindings_are_applied_by_libcosim_and_ecos(cases):
+    """The HR12 archive's bindings: wheels limited to 0.2 N.m, position control off."""
+    c = cases["paper-attitude-hr12"]
+    for tool in ("libcosim", "ecos", "ecos-cli"):
+        cols = c.tool(tool).columns
+        assert np.max(np.abs(cols["actuator.tau[1]"])) == pytest.approx(0.2, abs=1e-6), tool
+        assert np.max(np.abs(cols["controller.F[1]"])) == 0.0, tool
+
+
+def test_gauss_seidel_differs_by_the_first_order_cosimulation_error(cases, fmu_dir, tmp_path):
+    """Against our Gauss-Seidel the tools differ by the splitting error: small, and halved with the step."""
+    c = cases["paper-attitude-hr12"]
+    plant = [v for v in c.variables if v.startswith("plant.w[")]
+    err = {}
+    for h in (c.step, c.step / 2):
+        jac = interop.run_libcosim(c.ssp, 2.0, h, plant).columns
+        gs = run_system(c.ssp, out_dir=str(tmp_path / f"gs{h}"), stop_time=2.0, step=h, fmu_dir=str(fmu_dir),
+                        progress=False, plots=False, log=lambda m: None).columns
+        d = interop.compare(gs, jac, plant, h)
+        err[h] = max(d[v]["max_abs"] for v in plant)
+        scale = max(d[v]["scale"] for v in plant)
+        assert err[h] < 0.02 * scale
+    ratio = err[c.step / 2] / err[c.step]
+    assert 0.4 < ratio < 0.6, ratio
+
+
+def test_fmpy_ssp_ignores_the_bindings(cases):
+    """fmpy.ssp runs the archive, but with each FMU's own start values: position control stays on."""
+    c = cases["paper-attitude-hr12"]
+    tr = c.tool("fmpy")
+    assert "bindings ignored" in tr.note
+    assert np.max(np.abs(tr.columns["controller.F[1]"])) > 1.0  # the binding control_position=false is not applied
+    assert np.all(np.isfinite(tr.columns["plant.w[1]"]))
+
+
+@pytest.mark.parametrize("name", ["RelativeMotionPlant", "SDREController", "ReactionWheelActuator",
+                                  "LQRController", "ThrusterActuator"])
+def test_each_fmu_alone_in_the_fmpy_command(fmu_dir, tmp_path, name):
+    out = tmp_path / f"{name}.csv"
+    fmpy = os.path.join(os.path.dirname(sys.executable), "fmpy")
+    p = subprocess.run([fmpy, "simulate", str(fmu_dir / f"{name}.fmu"), "--stop-time", "2",
+                        "--output-file", str(out)], capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stderr
+    lines = out.read_text().splitlines()
+    assert len(lines) >= 3 and lines[0].startswith('"time"')
+    assert "nan" not in out.read_text().lower()
+
+
+def test_ecos_native_program_reports_a_bad_archive(tmp_path):
+    bad = tmp_path / "broken.ssp"
+    bad.write_bytes(b"not a zip archive")
+    with pytest.raises(interop.ToolRunError, match="ecos-cli exited"):
+        interop.run_ecos_cli(str(bad), 1.0, 0.5, ["plant.r[1]"])
+
+
+def test_crosscheck_command(fmu_dir, tmp_path):
+    """`rendezvous crosscheck` prints each tool's largest difference and writes crosscheck.json."""
+    exe = os.path.join(os.path.dirname(sys.executable), "rendezvous")
+    p = subprocess.run([exe, "crosscheck", "paper-attitude-thrusters", "--stop-time", "0.4", "--tool", "libcosim",
+                        "--tool", "ecos-cli", "--fmu-dir", str(fmu_dir), "--out", str(tmp_path)],
+                       capture_output=True, text=True, timeout=600)
+    assert p.returncode == 0, p.stderr
+    assert "libcosim 0.0.6 vs jacobi" in p.stdout and "ecos-cli" in p.stdout
+    import json
+
+    doc = json.loads((tmp_path / "crosscheck.json").read_text())
+    assert doc["tools"]["libcosim"]["vs_jacobi"]["max_abs"] < 1e-12
+    assert doc["tools"]["ecos-cli"]["vs_jacobi"]["max_abs"] <= 5.1e-7
