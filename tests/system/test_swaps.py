@@ -62,3 +62,32 @@ def test_cw_and_nonlinear_translation(fmu_dir, tmp_path):
     cw = run(tmp_path, "paper-position", "cw1", fmu_dir=d,
              sets=["controller.control_position=false", "plant.translation_model=1"], stop_time=3000.0)
     assert np.abs(rvec(nl) - rvec(cw)).max() > 1e5          # Table 1: they diverge
+
+
+def test_a_users_own_fmu_replaces_our_controller(fmu_dir, tmp_path):
+    """A third-party-style FMU (a plain pythonfmu script, no code of ours) swapped in for the SDRE controller."""
+    import os
+    import subprocess
+    import sys
+
+    script = os.path.join(os.path.dirname(__file__), "third_party", "PDAttitudeController.py")
+    out = tmp_path / "user"
+    out.mkdir()
+    pythonfmu = os.path.join(os.path.dirname(sys.executable), "pythonfmu")
+    p = subprocess.run([pythonfmu, "build", "-f", script, "-d", str(out)], capture_output=True, text=True,
+                       timeout=300)
+    assert p.returncode == 0, p.stderr
+    fmu = out / "PDAttitudeController.fmu"
+    warnings = []
+    pd = run_system("paper-attitude-thrusters", out_dir=str(tmp_path / "pd"), fmu_dir=str(fmu_dir), progress=False,
+                    plots=False, replaces=[f"controller={fmu}"], log=warnings.append)
+    assert pd.result.status == "completed", pd.result.error
+    # the SDRE controller's bindings the user's FMU lacks are named and dropped
+    assert len(warnings) == 1 and "control_position" in warnings[0] and "control_attitude" in warnings[0]
+    sdre = run(tmp_path, "paper-attitude-thrusters", "sdre", fmu_dir=str(fmu_dir))
+    w = np.column_stack([pd.columns[f"plant.w[{i}]"] for i in (1, 2, 3)])
+    q = np.column_stack([pd.columns[f"plant.q[{i}]"] for i in (1, 2, 3)])
+    assert np.abs(w[-1]).max() < 1e-4 and np.abs(q[-1]).max() < 1e-3       # the PD law brings it to rest
+    assert np.abs(pd.columns["controller.tau[1]"]).max() > 0.1               # ... by its own torque
+    print(f"\nsettling: PD {pd.metrics['settling_time_s']:.2f} s, SDRE {sdre.metrics['settling_time_s']:.2f} s")
+    assert pd.metrics["settling_time_s"] > 1.2 * sdre.metrics["settling_time_s"]  # and measurably unlike SDRE
