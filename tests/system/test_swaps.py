@@ -46,6 +46,9 @@ def test_thrusters_and_wheels(fmu_dir, tmp_path):
     w = lambda o: np.column_stack([o.columns[f"plant.w[{i}]"] for i in (1, 2, 3)])  # noqa: E731
     assert np.abs(w(thr) - w(hr0610)).max() < 1e-9            # agree closely (identical here)
     assert np.abs(hr12.columns["actuator.tau[1]"]).max() == pytest.approx(0.2)  # HR12 saturates
+    print(f"\nthrusters vs HR0610: max |dw| {np.abs(w(thr) - w(hr0610)).max():.3g} rad/s; settling: thrusters "
+          f"{thr.metrics['settling_time_s']:.2f} s, HR0610 {hr0610.metrics['settling_time_s']:.2f} s, "
+          f"HR12 {hr12.metrics['settling_time_s']:.2f} s")
     assert hr12.metrics["settling_time_s"] > 1.5 * hr0610.metrics["settling_time_s"]
 
 
@@ -56,12 +59,16 @@ def test_cw_and_nonlinear_translation(fmu_dir, tmp_path):
     cw = run(tmp_path, "paper-position", "cw", fmu_dir=d, sets=small + ["plant.translation_model=1"],
              stop_time=3000.0)
     scale = np.abs(rvec(nl)).max()                             # (the free motion drifts to about 2 km)
-    assert np.abs(rvec(nl) - rvec(cw)).max() < 1e-3 * scale   # 100 m, circular: CW holds
+    small_d = np.abs(rvec(nl) - rvec(cw)).max()
+    print(f"\nCW vs nonlinear, 100 m on a circle, 3000 s: max |dr| {small_d:.3g} m of {scale:.4g} m")
+    assert small_d < 1e-3 * scale                              # 100 m, circular: CW holds
     nl = run(tmp_path, "paper-position", "nl1", fmu_dir=d, sets=["controller.control_position=false"],
              stop_time=3000.0)
     cw = run(tmp_path, "paper-position", "cw1", fmu_dir=d,
              sets=["controller.control_position=false", "plant.translation_model=1"], stop_time=3000.0)
-    assert np.abs(rvec(nl) - rvec(cw)).max() > 1e5          # Table 1: they diverge
+    big_d = np.abs(rvec(nl) - rvec(cw)).max()
+    print(f"CW vs nonlinear, Table 1, 3000 s: max |dr| {big_d:.3g} m")
+    assert big_d > 1e5                                         # Table 1: they diverge
 
 
 def test_a_users_own_fmu_replaces_our_controller(fmu_dir, tmp_path):
