@@ -206,5 +206,7 @@ def build_all(out_dir="build/fmus", names=None) -> list[Path]:
 
 def sources_mtime() -> float:
     """Newest modification time of everything an FMU is built from."""
-    paths = list((ROOT / "models").rglob("*.py")) + list(FMU_DIR.glob("*.py")) + [NATIVE_SRC]
+    fmi3_only = {"slave3.py", "build3.py"}  # the FMI 3.0 exports (fmus/build3.py) are built apart
+    paths = (list((ROOT / "models").rglob("*.py")) + [p for p in FMU_DIR.glob("*.py") if p.name not in fmi3_only]
+             + [NATIVE_SRC])
     return max(p.stat().st_mtime for p in paths)

@@ -91,7 +91,8 @@ def _parser() -> argparse.ArgumentParser:
                                           "with this master")
     x.add_argument("system", help="scenario name or .ssd/.ssp path")
     x.add_argument("--tool", action="append", default=None, choices=["libcosim", "ecos", "ecos-cli", "fmpy"],
-                   help="a tool to run (repeatable; default: every one installed)")
+                   help="a tool to run (repeatable; default: every one installed but fmpy, which ignores the "
+                        "parameter bindings)")
     x.add_argument("--stop-time", type=_positive("--stop-time"), default=None, help="stop time [s]")
     x.add_argument("--step", type=_positive("--step"), default=None, help="communication step [s]")
     x.add_argument("--out", default=None, help="keep the archive and crosscheck.json in this folder")
@@ -102,8 +103,10 @@ def _parser() -> argparse.ArgumentParser:
     rp.add_argument("--workers", type=int, default=2, help="worker processes (default 2)")
     rp.add_argument("--quick", action="store_true", help="fewer robustness runs, no sensitivity sweeps")
     rp.add_argument("--fmu-dir", default="build/fmus")
-    b = sub.add_parser("build", help="build the FMUs (FMI 2.0 co-simulation)")
-    b.add_argument("--out", default="build/fmus", help="output folder (default build/fmus)")
+    b = sub.add_parser("build", help="build the FMUs (FMI 2.0 co-simulation; --fmi-version 3 for FMI 3.0)")
+    b.add_argument("--out", default=None, help="output folder (default build/fmus, or build/fmus3 for FMI 3.0)")
+    b.add_argument("--fmi-version", choices=["2", "3"], default="2",
+                   help="2: FMI 2.0 (default, our own binary); 3: FMI 3.0 co-simulation (pythonfmu3)")
     b.add_argument("names", nargs="*", help="FMUs to build (default: all)")
     m = sub.add_parser("monolithic", help="run a scenario in one process (no FMI), the baseline")
     m.add_argument("scenario", help="scenario name (see 'rendezvous scenarios')")
@@ -211,6 +214,11 @@ def _cmd_report(args) -> int:
 def _cmd_build(args) -> int:
     from fmus.build import FMUS, BuildError, build
 
+    if args.fmi_version == "3":
+        from fmus.build3 import build3
+
+        build = build3  # noqa: F811 - the same loop builds the FMI 3.0 exports
+    args.out = args.out or ("build/fmus3" if args.fmi_version == "3" else "build/fmus")
     unknown = [n for n in args.names if n not in FMUS]
     if unknown:
         raise UsageError(f"unknown FMU {', '.join(map(repr, unknown))}; known: {', '.join(FMUS)}")

@@ -1,8 +1,16 @@
-"""One FMU instance on fmpy's FMI 2.0 binding, with its log captured and values addressed by name.
+"""One FMU instance on fmpy's FMI 2.0 or FMI 3.0 binding, with its log captured and values addressed by name.
 
 Used by the master and by the tests. Value references are resolved once;
-``get``/``set`` take variable names (``"r[1]"``) or precomputed reference
-lists for hot loops.
+``get``/``set`` take variable names (``"r[1]"``), and the version-neutral
+methods (:meth:`FMUInstance.get_real`, :meth:`FMUInstance.get_values`,
+:meth:`FMUInstance.do_step`, ...) take precomputed reference lists for hot
+loops. FMI 2.0 co-simulation FMUs run on fmpy's ``FMU2Slave``, FMI 3.0 ones on
+its ``FMU3Slave``; for FMI 2.0 every call is the one the master always made.
+
+FMI 3.0, as mapped here: ``Float64`` is FMI 2.0's ``Real`` and ``Int32`` its
+``Integer`` (:func:`base_type` gives the FMI 2.0/SSP type of any FMI type);
+there is no ``fmi3SetupExperiment``: :meth:`FMUInstance.setup_experiment` keeps
+the start time, stop time and tolerance for ``fmi3EnterInitializationMode``.
 """
 
 from __future__ import annotations
@@ -14,8 +22,30 @@ from fmpy import extract, read_model_description
 from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
                        fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
 from fmpy.fmi1 import FMICallException
+from fmpy.fmi3 import FMU3Slave
 
 STATUS = {0: "ok", 1: "warning", 2: "discard", 3: "error", 4: "fatal", 5: "pending"}
+
+#: FMI 3.0 types -> the FMI 2.0 (and SSP) type their values are exchanged as.
+FMI3_BASE_TYPES = {"Float64": "Real", "Float32": "Real", "Int8": "Integer", "UInt8": "Integer", "Int16": "Integer",
+                   "UInt16": "Integer", "Int32": "Integer", "UInt32": "Integer", "Int64": "Integer",
+                   "UInt64": "Integer"}
+
+#: Model-description type -> the fmpy accessor suffix (``get<X>``/``set<X>``), per FMI major version.
+_ACCESSORS = {
+    2: {"Real": "Real", "Integer": "Integer", "Enumeration": "Integer", "Boolean": "Boolean", "String": "String"},
+    3: {**{t: t for t in FMI3_BASE_TYPES}, "Enumeration": "Int64", "Boolean": "Boolean", "String": "String"},
+}
+_PYTHON = {"Real": float, "Integer": int, "Enumeration": int, "Boolean": bool, "String": str}
+
+
+def base_type(typ: str) -> str:
+    """The FMI 2.0 / SSP type of a model-description type: ``Float64`` -> ``Real``, ``Int32`` -> ``Integer``, ...
+
+    FMI 2.0 types, ``Enumeration`` and types without an FMI 2.0 counterpart
+    (``Binary``, ``Clock``) are returned unchanged.
+    """
+    return FMI3_BASE_TYPES.get(typ, typ)
 
 
 class FMUCallError(RuntimeError):
@@ -29,7 +59,7 @@ class FMUCallError(RuntimeError):
 
 
 class FMUInstance:
-    """An instantiated co-simulation FMU.
+    """An instantiated co-simulation FMU (FMI 2.0 or FMI 3.0).
 
     Parameters
     ----------
@@ -38,39 +68,119 @@ class FMUInstance:
     instance_name : str
     logging_on : bool
         Ask the FMU for debug logging (its log lines are kept in :attr:`log`).
+
+    Attributes
+    ----------
+    fmi_major : int
+        2 or 3.
+    fmi : str
+        ``"fmi2"`` or ``"fmi3"``: the prefix of the FMI function names in messages.
+    fmu : fmpy.fmi2.FMU2Slave or fmpy.fmi3.FMU3Slave
+        fmpy's binding (for calls this class does not wrap, e.g. the FMU state).
+    get_real, set_real, get_integer, set_integer, get_boolean, set_boolean : callable
+        ``get_x(vrs) -> list`` and ``set_x(vrs, values)``, version-neutral: Real = FMI 3.0 Float64,
+        Integer = Int32. They are fmpy's own bound methods (``getReal``/``getFloat64``...), so the
+        hot loop makes no extra call; a failure raises fmpy's ``FMICallException``. Other types:
+        :meth:`get_values`/:meth:`set_values`.
     """
 
     def __init__(self, path, instance_name="instance", logging_on=True, unzipdir=None):
         self.path = str(path)
         self.name = instance_name
         self.md = read_model_description(self.path, validate=False)
+        version = str(self.md.fmiVersion)
+        if version != "2.0" and not version.startswith("3."):
+            raise ValueError(f"{instance_name}: {self.path} is FMI {version}; FMI 2.0 or 3.0 is needed")
+        self.fmi_major = 2 if version == "2.0" else 3
+        self.fmi = f"fmi{self.fmi_major}"
+        cs = self.md.coSimulation
+        if cs is None:
+            raise ValueError(f"{instance_name}: {self.path} does not support co-simulation")
         self._own_dir = unzipdir is None
         self.unzipdir = extract(self.path) if unzipdir is None else unzipdir
         self.variables = {v.name: v for v in self.md.modelVariables}
         self.log: list[tuple[str, str, str]] = []
         self.time = None
-        self.worst = "ok"  # worst status an FMI call returned: after error/fatal, FMI 2.0 limits what may follow
-        cs = self.md.coSimulation
-        self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self.unzipdir,
-                             modelIdentifier=cs.modelIdentifier, instanceName=instance_name)
-        self._callbacks = fmi2CallbackFunctions()
-        self._callbacks.logger = fmi2CallbackLoggerTYPE(self._logger)
-        from fmpy.fmi2 import calloc, free
-
-        self._callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-        self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        self.worst = "ok"  # worst status an FMI call returned: after error/fatal, FMI limits what may follow
+        self._experiment = (None, 0.0, None)  # FMI 3.0: (tolerance, start, stop) for enterInitializationMode
         self._instantiated = False
-        try:
-            self.fmu.instantiate(callbacks=self._callbacks, loggingOn=logging_on)
-        except Exception:
-            self._cleanup_dir()
-            raise FMUCallError(instance_name, "fmi2Instantiate", "failed", None, self.log) from None
+        if self.fmi_major == 2:
+            self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self.unzipdir,
+                                 modelIdentifier=cs.modelIdentifier, instanceName=instance_name)
+            self._callbacks = fmi2CallbackFunctions()
+            self._callbacks.logger = fmi2CallbackLoggerTYPE(self._logger)
+            from fmpy.fmi2 import calloc, free
+
+            self._callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+            self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+            try:
+                self.fmu.instantiate(callbacks=self._callbacks, loggingOn=logging_on)
+            except Exception:
+                self._cleanup_dir()
+                raise FMUCallError(instance_name, "fmi2Instantiate", "failed", None, self.log) from None
+        else:
+            self.fmu = FMU3Slave(guid=self.md.guid, unzipDirectory=self.unzipdir,
+                                 modelIdentifier=cs.modelIdentifier, instanceName=instance_name)
+            try:
+                self.fmu.instantiate(loggingOn=logging_on, logMessage=self._logger3)
+            except Exception:
+                self._cleanup_dir()
+                raise FMUCallError(instance_name, "fmi3InstantiateCoSimulation", "failed", None, self.log) from None
         self._instantiated = True
+        acc = _ACCESSORS[self.fmi_major]
+        self._getters = {t: getattr(self.fmu, f"get{a}") for t, a in acc.items()}
+        self._setters = {t: getattr(self.fmu, f"set{a}") for t, a in acc.items()}
+        if self.fmi_major == 2:
+            self.get_real, self.set_real = self.fmu.getReal, self.fmu.setReal
+            self.get_integer, self.set_integer = self.fmu.getInteger, self.fmu.setInteger
+        else:
+            self.get_real, self.set_real = self.fmu.getFloat64, self.fmu.setFloat64
+            self.get_integer, self.set_integer = self.fmu.getInt32, self.fmu.setInt32
+        self.get_boolean, self.set_boolean = self.fmu.getBoolean, self.fmu.setBoolean
 
     def _logger(self, env, instance, status, category, message):
         self.log.append((STATUS.get(status, str(status)),
                          category.decode("utf-8", "replace") if category else "",
                          message.decode("utf-8", "replace") if message else ""))
+
+    def _logger3(self, env, status, category, message):
+        self._logger(env, None, status, category, message)
+
+    # -- version-neutral value access (raw: fmpy's FMICallException on failure, as the master expects) ------
+
+    def accessor(self, typ: str) -> str:
+        """The FMI accessor suffix for a model-description type (``"Real"``, ``"Float64"``, ``"Int64"``...)."""
+        try:
+            return _ACCESSORS[self.fmi_major][typ]
+        except KeyError:
+            raise TypeError(f"{self.name}: values of type {typ} cannot be exchanged through FMI "
+                            f"{self.fmi_major}.0 here (supported: {', '.join(_ACCESSORS[self.fmi_major])})") from None
+
+    def get_values(self, typ: str, vrs) -> list:
+        """Values of the variables ``vrs`` (all of model-description type ``typ``); strings as ``str``."""
+        if typ not in self._getters:
+            self.accessor(typ)  # raises the TypeError naming the type
+        vals = self._getters[typ](vrs)
+        if typ == "String":
+            vals = [v.decode("utf-8") if isinstance(v, bytes) else v for v in vals]
+        return vals
+
+    def set_values(self, typ: str, vrs, values):
+        """Set the variables ``vrs`` (all of model-description type ``typ``) to ``values``."""
+        if typ not in self._setters:
+            self.accessor(typ)  # raises the TypeError naming the type
+        self._setters[typ](vrs, values)
+
+    def get_string(self, vrs) -> list:
+        """String values (``str``) of the variables ``vrs``."""
+        return self.get_values("String", vrs)
+
+    def set_string(self, vrs, values):
+        """Set the String variables ``vrs`` to ``values`` (``str``)."""
+        self.set_values("String", vrs, values)
+
+    def _call_name(self, kind, typ):
+        return f"{self.fmi}{kind}{self.accessor(typ)}"
 
     # -- calls -----------------------------------------------------------------
     def call(self, fn, *args, name=None):
@@ -103,14 +213,10 @@ class FMUInstance:
             groups[var.type][0].append(var.valueReference)
             groups[var.type][1].append(v)
         for typ, (vrs, vals) in groups.items():
-            if typ == "Real":
-                self.call(self.fmu.setReal, vrs, [float(x) for x in vals], name="fmi2SetReal")
-            elif typ in ("Integer", "Enumeration"):
-                self.call(self.fmu.setInteger, vrs, [int(x) for x in vals], name="fmi2SetInteger")
-            elif typ == "Boolean":
-                self.call(self.fmu.setBoolean, vrs, [bool(x) for x in vals], name="fmi2SetBoolean")
-            else:
-                self.call(self.fmu.setString, vrs, [str(x) for x in vals], name="fmi2SetString")
+            conv = _PYTHON.get(base_type(typ))
+            if conv is None:
+                raise TypeError(f"{self.name}: cannot set variables of type {typ}")
+            self.call(self.set_values, typ, vrs, [conv(x) for x in vals], name=self._call_name("Set", typ))
 
     def get(self, names) -> dict:
         """Get variables by name."""
@@ -123,41 +229,60 @@ class FMUInstance:
             by_type.setdefault(var.type, []).append(n)
         for typ, ns in by_type.items():
             vrs = [self.variables[n].valueReference for n in ns]
-            if typ == "Real":
-                vals = self.call(self.fmu.getReal, vrs, name="fmi2GetReal")
-            elif typ in ("Integer", "Enumeration"):
-                vals = self.call(self.fmu.getInteger, vrs, name="fmi2GetInteger")
-            elif typ == "Boolean":
-                vals = self.call(self.fmu.getBoolean, vrs, name="fmi2GetBoolean")
-            else:
-                vals = [s.decode() if isinstance(s, bytes) else s
-                        for s in self.call(self.fmu.getString, vrs, name="fmi2GetString")]
+            vals = self.call(self.get_values, typ, vrs, name=self._call_name("Get", typ))
             out.update(zip(ns, vals))
         return out
 
-    def initialize(self, start_time=0.0, stop_time=None, parameters=None):
-        """setupExperiment, parameters, enter and exit initialisation mode."""
+    # -- version-neutral lifecycle (FMUCallError on failure) ---------------------------------------------
+    def setup_experiment(self, start_time=0.0, stop_time=None, tolerance=None):
+        """fmi2SetupExperiment; FMI 3.0: kept for :meth:`enter_initialization_mode` (there is no such call)."""
         self.time = start_time
-        self.call(self.fmu.setupExperiment, None, start_time, stop_time, name="fmi2SetupExperiment")
+        if self.fmi_major == 2:
+            self.call(self.fmu.setupExperiment, tolerance, start_time, stop_time, name="fmi2SetupExperiment")
+        else:
+            self._experiment = (tolerance, start_time, stop_time)
+
+    def enter_initialization_mode(self):
+        """fmi2EnterInitializationMode; fmi3EnterInitializationMode with the experiment of :meth:`setup_experiment`."""
+        if self.fmi_major == 2:
+            self.call(self.fmu.enterInitializationMode, name="fmi2EnterInitializationMode")
+        else:
+            tol, start, stop = self._experiment
+            self.call(self.fmu.enterInitializationMode, tol, start, stop, name="fmi3EnterInitializationMode")
+
+    def exit_initialization_mode(self):
+        """fmi2ExitInitializationMode / fmi3ExitInitializationMode."""
+        self.call(self.fmu.exitInitializationMode, name=f"{self.fmi}ExitInitializationMode")
+
+    def initialize(self, start_time=0.0, stop_time=None, parameters=None):
+        """Set up the experiment, set the parameters, enter and exit initialisation mode."""
+        self.setup_experiment(start_time, stop_time)
         if parameters:
             self.set(parameters)
-        self.call(self.fmu.enterInitializationMode, name="fmi2EnterInitializationMode")
-        self.call(self.fmu.exitInitializationMode, name="fmi2ExitInitializationMode")
+        self.enter_initialization_mode()
+        self.exit_initialization_mode()
 
-    def do_step(self, t, h):
-        """fmi2DoStep from ``t`` over ``h``."""
+    def do_step(self, t, h) -> bool:
+        """fmi2DoStep / fmi3DoStep from ``t`` over ``h``.
+
+        Returns
+        -------
+        bool
+            True when the FMU asks to end the simulation (FMI 3.0 ``terminateSimulation``); FMI 2.0: False.
+        """
         self.time = t
-        self.call(self.fmu.doStep, t, h, name="fmi2DoStep")
+        res = self.call(self.fmu.doStep, t, h, name=f"{self.fmi}DoStep")
         self.time = t + h
+        return bool(res[1]) if self.fmi_major == 3 else False
 
     def outputs(self) -> list[str]:
         return [v.name for v in self.md.modelVariables if v.causality == "output"]
 
     def free(self):
-        """Terminate and free the instance as FMI 2.0 allows, and remove the extracted files.
+        """Terminate and free the instance as FMI 2.0 and 3.0 allow, and remove the extracted files.
 
-        After a call returned fmi2Error, fmi2Terminate is not allowed (only fmi2FreeInstance);
-        after fmi2Fatal, no further call is: the instance is then abandoned, not freed.
+        After a call returned an error, terminate is not allowed (only freeInstance);
+        after a fatal error, no further call is: the instance is then abandoned, not freed.
         """
         if self._instantiated:
             if self.worst == "ok":

@@ -22,7 +22,9 @@ with its own master:
     ``fmpy.ssp.simulate_ssp``: it ignores the SSD's parameter bindings (each
     FMU runs with its own start values) and accumulates its time (``t += h``),
     so it is a smoke test of the archive, not an agreement check, unless the
-    bindings equal the FMUs' defaults.
+    bindings equal the FMUs' defaults. On ``paper-position`` (whose bindings
+    turn attitude control off) it closes the attitude loop at the 10 s step
+    and takes about 0.6 s per step.
 
 All tools use Jacobi exchange (outputs at ``t_k`` to inputs, then every
 component steps), so they are compared with this master's ``jacobi``
@@ -373,7 +375,9 @@ def crosscheck(system, tools=None, stop_time=None, step=None, fmu_dir="build/fmu
     system : str
         A scenario name or an ``.ssd``/``.ssp`` path (as ``rendezvous run`` takes).
     tools : list of str, optional
-        Any of :data:`TOOLS` (default: every one installed here).
+        Any of :data:`TOOLS` (default: every one installed here but fmpy, which
+        ignores the bindings: on ``paper-position`` its attitude loop is then
+        closed at the 10 s step, and its plant crawls).
     stop_time, step : float, optional
         Run length and communication step [s] (default: the system's).
     out_dir : str, optional
@@ -398,8 +402,8 @@ def crosscheck(system, tools=None, stop_time=None, step=None, fmu_dir="build/fmu
     H = step if step is not None else spec.step
     T = stop_time if stop_time is not None else spec.stop_time
     spec.cleanup()
-    if tools is None:
-        tools = [t for t, v in tool_versions().items() if v is not None]
+    if tools is None:  # fmpy only when asked: it ignores the bindings, so it runs another system
+        tools = [t for t, v in tool_versions().items() if v is not None and t != "fmpy"]
     own = out_dir is None
     out_dir = out_dir or tempfile.mkdtemp(prefix="rdv_xcheck_")
     os.makedirs(out_dir, exist_ok=True)

@@ -1,4 +1,4 @@
-"""The co-simulation master: fixed-step Gauss-Seidel and Jacobi on fmpy's FMI 2.0 binding.
+"""The co-simulation master: fixed-step Gauss-Seidel and Jacobi on fmpy's FMI 2.0 and FMI 3.0 bindings.
 
 Structure (after libcosim): the *system* (:mod:`orchestrator.ssp`, validated
 by :mod:`orchestrator.validate`), the *algorithm* (:data:`ALGORITHMS`), the
@@ -20,6 +20,11 @@ Algorithms, at macro step k from ``t_k = t0 + k H`` (never accumulated):
 
 Multi-rate: a component with rate multiple m steps every m-th macro step,
 over ``m H``, and holds its outputs in between.
+
+FMI 2.0 and FMI 3.0 co-simulation FMUs can be mixed: every FMI call goes
+through the version-neutral methods of :class:`orchestrator.fmu.FMUInstance`
+(FMI 3.0 ``Float64`` values are FMI 2.0 ``Real`` ones). An FMI 3.0 FMU that
+sets ``terminateSimulation`` in a step ends the run (status ``stopped``).
 """
 
 from __future__ import annotations
@@ -32,7 +37,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .fmu import FMUCallError, FMUInstance
+from .fmu import FMUCallError, FMUInstance, base_type
 from .ssp import SystemSpec, SystemSpecError
 from .validate import convert
 
@@ -85,15 +90,15 @@ class Recorder(Observer):
             outs = [v for v in inst.md.modelVariables if v.causality == "output"]
             if self.selection is not None:
                 outs = [v for v in outs if f"{cname}.{v.name}" in self.selection]
-            reals = [v for v in outs if v.type == "Real"]
-            others = [v for v in outs if v.type in ("Boolean", "Integer", "Enumeration")]
-            if reals:
-                groups.append((inst, "Real", [v.valueReference for v in reals]))
-                names += [f"{cname}.{v.name}" for v in reals]
-            for typ in ("Boolean", "Integer"):
-                vs = [v for v in others if v.type == typ or (typ == "Integer" and v.type == "Enumeration")]
-                if vs:
-                    groups.append((inst, typ, [v.valueReference for v in vs]))
+            # Real (FMI 3.0 Float64, ...) columns, then Boolean, then Integer and Enumeration ones; one read
+            # per FMI accessor (FMI 2.0: getReal, getBoolean, getInteger)
+            for kind in ("Real", "Boolean", "Integer"):
+                by_accessor = {}
+                for v in outs:
+                    if _kind(v.type) == kind:
+                        by_accessor.setdefault(inst.accessor(v.type), []).append(v)
+                for vs in by_accessor.values():
+                    groups.append((inst, kind, vs[0].type, [v.valueReference for v in vs]))
                     names += [f"{cname}.{v.name}" for v in vs]
         if self.selection is not None:
             missing = sorted(set(self.selection) - set(names))
@@ -111,13 +116,14 @@ class Recorder(Observer):
         if k % self.decimation and not sim.last_step:
             return False
         row = [t]
-        for inst, typ, vrs in self.groups:
-            if typ == "Real":
-                row += inst.fmu.getReal(vrs)
-            elif typ == "Boolean":
-                row += [1.0 if b else 0.0 for b in inst.fmu.getBoolean(vrs)]
+        for inst, kind, typ, vrs in self.groups:
+            vals = inst.get_values(typ, vrs)
+            if kind == "Real":
+                row += vals
+            elif kind == "Boolean":
+                row += [1.0 if b else 0.0 for b in vals]
             else:
-                row += [float(x) for x in inst.fmu.getInteger(vrs)]
+                row += [float(x) for x in vals]
         self.rows.append(row)
         if self._fh:
             self._w.writerow([repr(float(x)) for x in row])
@@ -165,11 +171,17 @@ class DockedStop(Observer):
         self.inst = inst
 
     def step(self, sim, k, t):
-        x = self.inst.fmu.getReal(self.vr)
+        x = self.inst.get_real(self.vr)
         if math.hypot(*x[0:3]) < self.max_range and math.hypot(*x[3:6]) < self.max_speed:
             self.time = t
             return True
         return False
+
+
+def _kind(typ):
+    """What a recorded column is read as: ``Real``, ``Boolean``, ``Integer`` (with Enumeration), or other."""
+    b = base_type(typ)
+    return "Integer" if b == "Enumeration" else b
 
 
 # ----------------------------------------------------------------------------
@@ -177,7 +189,11 @@ class DockedStop(Observer):
 # ----------------------------------------------------------------------------
 @dataclass
 class _Link:
-    """Values passed from one source component to one destination component."""
+    """Values passed from one source component to one destination component.
+
+    ``typ`` and ``dst_typ`` are the model-description types at the two ends
+    (the same in FMI 2.0; ``Real`` and ``Float64`` between FMI 2.0 and 3.0).
+    """
 
     src: str
     dst: str
@@ -187,6 +203,8 @@ class _Link:
     factor: np.ndarray
     offset: np.ndarray
     identity: bool
+    dst_typ: str = ""
+    real: bool = False
 
 
 @dataclass
@@ -283,6 +301,7 @@ class Simulation:
         self.instances: dict[str, FMUInstance] = {}
         self.last_step = False
         self.time = self.t0
+        self.terminated_by = None  # the first component that asked to end the run (FMI 3.0 terminateSimulation)
 
     # -- set-up ------------------------------------------------------------------
     def _links(self):
@@ -291,9 +310,10 @@ class Simulation:
             vs = {v.name: v for v in self.mds[c.start_element].modelVariables}
             vd = {v.name: v for v in self.mds[c.end_element].modelVariables}
             a, b = vs[c.start_connector], vd[c.end_connector]
-            key = (c.start_element, c.end_element, a.type)
+            key = (c.start_element, c.end_element, a.type, b.type)
             if key not in links:
-                links[key] = _Link(c.start_element, c.end_element, a.type, [], [], [], [], True)
+                links[key] = _Link(c.start_element, c.end_element, a.type, [], [], [], [], True, b.type,
+                                   base_type(a.type) == "Real")
             lk = links[key]
             lk.src_vr.append(a.valueReference)
             lk.dst_vr.append(b.valueReference)
@@ -314,24 +334,15 @@ class Simulation:
         try:
             self._transfer_values(lk)
         except FMICallException as exc:
-            raise FMUCallError(f"{lk.src} -> {lk.dst}", "fmi2GetXXX/fmi2SetXXX", f"status {exc.status}",
-                               self.time, self.instances[lk.src].log[-3:] + self.instances[lk.dst].log[-3:]) \
-                from None
+            src, dst = self.instances[lk.src], self.instances[lk.dst]
+            raise FMUCallError(f"{lk.src} -> {lk.dst}", f"{src.fmi}GetXXX/{dst.fmi}SetXXX", f"status {exc.status}",
+                               self.time, src.log[-3:] + dst.log[-3:]) from None
 
     def _transfer_values(self, lk: _Link):
-        src = self.instances[lk.src].fmu
-        dst = self.instances[lk.dst]
-        if lk.typ == "Real":
-            vals = src.getReal(lk.src_vr)
-            if not lk.identity:
-                vals = list(np.asarray(vals) * lk.factor + lk.offset)
-            dst.fmu.setReal(lk.dst_vr, vals)
-        elif lk.typ == "Boolean":
-            dst.fmu.setBoolean(lk.dst_vr, src.getBoolean(lk.src_vr))
-        elif lk.typ in ("Integer", "Enumeration"):
-            dst.fmu.setInteger(lk.dst_vr, src.getInteger(lk.src_vr))
-        else:
-            dst.fmu.setString(lk.dst_vr, src.getString(lk.src_vr))
+        vals = self.instances[lk.src].get_values(lk.typ, lk.src_vr)
+        if lk.real and not lk.identity:
+            vals = list(np.asarray(vals) * lk.factor + lk.offset)
+        self.instances[lk.dst].set_values(lk.dst_typ, lk.dst_vr, vals)
 
     def _values(self, cname, values: dict):
         vs = {v.name: v for v in self.mds[cname].modelVariables}
@@ -343,14 +354,13 @@ class Simulation:
             inst = FMUInstance(comp.source, name, logging_on=self.logging_on)
             self.instances[name] = inst
         for name, inst in self.instances.items():
-            inst.time = self.t0
-            inst.call(inst.fmu.setupExperiment, None, self.t0, self.stop_time, name="fmi2SetupExperiment")
+            inst.setup_experiment(self.t0, self.stop_time)
             params = {k: p.value for k, p in self.spec.components[name].parameters.items()}
             params.update(self.overrides.get(name, {}))
             if params:
                 inst.set(self._values(name, params))
         for inst in self.instances.values():
-            inst.call(inst.fmu.enterInitializationMode, name="fmi2EnterInitializationMode")
+            inst.enter_initialization_mode()
         # propagate connected values until they settle (outputs are computed in initialisation mode)
         links = [lk for n in self.order for lk in self.by_dst[n]]
         last = {}
@@ -358,15 +368,15 @@ class Simulation:
             changed = False
             for lk in links:
                 self._transfer(lk)
-                src = self.instances[lk.src].fmu
-                vals = tuple(src.getReal(lk.src_vr)) if lk.typ == "Real" else None
+                src = self.instances[lk.src]
+                vals = tuple(src.get_values(lk.typ, lk.src_vr)) if lk.real else None
                 if vals is not None and last.get(id(lk)) != vals:
                     last[id(lk)] = vals
                     changed = True
             if not changed:
                 break
         for inst in self.instances.values():
-            inst.call(inst.fmu.exitInitializationMode, name="fmi2ExitInitializationMode")
+            inst.exit_initialization_mode()
 
     # -- the loop --------------------------------------------------------------
     def run(self) -> RunResult:
@@ -401,6 +411,11 @@ class Simulation:
                 if stop:
                     status = "stopped"
                     break
+                if self.terminated_by is not None:  # after the values at the end of that step are recorded
+                    status = "stopped"
+                    error = (f"component {self.terminated_by!r} asked to end the simulation (terminateSimulation) "
+                             f"in its step to t = {t!r}")
+                    break
                 if k == n:
                     break
                 if self.algorithm == "jacobi":
@@ -408,15 +423,15 @@ class Simulation:
                     reads = []
                     for c in due:
                         for lk in self.by_dst[c]:
-                            src = self.instances[lk.src].fmu
-                            reads.append((lk, src.getReal(lk.src_vr) if lk.typ == "Real" else None))
+                            src = self.instances[lk.src]
+                            reads.append((lk, src.get_values(lk.typ, lk.src_vr) if lk.real else None))
                     for lk, vals in reads:
                         if vals is None:
                             self._transfer(lk)
                         else:
                             if not lk.identity:
                                 vals = list(np.asarray(vals) * lk.factor + lk.offset)
-                            self.instances[lk.dst].fmu.setReal(lk.dst_vr, vals)
+                            self.instances[lk.dst].set_values(lk.dst_typ, lk.dst_vr, vals)
                     for c in due:
                         self._do_step(c, t, mult[c] * H)
                 else:
@@ -448,6 +463,5 @@ class Simulation:
         return RunResult(status, k, self.time, _time.perf_counter() - wall0, error, list(self.order))
 
     def _do_step(self, c, t, h):
-        inst = self.instances[c]
-        inst.time = t
-        inst.call(inst.fmu.doStep, t, h, name="fmi2DoStep")
+        if self.instances[c].do_step(t, h) and self.terminated_by is None:
+            self.terminated_by = c

@@ -303,6 +303,7 @@ def pack(system, out_file, fmu_dir=DEFAULT_FMU_DIR, sets=(), replaces=(), log=No
     """
     import zipfile
 
+    from .fmu import base_type
     from .ssp import write_ssd
 
     spec, mds, overrides = prepare(system, sets, replaces, fmu_dir, log)
@@ -314,16 +315,16 @@ def pack(system, out_file, fmu_dir=DEFAULT_FMU_DIR, sets=(), replaces=(), log=No
                 fname = f"{name}_{fname}"
             files[fname] = c.source
             vs = {v.name: v for v in mds[name].modelVariables}
-            params = {k: (p.type, p.value) for k, p in c.parameters.items()}
+            params = {k: (base_type(p.type), p.value) for k, p in c.parameters.items()}
             for k, text in overrides.get(name, {}).items():
                 if vs[k].causality == "parameter":
-                    params[k] = (vs[k].type, text)
+                    params[k] = (base_type(vs[k].type), text)
             comps.append((name, f"resources/{fname}", params, c.step_multiple))
         for cn in spec.connections:
             for elem, conn, kind in ((cn.start_element, cn.start_connector, "output"),
                                      (cn.end_element, cn.end_connector, "input")):
                 v = {x.name: x for x in mds[elem].modelVariables}[conn]
-                kinds[(elem, conn)] = (kind, v.type)
+                kinds[(elem, conn)] = (kind, base_type(v.type))  # SSP types: FMI 3.0 Float64 is Real
         conns = [(c.start_element, c.start_connector, c.end_element, c.end_connector) for c in spec.connections]
         with tempfile.TemporaryDirectory(prefix="rdv_pack_") as d:
             ssd = os.path.join(d, "SystemStructure.ssd")

@@ -2,6 +2,11 @@
 
 Every problem is collected and reported together (:class:`~orchestrator.ssp.SystemSpecError`),
 one line each, naming the file, the component, the variable and the value.
+
+FMI 2.0 and FMI 3.0 co-simulation FMUs are accepted. Types are compared as
+FMI 2.0 / SSP types (:func:`orchestrator.fmu.base_type`): an FMI 3.0
+``Float64`` is a ``Real``, an ``Int32`` an ``Integer``, so FMI 2.0 and 3.0
+FMUs connect to each other and take the same SSP parameter bindings.
 """
 
 from __future__ import annotations
@@ -12,12 +17,23 @@ from pathlib import Path
 
 from fmpy import read_model_description
 
+from .fmu import base_type
 from .ssp import ComponentSpec, Parameter, SystemSpec, SystemSpecError
+
+#: Bits of the FMI 3.0 integer types (negative: unsigned), whose values are range-checked.
+_INT_RANGE = {"Int8": 8, "Int16": 16, "Int32": 32, "Int64": 64, "UInt8": -8, "UInt16": -16,
+              "UInt32": -32, "UInt64": -64}
+#: The types the master exchanges over connections (as FMI 2.0 / SSP types).
+_CONNECTABLE = ("Real", "Integer", "Enumeration", "Boolean", "String")
 
 
 def convert(var, text, where):
-    """Convert a binding's or a ``--set`` value (text) to the FMU variable's type; raise ValueError."""
-    t = var.type
+    """Convert a binding's or a ``--set`` value (text) to the FMU variable's type; raise ValueError.
+
+    FMI 3.0 types convert as their FMI 2.0 counterparts (``Float64`` as ``Real``, ``Int32`` as
+    ``Integer``); integers are checked against the range of their FMI type.
+    """
+    t = base_type(var.type)
     s = str(text).strip()
     if t == "Real":
         try:
@@ -34,6 +50,11 @@ def convert(var, text, where):
             raise ValueError(f"{where}: {s!r} is not an integer") from None
         if not f.is_integer():
             raise ValueError(f"{where}: {s!r} is not an integer")
+        bits = _INT_RANGE.get(var.type)
+        if bits is not None:
+            lo, hi = (-(2 ** (bits - 1)), 2 ** (bits - 1) - 1) if bits > 0 else (0, 2 ** -bits - 1)
+            if not lo <= int(f) <= hi:
+                raise ValueError(f"{where}: {s!r} is out of the range of {var.type} ({lo} to {hi})")
         return int(f)
     if t == "Boolean":
         low = s.lower()
@@ -62,8 +83,8 @@ def load_model_descriptions(spec: SystemSpec, problems: list) -> dict:
         except Exception as exc:  # a corrupted FMU: name it, go on with the others
             problems.append(f"{where}: {p}: cannot read its modelDescription.xml: {exc}")
             continue
-        if md.fmiVersion != "2.0":
-            problems.append(f"{where}: {p} is FMI {md.fmiVersion}; FMI 2.0 is needed")
+        if md.fmiVersion != "2.0" and not str(md.fmiVersion).startswith("3."):
+            problems.append(f"{where}: {p} is FMI {md.fmiVersion}; FMI 2.0 or 3.0 is needed")
             continue
         if md.coSimulation is None:
             problems.append(f"{where}: {p} does not support co-simulation")
@@ -101,7 +122,8 @@ def validate(spec: SystemSpec, overrides: dict | None = None) -> dict:
             if v.causality != "parameter":
                 problems.append(f"{where}: {pname!r} is not a parameter (causality {v.causality})")
                 continue
-            if par.type not in (v.type, "Enumeration" if v.type == "Integer" else v.type):
+            vt = base_type(v.type)
+            if par.type not in (vt, "Enumeration" if vt == "Integer" else vt):
                 problems.append(f"{where}: type {par.type} does not match the FMU's {v.type}")
                 continue
             if par.unit and v.unit and par.unit != v.unit:
@@ -151,8 +173,10 @@ def validate(spec: SystemSpec, overrides: dict | None = None) -> dict:
         if b.causality != "input":
             problems.append(f"{where}: the end {c.end_element}.{c.end_connector} is an {b.causality}, "
                             "not an input")
-        if a.type != b.type:
+        if base_type(a.type) != base_type(b.type):
             problems.append(f"{where}: type mismatch, {a.type} -> {b.type}")
+        elif base_type(a.type) not in _CONNECTABLE:
+            problems.append(f"{where}: values of type {a.type} cannot be exchanged by this master")
         elif a.unit and b.unit and a.unit != b.unit and (c.factor, c.offset) == (1.0, 0.0):
             problems.append(f"{where}: unit mismatch, {a.unit or 'no unit'} -> {b.unit or 'no unit'}")
         key = (c.end_element, c.end_connector)

@@ -1,0 +1,300 @@
+"""The FMI 3.0 co-simulation FMUs (pythonfmu3): conformance, equality with the FMI 2.0 FMUs, in our master.
+
+The FMI 3.0 FMUs are built once per module into a temporary folder; the
+FMI 2.0 ones come from the session's ``fmu_dir``. Every comparison prints
+the measured maximum difference (``pytest -s`` shows it).
+"""
+
+import sys
+import textwrap
+import zipfile
+
+import numpy as np
+import pytest
+from fmpy import read_model_description, simulate_fmu
+from fmpy.validation import validate_fmu
+
+from fmus.build3 import FMUS3, build3, build3_all
+from orchestrator.fmu import FMUCallError, FMUInstance, base_type
+from orchestrator.run import run_system
+
+NAMES = list(FMUS3)
+#: Trajectory tolerance, relative to each column's magnitude (the runs are expected to be bit-identical).
+RTOL = 1e-12
+
+
+@pytest.fixture(scope="module")
+def fmu3_dir(tmp_path_factory):
+    """Every FMI 3.0 FMU, built once per module into a temporary folder."""
+    d = tmp_path_factory.mktemp("fmus3")
+    build3_all(d)
+    return d
+
+
+def p3(d, name):
+    return str(d / f"{name}.fmu")
+
+
+def max_difference(a: dict, b: dict) -> tuple[float, str]:
+    """``(max |a - b| / (1 + max |a|), column)`` over the columns of two recordings (same columns required)."""
+    assert list(a) == list(b)
+    worst, col = -1.0, None
+    for k in a:
+        x, y = np.asarray(a[k], dtype=float), np.asarray(b[k], dtype=float)
+        assert x.shape == y.shape, k
+        d = float(np.max(np.abs(x - y))) / (1.0 + float(np.max(np.abs(x))))
+        if d > worst:
+            worst, col = d, k
+    return worst, col
+
+
+def describe(d, col) -> str:
+    return f"{d:.3g} ({col})" if d > 0 else "0 (bit-identical)"
+
+
+# -- conformance ---------------------------------------------------------------------------------------
+@pytest.mark.parametrize("name", NAMES)
+def test_fmpy_validate_reports_no_problems(fmu3_dir, name):
+    assert validate_fmu(p3(fmu3_dir, name)) == []
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_description_declares_the_fmi2_variables_as_fmi3_types(fmu_dir, fmu3_dir, name):
+    """Same names, value references, causalities, units and start values; Real -> Float64, Integer -> Int32;
+    plus the independent variable ``time``; the same output dependencies."""
+    md2 = read_model_description(str(fmu_dir / f"{name}.fmu"))
+    md3 = read_model_description(p3(fmu3_dir, name))
+    assert md3.fmiVersion == "3.0" and md3.coSimulation.modelIdentifier == name
+    cs = md3.coSimulation
+    assert cs.canGetAndSetFMUstate and cs.canSerializeFMUstate and cs.canHandleVariableCommunicationStepSize
+    v3 = {v.name: v for v in md3.modelVariables}
+    assert v3.pop("time").causality == "independent"
+    assert [v.name for v in md2.modelVariables] == list(v3)
+    for a in md2.modelVariables:
+        b = v3[a.name]
+        assert b.valueReference == a.valueReference, a.name
+        assert b.type == {"Real": "Float64", "Integer": "Int32"}.get(a.type, a.type) and base_type(b.type) == a.type
+        assert (b.causality, b.variability, b.initial, b.unit) == (a.causality, a.variability, a.initial, a.unit)
+        if a.type == "Real" and a.start is not None:
+            assert float(b.start) == float(a.start), a.name  # exact start values
+        else:
+            assert (b.start or "").lower() == (a.start or "").lower(), a.name
+    deps2 = {u.variable.name: sorted(d.name for d in u.dependencies) for u in md2.outputs}
+    deps3 = {u.variable.name: sorted(d.name for d in u.dependencies) for u in md3.outputs}
+    assert deps3 == deps2 and {u.variable.name for u in md3.initialUnknowns} == set(deps2)
+    units = {u.name for u in md3.unitDefinitions}
+    assert {v.unit for v in md3.modelVariables if v.unit} <= units
+
+
+def test_build_is_deterministic_and_isolated_from_the_fmi2_build(fmu_dir, fmu3_dir, tmp_path):
+    path = build3("SDREController", tmp_path)
+    assert path.read_bytes() == (fmu3_dir / "SDREController.fmu").read_bytes()
+    with zipfile.ZipFile(path) as z3, zipfile.ZipFile(fmu_dir / "SDREController.fmu") as z2:
+        m3, m2 = (z.read("resources/slavemodule.txt").decode() for z in (z3, z2))
+        pkg3 = {n.split("/")[1] for n in z3.namelist() if n.startswith("resources/rdv")}
+        pkg2 = {n.split("/")[1] for n in z2.namelist() if n.startswith("resources/rdv")}
+        assert m3 != m2 and len(pkg3) == 1 and len(pkg2) == 1 and pkg3 != pkg2
+        assert f"from {pkg3.pop()}.fmus.slave3 import" in z3.read(f"resources/{m3}.py").decode()
+        assert "binaries/x86_64-linux/SDREController.so" in z3.namelist()
+
+
+# -- one FMU alone ---------------------------------------------------------------------------------------
+def test_plant_alone_under_fmpy_equals_the_fmi2_plant(fmu_dir, fmu3_dir):
+    """fmpy.simulate_fmu (its own FMI 3.0 master) on the plant with zero inputs, against the FMI 2.0 plant."""
+    kw = dict(stop_time=600.0, output_interval=10.0, output=["r[1]", "r[2]", "v[1]", "q[4]", "w[3]", "theta_T",
+                                                              "rC_eci[1]", "range"])
+    a = simulate_fmu(str(fmu_dir / "RelativeMotionPlant.fmu"), **kw)
+    b = simulate_fmu(p3(fmu3_dir, "RelativeMotionPlant"), **kw)
+    assert len(a) == len(b) == 61
+    cols = {k: a[k] for k in a.dtype.names}, {k: b[k] for k in b.dtype.names}
+    d, col = max_difference(*cols)
+    print(f"\nplant alone (fmpy), FMI 3.0 vs FMI 2.0: max relative difference {describe(d, col)}")
+    assert d <= RTOL
+    assert abs(a["r[1]"][-1] - a["r[1]"][0]) > 1.0  # the plant moved (a frozen plant would also agree)
+
+
+def test_start_time_other_than_zero(fmu_dir, fmu3_dir):
+    """pythonfmu3 does not pass the start time on: the first communication point sets it, as FMI 3.0 requires."""
+    out = ["r[1]", "v[2]", "q[1]", "theta_T", "rC_eci[1]"]
+    runs = []
+    for path in (str(fmu_dir / "RelativeMotionPlant.fmu"), p3(fmu3_dir, "RelativeMotionPlant")):
+        with FMUInstance(path, "plant") as f:
+            f.initialize(100.0, 200.0)
+            f.set({"F[1]": 10.0, "tau[2]": 0.01})
+            rows = []
+            for k in range(4):
+                f.do_step(100.0 + 10.0 * k, 10.0)
+                rows.append(list(f.get(out).values()))
+            with pytest.raises(FMUCallError, match="communication point 300.0 is not the FMU's time 140.0"):
+                f.do_step(300.0, 10.0)
+            runs.append(rows)
+    assert runs[1] == runs[0]
+
+
+def test_fmu_state_restores_exactly(fmu3_dir):
+    inputs = {"r[1]": 1000.0, "v[2]": -1.0, "q[1]": 0.1, "q[4]": 0.99498743710662}
+
+    def steps(f, k0, n):
+        out = []
+        for k in range(k0, k0 + n):
+            f.set({kk: v * (1 + 0.01 * k) for kk, v in inputs.items()})
+            out.append(list(f.get(f.outputs()).values()))
+            f.do_step(float(k), 1.0)
+        return out
+
+    with FMUInstance(p3(fmu3_dir, "SDREController"), "a") as f:
+        f.initialize(0.0)
+        steps(f, 0, 3)
+        s = f.fmu.getFMUState()
+        first = steps(f, 3, 3)
+        f.fmu.setFMUState(s)
+        assert steps(f, 3, 3) == first  # bitwise
+        blob = f.fmu.serializeFMUState(s)
+        f.fmu.freeFMUState(s)
+        with FMUInstance(p3(fmu3_dir, "SDREController"), "b") as g:
+            g.initialize(0.0)
+            s2 = g.fmu.deserializeFMUState(blob)
+            g.fmu.setFMUState(s2)
+            g.fmu.freeFMUState(s2)
+            assert steps(g, 3, 3) == first
+
+
+def test_nan_input_fails_the_step_with_a_message_and_keeps_the_state(fmu3_dir):
+    with FMUInstance(p3(fmu3_dir, "RelativeMotionPlant"), "p") as f:
+        f.initialize(0.0)
+        f.do_step(0.0, 10.0)
+        before = f.get(["r[1]"])
+        f.set({"F[2]": float("nan")})
+        with pytest.raises(FMUCallError) as ei:
+            f.do_step(10.0, 10.0)
+        msg = str(ei.value)
+        assert "fmi3DoStep returned error" in msg and "F[2] = nan is not finite" in msg, msg
+        assert f.get(["r[1]"]) == before
+
+
+def test_invalid_parameter_is_reported_naming_it(fmu3_dir):
+    """pythonfmu3's runtime makes any Python exception fatal; the log line still names the variable."""
+    f = FMUInstance(p3(fmu3_dir, "RelativeMotionPlant"), "bad")
+    try:
+        with pytest.raises(FMUCallError) as ei:
+            f.initialize(0.0, parameters={"chaser_mass": -5.0})
+        msg = str(ei.value)
+        assert "fmi3ExitInitializationMode returned fatal" in msg and "chaser_mass = -5.0" in msg, msg
+    finally:
+        f.free()  # abandons the fatal instance, as FMI allows
+
+
+# -- whole systems in our master ---------------------------------------------------------------------------
+def run(tmp_path, tag, scenario, fmu_dir, **kw):
+    out = run_system(scenario, out_dir=str(tmp_path / tag), fmu_dir=str(fmu_dir), progress=False, plots=False,
+                     **kw)
+    assert out.result.status == "completed", out.result.error
+    return out
+
+
+CASES = {
+    "hr12": ("paper-attitude-hr12", 3.0, None,
+             {"plant": "RelativeMotionPlant", "controller": "SDREController", "actuator": "ReactionWheelActuator"}),
+    "position": ("paper-position", 300.0, None,
+                 {"plant": "RelativeMotionPlant", "controller": "SDREController", "actuator": "ReactionWheelActuator"}),
+    "lqr-thrusters": ("paper-attitude-thrusters", 2.0, {"controller": "LQRController", "actuator": "ThrusterActuator"},
+                      {"plant": "RelativeMotionPlant", "controller": "LQRController", "actuator": "ThrusterActuator"}),
+    "mixed-jacobi": ("paper-attitude-hr12", 2.0, None, {"plant": "RelativeMotionPlant"}),
+}
+
+
+@pytest.mark.parametrize("case", list(CASES))
+def test_scenario_with_fmi3_components_equals_the_fmi2_run(case, fmu_dir, fmu3_dir, tmp_path):
+    """The components replaced by their FMI 3.0 builds (all of them, or one next to FMI 2.0 ones)."""
+    scenario, stop, fmi2_swaps, fmi3 = CASES[case]
+    algorithm = "jacobi" if case.endswith("jacobi") else None
+    swaps2 = [f"{c}={n}" for c, n in (fmi2_swaps or {}).items()]
+    ref = run(tmp_path, "fmi2", scenario, fmu_dir, stop_time=stop, algorithm=algorithm, replaces=swaps2)
+    swaps3 = [f"{c}={p3(fmu3_dir, n)}" for c, n in fmi3.items()]
+    got = run(tmp_path, "fmi3", scenario, fmu_dir, stop_time=stop, algorithm=algorithm, replaces=swaps3)
+    assert got.result.order == ref.result.order  # the FMI 3.0 dependencies give the same Gauss-Seidel order
+    assert len(ref.columns["time"]) > 10
+    d, col = max_difference(ref.columns, got.columns)
+    print(f"\n{case} ({scenario}, {stop:g} s, FMI 3.0: {', '.join(fmi3)}): max relative difference vs FMI 2.0 "
+          f"{describe(d, col)}")
+    assert d <= RTOL
+    moving = "plant.w[1]" if "attitude" in scenario else "plant.r[1]"
+    assert np.ptp(ref.columns[moving]) > 0  # the loop acts (a frozen system would also agree)
+
+
+TERMINATING = '''
+    """A test FMU: the thruster actuator's ports, tau = tau_cmd, and terminateSimulation once t >= 1 s."""
+    from pythonfmu3 import Boolean, Float64, Fmi3Causality, Fmi3Slave, Fmi3Status, Fmi3StepResult, Fmi3Variability
+
+
+    class TerminatingActuator(Fmi3Slave):
+        def __init__(self, **kwargs):
+            super().__init__(**kwargs)
+            self.t = 0.0
+            self.cmd = [0.0] * 3
+            for i in range(3):
+                self.register_variable(Float64(f"tau_cmd[{i + 1}]", causality=Fmi3Causality.input, start=0.0,
+                                               variability=Fmi3Variability.continuous,
+                                               getter=lambda i=i: self.cmd[i],
+                                               setter=lambda x, i=i: self.cmd.__setitem__(i, x)), nested=False)
+            for i in range(3):
+                self.register_variable(Float64(f"tau[{i + 1}]", causality=Fmi3Causality.output,
+                                               variability=Fmi3Variability.continuous,
+                                               getter=lambda i=i: self.cmd[i]), nested=False)
+            for i in range(3):
+                self.register_variable(Float64(f"h_w[{i + 1}]", causality=Fmi3Causality.output,
+                                               variability=Fmi3Variability.continuous, getter=lambda: 0.0),
+                                       nested=False)
+            self.register_variable(Boolean("saturated", causality=Fmi3Causality.output,
+                                           variability=Fmi3Variability.discrete, getter=lambda: False), nested=False)
+            self.register_variable(Float64("time", causality=Fmi3Causality.independent,
+                                           variability=Fmi3Variability.continuous, getter=lambda: self.t),
+                                   nested=False)
+
+        def do_step(self, current_time, step_size):
+            self.t = current_time + step_size
+            return Fmi3StepResult(status=Fmi3Status.ok, terminateSimulation=self.t >= 1.0 - 1e-9)
+'''
+
+
+def test_fmi3_terminate_simulation_stops_the_run(tmp_path, fmu_dir):
+    """An FMI 3.0 FMU that sets terminateSimulation ends the run (status stopped) after its values are recorded."""
+    from pythonfmu3 import FmuBuilder
+
+    script = tmp_path / "rdv_test_terminating.py"
+    script.write_text(textwrap.dedent(TERMINATING))
+    fmu = FmuBuilder.build_FMU(script, dest=tmp_path)
+    sys.modules.pop("rdv_test_terminating", None)
+    out = run_system("paper-attitude-thrusters", out_dir=str(tmp_path / "run"), fmu_dir=str(fmu_dir),
+                     progress=False, plots=False, stop_time=5.0, step=0.25, algorithm="jacobi",
+                     replaces=[f"actuator={fmu}"])
+    assert out.result.status == "stopped", out.result.error
+    assert "'actuator' asked to end the simulation" in out.result.error
+    assert list(out.columns["time"]) == [0.0, 0.25, 0.5, 0.75, 1.0]
+
+
+def test_packed_archive_with_fmi3_components_uses_ssp_types(fmu_dir, fmu3_dir, tmp_path):
+    """`rendezvous pack` of a system with FMI 3.0 FMUs writes SSP types (Real, not Float64) and runs the same."""
+    from orchestrator.run import pack
+
+    swaps = [f"{c}={p3(fmu3_dir, n)}" for c, n in CASES["hr12"][3].items()]
+    ssp = pack("paper-attitude-hr12", tmp_path / "hr12-fmi3.ssp", str(fmu_dir), replaces=swaps, log=lambda m: None)
+    ssd = zipfile.ZipFile(ssp).read("SystemStructure.ssd").decode()
+    assert "Float64" not in ssd and "<ssc:Real/>" in ssd
+    a = run(tmp_path, "packed", ssp, fmu_dir, stop_time=1.0)
+    b = run(tmp_path, "direct", "paper-attitude-hr12", fmu_dir, stop_time=1.0, replaces=swaps)
+    d, col = max_difference(a.columns, b.columns)
+    assert d == 0.0, describe(d, col)
+
+
+def test_build_command_builds_fmi3(tmp_path):
+    import os
+    import subprocess
+
+    exe = os.path.join(os.path.dirname(sys.executable), "rendezvous")
+    p = subprocess.run([exe, "build", "--fmi-version", "3", "ThrusterActuator", "--out", str(tmp_path)],
+                       capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stderr
+    fmu = tmp_path / "ThrusterActuator.fmu"
+    assert read_model_description(str(fmu)).fmiVersion == "3.0"
+    assert validate_fmu(str(fmu)) == []
