@@ -193,6 +193,10 @@ def _cmd_crosscheck(args) -> int:
             d = r[f"vs_{ref}"]
             label = f"{tool} {r['version']} vs {ref.replace('_', '-')}"
             print(f"  {label:42s} {d['worst']:22s} {d['max_abs']:.3e} {d['max_rel']:.2e}")
+        if r.get("resolution"):
+            d = r["vs_jacobi"]
+            print(f"  {'':42s} largest absolute difference from jacobi: {d['largest_abs']:.3e} "
+                  f"({d['largest_abs_variable']}; resolution {r['resolution']:g})")
         if r.get("note"):
             print(f"  {'':42s} ({r['note']}; {r['samples']} samples, {r['wall_time_s']:.2f} s)")
     if args.out:

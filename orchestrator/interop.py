@@ -355,15 +355,21 @@ def real_outputs(mds) -> list:
 
 
 def summarize(diffs: dict, atol: float) -> dict:
-    """Worst variable of a :func:`compare` result, by ``max_abs / (scale + atol)``."""
-    worst, score = None, -1.0
+    """Worst variable of a :func:`compare` result, by ``max_abs / (scale + atol)``.
+
+    Also gives ``largest_abs``: the largest absolute difference of any variable, and which.
+    """
+    worst, score, big, big_v = None, -1.0, -1.0, None
     for v, d in diffs.items():
         if v.startswith("_"):
             continue
         s = d["max_abs"] / (d["scale"] + atol)
         if s > score:
             worst, score = v, s
-    return {"worst": worst, "score": score, **(diffs[worst] if worst else {})}
+        if d["max_abs"] > big:
+            big, big_v = d["max_abs"], v
+    return {"worst": worst, "score": score, **(diffs[worst] if worst else {}), "largest_abs": big,
+            "largest_abs_variable": big_v}
 
 
 def crosscheck(system, tools=None, stop_time=None, step=None, fmu_dir="build/fmus", out_dir=None,
@@ -441,7 +447,8 @@ def crosscheck(system, tools=None, stop_time=None, step=None, fmu_dir="build/fmu
             j = compare(ours["jacobi"][0], tr.columns, have, H, ahead)
             g = compare(ours["gauss-seidel"][0], tr.columns, have, H, ahead)
             tol = max(atol, tr.resolution)
-            doc["tools"][tool] = {"version": tr.version, "note": tr.note, "wall_time_s": wall,
+            doc["tools"][tool] = {"version": tr.version, "note": tr.note, "resolution": tr.resolution,
+                                  "wall_time_s": wall,
                                   "samples": j["_samples"], "variables": len(have),
                                   "vs_jacobi": summarize(j, tol), "vs_gauss_seidel": summarize(g, tol)}
         with open(os.path.join(out_dir, "crosscheck.json"), "w") as fh:
