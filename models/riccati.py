@@ -18,15 +18,28 @@ Methods
 ``"schur"``
     An ordered real Schur basis of the same subspace (Laub's method): always
     well defined when the stabilising solution exists.
+``"sign"``
+    The matrix sign function of the Hamiltonian (Newton iteration with
+    determinant scaling, Roberts/Byers): its stable subspace is the null space
+    of ``sign(HM) + I``. Needs no eigenvectors, so repeated and defective
+    eigenvalues are no trouble.
 ``"auto"`` (default)
-    The eigenvector basis when it is well conditioned, otherwise the Schur
-    basis. Same P either way.
+    Fast and exact: the stable eigenvectors from one LAPACK ``dgeev`` call,
+    taken as a *real* basis (a complex pair's real and imaginary parts span
+    the same subspace), P from one real LU solve; accepted when that basis is
+    regular and the residual is at round-off. Otherwise (repeated or
+    defective eigenvalues) the sign function, then the ordered Schur basis.
+    A Newton step (:func:`newton_refine`) follows whenever the relative
+    residual exceeds :data:`REFINE_ABOVE`. Same P as every other method.
 """
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import scipy.linalg as sla
+from scipy.linalg import lapack
 
 from .errors import RiccatiError
 
@@ -115,14 +128,12 @@ def newton_refine(P, A, B, Q, R, steps: int = 4) -> np.ndarray:
     returns ``P + X`` (repeated ``steps`` times while the residual drops).
     """
     A = np.asarray(A, float)
-    S = B @ np.linalg.solve(np.asarray(R, float), np.asarray(B, float).T)
-    res0 = riccati_residual(P, A, B, Q, R)
+    Q = np.asarray(Q, float)
+    S = _gain_matrix(B, R)
+    res0 = _residual_S(P, A, S, Q)
     for _ in range(steps):
-        Ak = A - S @ P
-        Res = P @ A + A.T @ P - P @ S @ P + Q
-        X = sla.solve_continuous_lyapunov(Ak.T, -Res)
-        Pn = P + 0.5 * (X + X.T)
-        res = riccati_residual(Pn, A, B, Q, R)
+        Pn = _newton_step(P, A, S, Q)
+        res = _residual_S(Pn, A, S, Q)
         if not res < res0:
             break
         P, res0 = Pn, res
@@ -140,7 +151,7 @@ def solve_care(A, B, Q, R, method: str = "auto", refine: bool = True) -> np.ndar
     B : ndarray, (n, m)
     Q : ndarray, (n, n), symmetric positive semi-definite
     R : ndarray, (m, m), symmetric positive definite
-    method : {"auto", "eigen", "schur"}
+    method : {"auto", "eigen", "sign", "schur"}
     refine : bool
         Apply a Newton correction (:func:`newton_refine`) when the relative
         residual exceeds :data:`REFINE_ABOVE` (ill-conditioned problems only;
@@ -159,28 +170,167 @@ def solve_care(A, B, Q, R, method: str = "auto", refine: bool = True) -> np.ndar
     ValueError
         For an unknown ``method``.
     """
-    P = _solve(A, B, Q, R, method)
-    if refine and riccati_residual(P, A, B, Q, R) > REFINE_ABOVE:
+    P, res = _solve(A, B, Q, R, method)
+    if refine and (res if res is not None else riccati_residual(P, A, B, Q, R)) > REFINE_ABOVE:
         P = newton_refine(P, A, B, Q, R)
     return P
 
 
 def _solve(A, B, Q, R, method):
+    """``(P, relative residual or None)``."""
     if method == "schur":
-        return solve_schur(A, B, Q, R)[0]
+        return solve_schur(A, B, Q, R)[0], None
     if method == "eigen":
-        return solve_eigen(A, B, Q, R)[0]
+        return solve_eigen(A, B, Q, R)[0], None
+    if method == "sign":
+        return solve_sign(A, B, Q, R)[0], None
     if method != "auto":
-        raise ValueError(f"unknown Riccati method {method!r}; use 'auto', 'eigen' or 'schur'")
-    H = hamiltonian(A, B, Q, R)
+        raise ValueError(f"unknown Riccati method {method!r}; use 'auto', 'eigen', 'sign' or 'schur'")
+    A = np.asarray(A, float)
+    Q = np.asarray(Q, float)
+    S = _gain_matrix(B, R)
+    P = solve_real_eigen(A, S, Q)
+    if P is not None:
+        res = _residual_S(P, A, S, Q)
+        if res <= ACCEPT_BELOW:
+            return P, res
     try:
-        P, c = solve_eigen(A, B, Q, R, H)
-        if c <= COND_LIMIT:
-            return P
+        P = solve_sign(A, B, Q, R, S=S)[0]
+        res = _residual_S(P, A, S, Q)
+        if res <= ACCEPT_BELOW:
+            return P, res
     except RiccatiError as exc:
         if "needed" in str(exc):
             raise
-    return solve_schur(A, B, Q, R, H)[0]
+    return solve_schur(A, B, Q, R)[0], None
+
+
+#: Relative residual up to which ``"auto"`` accepts a basis' P (above: the next method).
+ACCEPT_BELOW = 1e-11
+
+
+def _gain_matrix(B, R):
+    """``S = B R^-1 B^T`` (symmetric)."""
+    B = np.asarray(B, float)
+    S = B @ np.linalg.solve(np.asarray(R, float), B.T)
+    return 0.5 * (S + S.T)
+
+
+def _hamiltonian_F(A, S, Q):
+    n = A.shape[0]
+    H = np.empty((2 * n, 2 * n), order="F")
+    H[:n, :n] = A
+    H[:n, n:] = -S
+    H[n:, :n] = -Q
+    H[n:, n:] = -A.T
+    return H
+
+
+def _fro(M) -> float:
+    v = M.ravel()
+    return math.sqrt(float(v @ v))
+
+
+def _residual_S(P, A, S, Q) -> float:
+    """:func:`riccati_residual` with ``S = B R^-1 B^T`` given."""
+    PA = P @ A
+    PA = PA + PA.T
+    PSP = P @ S @ P
+    res = _fro(PA - PSP + Q)
+    den = _fro(PA) + _fro(PSP) + _fro(Q)
+    r = res / den if den > 0 else res
+    return r if math.isfinite(r) else math.inf
+
+
+def solve_real_eigen(A, S, Q):
+    """P from a real basis of the stable eigenvectors (one ``dgeev``, one LU), or None if that basis is singular.
+
+    ``S = B R^-1 B^T``. LAPACK returns a complex pair's eigenvectors as the
+    real and imaginary parts of one of them, two real columns spanning the
+    pair's invariant subspace; the selected columns are thus a real basis of
+    the stable subspace with no complex arithmetic.
+
+    Raises
+    ------
+    RiccatiError
+        If the Hamiltonian does not have exactly n stable eigenvalues.
+    """
+    n = A.shape[0]
+    H = _hamiltonian_F(A, S, Q)
+    scale = max(np.abs(A).max(), np.abs(S).max(), np.abs(Q).max())
+    wr, wi, _, vr, info = lapack.dgeev(H, compute_vl=0, overwrite_a=1)
+    if info != 0 or not np.all(np.isfinite(wr)):
+        return None
+    _count_check(wr, n, scale)
+    X = vr[:, wr < 0]
+    lu, piv, info = lapack.dgetrf(X[:n].T)
+    if info != 0:
+        return None
+    Pt, info = lapack.dgetrs(lu, piv, X[n:].T)
+    if info != 0 or not np.all(np.isfinite(Pt)):
+        return None
+    return 0.5 * (Pt + Pt.T)
+
+
+def solve_sign(A, B, Q, R, S=None, tol: float = 1e-13, maxiter: int = 60):
+    """Stabilising P from the matrix sign function of the Hamiltonian. Returns ``(P, iterations)``.
+
+    Newton's iteration ``Z <- (c Z + Z^-1 / c) / 2`` with determinant scaling
+    ``c = |det Z|^(-1/2n)`` converges to ``W = sign(HM)``; the stable subspace
+    is the null space of ``W + I``, and P solves the consistent overdetermined
+    system ``[W12; W22 + I] P = -[W11 + I; W21]`` (normal equations), polished
+    by one Newton step.
+
+    Raises
+    ------
+    RiccatiError
+        If the iteration meets a singular matrix (eigenvalues on the imaginary
+        axis: no stabilising solution) or does not converge.
+    """
+    A = np.asarray(A, float)
+    Q = np.asarray(Q, float)
+    S = _gain_matrix(B, R) if S is None else S
+    n = A.shape[0]
+    N = 2 * n
+    Z = _hamiltonian_F(A, S, Q)
+    for k in range(1, maxiter + 1):
+        lu, piv, info = lapack.dgetrf(Z)
+        d = np.abs(np.diag(lu))
+        if info != 0 or not np.all(d > 0):  # singular: eigenvalues on the imaginary axis (the count says so)
+            _count_check(np.linalg.eigvals(_hamiltonian_F(A, S, Q)), n, np.abs(Z).max())
+            raise RiccatiError("the Hamiltonian has eigenvalues on the imaginary axis: no stabilising solution")
+        c = np.exp(-np.log(d).sum() / N)
+        Zi, info = lapack.dgetri(lu, piv)
+        Zn = 0.5 * (c * Z + Zi / c)
+        done = np.abs(Zn - Z).max() <= tol * np.abs(Zn).max()
+        Z = Zn
+        if done:
+            break
+    else:
+        raise RiccatiError(f"the sign-function iteration did not converge in {maxiter} steps")
+    M = np.vstack([Z[:n, n:], Z[n:, n:] + np.eye(n)])
+    rhs = -np.vstack([Z[:n, :n] + np.eye(n), Z[n:, :n]])
+    try:
+        P = np.linalg.solve(M.T @ M, M.T @ rhs)
+        P = _newton_step(0.5 * (P + P.T), A, S, Q)
+    except np.linalg.LinAlgError:
+        raise RiccatiError("no stabilising solution: the stable invariant subspace of the sign function is not "
+                           "the graph of a matrix; (A, B) is not stabilisable") from None
+    return P, k
+
+
+def _newton_step(P, A, S, Q):
+    """One Newton (Kleinman) step, the Lyapunov equation solved as a Kronecker system for small n."""
+    n = A.shape[0]
+    Ak = A - S @ P
+    Res = P @ A + A.T @ P - P @ S @ P + Q
+    if n <= 12:
+        Ident = np.eye(n)
+        K = np.kron(Ident, Ak.T) + np.kron(Ak.T, Ident)
+        X = np.linalg.solve(K, -Res.reshape(-1)).reshape(n, n)
+    else:
+        X = sla.solve_continuous_lyapunov(Ak.T, -Res)
+    return P + 0.5 * (X + X.T)
 
 
 def riccati_residual(P, A, B, Q, R) -> float:

@@ -43,7 +43,7 @@ PROBLEMS = {
 
 
 @pytest.mark.parametrize("name", list(PROBLEMS))
-@pytest.mark.parametrize("method", ["auto", "schur", "eigen"])
+@pytest.mark.parametrize("method", ["auto", "schur", "eigen", "sign"])
 def test_solution_matches_scipy(name, method):
     A, B, Q, R = PROBLEMS[name]
     Ps = sla.solve_continuous_are(A, B, Q, R)
@@ -66,7 +66,7 @@ def test_literal_eigenvector_method_breaks_on_repeated_eigenvalues_and_auto_does
     with pytest.raises(RiccatiError, match="linearly dependent"):
         solve_eigen(A, B, Q, R)
     Ps = sla.solve_continuous_are(A, B, Q, R)
-    for method in ("auto", "schur"):
+    for method in ("auto", "schur", "sign"):
         P = solve_care(A, B, Q, R, method)
         assert rel(P, Ps) < 1e-9
         assert riccati_residual(P, A, B, Q, R) < 1e-14
@@ -94,12 +94,12 @@ def test_random_stabilisable_problems_match_scipy(seed, n, m):
 def test_no_stabilising_solution_raises_a_specific_error():
     A = np.array([[1.0, 0.0], [0.0, 2.0]])
     B = np.array([[1.0], [0.0]])  # the second mode is unstable and uncontrollable
-    for method in ("auto", "schur", "eigen"):
+    for method in ("auto", "schur", "eigen", "sign"):
         with pytest.raises(RiccatiError, match="no stabilising solution.*not stabilisable"):
             solve_care(A, B, np.eye(2), np.eye(1), method)
     # an undamped, unobserved mode puts eigenvalues on the imaginary axis
     A = np.array([[0.0, 1.0], [-1.0, 0.0]])
-    for method in ("auto", "schur", "eigen"):
+    for method in ("auto", "schur", "eigen", "sign"):
         with pytest.raises(RiccatiError, match="0 eigenvalues with negative real part .4 on the imaginary axis.*2 are needed"):
             solve_care(A, np.zeros((2, 1)), np.zeros((2, 2)), np.eye(1), method)
 
