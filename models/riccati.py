@@ -210,9 +210,13 @@ ACCEPT_BELOW = 1e-11
 
 
 def _gain_matrix(B, R):
-    """``S = B R^-1 B^T`` (symmetric)."""
+    """``S = B R^-1 B^T`` (symmetric): a Cholesky solve when R is positive definite, as it must be."""
     B = np.asarray(B, float)
-    S = B @ np.linalg.solve(np.asarray(R, float), B.T)
+    R = np.asarray(R, float)
+    _, X, info = lapack.dposv(R, B.T)
+    if info != 0:
+        X = np.linalg.solve(R, B.T)  # not positive definite: the general solve (and its error if singular)
+    S = B @ X
     return 0.5 * (S + S.T)
 
 
@@ -257,12 +261,14 @@ def solve_real_eigen(A, S, Q):
     """
     n = A.shape[0]
     H = _hamiltonian_F(A, S, Q)
-    scale = max(np.abs(A).max(), np.abs(S).max(), np.abs(Q).max())
     wr, wi, _, vr, info = lapack.dgeev(H, compute_vl=0, overwrite_a=1)
-    if info != 0 or not np.all(np.isfinite(wr)):
+    if info != 0:
         return None
-    _count_check(wr, n, scale)
-    X = vr[:, wr < 0]
+    stable = wr < 0
+    # eigenvalues come in pairs +-lambda: exactly n with Re < 0, none near the axis, or no solution
+    if np.count_nonzero(stable) != n or np.abs(wr).min() <= 1e-12 * max(np.abs(wr).max(), 1.0):
+        _count_check(wr, n, max(np.abs(A).max(), np.abs(S).max(), np.abs(Q).max()))
+    X = vr[:, stable]
     lu, piv, info = lapack.dgetrf(X[:n].T)
     if info != 0:
         return None
