@@ -33,6 +33,12 @@ import json
 import os
 import sys
 
+# One BLAS thread: every matrix here is small (6 x 6 to 12 x 12), and OpenBLAS's worker threads only
+# contend for the cores (on a loaded 2-core machine the docking run was 5x slower with them). Set
+# before numpy is first imported; a value already in the environment wins.
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
 
 class UsageError(Exception):
     """Bad command-line input (exit status 2)."""

@@ -1,3 +1,9 @@
+import os
+
+# one BLAS thread, as the CLI uses (small matrices: threads only contend); before numpy is imported
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
 import pytest
 
 from fmus.build import build_all

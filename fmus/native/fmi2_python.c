@@ -144,6 +144,9 @@ static int ensure_python(const char *resources)
         char *home = config_value(resources, "home");
         if (home && !getenv("PYTHONHOME")) setenv("PYTHONHOME", home, 0);
         free(home);
+        /* one BLAS thread unless the host says otherwise: the FMUs' matrices are small and
+           OpenBLAS's worker threads only contend for the cores */
+        setenv("OPENBLAS_NUM_THREADS", "1", 0);
         py.Py_InitializeEx(0);
         PyGILState_STATE g = py.PyGILState_Ensure();
         PyObject *sys_path = py.PySys_GetObject("path"); /* borrowed */
