@@ -70,6 +70,10 @@ class ComponentSlave(Fmi2Slave):
         self._stale = True
         self._built = False
         self._failed = None
+        # inputs that some output depends on directly: only setting one of them makes the outputs stale
+        self._feedthrough = {d for v in comp.VARIABLES if v.causality == "output" for d in v.depends}
+        self._real_get = {}  # value reference -> (is output, getter without the refresh): get_real's fast path
+        self._output_vrs = set()
         for var in comp.VARIABLES:
             self._register(var)
         self._initial_values = {k: (v.copy() if isinstance(v, np.ndarray) else v) for k, v in self.c.values.items()}
@@ -89,6 +93,11 @@ class ComponentSlave(Fmi2Slave):
             if start is not None and var.causality != "output":
                 kw["start"] = start
             self.register_variable(cls(name, **kw), nested=False)
+            vr = self.vars[next(reversed(self.vars))].value_reference
+            if var.causality == "output":
+                self._output_vrs.add(vr)
+            if var.type == "Real":
+                self._real_get[vr] = self._raw_real_getter(var, i)
 
     def _accessors(self, var, i):
         c = self.c
@@ -127,10 +136,29 @@ class ComponentSlave(Fmi2Slave):
                 self._touched(var)
         return get, (None if out else set_)
 
+    def _raw_real_getter(self, var, i):
+        values, name = self.c.values, var.name
+        if not var.shape:
+            return lambda: float(values[name])
+        return lambda: float(values[name].flat[i])
+
+    def get_real(self, vrs):
+        """fmi2GetReal: outputs brought up to date once for the whole call, then read directly."""
+        fast = self._real_get
+        try:
+            getters = [fast[vr] for vr in vrs]
+        except (KeyError, TypeError):
+            return super().get_real(vrs)  # not Real, or no such variable: pythonfmu's own error
+        if not self._output_vrs.isdisjoint(vrs):
+            self._refresh()
+        return [g() for g in getters]
+
     def _touched(self, var):
         if var.causality == "parameter":
             self._built = False
-        self._stale = True
+            self._stale = True
+        elif var.causality != "input" or var.name in self._feedthrough:
+            self._stale = True
 
     # -- lifecycle -------------------------------------------------------------
     def setup_experiment(self, start_time, stop_time=None, tolerance=None):

@@ -79,6 +79,8 @@ class ComponentSlave3(Fmi3Slave):
         self._stale = True
         self._built = False
         self._failed = None
+        # as ComponentSlave: only inputs some output depends on make the outputs stale
+        self._feedthrough = {d for v in comp.VARIABLES if v.causality == "output" for d in v.depends}
         self._stepped = False  # no step taken and no state restored yet: the start time may still be set
         for var in comp.VARIABLES:
             self._register(var)

@@ -40,7 +40,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .quaternion import dcm, xi
+from .quaternion import cross, dcm, xi
 
 N_STATE = 10
 
@@ -76,12 +76,12 @@ def rhs(state, I_C, I_C_inv, I_T, I_T_inv, tau, tau_dist=(0.0, 0.0, 0.0),
     wC = D.T @ (w + wT)
     torque = np.asarray(tau, float) + np.asarray(tau_dist, float)
     H = I_C @ wC + np.asarray(h_w, float)
-    wCdot = I_C_inv @ (torque - np.cross(wC, H))
+    wCdot = I_C_inv @ (torque - cross(wC, H))
     if wT.any() or np.any(tau_T):
-        wTdot = I_T_inv @ (np.asarray(tau_T, float) - np.cross(wT, I_T @ wT))
+        wTdot = I_T_inv @ (np.asarray(tau_T, float) - cross(wT, I_T @ wT))
     else:
         wTdot = np.zeros(3)
-    wdot = D @ wCdot - np.cross(wT, w) - wTdot
+    wdot = D @ wCdot - cross(wT, w) - wTdot
     qdot = 0.5 * (xi(q) @ (D.T @ w))
     out = np.empty(N_STATE)
     out[0:4] = qdot

@@ -25,22 +25,24 @@ from __future__ import annotations
 
 import numpy as np
 
+from .quaternion import cross
+
 
 def lvlh_basis(r_T: np.ndarray, v_T: np.ndarray) -> np.ndarray:
     """Rotation matrix from ECI to LVLH: its rows are O_r, O_theta, O_h (eq. 63)."""
     r_T = np.asarray(r_T, dtype=float)
     v_T = np.asarray(v_T, dtype=float)
     o_r = r_T / np.linalg.norm(r_T)
-    h = np.cross(r_T, v_T)
+    h = cross(r_T, v_T)
     o_h = h / np.linalg.norm(h)
-    o_t = np.cross(o_h, o_r)
+    o_t = cross(o_h, o_r)
     return np.vstack((o_r, o_t, o_h))
 
 
 def lvlh_rate(r_T: np.ndarray, v_T: np.ndarray) -> np.ndarray:
     """Angular velocity of the LVLH frame w.r.t. ECI, in LVLH [rad/s]: [0, 0, h/r^2]."""
     r_T = np.asarray(r_T, dtype=float)
-    h = np.linalg.norm(np.cross(r_T, v_T))
+    h = np.linalg.norm(cross(r_T, v_T))
     return np.array([0.0, 0.0, h / float(r_T @ r_T)])
 
 
@@ -65,7 +67,7 @@ def relative_to_eci(r_T, v_T, rho, rhodot):
     rho = np.asarray(rho, dtype=float)
     rhodot = np.asarray(rhodot, dtype=float)
     r_C = np.asarray(r_T, dtype=float) + C.T @ rho
-    v_C = np.asarray(v_T, dtype=float) + C.T @ (rhodot + np.cross(w, rho))
+    v_C = np.asarray(v_T, dtype=float) + C.T @ (rhodot + cross(w, rho))
     return r_C, v_C
 
 
@@ -74,5 +76,5 @@ def eci_to_relative(r_T, v_T, r_C, v_C):
     C = lvlh_basis(r_T, v_T)
     w = lvlh_rate(r_T, v_T)
     rho = C @ (np.asarray(r_C, dtype=float) - np.asarray(r_T, dtype=float))
-    rhodot = C @ (np.asarray(v_C, dtype=float) - np.asarray(v_T, dtype=float)) - np.cross(w, rho)
+    rhodot = C @ (np.asarray(v_C, dtype=float) - np.asarray(v_T, dtype=float)) - cross(w, rho)
     return rho, rhodot

@@ -11,6 +11,13 @@ from __future__ import annotations
 import numpy as np
 
 
+def cross(a, b) -> np.ndarray:
+    """``a x b`` for 3-vectors, the same arithmetic as ``np.cross`` without its generality (hot paths)."""
+    a1, a2, a3 = np.asarray(a, float).tolist()
+    b1, b2, b3 = np.asarray(b, float).tolist()
+    return np.array([a2 * b3 - a3 * b2, a3 * b1 - a1 * b3, a1 * b2 - a2 * b1])
+
+
 def skew(a) -> np.ndarray:
     """Cross-product matrix (eq. 19): ``skew(a) @ b == cross(a, b)``."""
     return np.array([[0.0, -a[2], a[1]],

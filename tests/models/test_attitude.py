@@ -123,3 +123,12 @@ def test_plant_preserves_quaternion_norm_and_matches_direct_integration():
         assert abs(np.linalg.norm(plant.x_att[0:4]) - 1) < 1e-14
     ref = integrate_rel(attitude.pack_state(p.q0, p.w0), 300.0, I_ASYM, np.array(p.I_T), tau=tau)
     assert np.allclose(plant.x_att, ref.y[:, -1], atol=1e-8)
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.lists(st.floats(-1e8, 1e8), min_size=6, max_size=6))
+def test_cross_is_numpys_cross_bit_for_bit(v):
+    from models.quaternion import cross
+
+    a, b = np.array(v[:3]), np.array(v[3:])
+    assert np.array_equal(cross(a, b), np.cross(a, b))
