@@ -229,6 +229,10 @@ def _run(spec, mds, overrides, out_dir, stop_time, step, algorithm, progress, pl
         raise SystemSpecError([f"{spec.file}: no communication step: give --step"])
     if T is None:
         raise SystemSpecError([f"{spec.file}: no stop time: give --stop-time"])
+    t0 = spec.start_time or 0.0
+    if not T > t0:
+        what = f"--stop-time {T!r}" if stop_time is not None else f"stop time {T!r}"
+        raise SystemSpecError([f"{spec.file}: {what} s is not after the start time {t0!r} s"])
     algo = algorithm or spec.algorithm or "gauss-seidel"
     out_dir = out_dir or os.path.join("results", spec.name)
     if os.path.exists(out_dir) and not os.path.isdir(out_dir):

@@ -253,6 +253,9 @@ def read_system(path) -> SystemSpec:
             spec.start_time = _float(de.get("startTime"), "startTime", problems, display) or 0.0
         if de.get("stopTime") is not None:
             spec.stop_time = _float(de.get("stopTime"), "stopTime", problems, display)
+        if spec.stop_time is not None and spec.start_time is not None and not spec.stop_time > spec.start_time:
+            problems.append(f"{display}: DefaultExperiment stopTime {spec.stop_time!r} is not after startTime "
+                            f"{spec.start_time!r}")
     for a in root.findall("ssd:Annotations/ssc:Annotation", NS):
         if a.get("type") != ANNOTATION_TYPE:
             continue
