@@ -186,6 +186,14 @@ class KeplerOrbit:
             raise ParameterError("mu", self.mu, "must be > 0")
         if not (0.0 <= self.e <= E_MAX):
             raise ParameterError("e", self.e, f"eccentricity must be in [0, {E_MAX}]")
+        # the mean motion and the period must be representable (a ** 3 overflows beyond ~5e102 m)
+        try:
+            n = math.sqrt(self.mu / self.a ** 3)
+        except OverflowError:
+            n = 0.0
+        if not (math.isfinite(n) and n > 0.0 and math.isfinite(2.0 * math.pi / n)):
+            raise ParameterError("a", self.a, f"semi-major axis out of range for mu = {self.mu!r} "
+                                 "(mean motion not representable)")
 
     @classmethod
     def from_altitudes(cls, perigee_altitude: float, apogee_altitude: float,

@@ -14,6 +14,7 @@ each naming the file and the element.
 
 from __future__ import annotations
 
+import math
 import os
 import tempfile
 import zipfile
@@ -132,10 +133,14 @@ def _parse(path, display, problems, schema):
 
 def _float(text, what, problems, display):
     try:
-        return float(text)
+        v = float(text)
     except (TypeError, ValueError):
         problems.append(f"{display}: {what} = {text!r} is not a number")
         return None
+    if not math.isfinite(v):
+        problems.append(f"{display}: {what} = {text!r} is not a finite number")
+        return None
+    return v
 
 
 def _parameter_set(ps, origin):
@@ -264,6 +269,9 @@ def read_system(path) -> SystemSpec:
             continue
         if m.get("step") is not None:
             spec.step = _float(m.get("step"), "master step", problems, display)
+            if spec.step is not None and not spec.step > 0:
+                problems.append(f"{display}: master step = {m.get('step')!r} must be > 0")
+                spec.step = None
         spec.algorithm = m.get("algorithm")
         for r in m.findall(f"{{{RDV_NS}}}Rate"):
             cname, mult = r.get("component"), r.get("multiple")
