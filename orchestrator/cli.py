@@ -20,6 +20,11 @@ Subcommands
     Run a scenario as one process (plant + SDRE + actuator from ``models/``,
     no FMI): the baseline. Writes ``results.csv``, ``metrics.json`` and PNG
     plots into DIR and prints the metrics.
+``rendezvous bench [--quick] [--out DIR] [--item NAME ...]``
+    Measure: the SDRE solve, the master's overhead per step against raw ctypes,
+    fmpy, libcosim and Ecos, co-simulation against monolithic, and growth with
+    duration and FMU count. Writes ``bench.json`` and ``bench.md`` (``--quick``:
+    ``bench-quick.*``) into DIR (default ``bench/results``); see docs/performance.md.
 
 Exit status: 0 on success, 2 on bad input (with a one-line message per
 problem), 1 when a run fails. ``--debug`` shows the Python traceback.
@@ -121,6 +126,14 @@ def _parser() -> argparse.ArgumentParser:
     m.add_argument("--step", type=_positive("--step"), default=None, help="communication step [s]")
     m.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     m.add_argument("--quiet", action="store_true", help="no progress bar")
+    bn = sub.add_parser("bench", help="measure the SDRE solve, the master's overhead, co-simulation against "
+                                      "monolithic and growth; write bench.json and bench.md")
+    bn.add_argument("--quick", action="store_true", help="shorter runs, fewer repeats (a minute or two)")
+    bn.add_argument("--out", default=os.path.join("bench", "results"), help="output folder (default bench/results)")
+    bn.add_argument("--item", action="append", default=None,
+                    choices=["sdre", "master-overhead", "end-to-end", "growth"],
+                    help="run only this item (repeatable; default: all)")
+    bn.add_argument("--fmu-dir", default="build/fmus")
     return p
 
 
@@ -303,12 +316,39 @@ def _cmd_monolithic(args) -> int:
     return 0
 
 
+def _import_bench():
+    """The ``bench`` package (part of this project's distribution), or a clear error."""
+    import importlib
+
+    try:
+        return importlib.import_module("bench.runner")
+    except ModuleNotFoundError as exc:
+        if exc.name not in ("bench", "bench.runner"):
+            raise
+        raise UsageError("the bench package is not installed: reinstall this project "
+                         "(`pip install -e .` in its folder, as .ci/setup does)") from None
+
+
+def _cmd_bench(args) -> int:
+    if os.path.exists(args.out) and not os.path.isdir(args.out):
+        raise UsageError(f"--out {args.out}: exists and is not a folder")
+    runner = _import_bench()
+    doc = runner.run_bench(args.quick, args.out, args.fmu_dir, args.item, log=lambda m: print(m, file=sys.stderr))
+    for item, gs in doc["goals"].items():
+        for name, g in gs.items():
+            print(f"{item}: {name}: {_fmt(g['value'])} ({g['goal']}): {'met' if g['met'] else 'NOT met'}")
+    for item, err in doc["errors"].items():
+        print(f"rendezvous: error: bench item {item} failed: {err}", file=sys.stderr)
+    print(f"wrote {doc['files'][0]} and {doc['files'][1]}")
+    return 1 if doc["errors"] else 0
+
+
 def main(argv=None) -> int:
     parser = _parser()
     args = parser.parse_args(argv)
     handlers = {"scenarios": _cmd_scenarios, "run": _cmd_run, "validate": _cmd_validate, "build": _cmd_build,
                 "monolithic": _cmd_monolithic, "report": _cmd_report, "pack": _cmd_pack,
-                "crosscheck": _cmd_crosscheck}
+                "crosscheck": _cmd_crosscheck, "bench": _cmd_bench}
     try:
         return handlers[args.command](args)
     except KeyboardInterrupt:

@@ -7,6 +7,12 @@ methods (:meth:`FMUInstance.get_real`, :meth:`FMUInstance.get_values`,
 loops. FMI 2.0 co-simulation FMUs run on fmpy's ``FMU2Slave``, FMI 3.0 ones on
 its ``FMU3Slave``; for FMI 2.0 every call is the one the master always made.
 
+Raw calls (FMI 2.0): :meth:`FMUInstance.raw_get`, :meth:`FMUInstance.raw_set`
+and :meth:`FMUInstance.raw_do_step` return zero-argument callables bound to
+preallocated ctypes arrays, which call the FMU's C functions directly (no
+fmpy wrapper, no per-call allocation or argument conversion) and return the
+FMI status. The master's compiled loop is made of them.
+
 FMI 3.0, as mapped here: ``Float64`` is FMI 2.0's ``Real`` and ``Int32`` its
 ``Integer`` (:func:`base_type` gives the FMI 2.0/SSP type of any FMI type);
 there is no ``fmi3SetupExperiment``: :meth:`FMUInstance.setup_experiment` keeps
@@ -15,6 +21,8 @@ the start time, stop time and tolerance for ``fmi3EnterInitializationMode``.
 
 from __future__ import annotations
 
+import ctypes
+import functools
 import shutil
 from ctypes import byref
 
@@ -37,6 +45,8 @@ _ACCESSORS = {
     3: {**{t: t for t in FMI3_BASE_TYPES}, "Enumeration": "Int64", "Boolean": "Boolean", "String": "String"},
 }
 _PYTHON = {"Real": float, "Integer": int, "Enumeration": int, "Boolean": bool, "String": str}
+#: FMI 2.0 model-description type -> the C type of its values (fmi2Real, fmi2Integer, fmi2Boolean) for raw calls.
+RAW_CTYPES = {"Real": ctypes.c_double, "Integer": ctypes.c_int, "Enumeration": ctypes.c_int, "Boolean": ctypes.c_int}
 
 
 def base_type(typ: str) -> str:
@@ -82,6 +92,11 @@ class FMUInstance:
         Integer = Int32. They are fmpy's own bound methods (``getReal``/``getFloat64``...), so the
         hot loop makes no extra call; a failure raises fmpy's ``FMICallException``. Other types:
         :meth:`get_values`/:meth:`set_values`.
+    log : list of (status, category, message)
+        Every line the FMU logged.
+    call_log : list of (status, category, message)
+        The lines logged since it was last cleared (at the start of every :meth:`call`; a caller of
+        :meth:`raw_do_step` clears it before the call), for error messages.
     """
 
     def __init__(self, path, instance_name="instance", logging_on=True, unzipdir=None):
@@ -100,10 +115,12 @@ class FMUInstance:
         self.unzipdir = extract(self.path) if unzipdir is None else unzipdir
         self.variables = {v.name: v for v in self.md.modelVariables}
         self.log: list[tuple[str, str, str]] = []
+        self.call_log: list[tuple[str, str, str]] = []  # lines since call_log was last cleared (raw calls)
         self.time = None
         self.worst = "ok"  # worst status an FMI call returned: after error/fatal, FMI limits what may follow
         self._experiment = (None, 0.0, None)  # FMI 3.0: (tolerance, start, stop) for enterInitializationMode
         self._instantiated = False
+        self._raw = None  # FMI 2.0: (component pointer, {function name: C function}), made on first use
         if self.fmi_major == 2:
             self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self.unzipdir,
                                  modelIdentifier=cs.modelIdentifier, instanceName=instance_name)
@@ -139,9 +156,10 @@ class FMUInstance:
         self.get_boolean, self.set_boolean = self.fmu.getBoolean, self.fmu.setBoolean
 
     def _logger(self, env, instance, status, category, message):
-        self.log.append((STATUS.get(status, str(status)),
-                         category.decode("utf-8", "replace") if category else "",
-                         message.decode("utf-8", "replace") if message else ""))
+        line = (STATUS.get(status, str(status)), category.decode("utf-8", "replace") if category else "",
+                message.decode("utf-8", "replace") if message else "")
+        self.log.append(line)
+        self.call_log.append(line)
 
     def _logger3(self, env, status, category, message):
         self._logger(env, None, status, category, message)
@@ -182,10 +200,86 @@ class FMUInstance:
     def _call_name(self, kind, typ):
         return f"{self.fmi}{kind}{self.accessor(typ)}"
 
+    # -- raw FMI 2.0 calls for hot loops ----------------------------------------------------------------
+    def raw_supported(self, typ=None) -> bool:
+        """Whether :meth:`raw_get`/:meth:`raw_set` (for type ``typ``) and :meth:`raw_do_step` apply.
+
+        True for an instantiated FMI 2.0 FMU whose fmpy binding logs no FMI calls (fmpy's
+        ``fmiCallLogger`` is not set), and ``typ`` (if given) Real, Integer, Enumeration or Boolean.
+        """
+        return (self.fmi_major == 2 and self._instantiated and getattr(self.fmu, "fmiCallLogger", None) is None
+                and (typ is None or typ in RAW_CTYPES))
+
+    def _raw_function(self, name):
+        if self._raw is None:
+            if not self.raw_supported():
+                raise TypeError(f"{self.name}: raw calls need an instantiated FMI 2.0 FMU")
+            self._raw = (ctypes.c_void_p(self.fmu.component), {})
+        c, fns = self._raw
+        if name not in fns:
+            # a function object of our own (not fmpy's): no argtypes, so ctypes converts nothing; every
+            # argument is passed as a ctypes object of the exact C type (c_void_p, arrays, c_size_t, c_double)
+            f = self.fmu.dll[name]
+            f.restype = ctypes.c_int
+            fns[name] = f
+        return c, fns[name]
+
+    def raw_buffer(self, typ, n):
+        """A zeroed ctypes array of ``n`` values of model-description type ``typ`` (for :meth:`raw_get`)."""
+        return (RAW_CTYPES[typ] * n)()
+
+    def _raw_values(self, kind, typ, vrs, values):
+        if not self.raw_supported(typ):
+            raise TypeError(f"{self.name}: no raw {self.fmi}{kind} for type {typ}")
+        c, f = self._raw_function(f"fmi2{kind}{_ACCESSORS[2][typ]}")
+        n = len(vrs)
+        if len(values) != n or not isinstance(values, ctypes.Array) or values._type_ is not RAW_CTYPES[typ]:
+            raise TypeError(f"{self.name}: raw {kind}: expected a ctypes array of {n} {RAW_CTYPES[typ].__name__}")
+        return functools.partial(f, c, (ctypes.c_uint * n)(*vrs), ctypes.c_size_t(n), values)
+
+    def raw_get(self, typ, vrs, values):
+        """A callable ``() -> status`` that runs ``fmi2Get<typ>`` of ``vrs`` into the ctypes array ``values``.
+
+        ``values`` (from :meth:`raw_buffer`, or a view into a larger array) must stay alive while the
+        callable is used; the callable holds a reference to it. The status is the FMI 2.0 status
+        (0 ok, 1 warning, 2 discard, 3 error, 4 fatal); nothing is raised.
+        """
+        return self._raw_values("Get", typ, vrs, values)
+
+    def raw_set(self, typ, vrs, values):
+        """A callable ``() -> status`` that runs ``fmi2Set<typ>`` of ``vrs`` from the ctypes array ``values``."""
+        return self._raw_values("Set", typ, vrs, values)
+
+    def raw_do_step(self, time: ctypes.c_double, h: float):
+        """A callable ``() -> status`` that runs ``fmi2DoStep(time.value, h, fmi2True)``.
+
+        ``time`` is a ``ctypes.c_double`` the caller sets before each call (one
+        object for every FMU of a loop). Unlike :meth:`do_step`, it neither
+        updates :attr:`time` nor raises: the caller handles the status (see
+        :meth:`step_failed`). Lines the FMU logs go to :attr:`log` and to
+        :attr:`call_log`, which the caller clears before the call.
+        """
+        c, f = self._raw_function("fmi2DoStep")
+        return functools.partial(f, c, time, ctypes.c_double(h), 1)
+
+    def step_failed(self, status, t):
+        """The :class:`FMUCallError` for a raw ``fmi2DoStep`` from ``t`` that returned ``status`` (> 1).
+
+        Made as :meth:`do_step` makes it: the worst status is kept, the time is
+        ``t``, and the log lines are those of the failing call (:attr:`call_log`,
+        cleared before the call), else the last five.
+        """
+        st = STATUS.get(status, str(status))
+        if st in ("error", "fatal") and self.worst != "fatal":
+            self.worst = st
+        self.time = t
+        return FMUCallError(self.name, f"{self.fmi}DoStep", st, t, list(self.call_log) or self.log[-5:])
+
     # -- calls -----------------------------------------------------------------
     def call(self, fn, *args, name=None):
         """Call an fmpy method; raise :class:`FMUCallError` (with the log so far) on failure."""
         n0 = len(self.log)
+        self.call_log.clear()
         try:
             return fn(*args)
         except FMICallException as exc:
