@@ -1,0 +1,337 @@
+"""Monte Carlo campaigns: dispersion files, reproducible draws, dask vs serial, resume after a kill, failures recorded.
+
+The campaigns are short (paper-attitude-thrusters, 4 s, 10 runs) and include failure injection: the
+chaser mass is drawn from [-300, 1100] kg, so some runs are rejected by the plant FMU (negative mass).
+"""
+
+import argparse
+import csv
+import json
+import math
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from orchestrator import dispersion as dsp
+from orchestrator.montecarlo import (RUNS_FILE, EXECUTION_COLUMNS, CampaignError, add_parser, main_montecarlo,
+                                     plan_campaign, read_table, run_campaign)
+
+ROOT = Path(__file__).resolve().parents[2]
+SYSTEM = "paper-attitude-thrusters"
+STOP = "4"
+RUNS = 10
+SEED = 7
+
+# the paper's attitude dispersion, a mass range that reaches negative values, and a criterion that some runs miss
+DISPERSION = """
+description = "test: paper attitude dispersion, failure injection through the mass"
+[[variable]]
+name = "plant.chaser_mass"
+distribution = "uniform"
+low = -300.0
+high = 1100.0
+[[variable]]
+names = ["plant.I_C[1,1]", "plant.I_C[2,2]", "plant.I_C[3,3]"]
+distribution = "uniform"
+relative = 0.1
+[[variable]]
+names = ["plant.w0[1]", "plant.w0[2]", "plant.w0[3]"]
+distribution = "normal"
+relative = 0.05
+min = -0.01
+max = 0.01
+[[variable]]
+names = ["plant.tau_dist[1]", "plant.tau_dist[2]", "plant.tau_dist[3]"]
+distribution = "direction"
+magnitude = 1e-4
+[[success]]
+metric = "max_torque_Nm"
+max = 2.6
+"""
+
+
+def _parse(argv):
+    p = argparse.ArgumentParser()
+    add_parser(p.add_subparsers(dest="command"))
+    return p.parse_args(["montecarlo"] + argv)
+
+
+def _argv(out, fmu_dir, disp, *extra):
+    return [SYSTEM, "--runs", str(RUNS), "--seed", str(SEED), "--stop-time", STOP, "--dispersion", str(disp),
+            "--out", str(out), "--fmu-dir", str(fmu_dir), "--quiet", "--no-plots", *extra]
+
+
+def _table(out):
+    """The runs table as text cells, without the timing columns."""
+    with open(Path(out) / RUNS_FILE, newline="") as fh:
+        rows = list(csv.reader(fh))
+    keep = [i for i, c in enumerate(rows[0]) if c not in EXECUTION_COLUMNS]
+    return [[r[i] for i in keep] for r in rows]
+
+
+@pytest.fixture(scope="module")
+def disp_file(tmp_path_factory):
+    p = tmp_path_factory.mktemp("disp") / "test-dispersion.toml"
+    p.write_text(DISPERSION)
+    return p
+
+
+@pytest.fixture(scope="module")
+def serial(fmu_dir, disp_file, tmp_path_factory):
+    """The reference: the campaign run serially in this process."""
+    out = tmp_path_factory.mktemp("mc") / "serial"
+    t = time.perf_counter()
+    assert main_montecarlo(_parse(_argv(out, fmu_dir, disp_file, "--serial"))) == 0
+    print(f"\nserial campaign: {RUNS} runs in {time.perf_counter() - t:.1f} s")
+    return out
+
+
+# ----------------------------------------------------------------------------
+# Dispersion files
+# ----------------------------------------------------------------------------
+def test_shipped_file_is_the_default():
+    shipped = dsp.load(ROOT / "orchestrator" / "scenarios" / "dispersion-paper.toml")
+    assert shipped.data == dsp.default().data
+    assert dsp.default().columns({"position": True, "attitude": False})[:4] == [
+        "plant.chaser_mass", "plant.r0[1]", "plant.r0[2]", "plant.r0[3]"]
+    att = dsp.default().columns({"position": False, "attitude": True})
+    assert "plant.I_C[2,2]" in att and "plant.r0[1]" not in att
+    assert [c.metric for c in dsp.default().criteria({"position": False, "attitude": True})] == ["settling_time_s"]
+
+
+def test_json_and_toml_read_the_same(tmp_path):
+    import tomllib
+
+    p = tmp_path / "d.json"
+    p.write_text(json.dumps(tomllib.loads(DISPERSION)))
+    q = tmp_path / "d.toml"
+    q.write_text(DISPERSION)
+    assert dsp.load(p).data == dsp.load(q).data
+
+
+def test_errors_name_file_entry_key_and_value(tmp_path):
+    p = tmp_path / "bad.toml"
+    p.write_text("""
+colour = "blue"
+[[variable]]
+name = "plant.chaser_mass"
+distribution = "gaussian"
+[[variable]]
+name = "chaser_mass"
+distribution = "uniform"
+relative = -0.1
+[[variable]]
+names = ["plant.r0[1]"]
+distribution = "direction"
+magnitude = 1.0
+[[variable]]
+name = "plant.w0[1]"
+distribution = "uniform"
+low = 2.0
+high = 1.0
+std = 3.0
+[[success]]
+metric = "time_to_mars"
+""")
+    with pytest.raises(dsp.DispersionError) as e:
+        dsp.load(p)
+    text = "\n".join(e.value.problems)
+    for part in ("unknown top-level key 'colour'", "variable[0]: distribution = 'gaussian'",
+                 "variable[1]: name = 'chaser_mass': expected 'component.variable'", "relative = -0.1: must be >= 0",
+                 "variable[2]: a direction distribution needs at least 2 names",
+                 "variable[3]: key 'std' does not apply to a uniform", "low = 2.0 must be < high = 1.0",
+                 "success[0]: metric = 'time_to_mars'"):
+        assert part in text, (part, text)
+    assert all(str(p) in x for x in e.value.problems)
+    p.write_text("[[variable]\nname = 1")
+    with pytest.raises(dsp.DispersionError, match="not valid TOML"):
+        dsp.load(p)
+    (tmp_path / "d.yaml").write_text("x: 1")
+    with pytest.raises(dsp.DispersionError, match="unknown format '.yaml'"):
+        dsp.load(tmp_path / "d.yaml")
+
+
+def test_draws_depend_only_on_seed_and_run(disp_file):
+    d = dsp.load(disp_file)
+    nominal = {n: 520.0 for n in d.columns()} | {f"plant.w0[{i}]": w for i, w in
+                                                 enumerate((-0.005, 0.009, 0.002), 1)}
+    a = [d.sample(dsp.run_rng(SEED, i), nominal) for i in range(20)]
+    b = [d.sample(dsp.run_rng(SEED, i), nominal) for i in reversed(range(20))][::-1]
+    assert a == b  # any order, any subset: run i's draws are its own
+    assert a[3] != a[4] and a[3] != d.sample(dsp.run_rng(SEED + 1, 3), nominal)
+    for s in a:
+        assert -300.0 <= s["plant.chaser_mass"] <= 1100.0
+        assert all(468.0 <= s[f"plant.I_C[{i},{i}]"] <= 572.0 for i in (1, 2, 3))
+        assert all(-0.01 <= s[f"plant.w0[{i}]"] <= 0.01 for i in (1, 2, 3))
+        assert math.isclose(math.hypot(*(s[f"plant.tau_dist[{i}]"] for i in (1, 2, 3))), 1e-4, rel_tol=1e-12)
+    # bounds truncate: a normal far outside its bounds cannot be drawn, and says so
+    tight = dsp.from_dict({"variable": [{"name": "plant.x", "distribution": "normal", "mean": 0.0, "std": 1.0,
+                                         "min": 50.0, "max": 51.0}]}, "t")
+    with pytest.raises(dsp.DispersionError, match="no value within"):
+        tight.sample(dsp.run_rng(0, 0), {"plant.x": 0.0})
+
+
+def test_names_are_checked_against_the_system(fmu_dir, tmp_path):
+    bad = dsp.from_dict({"variable": [
+        {"name": "plnt.chaser_mass", "distribution": "uniform", "relative": 0.1},
+        {"name": "plant.chaser_mas", "distribution": "uniform", "relative": 0.1},
+        {"name": "plant.range", "distribution": "uniform", "relative": 0.1},
+        {"name": "plant.tau[1]", "distribution": "uniform", "relative": 0.1},
+        {"name": "plant.translation_model", "distribution": "uniform", "low": 0, "high": 1}]}, "bad.toml")
+    with pytest.raises(CampaignError) as e:
+        plan_campaign(SYSTEM, 2, 0, bad, tmp_path / "o", stop_time=2.0, fmu_dir=fmu_dir, log=lambda m: None)
+    text = "\n".join(e.value.problems)
+    for part in ("bad.toml: variable[0]: 'plnt.chaser_mass': no component 'plnt'",
+                 "no variable 'chaser_mas' (did you mean chaser_mass", "'plant.range': is an output",
+                 "'plant.tau[1]': is connected (its value comes from actuator.tau[1])",
+                 "'plant.translation_model': is Integer"):
+        assert part in text, (part, text)
+
+
+# ----------------------------------------------------------------------------
+# Campaigns
+# ----------------------------------------------------------------------------
+def test_serial_campaign_records_failures_and_summarises(serial):
+    header, rows = read_table(serial / RUNS_FILE)
+    assert [r["run"] for r in rows] == list(range(RUNS))
+    failed = [r for r in rows if r["status"] == "failed"]
+    done = [r for r in rows if r["status"] == "completed"]
+    assert failed and done, "the seed must give both (failure injection through a negative mass)"
+    for r in failed:
+        assert r["plant.chaser_mass"] < 0 and "chaser_mass" in r["error"] and "must be > 0" in r["error"]
+        assert r["success"] is False and r["torque_effort_Nms"] is None
+    for r in done:
+        assert r["plant.chaser_mass"] > 0 and r["error"] is None and r["torque_effort_Nms"] > 0
+        assert r["success"] == (r["max_torque_Nm"] <= 2.6)
+    s = json.loads((serial / "summary.json").read_text())
+    assert (s["runs"], s["finished"], s["failed"], s["completed"]) == (RUNS, RUNS, len(failed), len(done))
+    assert s["successes"] == sum(r["success"] for r in rows)
+    lo, hi = s["success_rate_ci95"]
+    assert lo <= s["success_rate"] <= hi
+    t = s["metrics"]["torque_effort_Nms"]
+    assert t["n"] == len(done) and t["min"] <= t["p5"] <= t["p50"] <= t["p95"] <= t["max"]
+    md = (serial / "summary.md").read_text()
+    assert "## Failures" in md and "rendezvous run" in md and "torque_effort_Nms" in md
+
+
+def test_two_worker_cluster_equals_serial(serial, fmu_dir, disp_file, tmp_path):
+    out = tmp_path / "dask2"
+    t = time.perf_counter()
+    assert main_montecarlo(_parse(_argv(out, fmu_dir, disp_file, "--workers", "2"))) == 0
+    print(f"\n2-worker LocalCluster campaign: {RUNS} runs in {time.perf_counter() - t:.1f} s (with start-up)")
+    assert _table(out) == _table(serial)
+    s = json.loads((out / "summary.json").read_text())
+    assert s["execution"]["mode"] == "local-cluster" and s["execution"]["workers"] == 2
+
+
+def test_killed_campaign_resumes_to_the_same_table(serial, fmu_dir, disp_file, tmp_path):
+    """SIGKILL a 2-worker campaign (client and workers) once rows are on disk; resume on another cluster."""
+    from distributed import LocalCluster
+
+    out = tmp_path / "killed"
+    cmd = [sys.executable, "-m", "orchestrator.montecarlo", *_argv(out, fmu_dir, disp_file, "--workers", "2")]
+    import tempfile
+
+    tmp = Path(tempfile.gettempdir())
+    cached = set(tmp.glob("rdv-montecarlo-*.ssp")) | set(tmp.glob("rdv_mc_run_*"))  # what the workers leave
+    proc = subprocess.Popen(cmd, cwd=ROOT, start_new_session=True, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE)
+    csv_path = out / RUNS_FILE
+    n = 0
+    deadline = time.monotonic() + 120
+    try:
+        while time.monotonic() < deadline and proc.poll() is None:
+            if csv_path.exists():
+                n = csv_path.read_bytes().count(b"\n") - 1
+                if n >= 3:
+                    break
+            time.sleep(0.02)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)  # the campaign's client and its worker processes
+        proc.wait()
+    for p in (set(tmp.glob("rdv-montecarlo-*.ssp")) | set(tmp.glob("rdv_mc_run_*"))) - cached:
+        if p.is_dir():  # killed workers cannot remove theirs
+            shutil.rmtree(p)
+        else:
+            p.unlink()
+    assert proc.returncode == -signal.SIGKILL, proc.stderr.read().decode()[-2000:]
+    n = csv_path.read_bytes().count(b"\n") - 1
+    assert 3 <= n < RUNS, n
+    with open(csv_path, "ab") as fh:  # and a line cut by the crash
+        fh.write(b"99,7,completed,tr")
+    # resume on an existing cluster (--scheduler): different execution, same table
+    with LocalCluster(n_workers=1, threads_per_worker=1, dashboard_address=None) as cluster:
+        args = _parse(_argv(out, fmu_dir, disp_file, "--scheduler", cluster.scheduler_address))
+        assert main_montecarlo(args) == 0
+    assert _table(out) == _table(serial)
+    s = json.loads((out / "summary.json").read_text())
+    assert s["execution"]["runs_resumed"] == n and s["execution"]["runs_this_session"] == RUNS - n
+
+
+def test_interrupt_then_resume_then_extend(serial, fmu_dir, disp_file, tmp_path):
+    out = tmp_path / "interrupted"
+    res = run_campaign(SYSTEM, RUNS, SEED, str(disp_file), out, serial=True, stop_time=float(STOP), fmu_dir=fmu_dir,
+                       progress=False, plots=False, log=lambda m: None, _stop_after=4)
+    assert res.interrupted and not res.complete and len(res.rows) == 4
+    assert json.loads((out / "summary.json").read_text())["complete"] is False
+    assert main_montecarlo(_parse(_argv(out, fmu_dir, disp_file, "--serial"))) == 0
+    assert _table(out) == _table(serial)
+    # more runs later: only the new ones run, the first RUNS rows are unchanged
+    more = _argv(out, fmu_dir, disp_file, "--serial")
+    more[more.index(str(RUNS))] = str(RUNS + 2)
+    assert main_montecarlo(_parse(more)) == 0
+    assert _table(out)[: RUNS + 1] == _table(serial)
+    assert len(_table(out)) == RUNS + 3
+
+
+def test_retry_failed_runs_them_again(serial, fmu_dir, disp_file, tmp_path):
+    out = tmp_path / "retry"
+    shutil.copytree(serial, out)
+    res = run_campaign(SYSTEM, RUNS, SEED, str(disp_file), out, serial=True, stop_time=float(STOP), fmu_dir=fmu_dir,
+                       progress=False, plots=False, retry_failed=True, log=lambda m: None)
+    failed = [r["run"] for r in res.rows if r["status"] == "failed"]
+    assert res.complete and res.summary["execution"]["runs_this_session"] == len(failed) > 0
+    assert _table(out) == _table(serial)  # a deterministic failure fails again, identically
+
+
+def test_riccati_and_invalid_value_failures_are_rows(fmu_dir, tmp_path):
+    """No stabilising Riccati solution (controller weights 0) and a NaN value: failed rows, campaign complete."""
+    d = dsp.from_dict({"variable": [{"names": ["controller.Q_q", "controller.Q_w"], "distribution": "fixed",
+                                     "value": 0.0},
+                                    {"name": "plant.chaser_mass", "distribution": "uniform", "relative": 0.1}]},
+                      "riccati")
+    res = run_campaign(SYSTEM, 2, 0, d, tmp_path / "ric", serial=True, stop_time=1.0, fmu_dir=fmu_dir,
+                       progress=False, plots=True, log=lambda m: None)
+    assert res.complete and [r["status"] for r in res.rows] == ["failed", "failed"]
+    assert all("RiccatiError" in r["error"] and "no stabilising solution" in r["error"] for r in res.rows)
+    assert res.summary["failure_kinds"] and (tmp_path / "ric" / "summary.md").exists()
+    d = dsp.from_dict({"variable": [{"name": "plant.chaser_mass", "distribution": "fixed", "value": math.nan}]},
+                      "nan")
+    res = run_campaign(SYSTEM, 1, 0, d, tmp_path / "nan", serial=True, stop_time=1.0, fmu_dir=fmu_dir,
+                       progress=False, plots=False, log=lambda m: None)
+    assert res.rows[0]["status"] == "failed" and "not a finite number" in res.rows[0]["error"]
+
+
+def test_a_different_campaign_in_the_same_folder_is_refused(serial, fmu_dir, disp_file, tmp_path):
+    out = tmp_path / "copy"
+    shutil.copytree(serial, out)
+    argv = _argv(out, fmu_dir, disp_file, "--serial")
+    argv[argv.index(str(SEED))] = str(SEED + 1)
+    with pytest.raises(CampaignError, match="holds a different campaign: seed: 7 -> 8"):
+        main_montecarlo(_parse(argv))
+    r = subprocess.run([sys.executable, "-m", "orchestrator.montecarlo", *argv], cwd=ROOT, capture_output=True,
+                       text=True)
+    assert r.returncode == 2 and "holds a different campaign" in r.stderr
+    bad = tmp_path / "bad.json"
+    bad.write_text('{"variable": [{"name": "plant.chaser_mass", "distribution": "uniform"}]}')
+    argv = _argv(tmp_path / "x", fmu_dir, bad, "--serial")
+    r = subprocess.run([sys.executable, "-m", "orchestrator.montecarlo", *argv], cwd=ROOT, capture_output=True,
+                       text=True)
+    assert r.returncode == 2 and f"{bad}: variable[0]: a uniform distribution needs" in r.stderr, r.stderr
