@@ -209,7 +209,8 @@ class ComponentSlave(Fmi2Slave):
             self._fail(f"{type(exc).__name__}: {exc}", f"doStep at t = {current_time!r}")
             return False
         self._time = current_time + step_size
-        self._stale = True
+        if not self.c.OUTPUTS_KEPT_OVER_STEP:
+            self._stale = True
         return True
 
     def reset(self):

@@ -163,6 +163,12 @@ class Component:
             raise ParameterError(name, a.tolist(), "must be finite")
         return a
 
+    #: True when :meth:`step` changes nothing the outputs depend on (the outputs are a function of the
+    #: inputs and parameters, as for the controllers and the ideal thrusters): an FMU then keeps its
+    #: outputs over a step instead of computing them again (for the SDRE controller: one Riccati solve
+    #: per step, as in the monolithic run, not two).
+    OUTPUTS_KEPT_OVER_STEP = False
+
     # lifecycle, overridden
     def initialize(self, t0: float = 0.0):
         self.initialized = True
@@ -313,6 +319,7 @@ _CONTROLLER_PARAMS = (
 
 class _ControllerBase(Component):
     DEFAULT_EXPERIMENT = (0.0, 10.0, 1.0)
+    OUTPUTS_KEPT_OVER_STEP = True  # sample-and-hold: the command changes only with the inputs
 
     def weights(self):
         qr, qv = self.param("Q_r", nonneg=True), self.param("Q_v", nonneg=True)
@@ -534,6 +541,7 @@ class ThrusterComponent(Component):
     DESCRIPTION = "Ideal attitude thrusters: the commanded torque, clipped per axis; no wheel momentum."
     DEFAULT_EXPERIMENT = (0.0, 10.0, 0.1)
     VARIABLES = (P("tau_max", (), "N.m", 0.0, "per-axis torque limit (0 = unlimited)"),) + ACTUATOR_PORTS
+    OUTPUTS_KEPT_OVER_STEP = True  # no state: tau is the clipped tau_cmd
 
     def initialize(self, t0=0.0):
         self.thr = ThrusterActuator(self.param("tau_max", nonneg=True))

@@ -14,6 +14,8 @@ Subcommands
     Run the packed system in other FMI tools (libcosim, Ecos in process, Ecos'
     native ``ecos`` program, fmpy) and print their largest differences from
     this master's Jacobi and Gauss-Seidel runs.
+``rendezvous montecarlo SYSTEM --runs N --seed S [--dispersion FILE] [--workers K | --scheduler ADDRESS | --serial] [--out DIR]``
+    A dispersion campaign on dask.distributed (docs/montecarlo.md); re-running resumes.
 ``rendezvous build [--out DIR]``
     Build every FMU (default DIR ``build/fmus``).
 ``rendezvous monolithic SCENARIO [--out DIR] [--stop-time T] [--step H]``
@@ -134,6 +136,9 @@ def _parser() -> argparse.ArgumentParser:
                     choices=["sdre", "master-overhead", "end-to-end", "growth"],
                     help="run only this item (repeatable; default: all)")
     bn.add_argument("--fmu-dir", default="build/fmus")
+    from .montecarlo import add_parser as _montecarlo_parser
+
+    _montecarlo_parser(sub)
     return p
 
 
@@ -167,7 +172,8 @@ def _cmd_run(args) -> int:
     print("results: " + ", ".join(out.files[:2]) + (f", {len(out.files) - 2} plots" if len(out.files) > 2 else ""))
     if res.status == "failed":
         print(f"rendezvous: error: the run failed: {res.error}", file=sys.stderr)
-        print(f"rendezvous: results up to t = {res.end_time:g} s are in {out.files[0]}", file=sys.stderr)
+        if os.path.exists(out.files[0]):
+            print(f"rendezvous: results up to t = {res.end_time:g} s are in {out.files[0]}", file=sys.stderr)
         return 1
     if res.status == "interrupted":
         print(f"rendezvous: {res.error}; results so far are in {out.files[0]}", file=sys.stderr)
@@ -221,6 +227,12 @@ def _cmd_crosscheck(args) -> int:
     if args.out:
         print(f"wrote {os.path.join(args.out, 'crosscheck.json')}")
     return 1 if failed else 0
+
+
+def _cmd_montecarlo(args) -> int:
+    from .montecarlo import main_montecarlo
+
+    return main_montecarlo(args)
 
 
 def _cmd_report(args) -> int:
@@ -348,7 +360,7 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     handlers = {"scenarios": _cmd_scenarios, "run": _cmd_run, "validate": _cmd_validate, "build": _cmd_build,
                 "monolithic": _cmd_monolithic, "report": _cmd_report, "pack": _cmd_pack,
-                "crosscheck": _cmd_crosscheck, "bench": _cmd_bench}
+                "crosscheck": _cmd_crosscheck, "montecarlo": _cmd_montecarlo, "bench": _cmd_bench}
     try:
         return handlers[args.command](args)
     except KeyboardInterrupt:

@@ -180,7 +180,7 @@ def prepare(system, sets=(), replaces=(), fmu_dir=DEFAULT_FMU_DIR, log=None):
     SystemSpecError
         With every problem found, from all the steps together.
     """
-    from .validate import parse_binding
+    from .validate import check_parameters, parse_binding
 
     log = log or (lambda m: print(m, file=sys.stderr))
     spec = load(system)
@@ -210,6 +210,8 @@ def prepare(system, sets=(), replaces=(), fmu_dir=DEFAULT_FMU_DIR, log=None):
             mds = validate(spec, overrides)
         except SystemSpecError as exc:
             problems += exc.problems
+        else:
+            problems += check_parameters(spec, mds, overrides)
     except BaseException:
         spec.cleanup()
         raise

@@ -15,6 +15,8 @@ import math
 import zipfile
 from pathlib import Path
 
+import numpy as np
+
 from fmpy import read_model_description
 
 from .fmu import base_type
@@ -225,6 +227,53 @@ def replace_component(spec: SystemSpec, name: str, source: str, warn, label=None
                 problems.append(f"--replace {name}={label}: the new FMU has no port {conn!r}, "
                                 f"which the system connects ({c})")
     spec.components[name] = new
+    return problems
+
+
+def check_parameters(spec: SystemSpec, mds: dict, overrides: dict | None = None) -> list[str]:
+    """This project's own parameter checks, in this process, before any FMU is instantiated.
+
+    For every component whose FMU is one of this project's (its model name is
+    in :data:`models.components.COMPONENTS` and it declares exactly that
+    component's variables), the component is built here with the system's
+    bindings and ``--set`` values, as the FMU would build it on leaving
+    initialisation mode. Returns one problem per component that rejects its
+    parameters (naming the parameter and the value), so that all of them are
+    reported together and nothing is run. Other FMUs check their own
+    parameters when they are initialised.
+    """
+    from models.components import COMPONENTS
+    from models.errors import ParameterError
+
+    problems = []
+    overrides = overrides or {}
+    for name, comp in spec.components.items():
+        md = mds.get(name)
+        cls = COMPONENTS.get(getattr(md, "modelName", None))
+        if cls is None:
+            continue
+        elements = {e: (v, i) for v in cls.VARIABLES for i, e in enumerate(v.element_names())}
+        vs = {v.name: v for v in md.modelVariables}
+        if set(vs) - {"time"} != set(elements):
+            continue  # same name, other variables: not our build of it
+        c = cls()
+        values = {k: p.value for k, p in comp.parameters.items()}
+        values.update(overrides.get(name, {}))
+        try:
+            for elem, text in values.items():
+                var, i = elements[elem]
+                x = convert(vs[elem], text, f"{name}.{elem}")
+                if var.shape:
+                    a = np.array(c.values[var.name], dtype=float if var.type == "Real" else object)
+                    a.reshape(-1)[i] = x
+                    c.values[var.name] = a
+                else:
+                    c.values[var.name] = np.array(float(x)) if var.type == "Real" else x
+            c.initialize(spec.start_time or 0.0)
+        except ParameterError as exc:
+            problems.append(f"{spec.file}: component {name!r} ({md.modelName}): {exc}")
+        except Exception:  # noqa: BLE001 - anything else is the FMU's to report when it initialises
+            continue
     return problems
 
 
