@@ -91,10 +91,11 @@ RUNNERS = {"sdre": _sdre, "master-overhead": _master_overhead, "end-to-end": _en
 
 def goals(items: dict) -> dict:
     """``{item: {goal: {"value", "goal", "met"}}}`` from the measured rows."""
-    from . import endtoend, growth, master_overhead
+    from . import endtoend, growth, master_overhead, sdre
 
     out = {}
-    for item, mod in (("master-overhead", master_overhead), ("end-to-end", endtoend), ("growth", growth)):
+    for item, mod in (("sdre", sdre), ("master-overhead", master_overhead), ("end-to-end", endtoend),
+                      ("growth", growth)):
         if items.get(item):
             out[item] = mod.goals(items[item])
     return out

@@ -114,3 +114,23 @@ def main():  # pragma: no cover - a quick look from the command line
 
 if __name__ == "__main__":
     main()
+
+
+#: The issue's goal: at least this many times faster than scipy, at a residual no worse than scipy's.
+GOAL_SPEEDUP = 20.0
+
+
+def goals(rows) -> dict:
+    """Per case: ours at least :data:`GOAL_SPEEDUP` times faster than scipy, residual no worse than scipy's."""
+    out = {}
+    by = {(r["case"], r["impl"]): r for r in rows if r.get("item") == "sdre"}
+    for case in dict.fromkeys(c for c, _ in by):
+        ours, sp = by.get((case, "ours")), by.get((case, "scipy"))
+        if not ours or not sp or ours.get("error") or sp.get("error"):
+            continue
+        fast = ours["scipy_over_this"]
+        out[f"{case}: >= {GOAL_SPEEDUP:g}x faster than scipy"] = {
+            "value": fast, "goal": f">= {GOAL_SPEEDUP:g}", "met": fast >= GOAL_SPEEDUP}
+        out[f"{case}: residual no worse than scipy's"] = {
+            "value": ours["residual"], "goal": f"<= {sp['residual']:.3g}", "met": ours["residual"] <= sp["residual"]}
+    return out
