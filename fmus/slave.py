@@ -73,6 +73,7 @@ class ComponentSlave(Fmi2Slave):
         # inputs that some output depends on directly: only setting one of them makes the outputs stale
         self._feedthrough = {d for v in comp.VARIABLES if v.causality == "output" for d in v.depends}
         self._real_get = {}  # value reference -> (is output, getter without the refresh): get_real's fast path
+        self._real_set = {}  # Real input's value reference -> (name, flat index or None, feedthrough): set_real's
         self._output_vrs = set()
         for var in comp.VARIABLES:
             self._register(var)
@@ -98,6 +99,8 @@ class ComponentSlave(Fmi2Slave):
                 self._output_vrs.add(vr)
             if var.type == "Real":
                 self._real_get[vr] = self._raw_real_getter(var, i)
+                if var.causality == "input":
+                    self._real_set[vr] = (var.name, i if var.shape else None, var.name in self._feedthrough)
 
     def _accessors(self, var, i):
         c = self.c
@@ -152,6 +155,24 @@ class ComponentSlave(Fmi2Slave):
         if not self._output_vrs.isdisjoint(vrs):
             self._refresh()
         return [g() for g in getters]
+
+    def set_real(self, vrs, values):
+        """fmi2SetReal: inputs written straight into the component's arrays (pythonfmu's loop for anything else)."""
+        fast = self._real_set
+        try:
+            targets = [fast[vr] for vr in vrs]
+        except (KeyError, TypeError):
+            return super().set_real(vrs, values)  # parameters, outputs, unknown references: pythonfmu's path
+        store = self.c.values
+        stale = False
+        for (name, i, feedthrough), x in zip(targets, values):
+            if i is None:
+                store[name] = np.array(float(x))
+            else:
+                store[name].flat[i] = float(x)
+            stale = stale or feedthrough
+        if stale:
+            self._stale = True
 
     def _touched(self, var):
         if var.causality == "parameter":
@@ -227,6 +248,10 @@ class ComponentSlave(Fmi2Slave):
     def _fmi(self, name, args):
         """Run FMI call ``name``; return ``(status, value)``, never raise (errors are logged)."""
         try:
+            if name == "get_real":  # the calls of every step first
+                return 0, self.get_real(*args)
+            if name == "set_real":
+                return 0, self.set_real(*args)
             if name == "setup_experiment":
                 tol_def, tol, start, stop_def, stop = args
                 self.setup_experiment(start, stop if stop_def else None, tol if tol_def else None)

@@ -244,9 +244,9 @@ def simulate(sc: Scenario, progress=None) -> SimulationResult:
     t_arr = np.zeros(N)
     na = 10
 
-    def coupled(t, z, tau_cmd):
+    def coupled(t, z, tau_cmd, req):
         xa, xw_ = z[:na], z[na:]
-        dxw, hdot, _ = actuator.wheel_rates(xw_, tau_cmd)
+        dxw, hdot, _ = actuator.wheel_rates(xw_, tau_cmd, req)
         tau_b = -(actuator.G @ hdot)
         h_w = actuator.G @ xw_[: actuator.n]
         return np.concatenate((plant.attitude_rhs(t, xa, tau_b, tau_dist, h_w), dxw))
@@ -285,7 +285,8 @@ def simulate(sc: Scenario, progress=None) -> SimulationResult:
             plant.do_step(t, h, F=F, F_dist=F_dist, attitude_=False)
         if wheels:
             z = np.concatenate((plant.x_att, xw))
-            z = int_aw.integrate(lambda tt, zz: coupled(tt, zz, tau_cmd), t, z, t + h)
+            req = actuator.request(tau_cmd)  # held over the step: one request, not one per evaluation
+            z = int_aw.integrate(lambda tt, zz: coupled(tt, zz, tau_cmd, req), t, z, t + h)
             plant.x_att = z[:na]
             plant.x_att[0:4] /= np.linalg.norm(plant.x_att[0:4])
             xw = z[na:]

@@ -138,13 +138,25 @@ class Component:
 
     def check_inputs(self, t):
         """Raise :class:`NonFiniteError` naming the first NaN or infinite input."""
-        for v in self.VARIABLES:
-            if v.causality == "input" and v.type == "Real":
-                a = self.values[v.name]
+        values = self.values
+        for v in self._real_inputs():
+            a = values[v.name]
+            # a finite sum is the common case (one call per input); a NaN or infinity makes it non-finite,
+            # and so may an overflow, which the element-wise check then clears
+            if not math.isfinite(a.sum()):
                 if not np.all(np.isfinite(a)):
                     name, x = next((n, float(x)) for n, x in zip(v.element_names(), a.reshape(-1))
                                    if not math.isfinite(x))
                     raise NonFiniteError(f"input {name} = {x!r} is not finite at t = {t!r}")
+
+    @classmethod
+    def _real_inputs(cls):
+        """The Real inputs (computed once per class)."""
+        got = cls.__dict__.get("_REAL_INPUTS")
+        if got is None:
+            got = tuple(v for v in cls.VARIABLES if v.causality == "input" and v.type == "Real")
+            cls._REAL_INPUTS = got
+        return got
 
     def param(self, name, positive=False, nonneg=False):
         """A scalar Real parameter, validated."""
@@ -524,7 +536,11 @@ class ReactionWheelComponent(Component):
 
     def step(self, t, h):
         cmd = np.array(self.values["tau_cmd"], dtype=float)
-        self.x = self.integrator.integrate(lambda tt, x: self.rw.rhs(x, cmd), t, self.x, t + h)
+        if self.rw.piecewise_linear:  # ideal motor, no friction: the exact solution, in closed form
+            self.x = self.rw.advance(self.x, cmd, h)
+            return
+        req = self.rw.request(cmd)
+        self.x = self.integrator.integrate(lambda tt, x: self.rw.rhs(x, cmd, req), t, self.x, t + h)
 
     def get_state(self):
         return {"x": _arr(self.x), "h": self.integrator.h}

@@ -175,12 +175,17 @@ class ReactionWheelAssembly:
         clipped = bool(np.any(np.abs(u) > tm))
         return np.clip(u, -tm, tm), clipped
 
-    def wheel_rates(self, x, tau_cmd) -> tuple[np.ndarray, np.ndarray, bool]:
-        """``(dx/dt, hdot, saturated)`` for the state ``x`` and command ``tau_cmd``."""
+    def wheel_rates(self, x, tau_cmd, request=None) -> tuple[np.ndarray, np.ndarray, bool]:
+        """``(dx/dt, hdot, saturated)`` for the state ``x`` and command ``tau_cmd``.
+
+        ``request``: :meth:`request` of ``tau_cmd`` when the caller has it already
+        (the command is held over a step: one request per step, not one per
+        right-hand-side evaluation).
+        """
         p = self.p
         n = self.n
         h = x[:n]
-        u, sat = self.request(tau_cmd)
+        u, sat = self.request(tau_cmd) if request is None else request
         if self.has_lag:
             m = x[n:]
             mdot = (u - m) / p.time_constant
@@ -198,9 +203,32 @@ class ReactionWheelAssembly:
             return np.concatenate((hdot, mdot)), hdot, sat
         return hdot, hdot, sat
 
-    def rhs(self, x, tau_cmd) -> np.ndarray:
+    def rhs(self, x, tau_cmd, request=None) -> np.ndarray:
         """Time derivative of the wheel state."""
-        return self.wheel_rates(x, tau_cmd)[0]
+        return self.wheel_rates(x, tau_cmd, request)[0]
+
+    @property
+    def piecewise_linear(self) -> bool:
+        """True for an ideal motor without friction: with the command held, each wheel's momentum then
+        changes at a constant rate until it reaches its limit, and :meth:`advance` is exact."""
+        return not self.has_lag and not self.p.viscous and not self.p.coulomb
+
+    def advance(self, x, tau_cmd, dt) -> np.ndarray:
+        """The wheel state ``dt`` seconds on with ``tau_cmd`` held, in closed form (needs :attr:`piecewise_linear`).
+
+        Each wheel's momentum moves at its clipped request ``u_i`` (eq. 62) and
+        stops at ``+-h_max`` when it gets there moving outwards (the motor torque
+        is cut at the limit, as in :meth:`wheel_rates`); a wheel already beyond
+        its limit moves back only when ``u_i`` points inwards. This is the exact
+        solution of :meth:`rhs` over the step, not an approximation.
+        """
+        if not self.piecewise_linear:
+            raise ValueError("advance: the closed form needs an ideal motor without friction")
+        u, _ = self.request(tau_cmd)
+        h = np.asarray(x, dtype=float)[: self.n]
+        hm = self.p.h_max
+        end = h + u * dt
+        return np.where(u > 0, np.minimum(end, np.maximum(h, hm)), np.maximum(end, np.minimum(h, -hm)))
 
     def outputs(self, x, tau_cmd) -> tuple[np.ndarray, np.ndarray, bool]:
         """``(tau, h_w, saturated)``: body torque -G hdot [N.m], momentum G h [N.m.s], flag."""

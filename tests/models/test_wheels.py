@@ -232,6 +232,42 @@ def test_pyramid_wheel_at_limit_is_cut_others_still_work():
     assert hdot[0] < 0.0 and sat is False
 
 
+
+# --------------------------------------------------------------------------- closed form over a held step
+
+
+def test_advance_hand_values_into_and_out_of_the_limit():
+    rwa = ReactionWheelAssembly(hr12())  # tau_max 0.2 N.m, h_max 12 N.m.s, ideal motor
+    assert rwa.piecewise_linear
+    cmd = np.array([-0.2, 0.1, 0.0])  # wheel rates +0.2, -0.1, 0 N.m (hdot = -G+ tau)
+    x = rwa.advance(np.array([11.0, 0.5, 3.0]), cmd, 10.0)
+    assert x.tolist() == [12.0, -0.5, 3.0]  # wheel 1 stops at h_max after 5 s
+    x = rwa.advance(np.array([12.0, -12.0, 0.0]), -cmd, 10.0)  # back out of the limit, and into the other
+    np.testing.assert_allclose(x, [10.0, -11.0, 0.0], atol=1e-15)
+    x = rwa.advance(np.array([13.0, -12.5, 0.0]), cmd, 1.0)  # beyond the limit, pushed further: held
+    assert x.tolist() == [13.0, -12.5, 0.0]
+
+
+@SETTINGS
+@given(st.lists(st.floats(-14.0, 14.0), min_size=3, max_size=3), st.lists(st.floats(-0.5, 0.5), min_size=3,
+       max_size=3), st.floats(0.01, 40.0))
+def test_advance_is_the_exact_solution_of_rhs(h0, cmd, dt):
+    """The closed form against an independent integration of :meth:`rhs` (scipy, tight tolerances)."""
+    rwa = ReactionWheelAssembly(hr12())
+    x0 = np.array(h0)
+    sol = solve_ivp(lambda t, x: rwa.rhs(x, cmd), (0.0, dt), x0, method="LSODA", rtol=1e-10, atol=1e-10,
+                    max_step=dt / 200)
+    np.testing.assert_allclose(rwa.advance(x0, cmd, dt), sol.y[:, -1], atol=2e-6 * max(1.0, dt))
+
+
+def test_advance_refuses_lag_and_friction():
+    for p in (hr12(with_friction=True), hr0610(time_constant=0.05)):
+        rwa = ReactionWheelAssembly(p)
+        assert not rwa.piecewise_linear
+        with pytest.raises(ValueError, match="closed form"):
+            rwa.advance(rwa.initial_state(), np.zeros(3), 0.1)
+
+
 # --------------------------------------------------------------------------- pyramid allocation
 
 
