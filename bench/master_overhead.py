@@ -255,7 +255,8 @@ def ours_pair(spec, mds, n: int, algorithm: str = "gauss-seidel", record: bool =
     if res.status != "completed":
         raise BenchRunError(f"this master ({algorithm}): {res.status}: {res.error}")
     if record:
-        x, y = rec.rows[-1][rec.names.index("integrator.x") + 1], rec.rows[-1][rec.names.index("gain.y") + 1]
+        last = rec.rows[-1]
+        x, y = last[rec.names.index("integrator.x") + 1], last[rec.names.index("gain.y") + 1]
     else:
         x, y = last.x, last.y
     return wall, x, y

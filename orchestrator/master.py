@@ -106,9 +106,14 @@ class Recorder(Observer):
     """Records outputs (all by default, or a selection) every ``decimation`` macro steps.
 
     Rows are written to ``path`` (CSV, first column ``time``, then
-    ``component.variable``) as they come, flushed regularly, so that a run that
-    fails keeps everything recorded before it; they are also kept in memory
-    (:meth:`columns`).
+    ``component.variable``, each value as Python's ``repr`` of the float) every
+    ``flush_every`` rows and when the run ends, however it ends, so that a run
+    that fails keeps everything recorded before it; they are also kept in memory
+    (:meth:`columns`, :attr:`rows`).
+
+    Each row is read by one raw FMI read per component and type straight into a
+    preallocated buffer, copied into a block of rows (a numpy array) and
+    formatted a block at a time.
     """
 
     def __init__(self, path=None, variables=None, decimation=1, flush_every=200):
@@ -117,13 +122,17 @@ class Recorder(Observer):
         self.path = path
         self.selection = variables
         self.decimation = int(decimation)
-        self.flush_every = flush_every
-        self.rows = []
+        self.flush_every = max(1, int(flush_every))
         self.names = []
+        self._blocks = []  # full blocks of rows
+        self._block = None  # the block being filled
+        self._n = 0  # rows in it
+        self._written = 0  # rows of it already in the file
 
     def start(self, sim):
         groups = []
         names = []
+        col = 1
         for cname, inst in sim.instances.items():
             outs = [v for v in inst.md.modelVariables if v.causality == "output"]
             if self.selection is not None:
@@ -137,54 +146,83 @@ class Recorder(Observer):
                         by_accessor.setdefault(inst.accessor(v.type), []).append(v)
                 for vs in by_accessor.values():
                     vrs = [v.valueReference for v in vs]
-                    groups.append((inst, kind, vs[0].type, vrs, _raw_reader(inst, vs[0].type, vrs)))
+                    raw = _raw_reader(inst, vs[0].type, vrs)
+                    view = None
+                    if raw is not None:
+                        view = np.ctypeslib.as_array(raw[1])  # the read's buffer, as numpy (no copy)
+                    groups.append((inst, kind, vs[0].type, vrs, raw, view, col, col + len(vrs)))
                     names += [f"{cname}.{v.name}" for v in vs]
+                    col += len(vrs)
         if self.selection is not None:
             missing = sorted(set(self.selection) - set(names))
             if missing:
                 raise SystemSpecError([f"--record: no output {m!r}" for m in missing])
         self.groups = groups
         self.names = names
+        self._width = len(names) + 1
+        self._new_block()
         self._fh = None
         if self.path:
             self._fh = open(self.path, "w", newline="")
-            self._w = csv.writer(self._fh)
-            self._w.writerow(["time"] + names)
+            csv.writer(self._fh).writerow(["time"] + names)
+
+    def _new_block(self):
+        self._block = np.empty((self.flush_every, self._width))
+        self._n = self._written = 0
 
     def step(self, sim, k, t):
         if k % self.decimation and not sim.last_step:
             return False
-        row = [t]
-        for inst, kind, typ, vrs, raw in self.groups:
+        row = self._block[self._n]
+        row[0] = t
+        for inst, kind, typ, vrs, raw, view, a, b in self.groups:
             if raw is None:
                 vals = inst.get_values(typ, vrs)
+                row[a:b] = [float(x) for x in vals]
+                continue
+            st = raw[0]()
+            if st > 1:  # what fmpy's getter raises
+                raise FMICallException(function=f"fmi2Get{inst.accessor(typ)}", status=st)
+            if kind == "Boolean":
+                row[a:b] = view != 0  # any non-zero fmi2Boolean is true: 1.0
             else:
-                st = raw[0]()
-                if st > 1:  # what fmpy's getter raises
-                    raise FMICallException(function=f"fmi2Get{inst.accessor(typ)}", status=st)
-                vals = raw[1]
-            if kind == "Real":
-                row += vals
-            elif kind == "Boolean":
-                row += [1.0 if b else 0.0 for b in vals]
-            else:
-                row += [float(x) for x in vals]
-        self.rows.append(row)
-        if self._fh:
-            # what csv.writer writes for these fields (no field needs quoting), without its per-field work
-            self._fh.write(",".join([repr(float(x)) for x in row]) + "\r\n")
-            if len(self.rows) % self.flush_every == 0:
-                self._fh.flush()
+                row[a:b] = view
+        self._n += 1
+        if self._n == self.flush_every:
+            self._write()
+            self._blocks.append(self._block)
+            self._new_block()
         return False
+
+    def _write(self):
+        """Write the rows of the current block not written yet, and flush."""
+        if self._fh and self._n > self._written:
+            rows = self._block[self._written:self._n].tolist()
+            # what csv.writer writes for these fields (no field needs quoting), without its per-field work
+            self._fh.write("".join([",".join(map(repr, r)) + "\r\n" for r in rows]))
+            self._fh.flush()
+        self._written = self._n
 
     def finish(self, sim, status):
         if self._fh:
+            self._write()
             self._fh.close()
             self._fh = None
 
+    def _array(self) -> np.ndarray:
+        blocks = self._blocks + ([self._block[: self._n]] if self._block is not None else [])
+        if not blocks:
+            return np.empty((0, len(self.names) + 1))
+        return np.concatenate(blocks) if len(blocks) > 1 else blocks[0].copy()
+
+    @property
+    def rows(self) -> list:
+        """The recorded rows, ``[time, value, ...]`` each, as lists of floats."""
+        return self._array().tolist()
+
     def columns(self) -> dict:
         """``{"time": array, "component.variable": array, ...}``."""
-        a = np.array(self.rows, dtype=float).reshape(len(self.rows), len(self.names) + 1)
+        a = self._array()
         out = {"time": a[:, 0]}
         for i, n in enumerate(self.names):
             out[n] = a[:, i + 1]

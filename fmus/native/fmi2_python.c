@@ -169,6 +169,7 @@ static int ensure_python(const char *resources)
 
 typedef struct {
     PyObject *slave;
+    PyObject *queue; /* the slave's log_queue (a list), or NULL: drain_log skips the call when it is empty */
     PyObject *held; /* keeps the strings returned by fmi2GetString alive */
     fmi2CallbackFunctions cb;
     char *name;
@@ -196,6 +197,11 @@ static void host_log(Instance *in, fmi2Status st, const char *cat, const char *m
 /* Pass the slave's queued log lines to the host. Called with the GIL held. */
 static void drain_log(Instance *in)
 {
+    if (in->queue) {
+        long queued = py.PyList_Size(in->queue);
+        if (queued == 0) return; /* nothing logged: no call (most FMI calls) */
+        if (queued < 0) py.PyErr_Clear();
+    }
     PyObject *lst = py.PyObject_CallMethod(in->slave, "_fmi_log", "(i)", in->logging_on);
     if (!lst) {
         py.PyErr_Clear();
@@ -352,6 +358,10 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
         py.Py_DecRef(klass);
     }
     if (mod) py.Py_DecRef(mod);
+    if (in->slave) {
+        in->queue = py.PyObject_GetAttrString(in->slave, "log_queue");
+        if (!in->queue) py.PyErr_Clear();
+    }
     if (!in->slave) {
         py.PyErr_Print();
         char msg[2048];
@@ -375,6 +385,7 @@ void fmi2FreeInstance(fmi2Component c)
     PyGILState_STATE gil = py.PyGILState_Ensure();
     call(in, "free", py.Py_BuildValue("()"), NULL);
     py.Py_DecRef(in->slave);
+    if (in->queue) py.Py_DecRef(in->queue);
     if (in->held) py.Py_DecRef(in->held);
     py.PyGILState_Release(gil);
     free(in->name);
