@@ -74,6 +74,10 @@ class ComponentSlave(Fmi2Slave):
         self._feedthrough = {d for v in comp.VARIABLES if v.causality == "output" for d in v.depends}
         self._real_get = {}  # value reference -> (is output, getter without the refresh): get_real's fast path
         self._real_set = {}  # Real input's value reference -> (name, flat index or None, feedthrough): set_real's
+        # whether doStep must check the inputs for NaN and infinity: set_real's fast path checks every value
+        # it writes and clears nothing; any other way of changing an input (pythonfmu's setters, a
+        # restored FMU state, reset) sets it
+        self._check_inputs = True
         self._output_vrs = set()
         for var in comp.VARIABLES:
             self._register(var)
@@ -166,15 +170,19 @@ class ComponentSlave(Fmi2Slave):
         store = self.c.values
         stale = False
         for (name, i, feedthrough), x in zip(targets, values):
+            x = float(x)
+            if not math.isfinite(x):
+                self._check_inputs = True  # doStep names it (Component.check_inputs)
             if i is None:
-                store[name] = np.array(float(x))
+                store[name] = np.array(x)
             else:
-                store[name].flat[i] = float(x)
+                store[name].flat[i] = x
             stale = stale or feedthrough
         if stale:
             self._stale = True
 
     def _touched(self, var):
+        self._check_inputs = True
         if var.causality == "parameter":
             self._built = False
             self._stale = True
@@ -195,6 +203,7 @@ class ComponentSlave(Fmi2Slave):
                 raise
             self._built = True
             self._stale = True
+            self._check_inputs = True
 
     def _refresh(self):
         self._build()
@@ -219,7 +228,9 @@ class ComponentSlave(Fmi2Slave):
             return False
         try:
             self._build()
-            self.c.check_inputs(current_time)
+            if self._check_inputs:
+                self.c.check_inputs(current_time)  # raises NonFiniteError naming the input
+                self._check_inputs = False
             saved = self.c.get_state()
             try:
                 self.c.step(current_time, step_size)
@@ -236,6 +247,7 @@ class ComponentSlave(Fmi2Slave):
 
     def reset(self):
         """fmi2Reset: back to the state after instantiation (start values, time 0)."""
+        self._check_inputs = True
         for k, v in self._initial_values.items():
             self.c.values[k] = v.copy() if isinstance(v, np.ndarray) else v
         self.c.initialized = False
@@ -295,6 +307,7 @@ class ComponentSlave(Fmi2Slave):
                 "stale": self._stale}
 
     def _set_fmu_state(self, state):
+        self._check_inputs = True
         self._build()
         for k, v in state["values"].items():
             cur = self.c.values[k]

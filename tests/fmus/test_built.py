@@ -177,6 +177,21 @@ def test_nan_input_fails_the_step_with_a_message(fmu_dir):
             f.do_step(0.0, 1.0)
 
 
+def test_inputs_are_checked_after_every_change(fmu_dir):
+    """A finite value clears a bad input; a non-finite one set after good steps is caught again."""
+    with FMUInstance(path(fmu_dir, "RelativeMotionPlant"), "p") as f:
+        f.initialize(0.0)
+        f.set({"F[1]": float("nan")})
+        with pytest.raises(FMUCallError, match=r"F\[1\] = nan"):
+            f.do_step(0.0, 10.0)
+        f.set({"F[1]": 1.0})
+        f.do_step(0.0, 10.0)
+        f.do_step(10.0, 10.0)
+        f.set({"F[1]": 2.0, "F[3]": -float("inf")})
+        with pytest.raises(FMUCallError, match=r"F\[3\] = -inf"):
+            f.do_step(20.0, 10.0)
+
+
 def test_wrong_communication_point_is_rejected(fmu_dir):
     with FMUInstance(path(fmu_dir, "ThrusterActuator"), "t") as f:
         f.initialize(0.0)
