@@ -5,7 +5,10 @@ Every peer runs the same system, the same two trivial C FMUs
 1 ms step), in the same process, interleaved round by round:
 
 ``ours-gauss-seidel``, ``ours-jacobi``
-    This project's master (:class:`orchestrator.master.Simulation`), no observer.
+    This project's master (:class:`orchestrator.master.Simulation`), no observer: its compiled macro step
+    run by its C loop (:mod:`orchestrator.steploop`), as a run without observers does by default.
+``ours-gauss-seidel-python``
+    The same master with its C loop switched off (``native_loop=False``): the compiled step run by Python.
 ``ours-gauss-seidel+recorder``
     The same with the :class:`~orchestrator.master.Recorder` in memory (what a run records); shown, not a goal.
 ``raw-ctypes``
@@ -29,10 +32,12 @@ Per-step cost, free of set-up costs (loading, instantiation, initialisation,
 freeing): each peer runs ``n1`` and ``n2 = 4 n1`` steps, several times; the
 cost per step is ``(min T(n2) - min T(n1)) / (n2 - n1)``. ``n2`` is chosen per
 peer from two calibration runs so that the longer run takes a fraction of a
-second (:data:`SIZES`). This master's loops run the floor's ``n1`` and ``n2``,
-run by run beside it: each round also gives their cost ratio to the floor
+second (:data:`SIZES`). This master's Python loop runs the floor's ``n1`` and
+``n2``, run by run beside it: each round also gives its cost ratio to the floor
 measured within the same second, and the median of those ratios is the
-comparison least disturbed by a noisy machine.
+comparison least disturbed by a noisy machine. Its C loop is some 50 times
+cheaper than the floor: it calibrates its own (longer) runs, and its ratio to
+the floor is that of the best times.
 """
 
 from __future__ import annotations
@@ -50,8 +55,10 @@ ITEM = "master-overhead"
 GOAL_FLOOR_RATIO = 1.10
 #: Run sizes: the longer run of each peer lasts about ``target_s`` (``n2`` between ``min_steps`` and
 #: ``max_steps``, from a calibration run of ``calibration_steps``); ``repeat`` interleaved rounds.
-SIZES = {"quick": {"target_s": 0.1, "repeat": 9, "calibration_steps": 2000, "min_steps": 8000, "max_steps": 400_000},
-         "full": {"target_s": 0.2, "repeat": 21, "calibration_steps": 2000, "min_steps": 8000, "max_steps": 1_000_000}}
+SIZES = {"quick": {"target_s": 0.1, "repeat": 9, "calibration_steps": 2000, "min_steps": 8000,
+                   "max_steps": 4_000_000},
+         "full": {"target_s": 0.2, "repeat": 21, "calibration_steps": 2000, "min_steps": 8000,
+                  "max_steps": 10_000_000}}
 
 
 class BenchRunError(RuntimeError):
@@ -243,13 +250,16 @@ def fmpy_wrapper_pair(fmus: dict, n: int, h: float = STEP, t0: float = 0.0):
     return time.perf_counter() - wall0, out[0], out[1]
 
 
-def ours_pair(spec, mds, n: int, algorithm: str = "gauss-seidel", record: bool = False):
-    """This project's master on the prepared trivial system; ``(wall_s, x, y)`` at the last point."""
+def ours_pair(spec, mds, n: int, algorithm: str = "gauss-seidel", record: bool = False, native=None):
+    """This project's master on the prepared trivial system; ``(wall_s, x, y)`` at the last point.
+
+    ``native``: the master's ``native_loop`` (None: its default, the C loop when it can be built).
+    """
     from orchestrator.master import Recorder, Simulation
 
     wall0 = time.perf_counter()
     rec, last = Recorder(), _last_values_observer()
-    sim = Simulation(spec, mds, STEP, n * STEP, algorithm, observers=[rec if record else last])
+    sim = Simulation(spec, mds, STEP, n * STEP, algorithm, observers=[rec if record else last], native_loop=native)
     res = sim.run()
     wall = time.perf_counter() - wall0
     if res.status != "completed":
@@ -323,10 +333,11 @@ def ecos_pair(ssp, n: int):
     return time.perf_counter() - wall0, x, y
 
 
-PEERS = ("ours-gauss-seidel", "ours-jacobi", "ours-gauss-seidel+recorder", "raw-ctypes", "raw-ctypes-argtypes",
-         "fmpy-FMU2Slave", "fmpy.ssp", "libcosim", "ecos")
-#: Peers run with the floor's numbers of steps (the goal compares them with it).
-SAME_SIZE_AS_FLOOR = ("ours-gauss-seidel", "ours-jacobi")
+PEERS = ("ours-gauss-seidel", "ours-jacobi", "ours-gauss-seidel-python", "ours-gauss-seidel+recorder", "raw-ctypes",
+         "raw-ctypes-argtypes", "fmpy-FMU2Slave", "fmpy.ssp", "libcosim", "ecos")
+#: Peers run with the floor's numbers of steps, run by run beside it (a paired ratio). The C loop's peers
+#: calibrate their own: at the floor's numbers of steps their runs would be too short to time.
+SAME_SIZE_AS_FLOOR = ("ours-gauss-seidel-python",)
 #: Peers the goal "faster than every peer" is checked against.
 OTHER_TOOLS = ("fmpy-FMU2Slave", "fmpy.ssp", "libcosim", "ecos")
 
@@ -343,6 +354,7 @@ def runners(work_dir) -> dict:
     return {
         "ours-gauss-seidel": lambda n: ours_pair(spec, mds, n, "gauss-seidel"),
         "ours-jacobi": lambda n: ours_pair(spec, mds, n, "jacobi"),
+        "ours-gauss-seidel-python": lambda n: ours_pair(spec, mds, n, "gauss-seidel", native=False),
         "ours-gauss-seidel+recorder": lambda n: ours_pair(spec, mds, n, "gauss-seidel", record=True),
         "raw-ctypes": lambda n: raw_pair(fmus, n),
         "raw-ctypes-argtypes": lambda n: raw_pair(fmus, n, argtypes=True),

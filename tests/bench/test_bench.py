@@ -8,7 +8,7 @@ import pytest
 from bench import endtoend, growth, master_overhead, report, runner
 from bench.master_overhead import PEERS, fmpy_wrapper_pair, ours_pair, raw_pair
 from bench.trivial import STEP, build_trivial, pair_ssd
-from orchestrator.master import Recorder, Simulation
+from orchestrator.master import Observer, Recorder, Simulation, _steps
 from orchestrator.run import prepare
 from orchestrator.ssp import write_ssd
 
@@ -64,12 +64,42 @@ def _system(path, fmus, m_int, m_gain):
     return spec, mds
 
 
-def _run(spec, mds, algorithm, compiled, observers=(), overrides=None, stop=0.06):
-    sim = Simulation(spec, mds, STEP, stop, algorithm, overrides, list(observers))
+def _run(spec, mds, algorithm, compiled, observers=(), overrides=None, stop=0.06, native=False):
+    sim = Simulation(spec, mds, STEP, stop, algorithm, overrides, list(observers), native_loop=native)
     if not compiled:
         sim._compilable = lambda: False
     res = sim.run()
+    if native and compiled and not any(_steps(ob) for ob in observers):
+        assert sim.loop == "native"  # the C loop ran (a C compiler is there: the FMUs need one too)
     return res.status, res.steps, res.end_time, res.error
+
+
+class _Last(Observer):
+    """Reads every output once the run has ended (no step(): the loop needs not call it)."""
+
+    def start(self, sim):
+        self.sim = sim
+
+    def finish(self, sim, status):
+        self.values = {}
+        for n, inst in sim.instances.items():
+            outs = [v.name for v in sim.mds[n].modelVariables if v.causality == "output"]
+            self.values[n] = dict(zip(outs, inst.get_real(inst.vr(outs))))
+
+
+@pytest.mark.parametrize("algorithm", ["gauss-seidel", "jacobi"])
+@pytest.mark.parametrize("rates", [(1, 1), (1, 2), (3, 2)])
+def test_c_loop_computes_what_the_python_loops_compute(trivial, tmp_path, algorithm, rates):
+    """The master's C loop (orchestrator.steploop) against its Python loops: the same outputs, bit for bit."""
+    fmus = trivial[0]
+    spec, mds = _system(tmp_path / "rates.ssd", fmus, *rates)
+    out = []
+    for compiled, native in ((True, True), (True, False), (False, False)):
+        last = _Last()
+        status = _run(spec, mds, algorithm, compiled, [last], stop=0.3, native=native)
+        out.append((status, last.values))
+    assert out[0][0] == ("completed", 300, pytest.approx(0.3), None)
+    assert out[0] == out[1] == out[2]
 
 
 @pytest.mark.parametrize("algorithm", ["gauss-seidel", "jacobi"])
@@ -91,8 +121,8 @@ def test_compiled_loop_records_what_the_general_loop_records(trivial, tmp_path, 
                                                  ("integrator", "fail_get_at"), ("gain", "fail_get_at")])
 def test_compiled_loop_fails_as_the_general_loop_fails(trivial, algorithm, component, parameter):
     _, spec, mds, _ = trivial
-    results = [_run(spec, mds, algorithm, compiled, obs, {component: {parameter: "0.005"}}, 0.01)
-               for compiled in (True, False) for obs in ([], [Recorder()])]
+    results = [_run(spec, mds, algorithm, compiled, obs, {component: {parameter: "0.005"}}, 0.01, native)
+               for compiled, native in ((True, True), (True, False), (False, False)) for obs in ([], [Recorder()])]
     status, _, end, error = results[0]
     assert status == "failed" and "t = 0.005" in error and end <= 0.005
     if parameter == "fail_step_at" or algorithm == "gauss-seidel":  # Jacobi's read failures carry no log
