@@ -36,8 +36,8 @@ GOAL_RATIO = 1.2
 
 #: scenario -> simulated duration [s] (full, quick)
 DURATIONS = {"paper-position": (30000.0, 6000.0), "docking-6dof": (600.0, 40.0)}
-#: runs of each, alternating co-simulation and monolithic (full, quick)
-REPEATS = (3, 3)
+#: runs of each, alternating co-simulation and monolithic, which one goes first alternating too (full, quick)
+REPEATS = (5, 3)
 
 
 def cosim(name, stop_time, fmu_dir, out_dir):
@@ -117,15 +117,15 @@ def bench_endtoend(quick: bool = False, fmu_dir="build/fmus", work_dir=None, log
             reps = repeat or REPEATS[1 if quick else 0]
             runs = {"co-simulation": [], "monolithic": []}
             r_last = {}
-            for i in range(reps):  # alternate, so that a noisy moment hits both
-                log(f"bench: end to end {name} ({T:g} s), run {i + 1}/{reps}: co-simulation")
-                w, lw, r = cosim(name, T, fmu_dir, os.path.join(work_dir, name, "cosim"))
-                runs["co-simulation"].append((w, lw))
-                r_last["co-simulation"] = r
-                log(f"bench: end to end {name} ({T:g} s), run {i + 1}/{reps}: monolithic")
-                w, lw, r = monolithic(name, T, os.path.join(work_dir, name, "mono"))
-                runs["monolithic"].append((w, lw))
-                r_last["monolithic"] = r
+            for i in range(reps):  # alternate, so that a noisy moment hits both; neither always goes first
+                for impl in (("co-simulation", "monolithic") if i % 2 == 0 else ("monolithic", "co-simulation")):
+                    log(f"bench: end to end {name} ({T:g} s), run {i + 1}/{reps}: {impl}")
+                    if impl == "co-simulation":
+                        w, lw, r = cosim(name, T, fmu_dir, os.path.join(work_dir, name, "cosim"))
+                    else:
+                        w, lw, r = monolithic(name, T, os.path.join(work_dir, name, "mono"))
+                    runs[impl].append((w, lw))
+                    r_last[impl] = r
             diff = float(np.max(np.abs(np.asarray(r_last["co-simulation"]) - np.asarray(r_last["monolithic"]))))
             mono_wall = min(w for w, _ in runs["monolithic"])
             for impl, vals in runs.items():

@@ -31,8 +31,9 @@ Every peer runs the same system, the same two trivial C FMUs
 Per-step cost, free of set-up costs (loading, instantiation, initialisation,
 freeing): each peer runs ``n1`` and ``n2 = 4 n1`` steps, several times; the
 cost per step is ``(min T(n2) - min T(n1)) / (n2 - n1)``. ``n2`` is chosen per
-peer from two calibration runs so that the longer run takes a fraction of a
-second (:data:`SIZES`). This master's Python loop runs the floor's ``n1`` and
+peer from two calibration runs (made longer until their difference is a
+quarter of the target) so that the longer run takes a fraction of a second
+(:data:`SIZES`). This master's Python loop runs the floor's ``n1`` and
 ``n2``, run by run beside it: each round also gives its cost ratio to the floor
 measured within the same second, and the median of those ratios is the
 comparison least disturbed by a noisy machine. Its C loop is some 50 times
@@ -406,7 +407,14 @@ def bench_master_overhead(quick: bool = False, work_dir=None, log=None, peers=No
                 continue
             try:
                 run[p](200)
-                per_step = (run[p](4 * nc)[0] - run[p](nc)[0]) / (3 * nc)
+                n_cal = nc
+                while True:  # longer calibration runs until their difference is long enough to time
+                    dt = (min(run[p](4 * n_cal)[0] for _ in range(2))
+                          - min(run[p](n_cal)[0] for _ in range(2)))  # best of two: one hiccup is not the cost
+                    if dt >= 0.25 * size["target_s"] or 4 * n_cal >= size["max_steps"]:
+                        break
+                    n_cal *= 8
+                per_step = dt / (3 * n_cal)
                 n2 = int(min(size["max_steps"], max(size["min_steps"], size["target_s"] / max(per_step, 1e-8))))
                 n2 -= n2 % 4
                 sizes[p] = (n2 // 4, n2)

@@ -135,7 +135,8 @@ def test_runner_writes_every_item_and_peer(fmu_dir, tmp_path, monkeypatch):
                                                          "min_steps": 400, "max_steps": 400})
     monkeypatch.setattr(endtoend, "DURATIONS", {"paper-position": (20.0, 20.0), "docking-6dof": (0.08, 0.08)})
     monkeypatch.setitem(growth.SIZES, "quick", {"duration_s": 40.0, "pair_steps": 400, "chasers_s": 10.0,
-                                                "pairs_steps": (100, 400), "repeat": 1, "repeat_trivial": 1})
+                                                "pairs_steps": (100, 400), "pairs_steps_python": (100, 400),
+                                                "repeat": 1, "repeat_trivial": 1})
     import bench.sdre
 
     monkeypatch.setattr(bench.sdre, "bench_sdre", lambda quick=False: [
@@ -159,7 +160,7 @@ def test_runner_writes_every_item_and_peer(fmu_dir, tmp_path, monkeypatch):
                                                      for i in ("co-simulation", "monolithic")}
     assert all(r["max_diff_r_m"] < 1e-6 for r in e2e)  # the same physics in both
     cases = {r["case"] for r in saved["items"]["growth"]}
-    assert len(cases) == 4
+    assert len(cases) == 5  # duration x2, chasers, trivial pairs with the C loop and the Python loop
     assert {g for gs in saved["goals"].values() for g in gs} >= {"within 10 % of the raw-ctypes floor",
                                                                   "faster than every peer"}
     assert "## Goals" in md
