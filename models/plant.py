@@ -179,11 +179,22 @@ class RelativeMotionPlant:
             accel = (np.asarray(F, float) + np.asarray(F_dist, float)) / self.mass
             self.x_trans = self.int_trans.integrate(lambda tt, x: self.translation_rhs(tt, x, accel),
                                                     t, self.x_trans, t + h)
-        if attitude_:
+        if attitude_ and not self.attitude_at_rest(tau, tau_dist):
             self.x_att = self.int_att.integrate(lambda tt, x: self.attitude_rhs(tt, x, tau, tau_dist, h_w),
                                                 t, self.x_att, t + h)
             # keep |q| = 1 (the integrator drifts at the tolerance level)
             self.x_att[0:4] /= np.linalg.norm(self.x_att[0:4])
+
+    def attitude_at_rest(self, tau=ZERO3, tau_dist=ZERO3) -> bool:
+        """True when the attitude state is a fixed point of :meth:`attitude_rhs` for these inputs.
+
+        With no relative rate, no target rate and no torque, every term of
+        eq. (52)-(58) is zero (whatever the wheel momentum: the chaser's rate is
+        zero), so the state stays as it is, exactly: :meth:`do_step` then has
+        nothing to integrate (the position-only scenarios).
+        """
+        x = self.x_att
+        return not (x[4:10].any() or np.any(tau) or np.any(tau_dist))
 
     # -- outputs ------------------------------------------------------------
     def outputs(self, t) -> dict:

@@ -125,6 +125,26 @@ def test_plant_preserves_quaternion_norm_and_matches_direct_integration():
     assert np.allclose(plant.x_att, ref.y[:, -1], atol=1e-8)
 
 
+@settings(max_examples=40, deadline=None)
+@given(st.lists(st.floats(-1.0, 1.0), min_size=4, max_size=4).filter(lambda q: np.linalg.norm(q) > 0.1),
+       st.lists(st.floats(-50.0, 50.0), min_size=3, max_size=3))
+def test_attitude_at_rest_is_a_fixed_point(q, h_w):
+    """No rate and no torque: the right-hand side is exactly zero (any attitude, any wheel momentum), the plant
+    skips the integration, and a rate or a torque is integrated as before."""
+    q = tuple(normalize(q))
+    plant = RelativeMotionPlant(PlantParams(I_C=I_ASYM, q0=q, w0=(0.0, 0.0, 0.0), wT0=(0.0, 0.0, 0.0)))
+    x0 = plant.x_att.copy()
+    assert plant.attitude_at_rest()
+    assert not np.any(plant.attitude_rhs(0.0, x0, np.zeros(3), np.zeros(3), np.array(h_w)))
+    plant.do_step(0.0, 10.0, h_w=np.array(h_w), translation=False)
+    assert np.array_equal(plant.x_att, x0)
+    tau = np.array([0.0, 1e-3, 0.0])
+    assert not plant.attitude_at_rest(tau)
+    plant.do_step(10.0, 10.0, tau=tau, translation=False)
+    ref = integrate_rel(x0, 10.0, I_ASYM, np.array(plant.p.I_T), tau=tau)
+    assert np.allclose(plant.x_att, ref.y[:, -1], atol=1e-9) and not np.array_equal(plant.x_att, x0)
+
+
 @settings(max_examples=300, deadline=None)
 @given(st.lists(st.floats(-1e8, 1e8), min_size=6, max_size=6))
 def test_cross_is_numpys_cross_bit_for_bit(v):

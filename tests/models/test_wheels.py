@@ -255,8 +255,9 @@ def test_advance_is_the_exact_solution_of_rhs(h0, cmd, dt):
     """The closed form against an independent integration of :meth:`rhs` (scipy, tight tolerances)."""
     rwa = ReactionWheelAssembly(hr12())
     x0 = np.array(h0)
-    sol = solve_ivp(lambda t, x: rwa.rhs(x, cmd), (0.0, dt), x0, method="LSODA", rtol=1e-10, atol=1e-10,
-                    max_step=dt / 200)
+    # an explicit method: the right-hand side jumps where a wheel reaches its limit (an implicit one can stall
+    # there); the error control shortens the steps around the kink
+    sol = solve_ivp(lambda t, x: rwa.rhs(x, cmd), (0.0, dt), x0, method="RK45", rtol=1e-10, atol=1e-10)
     np.testing.assert_allclose(rwa.advance(x0, cmd, dt), sol.y[:, -1], atol=2e-6 * max(1.0, dt))
 
 
