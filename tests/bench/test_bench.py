@@ -102,6 +102,29 @@ def test_c_loop_computes_what_the_python_loops_compute(trivial, tmp_path, algori
     assert out[0] == out[1] == out[2]
 
 
+def test_without_a_c_compiler_or_when_switched_off_the_python_loop_runs(trivial, tmp_path, monkeypatch):
+    from orchestrator import steploop
+
+    _, spec, mds, _ = trivial
+    ref = _Last()
+    _run(spec, mds, "gauss-seidel", True, [ref], native=True)
+    monkeypatch.setenv(steploop.ENV_SWITCH, "0")
+    sim = Simulation(spec, mds, STEP, 0.06, "gauss-seidel", observers=[last := _Last()])
+    assert sim.run().status == "completed" and sim.loop == "compiled" and last.values == ref.values
+    monkeypatch.delenv(steploop.ENV_SWITCH)
+    # no compiler: a fresh cache and a compiler that fails; the Python loop runs, with the same values
+    monkeypatch.setattr(steploop, "_lib", None)
+    monkeypatch.setattr(steploop, "_lib_error", None)
+    monkeypatch.setenv("RENDEZVOUS_CACHE", str(tmp_path / "cache"))
+    monkeypatch.setenv("CC", "false")
+    with pytest.raises(steploop.NativeLoopUnavailable, match="compiling steploop.c failed"):
+        steploop.library()
+    sim = Simulation(spec, mds, STEP, 0.06, "gauss-seidel", observers=[last := _Last()])
+    assert sim.run().status == "completed" and sim.loop == "compiled" and last.values == ref.values
+    monkeypatch.setattr(steploop, "_lib", None)  # the next test builds it again
+    monkeypatch.setattr(steploop, "_lib_error", None)
+
+
 @pytest.mark.parametrize("algorithm", ["gauss-seidel", "jacobi"])
 @pytest.mark.parametrize("rates", [(1, 1), (1, 2), (3, 2)])
 def test_compiled_loop_records_what_the_general_loop_records(trivial, tmp_path, algorithm, rates):
