@@ -108,9 +108,13 @@ def test_without_a_c_compiler_or_when_switched_off_the_python_loop_runs(trivial,
     _, spec, mds, _ = trivial
     ref = _Last()
     _run(spec, mds, "gauss-seidel", True, [ref], native=True)
+
+    def check_python_loop_ran():
+        sim = Simulation(spec, mds, STEP, 0.06, "gauss-seidel", observers=[last := _Last()])
+        assert sim.run().status == "completed" and sim.loop == "compiled" and last.values == ref.values
+
     monkeypatch.setenv(steploop.ENV_SWITCH, "0")
-    sim = Simulation(spec, mds, STEP, 0.06, "gauss-seidel", observers=[last := _Last()])
-    assert sim.run().status == "completed" and sim.loop == "compiled" and last.values == ref.values
+    check_python_loop_ran()
     monkeypatch.delenv(steploop.ENV_SWITCH)
     # no compiler: a fresh cache and a compiler that fails; the Python loop runs, with the same values
     monkeypatch.setattr(steploop, "_lib", None)
@@ -119,10 +123,7 @@ def test_without_a_c_compiler_or_when_switched_off_the_python_loop_runs(trivial,
     monkeypatch.setenv("CC", "false")
     with pytest.raises(steploop.NativeLoopUnavailable, match="compiling steploop.c failed"):
         steploop.library()
-    sim = Simulation(spec, mds, STEP, 0.06, "gauss-seidel", observers=[last := _Last()])
-    assert sim.run().status == "completed" and sim.loop == "compiled" and last.values == ref.values
-    monkeypatch.setattr(steploop, "_lib", None)  # the next test builds it again
-    monkeypatch.setattr(steploop, "_lib_error", None)
+    check_python_loop_ran()
 
 
 @pytest.mark.parametrize("algorithm", ["gauss-seidel", "jacobi"])
