@@ -17,7 +17,10 @@ Peers, timed on the same matrices in the same run, interleaved, best of
 several repeats (these machines are shared and noisy): ``ours``
 (:func:`models.riccati.solve_care`, the default ``"auto"``), ``scipy``
 (:func:`scipy.linalg.solve_continuous_are`) and ``paper-eigen`` (the
-literal eigenvector method, eq. 61). Each row also gives the relative
+literal eigenvector method, eq. 61). A ``floor-dgeev`` row times LAPACK's
+eigen-decomposition of the prebuilt Hamiltonian alone: not a solver, but the
+least any eigenvector method does, so its ``scipy_over_this`` bounds what
+such a method can gain over scipy on this machine. Each row also gives the relative
 Riccati residual (:func:`models.riccati.riccati_residual`) and the
 solution's difference from scipy's.
 """
@@ -28,12 +31,13 @@ import timeit
 
 import numpy as np
 import scipy.linalg as sla
+from scipy.linalg import lapack
 
 from models import paper
 from models.constants import MU_EARTH
 from models.errors import RiccatiError
 from models.plant import PlantParams
-from models.riccati import riccati_residual, solve_care, solve_eigen
+from models.riccati import hamiltonian, riccati_residual, solve_care, solve_eigen
 from models.sdc import attitude_AB, position_A, position_B
 
 
@@ -62,6 +66,20 @@ def _peers():
             "paper-eigen": lambda A, B, Q, R: solve_eigen(A, B, Q, R)[0]}
 
 
+#: The floor row's name: LAPACK's eigen-decomposition of the Hamiltonian alone, not a solver.
+FLOOR = "floor-dgeev"
+
+
+def _floor(A, B, Q, R):
+    """``dgeev`` of the prebuilt 2n x 2n Hamiltonian (eigenvalues and right eigenvectors), as a timed callable.
+
+    The least an eigenvector method (eq. 61, the paper's and ours) has to do;
+    scipy's time over this is the most any such method could gain over scipy.
+    """
+    H = np.asfortranarray(hamiltonian(A, B, Q, R))
+    return lambda: lapack.dgeev(H, compute_vl=0)
+
+
 def bench_sdre(quick: bool = False) -> list[dict]:
     """Time every peer on every case; one row per (case, peer).
 
@@ -82,18 +100,25 @@ def bench_sdre(quick: bool = False) -> list[dict]:
                 results[impl] = {"error": str(exc).split(":")[0]}
                 continue
             results[impl] = {"P": P, "times": []}
+        results[FLOOR] = {"times": []}
+        floor = _floor(A, B, Q, R)
         # interleave the peers' repeats so that a noisy moment hits all of them
         for _ in range(repeat):
             for impl, fn in _peers().items():
                 if "times" in results[impl]:
                     t = timeit.timeit(lambda: fn(A, B, Q, R), number=number)
                     results[impl]["times"].append(t / number * 1e6)
+            results[FLOOR]["times"].append(timeit.timeit(floor, number=number) / number * 1e6)
         t_scipy = min(results["scipy"]["times"])
         for impl, r in results.items():
             row = {"item": "sdre", "case": name, "impl": impl}
             if "error" in r:
                 row.update({"us_per_solve": None, "residual": None, "diff_vs_scipy": None,
                             "scipy_over_this": None, "error": r["error"]})
+            elif impl == FLOOR:
+                t = min(r["times"])
+                row.update({"us_per_solve": t, "residual": None, "diff_vs_scipy": None,
+                            "scipy_over_this": t_scipy / t, "error": None})
             else:
                 t = min(r["times"])
                 row.update({"us_per_solve": t, "residual": riccati_residual(r["P"], A, B, Q, R),
@@ -107,6 +132,8 @@ def main():  # pragma: no cover - a quick look from the command line
     for r in bench_sdre(quick=True):
         if r["error"]:
             print(f"{r['case']:22s} {r['impl']:12s} fails: {r['error']}")
+        elif r["residual"] is None:
+            print(f"{r['case']:22s} {r['impl']:12s} {r['us_per_solve']:8.1f} us  x{r['scipy_over_this']:.1f} vs scipy")
         else:
             print(f"{r['case']:22s} {r['impl']:12s} {r['us_per_solve']:8.1f} us  residual {r['residual']:.1e}  "
                   f"x{r['scipy_over_this']:.1f} vs scipy")

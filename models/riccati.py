@@ -43,7 +43,7 @@ from scipy.linalg import lapack
 
 from .errors import RiccatiError
 
-#: Basis condition number above which ``"auto"`` switches to the Schur basis.
+#: Bound on the eigenvector basis' top block's pivot ratio (a condition estimate) above which ``"auto"`` uses the sign function.
 COND_LIMIT = 1e6
 
 
@@ -178,6 +178,8 @@ def solve_care(A, B, Q, R, method: str = "auto", refine: bool = True) -> np.ndar
 
 def _solve(A, B, Q, R, method):
     """``(P, relative residual or None)``."""
+    if method in ("schur", "eigen", "sign"):
+        _require_finite(A=A, B=B, Q=Q, R=R)
     if method == "schur":
         return solve_schur(A, B, Q, R)[0], None
     if method == "eigen":
@@ -191,9 +193,10 @@ def _solve(A, B, Q, R, method):
     S = _gain_matrix(B, R)
     P = solve_real_eigen(A, S, Q)
     if P is not None:
-        res = _residual_S(P, A, S, Q)
+        P, res = _polished(P, A, S, Q)
         if res <= ACCEPT_BELOW:
             return P, res
+    _require_finite(A=A, B=B, Q=Q, R=R, **{"B R^-1 B^T": S})
     try:
         P = solve_sign(A, B, Q, R, S=S)[0]
         res = _residual_S(P, A, S, Q)
@@ -203,6 +206,13 @@ def _solve(A, B, Q, R, method):
         if "needed" in str(exc):
             raise
     return solve_schur(A, B, Q, R)[0], None
+
+
+def _require_finite(**arrays):
+    bad = [name for name, a in arrays.items() if not np.all(np.isfinite(np.asarray(a, float)))]
+    if bad:
+        raise RiccatiError(f"no stabilising solution can be computed: {', '.join(bad)} "
+                           f"{'has' if len(bad) == 1 else 'have'} infinite or NaN entries")
 
 
 #: Relative residual up to which ``"auto"`` accepts a basis' P (above: the next method).
@@ -231,8 +241,34 @@ def _hamiltonian_F(A, S, Q):
 
 
 def _fro(M) -> float:
-    v = M.ravel()
-    return math.sqrt(float(v @ v))
+    return math.sqrt(np.vdot(M, M))
+
+
+def _polished(P, A, S, Q):
+    """``(P + X, relative residual of P)``: one Newton step from the residual that the acceptance test computes anyway.
+
+    Newton's step from a P accurate to round-off costs one symmetric
+    Lyapunov solve and removes the eigenvector basis' round-off (a residual
+    of about 1e-15 becomes about 1e-16 on the paper's problems). The residual
+    returned is the input's, an upper bound of the result's; P is returned
+    unchanged when the residual is not small or the Lyapunov solve fails.
+    """
+    SP = S @ P
+    PA = P @ A
+    PA = PA + PA.T
+    PSP = P @ SP
+    Res = PA - PSP + Q
+    res = _fro(Res)
+    den = _fro(PA) + _fro(PSP) + _fro(Q)
+    r = res / den if den > 0 else res
+    if not math.isfinite(r):
+        return P, math.inf
+    if r <= ACCEPT_BELOW:
+        try:
+            P = P + lyapunov_symmetric(A - SP, -Res)
+        except np.linalg.LinAlgError:
+            pass
+    return P, r
 
 
 def _residual_S(P, A, S, Q) -> float:
@@ -247,7 +283,7 @@ def _residual_S(P, A, S, Q) -> float:
 
 
 def solve_real_eigen(A, S, Q):
-    """P from a real basis of the stable eigenvectors (one ``dgeev``, one LU), or None if that basis is singular.
+    """P from a real basis of the stable eigenvectors (one ``dgeev``, one LU), or None if that basis is singular or ill-conditioned.
 
     ``S = B R^-1 B^T``. LAPACK returns a complex pair's eigenvectors as the
     real and imaginary parts of one of them, two real columns spanning the
@@ -265,15 +301,21 @@ def solve_real_eigen(A, S, Q):
     if info != 0:
         return None
     stable = wr < 0
+    aw = np.abs(wr)
     # eigenvalues come in pairs +-lambda: exactly n with Re < 0, none near the axis, or no solution
-    if np.count_nonzero(stable) != n or np.abs(wr).min() <= 1e-12 * max(np.abs(wr).max(), 1.0):
+    if np.count_nonzero(stable) != n or aw.min() <= 1e-12 * max(aw.max(), 1.0):
         _count_check(wr, n, max(np.abs(A).max(), np.abs(S).max(), np.abs(Q).max()))
     X = vr[:, stable]
     lu, piv, info = lapack.dgetrf(X[:n].T)
     if info != 0:
         return None
-    Pt, info = lapack.dgetrs(lu, piv, X[n:].T)
-    if info != 0 or not np.all(np.isfinite(Pt)):
+    d = np.abs(lu.diagonal())
+    if not d.min() * COND_LIMIT > d.max():
+        # nearly dependent eigenvectors (repeated or defective eigenvalues) or a nearly singular top
+        # block: a P of round-off accuracy is not assured; the sign function needs no eigenvectors
+        return None
+    Pt, info = lapack.dgetrs(lu, piv, X[n:].T)  # finite: the pivots are finite and well away from zero
+    if info != 0:
         return None
     return 0.5 * (Pt + Pt.T)
 
@@ -284,7 +326,7 @@ def solve_sign(A, B, Q, R, S=None, tol: float = 1e-13, maxiter: int = 60):
     Newton's iteration ``Z <- (c Z + Z^-1 / c) / 2`` with determinant scaling
     ``c = |det Z|^(-1/2n)`` converges to ``W = sign(HM)``; the stable subspace
     is the null space of ``W + I``, and P solves the consistent overdetermined
-    system ``[W12; W22 + I] P = -[W11 + I; W21]`` (normal equations), polished
+    system ``[W12; W22 + I] P = -[W11 + I; W21]`` (least squares, QR), polished
     by one Newton step.
 
     Raises
@@ -301,42 +343,110 @@ def solve_sign(A, B, Q, R, S=None, tol: float = 1e-13, maxiter: int = 60):
     Z = _hamiltonian_F(A, S, Q)
     for k in range(1, maxiter + 1):
         lu, piv, info = lapack.dgetrf(Z)
-        d = np.abs(np.diag(lu))
-        if info != 0 or not np.all(d > 0):  # singular: eigenvalues on the imaginary axis (the count says so)
-            _count_check(np.linalg.eigvals(_hamiltonian_F(A, S, Q)), n, np.abs(Z).max())
-            raise RiccatiError("the Hamiltonian has eigenvalues on the imaginary axis: no stabilising solution")
-        c = np.exp(-np.log(d).sum() / N)
-        Zi, info = lapack.dgetri(lu, piv)
-        Zn = 0.5 * (c * Z + Zi / c)
-        done = np.abs(Zn - Z).max() <= tol * np.abs(Zn).max()
-        Z = Zn
+        det = abs(float(np.prod(lu.diagonal())))
+        if info != 0 or not det > 0 or not math.isfinite(det):
+            d = np.abs(lu.diagonal())
+            if not np.all(np.isfinite(Z)):
+                raise RiccatiError("no stabilising solution can be computed: the Hamiltonian has infinite or NaN "
+                                   "entries (A, B R^-1 B^T or Q is not finite)")
+            if info != 0 or not np.all(d > 0):  # singular: eigenvalues on the imaginary axis (the count says so)
+                _count_check(np.linalg.eigvals(_hamiltonian_F(A, S, Q)), n, np.abs(Z).max())
+                raise RiccatiError("the Hamiltonian has eigenvalues on the imaginary axis: no stabilising solution")
+            c = math.exp(-float(np.log(d).sum()) / N)  # the product under- or overflowed
+        else:
+            c = det ** (-1.0 / N)
+        Zi, info = lapack.dgetri(lu, piv, overwrite_lu=1)
+        Zi *= 0.5 / c
+        Zi += (0.5 * c) * Z  # Zi is now the next iterate
+        Z -= Zi
+        done = np.abs(Z).max() <= tol * np.abs(Zi).max()
+        Z = Zi
         if done:
             break
     else:
         raise RiccatiError(f"the sign-function iteration did not converge in {maxiter} steps")
-    M = np.vstack([Z[:n, n:], Z[n:, n:] + np.eye(n)])
-    rhs = -np.vstack([Z[:n, :n] + np.eye(n), Z[n:, :n]])
-    try:
-        P = np.linalg.solve(M.T @ M, M.T @ rhs)
-        P = _newton_step(0.5 * (P + P.T), A, S, Q)
-    except np.linalg.LinAlgError:
+    Z.flat[::N + 1] += 1.0  # W + I: its columns span the stable subspace
+    lsq, x, info = lapack.dgels(Z[:, n:], Z[:, :n])
+    dR = np.abs(lsq[:n].diagonal())
+    if info != 0 or not dR.min() > N * np.finfo(float).eps * dR.max():
         raise RiccatiError("no stabilising solution: the stable invariant subspace of the sign function is not "
-                           "the graph of a matrix; (A, B) is not stabilisable") from None
+                           "the graph of a matrix; (A, B) is not stabilisable")
+    P = x[:n]
+    P = _newton_step(-0.5 * (P + P.T), A, S, Q)
     return P, k
 
 
 def _newton_step(P, A, S, Q):
-    """One Newton (Kleinman) step, the Lyapunov equation solved as a Kronecker system for small n."""
-    n = A.shape[0]
-    Ak = A - S @ P
-    Res = P @ A + A.T @ P - P @ S @ P + Q
-    if n <= 12:
-        Ident = np.eye(n)
-        K = np.kron(Ident, Ak.T) + np.kron(Ak.T, Ident)
-        X = np.linalg.solve(K, -Res.reshape(-1)).reshape(n, n)
-    else:
-        X = sla.solve_continuous_lyapunov(Ak.T, -Res)
-    return P + 0.5 * (X + X.T)
+    """One Newton (Kleinman) step: ``P + X`` with ``Ak^T X + X Ak = -Res(P)``, ``Ak = A - S P``."""
+    SP = S @ P
+    PA = P @ A
+    Res = PA + PA.T - P @ SP + Q
+    return P + lyapunov_symmetric(A - SP, -Res)
+
+
+_LYAP_INDEX: dict = {}
+
+
+def _lyap_index(n):
+    """Index maps of the symmetric Lyapunov operator on the ``n(n+1)/2`` upper-triangle unknowns.
+
+    Row ``e = (i, j)``, ``i <= j``, of ``M^T X + X M`` has, for the unknown
+    ``p = (k, l)``, ``k <= l`` (``X[k, l] = X[l, k] = x_p``), the coefficient
+    ``M[k, i] [j = l] + M[l, i] [j = k, k != l] + M[l, j] [i = k] + M[k, j] [i = l, k != l]``.
+    Returned as (flat destination in the m x m matrix, flat source in M) pairs,
+    with the upper- and lower-triangle positions and the map back to the full matrix.
+    """
+    got = _LYAP_INDEX.get(n)
+    if got is None:
+        iu, ju = np.triu_indices(n)
+        m = len(iu)
+        dest, src = [], []
+        for e, (i, j) in enumerate(zip(iu.tolist(), ju.tolist())):
+            for p, (k, l) in enumerate(zip(iu.tolist(), ju.tolist())):
+                terms = []
+                if j == l:
+                    terms.append(k * n + i)
+                if k != l and j == k:
+                    terms.append(l * n + i)
+                if i == k:
+                    terms.append(l * n + j)
+                if k != l and i == l:
+                    terms.append(k * n + j)
+                dest += [e * m + p] * len(terms)
+                src += terms
+        full = np.empty((n, n), dtype=np.intp)
+        full[iu, ju] = np.arange(m)
+        full[ju, iu] = np.arange(m)
+        got = _LYAP_INDEX[n] = (np.array(dest, dtype=np.intp), np.array(src, dtype=np.intp), m,
+                                iu * n + ju, ju * n + iu, full)
+    return got
+
+
+def lyapunov_symmetric(M, C) -> np.ndarray:
+    """Symmetric X with ``M^T X + X M = (C + C^T) / 2``, as one ``n(n+1)/2`` linear system.
+
+    The Kronecker form restricted to the upper triangle: 21 unknowns for
+    n = 6, one LU solve, and X exactly symmetric by construction. For n > 12,
+    :func:`scipy.linalg.solve_continuous_lyapunov` (Bartels-Stewart).
+
+    Raises
+    ------
+    numpy.linalg.LinAlgError
+        If the operator is singular (M has eigenvalues ``a`` and ``-a``).
+    """
+    n = M.shape[0]
+    if n > 12:
+        X = sla.solve_continuous_lyapunov(M.T, C)
+        return 0.5 * (X + X.T)
+    dest, src, m, up, low, full = _lyap_index(n)
+    K = np.bincount(dest, weights=M.ravel()[src], minlength=m * m).reshape(m, m)
+    C = C.ravel()
+    # the symmetric part of C: a Riccati residual's asymmetry is round-off that an upper
+    # triangle alone would take for data (X then solves the equation with C's symmetric part)
+    _, _, x, info = lapack.dgesv(K, 0.5 * (C[up] + C[low]))
+    if info != 0:
+        raise np.linalg.LinAlgError("singular Lyapunov operator")
+    return x[full]
 
 
 def riccati_residual(P, A, B, Q, R) -> float:

@@ -88,14 +88,18 @@ def check_weights(Q, R, n, m, qname="Q", rname="R"):
 
 
 def check_inertia(name, I):
-    """Validate an inertia matrix: finite, 3x3, symmetric, positive definite [kg.m^2]."""
+    """Validate an inertia matrix: finite, 3x3, symmetric, positive definite and invertible [kg.m^2]."""
     I = np.asarray(I, dtype=float)
     if I.shape != (3, 3) or not np.all(np.isfinite(I)):
         raise ParameterError(name, np.asarray(I).tolist(), "must be a finite 3x3 matrix")
     if not np.allclose(I, I.T, rtol=1e-12, atol=1e-12 * np.abs(I).max()):
         raise ParameterError(name, I.tolist(), "must be symmetric")
-    if np.linalg.eigvalsh(I).min() <= 0:
+    ev = np.linalg.eigvalsh(I)
+    if ev.min() <= 0:
         raise ParameterError(name, I.tolist(), "must be positive definite")
+    if not ev.min() > ev.max() * np.finfo(float).eps:
+        raise ParameterError(name, I.tolist(), f"must be invertible in floating point (eigenvalues {ev.min():.3g} "
+                             f"to {ev.max():.3g}: its inverse overflows or is round-off)")
     return I
 
 

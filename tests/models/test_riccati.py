@@ -10,7 +10,7 @@ from models import paper
 from models.constants import MU_EARTH
 from models.errors import ParameterError, RiccatiError
 from models.plant import PlantParams
-from models.riccati import riccati_residual, solve_care, solve_eigen, solve_schur
+from models.riccati import lyapunov_symmetric, riccati_residual, solve_care, solve_eigen, solve_schur
 from models.sdc import attitude_AB, position_A, position_B
 from models.sdre import SDREAttitudeController, SDREPositionController, saturate
 
@@ -70,6 +70,51 @@ def test_literal_eigenvector_method_breaks_on_repeated_eigenvalues_and_auto_does
         P = solve_care(A, B, Q, R, method)
         assert rel(P, Ps) < 1e-9
         assert riccati_residual(P, A, B, Q, R) < 1e-14
+
+
+@pytest.mark.parametrize("name", list(PROBLEMS) + ["critically-damped-isotropic"])
+def test_auto_residual_is_no_worse_than_scipys_on_the_papers_problems(name):
+    """The issue-7 goal, per problem: the default solver (eigenvectors, then one Newton step) is at least as exact."""
+    A, B, Q, R = PROBLEMS[name] if name in PROBLEMS else critically_damped_isotropic()
+    Ps = sla.solve_continuous_are(A, B, Q, R)
+    assert riccati_residual(solve_care(A, B, Q, R), A, B, Q, R) <= riccati_residual(Ps, A, B, Q, R)
+
+
+def test_decoupled_axes_stay_exactly_decoupled():
+    """Three identical, independent axes: the solution's cross-axis entries are exact zeros, as scipy's are."""
+    A, B, Q, R = critically_damped_isotropic()
+    P = solve_care(A, B, Q, R)
+    axis = np.arange(6) % 3
+    coupled = axis[:, None] == axis[None, :]
+    assert np.all(P[~coupled] == 0.0)
+    assert np.all(P[coupled] != 0.0)
+    np.testing.assert_array_equal(sla.solve_continuous_are(A, B, Q, R)[~coupled], 0.0)
+
+
+@settings(max_examples=50, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), n=st.integers(1, 9), stable=st.booleans())
+def test_symmetric_lyapunov_solve_matches_bartels_stewart(seed, n, stable):
+    rng = np.random.default_rng(seed)
+    M = rng.normal(size=(n, n))
+    if stable:
+        M -= (np.linalg.eigvals(M).real.max() + 0.5) * np.eye(n)
+    C = rng.normal(size=(n, n))  # not symmetric: the equation is solved with its symmetric part
+    Cs = 0.5 * (C + C.T)
+    Xs = sla.solve_continuous_lyapunov(M.T, Cs)
+    if not np.all(np.isfinite(Xs)) or np.linalg.cond(np.kron(np.eye(n), M.T) + np.kron(M.T, np.eye(n))) > 1e8:
+        return  # (nearly) singular operator: eigenvalues a and -a
+    X = lyapunov_symmetric(M, C)
+    np.testing.assert_array_equal(X, X.T)
+    assert rel(X, Xs) < 1e-9
+    assert np.abs(M.T @ X + X @ M - Cs).max() <= 1e-10 * max(1.0, np.abs(Cs).max())
+
+
+def test_symmetric_lyapunov_solve_for_large_n_uses_bartels_stewart():
+    rng = np.random.default_rng(3)
+    M = rng.normal(size=(14, 14)) - 8 * np.eye(14)
+    C = rng.normal(size=(14, 14))
+    X = lyapunov_symmetric(M, C)
+    np.testing.assert_allclose(M.T @ X + X @ M, 0.5 * (C + C.T), atol=1e-12)
 
 
 @settings(max_examples=60, deadline=None)
@@ -193,3 +238,18 @@ def test_bad_inertia_rejected():
     with pytest.raises(ParameterError, match="symmetric"):
         SDREAttitudeController(np.array([[1.0, 0.5, 0], [0, 1, 0], [0, 0, 1]]), paper.Q_attitude(),
                                paper.R_attitude())
+    with pytest.raises(ParameterError, match="I_C.*invertible in floating point"):
+        SDREAttitudeController(np.diag([5e-324, 520.0, 520.0]), paper.Q_attitude(), paper.R_attitude())
+
+
+@pytest.mark.parametrize("method", ["auto", "schur", "eigen", "sign"])
+def test_non_finite_data_is_a_riccati_error_that_names_the_matrix(method):
+    A, B, Q, R = PROBLEMS["attitude-isotropic"]
+    A = A.copy()
+    A[4, 2] = np.nan
+    with pytest.raises(RiccatiError, match="A has infinite or NaN entries"):
+        solve_care(A, B, Q, R, method)
+    B = B.copy()
+    B[3, 0] = np.inf
+    with pytest.raises(RiccatiError, match="B.* infinite or NaN"):
+        solve_care(PROBLEMS["attitude-isotropic"][0], B, Q, R, method)
