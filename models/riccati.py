@@ -27,10 +27,13 @@ Methods
     Fast and exact: the stable eigenvectors from one LAPACK ``dgeev`` call,
     taken as a *real* basis (a complex pair's real and imaginary parts span
     the same subspace), P from one real LU solve; accepted when that basis is
-    regular and the residual is at round-off. Otherwise (repeated or
-    defective eigenvalues) the sign function, then the ordered Schur basis.
-    A Newton step (:func:`newton_refine`) follows whenever the relative
-    residual exceeds :data:`REFINE_ABOVE`. Same P as every other method.
+    well conditioned (:data:`COND_LIMIT`) and the residual is at round-off,
+    then polished by one Newton step from the residual just computed (one
+    symmetric Lyapunov solve, :func:`lyapunov_symmetric`). Otherwise
+    (repeated or defective eigenvalues) the sign function, then the ordered
+    Schur basis. More Newton steps (:func:`newton_refine`) follow whenever
+    the relative residual exceeds :data:`REFINE_ABOVE`. Same P as every
+    other method, at a residual no worse than scipy's on the paper's problems.
 """
 
 from __future__ import annotations

@@ -200,3 +200,19 @@ def test_report_renders_generic_rows():
     assert "| c | r | yes |" in text
     with pytest.raises(ValueError, match="unknown bench item"):
         runner.run_bench(items=["nope"])
+
+
+def test_sdre_bench_gives_every_peer_and_the_floor_for_every_case():
+    import bench.sdre as sdre
+
+    rows = sdre.bench_sdre(quick=True)
+    by = {(r["case"], r["impl"]): r for r in rows}
+    assert set(by) == {(c, i) for c in sdre.cases() for i in ("ours", "scipy", "paper-eigen", sdre.FLOOR)}
+    for case in sdre.cases():
+        floor = by[(case, sdre.FLOOR)]
+        assert floor["residual"] is None and floor["us_per_solve"] > 0 and floor["scipy_over_this"] > 0
+        assert by[(case, "ours")]["diff_vs_scipy"] < 1e-9
+    assert "linearly dependent" in by[("repeated-eigenvalues", "paper-eigen")]["error"]
+    goals = sdre.goals(rows)
+    assert len(goals) == 2 * len(sdre.cases())
+    assert all(g["met"] for name, g in goals.items() if "residual" in name)  # the accuracy goal

@@ -77,7 +77,10 @@ def test_auto_residual_is_no_worse_than_scipys_on_the_papers_problems(name):
     """The issue-7 goal, per problem: the default solver (eigenvectors, then one Newton step) is at least as exact."""
     A, B, Q, R = PROBLEMS[name] if name in PROBLEMS else critically_damped_isotropic()
     Ps = sla.solve_continuous_are(A, B, Q, R)
-    assert riccati_residual(solve_care(A, B, Q, R), A, B, Q, R) <= riccati_residual(Ps, A, B, Q, R)
+    P = solve_care(A, B, Q, R)
+    ours, theirs = riccati_residual(P, A, B, Q, R), riccati_residual(Ps, A, B, Q, R)
+    print(f"\nRiccati {name}: residual ours {ours:.2e}, scipy {theirs:.2e}; relative difference {rel(P, Ps):.1e}")
+    assert ours <= theirs
 
 
 def test_decoupled_axes_stay_exactly_decoupled():
