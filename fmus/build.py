@@ -82,7 +82,16 @@ class BuildError(RuntimeError):
     """The FMUs could not be built (e.g. no C compiler for the FMU binary)."""
 
 
-NATIVE_SRC = FMU_DIR / "native" / "fmi2_python.c"
+NATIVE_DIR = FMU_DIR / "native"
+NATIVE_SRC = NATIVE_DIR / "fmi2_python.c"
+#: Every file the FMU binary is compiled from (one translation unit: fmi2_python.c includes the rest).
+NATIVE_SOURCES = (NATIVE_SRC, NATIVE_DIR / "platform.h", NATIVE_DIR / "platform_posix.c",
+                  NATIVE_DIR / "platform_win32.c")
+#: The script the binary runs on a candidate interpreter (resources/probe_python.py).
+PROBE = NATIVE_DIR / "probe.py"
+#: The one file of build-machine hints: the interpreter recorded at build time. It is left out of
+#: the GUID, so the GUID does not depend on where the project or its virtual environment lies.
+HINTS = "resources/python.txt"
 _native_cache: dict = {}
 
 
@@ -101,11 +110,15 @@ def c_compiler() -> list[str]:
 
 
 def native_binary() -> bytes:
-    """This project's FMU binary (fmus/native/fmi2_python.c) for this platform, compiled once per process."""
+    """This project's FMU binary (fmus/native/fmi2_python.c) for this platform, compiled once per process.
+
+    It is compiled in a temporary folder from copies of the sources, so that no path of the building
+    machine can end up in it (and ``-s`` strips the symbol table).
+    """
     import fmpy
 
-    src = NATIVE_SRC.read_bytes()
-    key = hashlib.sha256(src).hexdigest()
+    sources = {p.name: p.read_bytes() for p in NATIVE_SOURCES if p.exists()}
+    key = hashlib.sha256(b"".join(k.encode() + b"\0" + v for k, v in sorted(sources.items()))).hexdigest()
     if key in _native_cache:
         return _native_cache[key]
     headers = Path(fmpy.__file__).resolve().parent / "c-code"  # the standard FMI 2.0 headers
@@ -113,32 +126,28 @@ def native_binary() -> bytes:
         raise BuildError(f"FMI 2.0 headers not found in {headers}")
     cc = c_compiler()
     with tempfile.TemporaryDirectory(prefix="rdv_native_") as d:
-        out = Path(d) / "fmi2_python.so"
-        c_file = Path(d) / "fmi2_python.c"
-        c_file.write_bytes(src)
-        cmd = cc + ["-std=c99", "-O2", "-fPIC", "-shared", "-s", "-Wall", "-I", str(headers), str(c_file),
-                    "-o", str(out), "-ldl"]
+        for h in ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h"):
+            shutil.copy(headers / h, Path(d) / h)
+        for name, data in sources.items():
+            (Path(d) / name).write_bytes(data)
+        cmd = cc + ["-std=c99", "-O2", "-fPIC", "-shared", "-s", "-Wall", "-I", ".", "fmi2_python.c",
+                    "-o", "fmi2_python.so", "-ldl"]
         r = subprocess.run(cmd, capture_output=True, text=True, cwd=d)
         if r.returncode != 0:
             raise BuildError(f"compiling the FMU binary failed ({' '.join(cmd)}):\n{r.stderr}")
-        data = out.read_bytes()
+        data = (Path(d) / "fmi2_python.so").read_bytes()
     _native_cache[key] = data
     return data
 
 
 def python_config() -> bytes:
-    """resources/python.txt: the Python a non-Python host loads (libpython, home, search paths)."""
-    libdir = sysconfig.get_config_var("LIBDIR") or ""
-    soname = sysconfig.get_config_var("INSTSONAME") or sysconfig.get_config_var("LDLIBRARY") or ""
-    lines = [f"libpython={os.path.join(libdir, soname)}", f"home={sys.base_prefix}",
-             f"version={sys.version_info.major}.{sys.version_info.minor}"]
-    paths = []
-    for key in ("purelib", "platlib"):
-        p = sysconfig.get_paths()[key]
-        if p not in paths:
-            paths.append(p)
-    lines += [f"path{i}={p}" for i, p in enumerate(paths)]
-    return ("\n".join(lines) + "\n").encode()
+    """resources/python.txt: the build-machine hint, the interpreter a non-Python host tries third.
+
+    Only a hint: the binary runs it on ``probe_python.py`` like any other candidate
+    (fmus/native/fmi2_python.c), and it is left out of the GUID.
+    """
+    return (f"# the interpreter that built this FMU; a host that is not Python tries it after "
+            f"RENDEZVOUS_FMU_PYTHON\npython={sys.executable}\n").encode()
 
 
 def _binaries(model_identifier: str) -> dict:
@@ -150,8 +159,12 @@ def _binaries(model_identifier: str) -> dict:
     return out
 
 
-def fmu_contents(name: str) -> dict:
-    """Every file of FMU ``name`` as ``{arcname: bytes}``."""
+def fmu_contents(name: str, standalone: bool = False) -> dict:
+    """Every file of FMU ``name`` as ``{arcname: bytes}``.
+
+    ``standalone``: carry a relocatable CPython runtime in ``resources/python/``
+    (:mod:`fmus.standalone`) instead of the build-machine hint ``resources/python.txt``.
+    """
     comp = COMPONENTS[name]
     pkg, shared = bundle()
     module = f"{name}_{pkg[4:]}"
@@ -161,14 +174,20 @@ def fmu_contents(name: str) -> dict:
     files[f"resources/{module}.py"] = script.encode()
     files["resources/slavemodule.txt"] = module.encode()
     files["resources/slaveclass.txt"] = name.encode()
-    files["resources/python.txt"] = python_config()
+    files["resources/probe_python.py"] = PROBE.read_bytes()
+    if standalone:
+        from .standalone import runtime_files
+
+        files.update(runtime_files())
+    else:
+        files[HINTS] = python_config()
     files.update(_binaries(name))
     doc = (f"<html><head><meta charset='utf-8'><title>{name}</title></head><body>"
            f"<h1>{name}</h1><p>{comp.DESCRIPTION}</p>{variables_table(comp, 'html')}</body></html>\n")
     files["documentation/index.html"] = doc.encode()
     tool = f"rendezvous-fmu (pythonfmu {pythonfmu.__version__})"
     draft = model_description(comp, generation_tool=tool)
-    guid = deterministic_guid(draft.encode(), *[files[k] for k in sorted(files)])
+    guid = deterministic_guid(draft.encode(), *[k.encode() + b"\0" + files[k] for k in sorted(files) if k != HINTS])
     files["modelDescription.xml"] = model_description(comp, guid=guid, generation_tool=tool).encode()
     return files
 
@@ -186,27 +205,30 @@ def write_zip(path: Path, files: dict):
     path.write_bytes(buf.getvalue())
 
 
-def build(name: str, out_dir) -> Path:
-    """Build FMU ``name`` (a key of :data:`FMUS`) into ``out_dir``; return its path."""
+def build(name: str, out_dir, standalone: bool = False) -> Path:
+    """Build FMU ``name`` (a key of :data:`FMUS`) into ``out_dir``; return its path.
+
+    ``standalone``: with its own Python runtime (see :func:`fmu_contents`).
+    """
     if name not in FMUS:
         raise KeyError(f"unknown FMU {name!r}; known: {', '.join(FMUS)}")
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     path = out_dir / f"{name}.fmu"
     tmp = path.with_suffix(".fmu.tmp")
-    write_zip(tmp, fmu_contents(name))
+    write_zip(tmp, fmu_contents(name, standalone=standalone))
     tmp.replace(path)  # atomic: never a half-written FMU
     return path
 
 
-def build_all(out_dir="build/fmus", names=None) -> list[Path]:
+def build_all(out_dir="build/fmus", names=None, standalone: bool = False) -> list[Path]:
     """Build every FMU (or those in ``names``) into ``out_dir``."""
-    return [build(n, out_dir) for n in (names or FMUS)]
+    return [build(n, out_dir, standalone=standalone) for n in (names or FMUS)]
 
 
 def sources_mtime() -> float:
     """Newest modification time of everything an FMU is built from."""
     fmi3_only = {"slave3.py", "build3.py"}  # the FMI 3.0 exports (fmus/build3.py) are built apart
     paths = (list((ROOT / "models").rglob("*.py")) + [p for p in FMU_DIR.glob("*.py") if p.name not in fmi3_only]
-             + [NATIVE_SRC])
+             + [p for p in NATIVE_SOURCES if p.exists()] + [PROBE])
     return max(p.stat().st_mtime for p in paths)

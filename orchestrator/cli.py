@@ -16,8 +16,10 @@ Subcommands
     this master's Jacobi and Gauss-Seidel runs.
 ``rendezvous montecarlo SYSTEM --runs N --seed S [--dispersion FILE] [--workers K | --scheduler ADDRESS | --serial] [--out DIR]``
     A dispersion campaign on dask.distributed (docs/montecarlo.md); re-running resumes.
-``rendezvous build [--out DIR]``
-    Build every FMU (default DIR ``build/fmus``).
+``rendezvous build [--out DIR] [--standalone] [--cross-check DIR] [NAME ...]``
+    Build every FMU (default DIR ``build/fmus``; ``--standalone``: each FMU carries its own
+    Python runtime, default DIR ``build/fmus-standalone``; ``--cross-check DIR``: the default
+    FMUs with reference results in the FMI Cross-Check layout). See docs/export.md.
 ``rendezvous monolithic SCENARIO [--out DIR] [--stop-time T] [--step H]``
     Run a scenario as one process (plant + SDRE + actuator from ``models/``,
     no FMI): the baseline. Writes ``results.csv``, ``metrics.json`` and PNG
@@ -116,11 +118,19 @@ def _parser() -> argparse.ArgumentParser:
     rp.add_argument("--workers", type=int, default=2, help="worker processes (default 2)")
     rp.add_argument("--quick", action="store_true", help="fewer robustness runs, no sensitivity sweeps")
     rp.add_argument("--fmu-dir", default="build/fmus")
-    b = sub.add_parser("build", help="build the FMUs (FMI 2.0 co-simulation; --fmi-version 3 for FMI 3.0)")
-    b.add_argument("--out", default=None, help="output folder (default build/fmus, or build/fmus3 for FMI 3.0)")
+    b = sub.add_parser("build", help="build the FMUs (FMI 2.0 co-simulation; --fmi-version 3 for FMI 3.0)",
+                       description="Build the FMUs: " + ", ".join(FMU_NAMES) + ". See docs/export.md for "
+                       "which build to hand to a colleague.")
+    b.add_argument("--out", default=None, help="output folder (default build/fmus, build/fmus-standalone with "
+                   "--standalone, or build/fmus3 for FMI 3.0)")
     b.add_argument("--fmi-version", choices=["2", "3"], default="2",
                    help="2: FMI 2.0 (default, our own binary); 3: FMI 3.0 co-simulation (pythonfmu3)")
-    b.add_argument("names", nargs="*", help="FMUs to build (default: all)")
+    b.add_argument("--standalone", action="store_true",
+                   help="each FMU carries a relocatable CPython runtime with numpy and scipy (Linux x86_64): "
+                   "it runs in hosts on machines with no Python installed")
+    b.add_argument("--cross-check", metavar="DIR", default=None,
+                   help="write the default FMUs with reference results in the FMI Cross-Check layout under DIR")
+    b.add_argument("names", nargs="*", metavar="NAME", help="FMUs to build (default: all): " + ", ".join(FMU_NAMES))
     m = sub.add_parser("monolithic", help="run a scenario in one process (no FMI), the baseline")
     m.add_argument("scenario", help="scenario name (see 'rendezvous scenarios')")
     m.add_argument("--out", default=None, help="output folder (default results/monolithic/SCENARIO)")
@@ -246,6 +256,11 @@ def _cmd_report(args) -> int:
     return 0
 
 
+#: The FMUs ``rendezvous build`` builds, for the help text without importing numpy (a test keeps this
+#: equal to ``fmus.build.FMUS``).
+FMU_NAMES = ("RelativeMotionPlant", "SDREController", "ReactionWheelActuator", "LQRController", "ThrusterActuator")
+
+
 def _cmd_build(args) -> int:
     from fmus.build import FMUS, BuildError, build
 
@@ -253,14 +268,25 @@ def _cmd_build(args) -> int:
         from fmus.build3 import build3
 
         build = build3  # noqa: F811 - the same loop builds the FMI 3.0 exports
-    args.out = args.out or ("build/fmus3" if args.fmi_version == "3" else "build/fmus")
+    if args.standalone and args.fmi_version == "3":
+        raise UsageError("--standalone builds FMI 2.0 FMUs only; leave out --fmi-version 3")
+    if args.cross_check and (args.standalone or args.fmi_version == "3" or args.names or args.out):
+        raise UsageError("--cross-check writes the five default FMI 2.0 FMUs: give it alone")
     unknown = [n for n in args.names if n not in FMUS]
     if unknown:
         raise UsageError(f"unknown FMU {', '.join(map(repr, unknown))}; known: {', '.join(FMUS)}")
     try:
+        if args.cross_check:
+            from fmus.crosscheck import write_cross_check
+
+            print(f"wrote the FMI Cross-Check tree {write_cross_check(args.cross_check)}")
+            return 0
+        default = "build/fmus3" if args.fmi_version == "3" else "build/fmus"
+        args.out = args.out or ("build/fmus-standalone" if args.standalone else default)
         for name in args.names or FMUS:
-            p = build(name, args.out)
-            print(f"built {p}")
+            p = build(name, args.out, standalone=True) if args.standalone else build(name, args.out)
+            size = f" ({os.path.getsize(p) / 1e6:.1f} MB)" if args.standalone else ""
+            print(f"built {p}{size}")
     except BuildError as exc:
         print(f"rendezvous: error: {exc}", file=sys.stderr)
         return 1

@@ -8,23 +8,48 @@
  * Why not pythonfmu's binary: it maps every Python exception to fmi2Fatal
  * (so invalid parameters cannot give fmi2Error), releases a borrowed
  * reference to the module dictionary on each instantiation (a second
- * instance of the same FMU in one process crashes), and needs libpython to be
- * preloaded and PYTHONPATH set in a host that is not Python.
+ * instance of the same FMU in one process crashes), and links one machine's
+ * Python: it needs libpython to be preloaded and PYTHONPATH set in a host that
+ * is not Python.
  *
  * Python is reached only through symbols looked up at run time (no Python
- * headers, no link-time dependency): in a Python host they are the host's
- * own; in any other host the libpython recorded at build time in
- * resources/python.txt is loaded and initialised, with the recorded search
- * paths (the build environment's site-packages, for numpy and scipy).
+ * headers, no link-time dependency). In a Python host they are the host's
+ * own. In any other host the binary finds a Python when the first instance is
+ * created, in this order (docs/export.md):
+ *
+ *   1. RENDEZVOUS_FMU_PYTHON: a Python executable, or a virtual environment's
+ *      (or an installation's) folder;
+ *   2. the FMU's own runtime, resources/python/ (standalone builds);
+ *   3. the interpreter recorded at build time (resources/python.txt);
+ *   4. the Python found through PATH (python3; on Windows python.exe beside
+ *      python3XX.dll).
+ *
+ * Each candidate interpreter is first run on resources/probe_python.py, which
+ * says whether it can import numpy and scipy of versions the models support
+ * and where its shared library, home and search paths are; the first one it
+ * accepts is loaded. When none is, fmi2Instantiate logs every candidate with
+ * the reason it was refused, says how to fix it, and returns NULL.
  */
-#define _GNU_SOURCE
-#include <dlfcn.h>
+#ifndef _WIN32
+#define _GNU_SOURCE /* dladdr, setenv, strdup, clock_gettime, posix_spawn */
+#endif
 #include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
 #include "fmi2Functions.h"
+#include "platform.h"
+#ifdef _WIN32
+#include "platform_win32.c"
+#else
+#include "platform_posix.c"
+#endif
+
+/* The variable a user sets to choose the Python (step 1 above). */
+#define ENV_PYTHON "RENDEZVOUS_FMU_PYTHON"
+/* How long a candidate interpreter may take to answer the probe (importing scipy from a cold disk). */
+#define PROBE_TIMEOUT_S 120
 
 typedef void PyObject;
 typedef int PyGILState_STATE;
@@ -49,6 +74,7 @@ static struct {
     long (*PyList_Size)(PyObject *);
     int (*PyList_Insert)(PyObject *, long, PyObject *);
     int (*PyList_Append)(PyObject *, PyObject *);
+    int (*PyList_SetSlice)(PyObject *, long, long, PyObject *);
     PyObject *(*PyLong_FromUnsignedLong)(unsigned long);
     PyObject *(*PyLong_FromLong)(long);
     long (*PyLong_AsLong)(PyObject *);
@@ -70,24 +96,23 @@ static struct {
 } py;
 
 static int py_loaded = 0;
-static char py_error[1024] = "";
 
-#define SYM(name)                                                              \
-    do {                                                                       \
-        *(void **)(&py.name) = dlsym(handle, #name);                           \
-        if (!py.name) {                                                        \
-            snprintf(py_error, sizeof py_error, "symbol %s not found", #name); \
-            return 0;                                                          \
-        }                                                                      \
+#define SYM(name)                                                                     \
+    do {                                                                              \
+        *(void **)(&py.name) = plat_lib_sym(handle, #name);                           \
+        if (!py.name) {                                                               \
+            snprintf(err, errlen, "its library has no symbol %s (not CPython 3?)", #name); \
+            return 0;                                                                 \
+        }                                                                             \
     } while (0)
 
-static int load_symbols(void *handle)
+static int load_symbols(plat_lib handle, char *err, size_t errlen)
 {
     SYM(Py_IsInitialized); SYM(Py_InitializeEx); SYM(PyEval_SaveThread);
     SYM(PyGILState_Ensure); SYM(PyGILState_Release); SYM(PyImport_ImportModule);
     SYM(PyObject_GetAttrString); SYM(PyObject_Call); SYM(PyObject_CallMethod); SYM(Py_BuildValue);
     SYM(PyTuple_New); SYM(PyTuple_GetItem); SYM(PyTuple_Size); SYM(PyList_New); SYM(PyList_SetItem);
-    SYM(PyList_GetItem); SYM(PyList_Size); SYM(PyList_Insert); SYM(PyList_Append);
+    SYM(PyList_GetItem); SYM(PyList_Size); SYM(PyList_Insert); SYM(PyList_Append); SYM(PyList_SetSlice);
     SYM(PyLong_FromUnsignedLong); SYM(PyLong_FromLong); SYM(PyLong_AsLong); SYM(PyFloat_FromDouble);
     SYM(PyFloat_AsDouble); SYM(PyBool_FromLong); SYM(PyObject_IsTrue); SYM(PyUnicode_FromString);
     SYM(PyUnicode_AsUTF8); SYM(PyBytes_FromStringAndSize); SYM(PyBytes_AsString); SYM(PyBytes_Size);
@@ -96,73 +121,273 @@ static int load_symbols(void *handle)
     return 1;
 }
 
-/* Read "key=value" lines of resources/python.txt; returns a malloc'ed value or NULL. */
-static char *config_value(const char *resources, const char *key)
+/* The value of "key=value" in text (lines), the n-th such line (0 first), as a malloc'ed string or NULL. */
+static char *text_value(const char *text, const char *key, int nth)
 {
-    char path[4096];
-    snprintf(path, sizeof path, "%s/python.txt", resources);
-    FILE *f = fopen(path, "r");
-    if (!f) return NULL;
-    char line[4096];
-    size_t n = strlen(key);
-    char *out = NULL;
-    while (fgets(line, sizeof line, f)) {
-        line[strcspn(line, "\r\n")] = 0;
-        if (strncmp(line, key, n) == 0 && line[n] == '=') {
-            out = strdup(line + n + 1);
-            break;
+    size_t kn = strlen(key);
+    const char *s = text;
+    while (s && *s) {
+        const char *e = strchr(s, '\n');
+        size_t len = e ? (size_t)(e - s) : strlen(s);
+        if (len > kn && strncmp(s, key, kn) == 0 && s[kn] == '=') {
+            if (nth-- == 0) {
+                size_t vn = len - kn - 1;
+                while (vn > 0 && s[kn + vn] == '\r') --vn;
+                char *out = malloc(vn + 1);
+                if (!out) return NULL;
+                memcpy(out, s + kn + 1, vn);
+                out[vn] = 0;
+                return out;
+            }
         }
+        s = e ? e + 1 : NULL;
     }
-    fclose(f);
-    return out;
+    return NULL;
 }
 
-/* Make the Python C API available: the host's own, or the recorded libpython. */
-static int ensure_python(const char *resources)
+/* The whole of a small text file (at most 64 kB), malloc'ed, or NULL. */
+static char *read_text(const char *folder, const char *file)
 {
-    if (py_loaded) return 1;
-    void *self = dlopen(NULL, RTLD_NOW | RTLD_GLOBAL);
-    if (self && dlsym(self, "Py_IsInitialized") && dlsym(self, "PyGILState_Ensure")) {
-        if (!load_symbols(self)) return 0;
-    } else {
-        char *lib = config_value(resources, "libpython");
-        if (!lib) {
-            snprintf(py_error, sizeof py_error, "the host has no Python and %s/python.txt names no libpython",
-                     resources);
-            return 0;
-        }
-        void *h = dlopen(lib, RTLD_NOW | RTLD_GLOBAL);
-        if (!h) {
-            snprintf(py_error, sizeof py_error, "cannot load %s: %s", lib, dlerror());
-            free(lib);
-            return 0;
-        }
-        free(lib);
-        if (!load_symbols(h)) return 0;
+    char path[4096];
+    snprintf(path, sizeof path, "%s" PLAT_DIR_SEP "%s", folder, file);
+    FILE *f = fopen(path, "rb");
+    if (!f) return NULL;
+    char *buf = malloc(65536);
+    size_t n = buf ? fread(buf, 1, 65535, f) : 0;
+    fclose(f);
+    if (buf) buf[n] = 0;
+    return buf;
+}
+
+/* What was tried, for the log line when no candidate is accepted. */
+typedef struct {
+    char text[8192];
+    int count;
+} Trail;
+
+static void trail_add(Trail *t, const char *what, const char *reason)
+{
+    size_t n = strlen(t->text);
+    snprintf(t->text + n, sizeof t->text - n, "\n  %d. %s: %s", ++t->count, what, reason);
+}
+
+/* Set name=value for the interpreter's initialisation, remembering the old value in *old. */
+static void env_push(const char *name, const char *value, char **old)
+{
+    *old = plat_getenv(name);
+    plat_setenv(name, value);
+}
+
+static void env_pop(const char *name, char *old)
+{
+    plat_setenv(name, old);
+    free(old);
+}
+
+/*
+ * Load the library lib, initialise the interpreter with PYTHONHOME=home and, when paths is not
+ * NULL, make sys.path the probe's "path=" lines. isolated: a runtime of the FMU's own, which no
+ * PYTHONPATH or user site-packages of the host's environment may change.
+ */
+static int start_python(const char *lib, const char *home, const char *paths, int isolated, char *err,
+                        size_t errlen)
+{
+    char why[1024] = "";
+    plat_lib h = plat_lib_open(lib, why, sizeof why);
+    if (!h) {
+        snprintf(err, errlen, "cannot load %s: %s", lib, why);
+        return 0;
     }
+    if (!load_symbols(h, err, errlen)) return 0;
     if (!py.Py_IsInitialized()) {
-        char *home = config_value(resources, "home");
-        if (home && !getenv("PYTHONHOME")) setenv("PYTHONHOME", home, 0);
-        free(home);
+        char *old_home, *old_path = NULL, *old_user = NULL;
+        env_push("PYTHONHOME", home, &old_home);
+        if (isolated) {
+            env_push("PYTHONPATH", NULL, &old_path);
+            env_push("PYTHONNOUSERSITE", "1", &old_user);
+        }
         /* one BLAS thread unless the host says otherwise: the FMUs' matrices are small and
            OpenBLAS's worker threads only contend for the cores */
-        setenv("OPENBLAS_NUM_THREADS", "1", 0);
+        char *blas = plat_getenv("OPENBLAS_NUM_THREADS");
+        if (!blas) plat_setenv("OPENBLAS_NUM_THREADS", "1");
+        free(blas);
         py.Py_InitializeEx(0);
+        env_pop("PYTHONHOME", old_home);
+        if (isolated) {
+            env_pop("PYTHONPATH", old_path);
+            env_pop("PYTHONNOUSERSITE", old_user);
+        }
         PyGILState_STATE g = py.PyGILState_Ensure();
-        PyObject *sys_path = py.PySys_GetObject("path"); /* borrowed */
-        char key[32];
-        for (int i = 0; i < 64; ++i) {
-            snprintf(key, sizeof key, "path%d", i);
-            char *p = config_value(resources, key);
-            if (!p) break;
-            PyObject *s = py.PyUnicode_FromString(p);
-            py.PyList_Append(sys_path, s);
-            py.Py_DecRef(s);
-            free(p);
+        if (paths) {
+            PyObject *sys_path = py.PySys_GetObject("path"); /* borrowed */
+            py.PyList_SetSlice(sys_path, 0, py.PyList_Size(sys_path), NULL);
+            for (int i = 0;; ++i) {
+                char *p = text_value(paths, "path", i);
+                if (!p) break;
+                PyObject *s = py.PyUnicode_FromString(p);
+                py.PyList_Append(sys_path, s);
+                py.Py_DecRef(s);
+                free(p);
+            }
         }
         py.PyGILState_Release(g);
         py.PyEval_SaveThread(); /* the interpreter is ours: release the GIL between calls */
     }
+    return 1;
+}
+
+/* Probe the interpreter exe and start it if it is accepted; else add the reason to the trail.
+ * label says where the candidate comes from and names it. */
+static int try_interpreter(const char *label, const char *exe, const char *resources, Trail *t)
+{
+    char reason[2048] = "";
+    if (!plat_is_file(exe)) {
+        trail_add(t, label, "does not exist");
+        return 0;
+    }
+    char script[4096];
+    snprintf(script, sizeof script, "%s" PLAT_DIR_SEP "probe_python.py", resources);
+    static char out[65536];
+    int rc = plat_run(exe, script, out, sizeof out, PROBE_TIMEOUT_S, reason, sizeof reason);
+    if (rc != 0) {
+        if (rc > 0) snprintf(reason, sizeof reason, "it failed to run the probe (exit status %d; not Python 3?)", rc);
+        trail_add(t, label, reason);
+        return 0;
+    }
+    char *refused = text_value(out, "refused", 0);
+    char *ok = text_value(out, "ok", 0);
+    char *lib = text_value(out, "libpython", 0);
+    char *home = text_value(out, "home", 0);
+    int started = 0;
+    if (refused) {
+        trail_add(t, label, refused);
+    } else if (!ok || !lib || !home) {
+        trail_add(t, label, "it did not answer the probe (not Python 3?)");
+    } else if (start_python(lib, home, out, 0, reason, sizeof reason)) {
+        started = 1;
+    } else {
+        trail_add(t, label, reason);
+    }
+    free(refused); free(ok); free(lib); free(home);
+    return started;
+}
+
+/* Step 2: the FMU's own runtime, resources/python/ (a standalone build), if it has one. */
+static int try_runtime(const char *resources, Trail *t, int *present)
+{
+    char home[4096];
+    snprintf(home, sizeof home, "%s" PLAT_DIR_SEP "python", resources);
+    char *cfg = read_text(home, "runtime.txt");
+    *present = cfg != NULL;
+    if (!cfg) return 0;
+    char *rel = text_value(cfg, "libpython", 0);
+    free(cfg);
+    char label[4200], reason[2048] = "", lib[8192];
+    snprintf(label, sizeof label, "the FMU's own runtime %s", home);
+    if (!rel) {
+        trail_add(t, label, "runtime.txt names no libpython");
+        return 0;
+    }
+    snprintf(lib, sizeof lib, "%s" PLAT_DIR_SEP "%s", home, rel);
+    free(rel);
+    if (!plat_is_file(lib)) {
+        trail_add(t, label, "its libpython is missing");
+        return 0;
+    }
+    if (!start_python(lib, home, NULL, 1, reason, sizeof reason)) {
+        trail_add(t, label, reason);
+        return 0;
+    }
+    return 1;
+}
+
+/*
+ * Make the Python C API available: the host's own, or the first usable candidate. On failure,
+ * msg holds the whole explanation for the host's log.
+ */
+static int ensure_python(const char *resources, char *msg, size_t msglen)
+{
+    if (py_loaded) return 1;
+    char err[1024] = "";
+    plat_lib host = plat_host_python();
+    if (host) {
+        if (!load_symbols(host, err, sizeof err)) {
+            snprintf(msg, msglen, "the host's Python: %s", err);
+            return 0;
+        }
+        if (!py.Py_IsInitialized()) {
+            py.Py_InitializeEx(0);
+            py.PyEval_SaveThread();
+        }
+        py_loaded = 1;
+        return 1;
+    }
+    Trail t;
+    t.text[0] = 0;
+    t.count = 0;
+    int ok = 0, runtime = 0;
+    char label[8400];
+    char *env = plat_getenv(ENV_PYTHON);
+    int env_refused = 0;
+    if (env && *env) {
+        snprintf(label, sizeof label, "%s=%s", ENV_PYTHON, env);
+        if (plat_is_dir(env)) {
+            char *exe = plat_folder_python(env);
+            if (exe) {
+                snprintf(label, sizeof label, "%s=%s (%s)", ENV_PYTHON, env, exe);
+                ok = try_interpreter(label, exe, resources, &t);
+                free(exe);
+            } else {
+                trail_add(&t, label, "the folder has no Python executable (bin/python3 or Scripts\\python.exe)");
+            }
+        } else if (plat_is_file(env)) {
+            ok = try_interpreter(label, env, resources, &t);
+        } else {
+            trail_add(&t, label, "no such file or folder");
+        }
+        env_refused = !ok;
+    } else {
+        trail_add(&t, ENV_PYTHON, "not set");
+    }
+    free(env);
+    if (!ok) ok = try_runtime(resources, &t, &runtime);
+    if (!ok) {
+        char *cfg = read_text(resources, "python.txt");
+        char *exe = cfg ? text_value(cfg, "python", 0) : NULL;
+        free(cfg);
+        if (exe) {
+            snprintf(label, sizeof label, "the interpreter recorded at build time %s", exe);
+            ok = try_interpreter(label, exe, resources, &t);
+            free(exe);
+        } else if (!runtime) {
+            trail_add(&t, "the interpreter recorded at build time", "none recorded (no resources/python.txt)");
+        }
+    }
+    if (!ok) {
+        char *exe = plat_path_python();
+        if (exe) {
+            snprintf(label, sizeof label, "the Python on PATH %s", exe);
+            ok = try_interpreter(label, exe, resources, &t);
+            free(exe);
+        } else {
+#ifdef _WIN32
+            trail_add(&t, "the Python on PATH", "no python3.dll or python3XX.dll in the PATH folders");
+#else
+            trail_add(&t, "the Python on PATH", "no python3 in the PATH folders");
+#endif
+        }
+    }
+    if (!ok) {
+        snprintf(msg, msglen,
+                 "no usable Python for this FMU; tried, in order:%s\n"
+                 "Fix: set %s to a CPython %d.%d or newer (an executable, or a virtual environment's folder) "
+                 "that has numpy and scipy (pip install numpy scipy), or use a standalone FMU "
+                 "(rendezvous build --standalone), which carries its own Python.",
+                 t.text, ENV_PYTHON, 3, 11);
+        return 0;
+    }
+    /* a Python was found, but not the one the user asked for: say so (a warning, not an error) */
+    if (env_refused) snprintf(msg, msglen, "%s was not used:%s", ENV_PYTHON, t.text);
     py_loaded = 1;
     return 1;
 }
@@ -290,6 +515,10 @@ static char *uri_to_path(const char *uri)
         }
     }
     *o = 0;
+#ifdef _WIN32
+    /* file:///C:/dir -> C:/dir */
+    if (out[0] == '/' && out[1] && out[2] == ':') memmove(out, out + 1, strlen(out));
+#endif
     size_t n = strlen(out);
     while (n > 1 && out[n - 1] == '/') out[--n] = 0;
     return out;
@@ -325,11 +554,14 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
         return NULL;
     }
     char *resources = uri_to_path(fmuResourceLocation);
-    if (!ensure_python(resources)) {
-        host_log(&tmp, fmi2Fatal, "logStatusFatal", py_error);
+    static char why[16384];
+    why[0] = 0;
+    if (!ensure_python(resources, why, sizeof why)) {
+        host_log(&tmp, fmi2Error, "logStatusError", why);
         free(resources);
         return NULL;
     }
+    if (why[0]) host_log(&tmp, fmi2Warning, "logStatusWarning", why);
     char *module = read_first_line(resources, "slavemodule.txt");
     char *cls = read_first_line(resources, "slaveclass.txt");
     if (!module || !cls) {
@@ -654,3 +886,24 @@ STATUS_GETTER(fmi2GetRealStatus, fmi2Real)
 STATUS_GETTER(fmi2GetIntegerStatus, fmi2Integer)
 STATUS_GETTER(fmi2GetBooleanStatus, fmi2Boolean)
 STATUS_GETTER(fmi2GetStringStatus, fmi2String)
+
+/* Model Exchange: not supported, but exported, because some loaders bind every FMI 2.0 function ----- */
+#define ME_STUB(FN, PARAMS, UNUSED)                       \
+    fmi2Status FN PARAMS                                  \
+    {                                                     \
+        UNUSED;                                           \
+        return unsupported(c, #FN " (Model Exchange)");   \
+    }
+
+ME_STUB(fmi2EnterEventMode, (fmi2Component c), (void)0)
+ME_STUB(fmi2NewDiscreteStates, (fmi2Component c, fmi2EventInfo *info), (void)info)
+ME_STUB(fmi2EnterContinuousTimeMode, (fmi2Component c), (void)0)
+ME_STUB(fmi2CompletedIntegratorStep,
+        (fmi2Component c, fmi2Boolean noSet, fmi2Boolean *enterEventMode, fmi2Boolean *terminate),
+        (void)noSet; (void)enterEventMode; (void)terminate)
+ME_STUB(fmi2SetTime, (fmi2Component c, fmi2Real time), (void)time)
+ME_STUB(fmi2SetContinuousStates, (fmi2Component c, const fmi2Real x[], size_t n), (void)x; (void)n)
+ME_STUB(fmi2GetDerivatives, (fmi2Component c, fmi2Real dx[], size_t n), (void)dx; (void)n)
+ME_STUB(fmi2GetEventIndicators, (fmi2Component c, fmi2Real z[], size_t n), (void)z; (void)n)
+ME_STUB(fmi2GetContinuousStates, (fmi2Component c, fmi2Real x[], size_t n), (void)x; (void)n)
+ME_STUB(fmi2GetNominalsOfContinuousStates, (fmi2Component c, fmi2Real x[], size_t n), (void)x; (void)n)

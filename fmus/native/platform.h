@@ -1,0 +1,74 @@
+/*
+ * The few operating-system services the FMU binary needs, behind one interface:
+ * platform_posix.c (Linux) and platform_win32.c (Windows) implement it, and
+ * fmi2_python.c includes the one for the platform it is compiled for (one
+ * translation unit: the build compiles fmi2_python.c alone).
+ *
+ * Strings are UTF-8 (on Windows converted to and from UTF-16 inside the
+ * implementation). Functions that can fail write a short reason into
+ * err[errlen] (never more than errlen bytes, always NUL-terminated).
+ */
+#ifndef RDV_PLATFORM_H
+#define RDV_PLATFORM_H
+
+#include <stddef.h>
+
+/* Internal to the one translation unit: nothing but the FMI functions is exported. */
+#define PLAT_API static
+
+/* A loaded shared library (libpython, python3XX.dll). */
+typedef void *plat_lib;
+
+/* Load the library at path so that its symbols are visible to libraries loaded after it
+ * (RTLD_GLOBAL on Linux: numpy's extension modules resolve the Python API against it).
+ * Returns NULL with the loader's reason in err. */
+PLAT_API plat_lib plat_lib_open(const char *path, char *err, size_t errlen);
+
+/* The address of symbol name in lib, or NULL. */
+PLAT_API void *plat_lib_sym(plat_lib lib, const char *name);
+
+/* The Python library the host process already has loaded (a Python host: fmpy, libcosimpy, ...),
+ * or NULL when the process has none. The library must export Py_IsInitialized and
+ * PyGILState_Ensure. */
+PLAT_API plat_lib plat_host_python(void);
+
+/* Run the program exe with the single argument arg (no shell), with the process' environment,
+ * and capture its standard output into out[outlen] (NUL-terminated, truncated if longer).
+ * Standard error is discarded. The program is killed after timeout_s seconds.
+ * Returns the exit status (0..255), or -1 with the reason in err (could not start, killed,
+ * timed out). */
+PLAT_API int plat_run(const char *exe, const char *arg, char *out, size_t outlen, int timeout_s, char *err,
+             size_t errlen);
+
+/* 1 if path is an existing regular file (following links), else 0. */
+PLAT_API int plat_is_file(const char *path);
+
+/* 1 if path is an existing directory, else 0. */
+PLAT_API int plat_is_dir(const char *path);
+
+/* The first file named name found in the folders of the PATH environment variable, as a malloc'ed
+ * string, or NULL. On Windows, name is taken as is (give it with its .exe / .dll extension). */
+PLAT_API char *plat_which(const char *name);
+
+/* The Python found through PATH, as a malloc'ed string, or NULL: on Linux the executable python3;
+ * on Windows python.exe beside the first python3.dll or python3XX.dll found in the PATH folders. */
+PLAT_API char *plat_path_python(void);
+
+/* The Python executable of a virtual environment or installation folder dir (bin/python3, bin/python
+ * on Linux; Scripts\python.exe, python.exe on Windows), as a malloc'ed string, or NULL. */
+PLAT_API char *plat_folder_python(const char *dir);
+
+/* Environment variables: a malloc'ed copy of the value or NULL; set (value NULL: unset). */
+PLAT_API char *plat_getenv(const char *name);
+PLAT_API void plat_setenv(const char *name, const char *value);
+
+/* The path separator of PATH lists, and of file paths. */
+#ifdef _WIN32
+#define PLAT_LIST_SEP ';'
+#define PLAT_DIR_SEP "\\"
+#else
+#define PLAT_LIST_SEP ':'
+#define PLAT_DIR_SEP "/"
+#endif
+
+#endif

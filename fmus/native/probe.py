@@ -1,0 +1,95 @@
+"""Asked by the FMU binary, in a host that is not Python: can this Python run the FMU, and how is it loaded?
+
+Every FMU carries this script as ``resources/probe_python.py``. The binary runs a
+candidate interpreter on it (``python3 probe_python.py``) before loading that
+interpreter's library into the host, and reads ``key=value`` lines from its
+standard output:
+
+* ``ok=1``, ``libpython=`` (the shared library to load), ``home=`` (the
+  ``PYTHONHOME`` it needs), ``path=`` (one line per ``sys.path`` entry, the
+  virtual environment's site-packages among them), ``version=``, ``numpy=``,
+  ``scipy=``; or
+* ``refused=`` the reason, in a few words that name what is missing.
+
+The models need the versions below (the same as ``pyproject.toml``'s
+dependencies; a test keeps the two equal). This script must run on any
+Python 3, so it uses nothing newer than 3.0 before the version check.
+"""
+
+import os
+import sys
+import sysconfig
+
+MIN_PYTHON = (3, 11)
+MIN_NUMPY = (1, 26)
+MIN_SCIPY = (1, 11)
+
+
+def _version(text):
+    parts = []
+    for p in text.split(".")[:2]:
+        digits = ""
+        for ch in p:
+            if not ch.isdigit():
+                break
+            digits += ch
+        parts.append(int(digits or 0))
+    return tuple(parts)
+
+
+def _refuse(reason):
+    sys.stdout.write("refused=%s\n" % reason)
+    sys.exit(0)
+
+
+def _libpython():
+    if os.name == "nt":
+        name = "python%d%d.dll" % sys.version_info[:2]
+        for folder in (sys.base_prefix, os.path.dirname(sys._base_executable)):
+            p = os.path.join(folder, name)
+            if os.path.isfile(p):
+                return p
+        return None
+    if not sysconfig.get_config_var("Py_ENABLE_SHARED"):
+        return None
+    libdir = sysconfig.get_config_var("LIBDIR") or ""
+    for key in ("INSTSONAME", "LDLIBRARY"):
+        name = sysconfig.get_config_var(key) or ""
+        p = os.path.join(libdir, name)
+        if name and os.path.isfile(p):
+            return p
+    return None
+
+
+def main():
+    here = "Python %d.%d.%d" % sys.version_info[:3]
+    if sys.implementation.name != "cpython":
+        _refuse("%s is %s, not CPython" % (here, sys.implementation.name))
+    if sys.version_info[:2] < MIN_PYTHON:
+        _refuse("%s is older than the %d.%d the models need" % ((here,) + MIN_PYTHON))
+    lib = _libpython()
+    if lib is None:
+        _refuse("%s has no shared libpython (it was built without --enable-shared), so a host that is not "
+                "Python cannot load it" % here)
+    found = {}
+    for name, least in (("numpy", MIN_NUMPY), ("scipy", MIN_SCIPY)):
+        try:
+            mod = __import__(name)
+            if name == "scipy":
+                __import__("scipy.linalg")
+        except Exception as exc:  # ImportError, or a broken installation
+            _refuse("%s cannot import %s (%s: %s)" % (here, name, type(exc).__name__, str(exc)[:200]))
+        version = getattr(mod, "__version__", "0")
+        if _version(version) < least:
+            _refuse("%s has %s %s, older than the %d.%d the models need" % ((here, name, version) + least))
+        found[name] = version
+    out = ["ok=1", "libpython=" + lib, "home=" + sys.base_prefix,
+           "version=%d.%d" % sys.version_info[:2], "numpy=" + found["numpy"], "scipy=" + found["scipy"]]
+    for p in sys.path:
+        if p and os.path.isdir(p) and os.path.abspath(p) != os.path.abspath(os.path.dirname(__file__)):
+            out.append("path=" + os.path.abspath(p))
+    sys.stdout.write("\n".join(out) + "\n")
+
+
+if __name__ == "__main__":
+    main()
