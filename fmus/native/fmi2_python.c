@@ -184,13 +184,27 @@ static void env_pop(const char *name, char *old)
     free(old);
 }
 
+/* Optional parts of the C API, set before initialisation (deprecated from 3.11 on, but present in
+ * 3.11 to 3.13; each is skipped where a Python lacks it). */
+static void *optional_sym(plat_lib h, const char *name) { return plat_lib_sym(h, name); }
+
+/* name as the wide string Py_SetProgramName and Py_SetPythonHome keep (never freed: Python keeps it). */
+static void *wide(plat_lib h, const char *text)
+{
+    void *(*decode)(const char *, size_t *) = (void *(*)(const char *, size_t *))optional_sym(h, "Py_DecodeLocale");
+    return decode ? decode(text, NULL) : NULL;
+}
+
 /*
- * Load the library lib, initialise the interpreter with PYTHONHOME=home and, when paths is not
- * NULL, make sys.path the probe's "path=" lines. isolated: a runtime of the FMU's own, which no
- * PYTHONPATH or user site-packages of the host's environment may change.
+ * Load the library lib and initialise the interpreter as the executable program would be, with
+ * home as its PYTHONHOME; when paths is not NULL, make sys.path the probe's "path=" lines (exactly
+ * the search path the candidate showed). isolated: a runtime of the FMU's own, which nothing of the
+ * host's environment may change (no PYTHONPATH, no PYTHONHOME of the host, no user site-packages,
+ * and no Python found through PATH: CPython derives its prefix from the program name, and an
+ * embedded interpreter's default name, python3, would otherwise be looked up on PATH).
  */
-static int start_python(const char *lib, const char *home, const char *paths, int isolated, char *err,
-                        size_t errlen)
+static int start_python(const char *lib, const char *home, const char *program, const char *paths, int isolated,
+                        char *err, size_t errlen)
 {
     char why[1024] = "";
     plat_lib h = plat_lib_open(lib, why, sizeof why);
@@ -205,7 +219,19 @@ static int start_python(const char *lib, const char *home, const char *paths, in
         if (isolated) {
             env_push("PYTHONPATH", NULL, &old_path);
             env_push("PYTHONNOUSERSITE", "1", &old_user);
+            int *ignore_env = (int *)optional_sym(h, "Py_IgnoreEnvironmentFlag");
+            int *no_user_site = (int *)optional_sym(h, "Py_NoUserSiteDirectory");
+            void (*set_home)(void *) = (void (*)(void *))optional_sym(h, "Py_SetPythonHome");
+            void *whome = wide(h, home);
+            if (ignore_env && set_home && whome) {
+                *ignore_env = 1;
+                set_home(whome);
+            }
+            if (no_user_site) *no_user_site = 1;
         }
+        void (*set_program)(void *) = (void (*)(void *))optional_sym(h, "Py_SetProgramName");
+        void *wprogram = program ? wide(h, program) : NULL;
+        if (set_program && wprogram) set_program(wprogram);
         /* one BLAS thread unless the host says otherwise: the FMUs' matrices are small and
            OpenBLAS's worker threads only contend for the cores */
         char *blas = plat_getenv("OPENBLAS_NUM_THREADS");
@@ -263,7 +289,7 @@ static int try_interpreter(const char *label, const char *exe, const char *resou
         trail_add(t, label, refused);
     } else if (!ok || !lib || !home) {
         trail_add(t, label, "it did not answer the probe (not Python 3?)");
-    } else if (start_python(lib, home, out, 0, reason, sizeof reason)) {
+    } else if (start_python(lib, home, exe, out, 0, reason, sizeof reason)) {
         started = 1;
     } else {
         trail_add(t, label, reason);
@@ -294,7 +320,9 @@ static int try_runtime(const char *resources, Trail *t, int *present)
         trail_add(t, label, "its libpython is missing");
         return 0;
     }
-    if (!start_python(lib, home, NULL, 1, reason, sizeof reason)) {
+    char program[4200];
+    snprintf(program, sizeof program, "%s" PLAT_DIR_SEP "bin" PLAT_DIR_SEP "python3", home);
+    if (!start_python(lib, home, program, NULL, 1, reason, sizeof reason)) {
         trail_add(t, label, reason);
         return 0;
     }
