@@ -44,3 +44,31 @@ class RiccatiError(ModelError, ArithmeticError):
 
 class NonFiniteError(ModelError, FloatingPointError):
     """A state, input or output became NaN or infinite."""
+
+
+class IntegrationLimitError(ModelError, ArithmeticError):
+    """The integration over a communication step was stopped before its end.
+
+    Either the state left its physical domain (a divergence bound, e.g. an
+    angular rate no spacecraft can have), or the step needed more internal
+    substeps than the integrator's budget (the motion is too fast for the
+    communication step, or diverging). The message names the state, the time
+    and the reason.
+
+    Parameters
+    ----------
+    message : str
+        The full message.
+    time : float, optional
+        Where the integration stopped [s].
+    state : numpy.ndarray, optional
+        The last accepted state there.
+    state_name : str, optional
+        Which state (e.g. ``"attitude"``), when the raiser knows it.
+    """
+
+    def __init__(self, message, time=None, state=None, state_name=None):
+        super().__init__(message)
+        self.time = time
+        self.state = state
+        self.state_name = state_name

@@ -7,6 +7,14 @@ steps), carries its last accepted step size from one call to the next (part
 of a component's state), and always lands exactly on the requested end time,
 so that a communication step of any length is integrated to tolerance.
 :func:`rk4` is a classical fixed-step Runge-Kutta for simple uses.
+
+Bounded work: :meth:`DormandPrince.integrate` takes at most ``max_steps``
+substeps (accepted or rejected) per call, and calls an optional ``check`` on
+every accepted substep, so that a state that diverges (ever smaller
+substeps) ends the call with :class:`~models.errors.IntegrationLimitError`
+after a fixed amount of work, the same on every machine. Neither changes a
+result that completes: the budget is no part of the integrator's state, and
+the check only reads the state.
 """
 
 from __future__ import annotations
@@ -15,7 +23,7 @@ import math
 
 import numpy as np
 
-from .errors import NonFiniteError
+from .errors import IntegrationLimitError, NonFiniteError
 
 # Dormand-Prince 5(4) tableau.
 _C = (0.0, 1 / 5, 3 / 10, 4 / 5, 8 / 9, 1.0, 1.0)
@@ -56,7 +64,8 @@ class DormandPrince:
     first_step : float
         Initial step guess [s].
     max_steps : int
-        Safety limit of internal steps per :meth:`integrate` call.
+        Budget of internal steps (accepted and rejected) per :meth:`integrate`
+        call; more raise :class:`~models.errors.IntegrationLimitError`.
     """
 
     def __init__(self, rtol=1e-10, atol=1e-12, max_step=math.inf, first_step=1e-2,
@@ -68,13 +77,27 @@ class DormandPrince:
         self.max_steps = int(max_steps)
         self.n_eval = 0
 
-    def integrate(self, f, t0: float, y0: np.ndarray, t1: float) -> np.ndarray:
+    def integrate(self, f, t0: float, y0: np.ndarray, t1: float, check=None) -> np.ndarray:
         """Integrate ``y' = f(t, y)`` from ``t0`` to exactly ``t1``; return ``y(t1)``.
+
+        Parameters
+        ----------
+        f : callable(t, y) -> ndarray
+        t0, t1 : float
+        y0 : array_like
+        check : callable(t, y), optional
+            Called with the time and the state after every accepted substep
+            (it must not modify ``y``); it raises, e.g.
+            :class:`~models.errors.IntegrationLimitError`, when the state is
+            beyond a divergence bound, which ends the call.
 
         Raises
         ------
         NonFiniteError
             If the state or its derivative becomes NaN or infinite.
+        IntegrationLimitError
+            If the call needs more than ``max_steps`` substeps; its ``time``
+            and ``state`` are those of the last accepted substep.
         """
         y = np.array(y0, dtype=float)
         span = t1 - t0
@@ -118,6 +141,8 @@ class DormandPrince:
                 t = t1 if last else t + h
                 y = y_new
                 k1 = k7
+                if check is not None and not last:
+                    check(t, y)
                 fac = 0.9 * en ** -0.2 if en > 0 else 5.0
                 h_next = h * min(5.0, max(0.2, fac))
                 if not last:
@@ -128,12 +153,15 @@ class DormandPrince:
                 if last:
                     if not np.all(np.isfinite(y)):
                         raise NonFiniteError(f"non-finite state at t = {t!r}")
+                    if check is not None:
+                        check(t, y)
                     return y
                 h = self.h
             else:
                 h *= max(0.2, 0.9 * en ** -0.2)
             steps += 1
             if steps > self.max_steps:
-                raise NonFiniteError(
-                    f"integration from t = {t0!r} to {t1!r} needed more than {self.max_steps} steps "
-                    f"(stuck at t = {t!r}, step {h:.3g} s): the dynamics are too stiff or diverging")
+                raise IntegrationLimitError(
+                    f"more than {self.max_steps} substeps in one call from t = {t0!r} to {t1!r} s (stopped "
+                    f"at t = {t!r} s, substep {h:.3g} s): the dynamics are too fast for this step, or diverging",
+                    time=t, state=y.copy())

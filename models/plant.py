@@ -6,6 +6,23 @@ between communication points by the shared adaptive integrator with the
 inputs held. Translation and attitude are decoupled (as in the paper, when
 gravity-gradient coupling is neglected) and are integrated separately, each
 with its own step size.
+
+Bounded work per communication step
+-----------------------------------
+A closed loop that diverges (e.g. attitude control at a communication step
+far beyond its stability limit) spins the chaser ever faster, and the
+adaptive integrator takes ever smaller substeps: without a bound, one
+``doStep`` takes minutes. Two deterministic bounds (no wall clock: the same
+run fails at the same point on every machine) end such a step with
+:class:`~models.errors.IntegrationLimitError`, naming the state, the time
+and the reason; neither changes a step that completes (the check only reads
+the state, the budget is no part of the state):
+
+* a substep budget, :data:`MAX_SUBSTEPS` per state (translation, attitude)
+  and communication step;
+* divergence bounds checked on every accepted substep:
+  :data:`MAX_BODY_RATE` on the angular rates and :data:`RANGE_FACTOR` times
+  the target's apogee radius on the relative position.
 """
 
 from __future__ import annotations
@@ -17,7 +34,7 @@ import numpy as np
 
 from . import attitude, paper
 from .constants import MU_EARTH, R_EARTH
-from .errors import NonFiniteError, ParameterError
+from .errors import IntegrationLimitError, NonFiniteError, ParameterError
 from .frames import relative_to_eci
 from .integrate import DormandPrince
 from .orbit import KeplerOrbit
@@ -25,6 +42,24 @@ from .sdre import check_inertia
 from .translation import cw_rhs, nonlinear_rhs
 
 NONLINEAR, CLOHESSY_WILTSHIRE = 0, 1
+
+#: Substeps (accepted and rejected) the integrator may take per state in one communication step.
+#: Measured maxima per communication step: the shipped scenarios need at most 10 (paper-position's
+#: free-tumbling attitude, 0.01 rad/s over 10 s steps; its nonlinear translation 3; the attitude
+#: scenarios and docking-6dof at 0.04 s steps 2), the model tests at most 35 (600 s translation
+#: steps). At the default tolerance (rtol 1e-11) a rotation takes about 37 substeps per radian, so 1000
+#: allow about 27 rad (4 turns) within one communication step: 100 times the shipped maximum. At 0.2-0.6 ms
+#: per attitude substep, a step that exhausts the budget fails within about half a second.
+MAX_SUBSTEPS = 1000
+#: Divergence bound on the angular rates [rad/s]. Spin-stabilised spacecraft turn at up to about 10 rad/s
+#: (100 rpm); 100 rad/s (about 950 rpm) is beyond any spacecraft body. The target's rate ``wT`` is checked
+#: against it and the relative rate ``w = D omega_C - wT`` against twice it: ``|w| <= |omega_C| + |wT|``,
+#: so a relative rate beyond 200 rad/s means that one of the bodies turns faster than 100 rad/s.
+MAX_BODY_RATE = 100.0
+#: Divergence bound on the relative position, in units of the target's apogee radius: a chaser this far
+#: from the target (10 orbit radii, e.g. 1.6e8 m for the paper's orbit) is in no rendezvous, and an
+#: absurd force input gets there within a step.
+RANGE_FACTOR = 10.0
 
 
 def _tuple(v):
@@ -140,6 +175,8 @@ class RelativeMotionPlant:
         self.mass = self.p.chaser_mass
         self.mu = self.p.mu
         self.n_mean = self.orbit.n
+        #: divergence bound on |rho| [m] (see RANGE_FACTOR)
+        self.range_max = RANGE_FACTOR * self.orbit.a * (1.0 + self.orbit.e)
         self.reset()
 
     def reset(self):
@@ -147,8 +184,8 @@ class RelativeMotionPlant:
         p = self.p
         self.x_trans = np.array(p.r0 + p.v0)
         self.x_att = attitude.pack_state(p.q0, p.w0, p.wT0)
-        self.int_trans = DormandPrince(rtol=p.rtol, atol=1e-6, first_step=1.0)
-        self.int_att = DormandPrince(rtol=p.rtol, atol=1e-13, first_step=1e-2)
+        self.int_trans = DormandPrince(rtol=p.rtol, atol=1e-6, first_step=1.0, max_steps=MAX_SUBSTEPS)
+        self.int_att = DormandPrince(rtol=p.rtol, atol=1e-13, first_step=1e-2, max_steps=MAX_SUBSTEPS)
 
     # -- right-hand sides ---------------------------------------------------
     def translation_rhs(self, t, x, accel) -> np.ndarray:
@@ -170,20 +207,93 @@ class RelativeMotionPlant:
         Raises
         ------
         NonFiniteError
-            If an input is not finite, or the state diverges.
+            If an input is not finite, or the state becomes NaN or infinite.
+        IntegrationLimitError
+            If the state diverges (beyond :data:`MAX_BODY_RATE` or the range
+            bound) or the step needs more than :data:`MAX_SUBSTEPS` substeps.
+            The state is then the one before the step.
         """
         for name, v in (("F", F), ("tau", tau), ("h_w", h_w), ("F_dist", F_dist), ("tau_dist", tau_dist)):
             if not np.all(np.isfinite(v)):
                 raise NonFiniteError(f"input {name} = {np.asarray(v).tolist()} is not finite at t = {t!r}")
-        if translation:
-            accel = (np.asarray(F, float) + np.asarray(F_dist, float)) / self.mass
-            self.x_trans = self.int_trans.integrate(lambda tt, x: self.translation_rhs(tt, x, accel),
-                                                    t, self.x_trans, t + h)
-        if attitude_ and not self.attitude_at_rest(tau, tau_dist):
-            self.x_att = self.int_att.integrate(lambda tt, x: self.attitude_rhs(tt, x, tau, tau_dist, h_w),
-                                                t, self.x_att, t + h)
-            # keep |q| = 1 (the integrator drifts at the tolerance level)
-            self.x_att[0:4] /= np.linalg.norm(self.x_att[0:4])
+        x_trans, x_att = self.x_trans, self.x_att
+        h_trans, h_att = self.int_trans.h, self.int_att.h
+        try:
+            if translation:
+                accel = (np.asarray(F, float) + np.asarray(F_dist, float)) / self.mass
+                x_trans = self._integrate("translation", self.int_trans,
+                                          lambda tt, x: self.translation_rhs(tt, x, accel), t, x_trans, h,
+                                          self._check_translation)
+            if attitude_ and not self.attitude_at_rest(tau, tau_dist):
+                x_att = self._integrate("attitude", self.int_att,
+                                        lambda tt, x: self.attitude_rhs(tt, x, tau, tau_dist, h_w), t, x_att, h,
+                                        self._check_attitude)
+                # keep |q| = 1 (the integrator drifts at the tolerance level)
+                x_att[0:4] /= np.linalg.norm(x_att[0:4])
+        except Exception:
+            self.int_trans.h, self.int_att.h = h_trans, h_att  # the step did not happen
+            raise
+        self.x_trans, self.x_att = x_trans, x_att
+
+    # -- bounded work (see the module docstring) ------------------------------
+    def _integrate(self, which, integrator, f, t, x, h, check):
+        """``integrator.integrate`` over ``[t, t + h]``, its errors naming the state ``which``."""
+        try:
+            # a trial substep of a diverging state may overflow: the integrator rejects it (and shrinks the
+            # substep) or names the state, so numpy's warnings would only be noise
+            with np.errstate(over="ignore", invalid="ignore"):
+                return integrator.integrate(f, t, x, t + h, check)
+        except IntegrationLimitError as e:
+            if e.state_name is not None:  # a divergence bound: the message is complete
+                raise
+            tt = e.time
+            raise IntegrationLimitError(
+                f"{which} at t = {tt:.9g} s ({tt - t:.6g} s into the communication step from t = {t!r} s of "
+                f"{h!r} s): more than {integrator.max_steps} substeps in one communication step "
+                f"(substep down to {integrator.h:.3g} s; {self._describe(which, e.state)}): the motion is "
+                f"too fast for this communication step, or diverging; use a shorter step",
+                time=tt, state=e.state, state_name=which) from None
+        except NonFiniteError as e:
+            raise NonFiniteError(f"{which}: {e} (communication step from t = {t!r} s of {h!r} s)") from None
+
+    @staticmethod
+    def _largest(name, v):
+        i = int(np.argmax(np.abs(v)))
+        return f"largest component {name}[{i + 1}] = {float(v[i]):.6g}"
+
+    def _describe(self, which, x):
+        if which == "translation":
+            r, v = x[0:3], x[3:6]
+            return (f"|r| = {float(np.linalg.norm(r)):.6g} m, {self._largest('r', r)} m, "
+                    f"|v| = {float(np.linalg.norm(v)):.6g} m/s")
+        w, wT = x[4:7], x[7:10]
+        return (f"relative angular rate |w| = {float(np.linalg.norm(w)):.6g} rad/s, {self._largest('w', w)} "
+                f"rad/s, q = [{', '.join(f'{float(c):.6g}' for c in x[0:4])}]"
+                + (f", target rate |wT| = {float(np.linalg.norm(wT)):.6g} rad/s" if wT.any() else ""))
+
+    def _check_translation(self, t, x):
+        """Divergence bound on the relative position (called on every accepted substep)."""
+        r = x[0:3]
+        d = math.sqrt(float(r @ r))
+        if d > self.range_max:
+            raise IntegrationLimitError(
+                f"translation diverges at t = {t:.9g} s: relative position |r| = {d:.6g} m "
+                f"({self._largest('r', r)} m) exceeds the divergence bound {self.range_max:.6g} m "
+                f"({RANGE_FACTOR:g} times the target's apogee radius)", time=t, state=x.copy(),
+                state_name="translation")
+
+    def _check_attitude(self, t, x):
+        """Divergence bounds on the angular rates (called on every accepted substep)."""
+        w, wT = x[4:7], x[7:10]
+        for name, v, bound, what in (("w", w, 2.0 * MAX_BODY_RATE, "relative angular rate"),
+                                     ("wT", wT, MAX_BODY_RATE, "target angular rate")):
+            n = math.sqrt(float(v @ v))
+            if n > bound:
+                raise IntegrationLimitError(
+                    f"attitude diverges at t = {t:.9g} s: {what} |{name}| = {n:.6g} rad/s "
+                    f"({self._largest(name, v)} rad/s) exceeds the divergence bound {bound:g} rad/s "
+                    f"(no spacecraft body turns faster than {MAX_BODY_RATE:g} rad/s)", time=t, state=x.copy(),
+                    state_name="attitude")
 
     def attitude_at_rest(self, tau=ZERO3, tau_dist=ZERO3) -> bool:
         """True when the attitude state is a fixed point of :meth:`attitude_rhs` for these inputs.
