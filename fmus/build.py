@@ -4,7 +4,12 @@ Each ``.fmu`` holds
 
 * ``modelDescription.xml`` generated from the component's declaration
   (:mod:`fmus.modeldescription`),
-* pythonfmu's runtime library as ``binaries/<platform>/<modelIdentifier>``,
+* this project's FMU binary (``fmus/native/``, compiled with zig) as
+  ``binaries/linux64/<modelIdentifier>.so`` and ``binaries/win64/<modelIdentifier>.dll``, and the
+  script it runs on a candidate interpreter, ``resources/probe_python.py``,
+* ``resources/python.txt``, the one file of build-machine hints (the interpreter that built it),
+  or, in a standalone build, a relocatable CPython runtime in ``resources/python/``
+  (:mod:`fmus.standalone`),
 * ``resources/``: the FMU script, pythonfmu's Python package, and this
   project's ``models`` package with :mod:`fmus.slave`, bundled under a
   package name that carries a hash of their sources (``rdv_<hash>``), so
@@ -15,7 +20,7 @@ Each ``.fmu`` holds
 
 Building is deterministic: same sources, same bytes, same GUID (fixed
 timestamps and file order in the archive; the GUID is a hash of the
-content).
+content without the hints file, so it does not depend on where the build ran).
 """
 
 from __future__ import annotations
@@ -92,11 +97,16 @@ PROBE = NATIVE_DIR / "probe.py"
 #: The one file of build-machine hints: the interpreter recorded at build time. It is left out of
 #: the GUID, so the GUID does not depend on where the project or its virtual environment lies.
 HINTS = "resources/python.txt"
+#: The file that marks a standalone FMU's runtime (fmus/standalone.py).
+RUNTIME_MARK = "resources/python/runtime.txt"
 _native_cache: dict = {}
 
 
 def c_compiler() -> list[str]:
-    """The C compiler command: ``$CC``, ``cc``, ``gcc`` or ``clang``, else ziglang's (``pip install ziglang``)."""
+    """The machine's C compiler: ``$CC``, ``cc``, ``gcc`` or ``clang``, else ziglang's (``pip install ziglang``).
+
+    For the master's step loop and the bench's trivial FMUs; the FMU binaries use :func:`zig_cc`.
+    """
     if os.environ.get("CC"):
         return os.environ["CC"].split()
     for c in ("cc", "gcc", "clang"):
@@ -109,35 +119,74 @@ def c_compiler() -> list[str]:
                      "or run 'pip install ziglang', or set CC")
 
 
-def native_binary() -> bytes:
-    """This project's FMU binary (fmus/native/fmi2_python.c) for this platform, compiled once per process.
+def zig_cc(target: str) -> list[str]:
+    """ziglang's C compiler cross-compiling for ``target``: ``python -m ziglang cc -target <target>``.
 
-    It is compiled in a temporary folder from copies of the sources, so that no path of the building
-    machine can end up in it (and ``-s`` strips the symbol table).
+    The FMU binaries are compiled with zig on every machine: the same compiler everywhere (the same
+    bytes, so the same GUID, from any build machine), a Windows DLL from Linux, and a Linux binary
+    against glibc 2.17 that runs on any Linux of the last decade. Its first use on a machine also
+    compiles the target's C library into zig's cache (two or three minutes for Windows).
+    """
+    if importlib.util.find_spec("ziglang") is None:
+        raise BuildError(f"the FMU binary for {target} is compiled with zig, which is missing: "
+                         "pip install ziglang")
+    return [sys.executable, "-m", "ziglang", "cc", "-target", target]
+
+
+#: The FMU binaries: FMI platform folder -> (zig target, file suffix, extra flags).
+TARGETS = {
+    # x86_64 Linux, glibc 2.17 or newer (posix_spawn, clock_gettime, dlopen in libdl)
+    "linux64": ("x86_64-linux-gnu.2.17", ".so", ["-fPIC", "-ldl"]),
+    # 64-bit Windows, MinGW-w64 headers, linked to the Universal C runtime (ucrtbase.dll through the
+    # api-ms-win-crt-* sets), CPython's own C runtime on Windows: one CRT environment. zig's linker
+    # writes a content hash where a PE has its time stamp and no PDB path: deterministic bytes.
+    "win64": ("x86_64-windows-gnu", ".dll", []),
+}
+
+
+def fmu_binary(platform: str) -> bytes:
+    """This project's FMU binary for ``platform`` (a key of :data:`TARGETS`), compiled once per process.
+
+    One translation unit (fmi2_python.c with the platform layer for the target), compiled with zig
+    (:func:`zig_cc`) in a temporary folder from copies of the sources, so that no path of the
+    building machine can end up in it; ``-s`` leaves no symbol table. The Windows DLL imports only
+    KERNEL32.dll and the Universal CRT; Python is loaded at run time on both.
     """
     import fmpy
 
-    sources = {p.name: p.read_bytes() for p in NATIVE_SOURCES if p.exists()}
-    key = hashlib.sha256(b"".join(k.encode() + b"\0" + v for k, v in sorted(sources.items()))).hexdigest()
+    target, suffix, flags = TARGETS[platform]
+    sources = {p.name: p.read_bytes() for p in NATIVE_SOURCES}
+    digest = hashlib.sha256(b"".join(k.encode() + b"\0" + v for k, v in sorted(sources.items())))
+    key = f"{platform}:{digest.hexdigest()}"
     if key in _native_cache:
         return _native_cache[key]
     headers = Path(fmpy.__file__).resolve().parent / "c-code"  # the standard FMI 2.0 headers
     if not (headers / "fmi2Functions.h").exists():
         raise BuildError(f"FMI 2.0 headers not found in {headers}")
-    cc = c_compiler()
-    with tempfile.TemporaryDirectory(prefix="rdv_native_") as d:
+    cc = zig_cc(target)
+    out = "fmi2_python" + suffix
+    with tempfile.TemporaryDirectory(prefix=f"rdv_{platform}_") as d:
         for h in ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h"):
             shutil.copy(headers / h, Path(d) / h)
         for name, data in sources.items():
             (Path(d) / name).write_bytes(data)
-        cmd = cc + ["-std=c99", "-O2", "-fPIC", "-shared", "-s", "-Wall", "-I", ".", "fmi2_python.c",
-                    "-o", "fmi2_python.so", "-ldl"]
+        cmd = cc + ["-std=c99", "-O2", "-shared", "-s", "-Wall", "-I", ".", "fmi2_python.c", "-o", out] + flags
         r = subprocess.run(cmd, capture_output=True, text=True, cwd=d)
         if r.returncode != 0:
-            raise BuildError(f"compiling the FMU binary failed ({' '.join(cmd)}):\n{r.stderr}")
-        data = (Path(d) / "fmi2_python.so").read_bytes()
+            raise BuildError(f"compiling the FMU binary for {platform} failed ({' '.join(cmd)}):\n{r.stderr}")
+        data = (Path(d) / out).read_bytes()
     _native_cache[key] = data
     return data
+
+
+def native_binary() -> bytes:
+    """The Linux x86_64 FMU binary (``binaries/linux64``): :func:`fmu_binary` ``("linux64")``."""
+    return fmu_binary("linux64")
+
+
+def windows_binary() -> bytes:
+    """The 64-bit Windows FMU binary (``binaries/win64``): :func:`fmu_binary` ``("win64")``."""
+    return fmu_binary("win64")
 
 
 def python_config() -> bytes:
@@ -151,12 +200,9 @@ def python_config() -> bytes:
 
 
 def _binaries(model_identifier: str) -> dict:
-    """linux64: this project's binary; win64: pythonfmu's runtime (with its limitations)."""
-    out = {f"binaries/linux64/{model_identifier}.so": native_binary()}
-    src = _PYTHONFMU / "resources" / "binaries" / "win64"
-    for p in sorted(src.glob("*.dll")):
-        out[f"binaries/win64/{model_identifier}.dll"] = p.read_bytes()
-    return out
+    """linux64 and win64: this project's binary (fmus/native/), compiled from its sources."""
+    return {f"binaries/{platform}/{model_identifier}{suffix}": fmu_binary(platform)
+            for platform, (_, suffix, _) in TARGETS.items()}
 
 
 def fmu_contents(name: str, standalone: bool = False) -> dict:
@@ -219,6 +265,15 @@ def build(name: str, out_dir, standalone: bool = False) -> Path:
     write_zip(tmp, fmu_contents(name, standalone=standalone))
     tmp.replace(path)  # atomic: never a half-written FMU
     return path
+
+
+def is_standalone(path) -> bool:
+    """Whether the FMU archive at ``path`` carries its own Python runtime (a standalone build)."""
+    try:
+        with zipfile.ZipFile(path) as z:
+            return RUNTIME_MARK in z.namelist()
+    except (OSError, zipfile.BadZipFile):
+        return False
 
 
 def build_all(out_dir="build/fmus", names=None, standalone: bool = False) -> list[Path]:

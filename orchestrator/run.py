@@ -40,17 +40,22 @@ def load(system: str) -> SystemSpec:
 
 
 def ensure_fmus(names, fmu_dir=DEFAULT_FMU_DIR, log=None) -> dict:
-    """Build this project's FMUs ``names`` into ``fmu_dir`` when missing or older than their sources."""
-    from fmus.build import build, sources_mtime
+    """Build this project's FMUs ``names`` into ``fmu_dir`` when missing or older than their sources.
+
+    An FMU is rebuilt as the kind it was: a standalone FMU (``rendezvous build --standalone``) stays
+    standalone.
+    """
+    from fmus.build import build, is_standalone, sources_mtime
 
     newest = sources_mtime()
     out = {}
     for n in names:
         p = Path(fmu_dir) / f"{n}.fmu"
         if not p.exists() or p.stat().st_mtime < newest:
+            standalone = p.exists() and is_standalone(p)
             if log:
-                log(f"building {p}")
-            build(n, fmu_dir)
+                log(f"building {p}" + (" (standalone)" if standalone else ""))
+            build(n, fmu_dir, standalone=standalone)
         out[n] = str(p)
     return out
 

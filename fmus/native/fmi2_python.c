@@ -53,6 +53,8 @@
 
 typedef void PyObject;
 typedef int PyGILState_STATE;
+/* Python's ssize_t: 64 bits on 64-bit Windows too, where long has 32 (LLP64) */
+typedef ptrdiff_t Py_ssize_t;
 
 static struct {
     int (*Py_IsInitialized)(void);
@@ -65,16 +67,16 @@ static struct {
     PyObject *(*PyObject_Call)(PyObject *, PyObject *, PyObject *);
     PyObject *(*PyObject_CallMethod)(PyObject *, const char *, const char *, ...);
     PyObject *(*Py_BuildValue)(const char *, ...);
-    PyObject *(*PyTuple_New)(long);
-    PyObject *(*PyTuple_GetItem)(PyObject *, long);
-    long (*PyTuple_Size)(PyObject *);
-    PyObject *(*PyList_New)(long);
-    int (*PyList_SetItem)(PyObject *, long, PyObject *);
-    PyObject *(*PyList_GetItem)(PyObject *, long);
-    long (*PyList_Size)(PyObject *);
-    int (*PyList_Insert)(PyObject *, long, PyObject *);
+    PyObject *(*PyTuple_New)(Py_ssize_t);
+    PyObject *(*PyTuple_GetItem)(PyObject *, Py_ssize_t);
+    Py_ssize_t (*PyTuple_Size)(PyObject *);
+    PyObject *(*PyList_New)(Py_ssize_t);
+    int (*PyList_SetItem)(PyObject *, Py_ssize_t, PyObject *);
+    PyObject *(*PyList_GetItem)(PyObject *, Py_ssize_t);
+    Py_ssize_t (*PyList_Size)(PyObject *);
+    int (*PyList_Insert)(PyObject *, Py_ssize_t, PyObject *);
     int (*PyList_Append)(PyObject *, PyObject *);
-    int (*PyList_SetSlice)(PyObject *, long, long, PyObject *);
+    int (*PyList_SetSlice)(PyObject *, Py_ssize_t, Py_ssize_t, PyObject *);
     PyObject *(*PyLong_FromUnsignedLong)(unsigned long);
     PyObject *(*PyLong_FromLong)(long);
     long (*PyLong_AsLong)(PyObject *);
@@ -84,9 +86,9 @@ static struct {
     int (*PyObject_IsTrue)(PyObject *);
     PyObject *(*PyUnicode_FromString)(const char *);
     const char *(*PyUnicode_AsUTF8)(PyObject *);
-    PyObject *(*PyBytes_FromStringAndSize)(const char *, long);
+    PyObject *(*PyBytes_FromStringAndSize)(const char *, Py_ssize_t);
     char *(*PyBytes_AsString)(PyObject *);
-    long (*PyBytes_Size)(PyObject *);
+    Py_ssize_t (*PyBytes_Size)(PyObject *);
     PyObject *(*PySys_GetObject)(const char *);
     PyObject *(*PyErr_Occurred)(void);
     void (*PyErr_Print)(void);
@@ -150,7 +152,7 @@ static char *read_text(const char *folder, const char *file)
 {
     char path[4096];
     snprintf(path, sizeof path, "%s" PLAT_DIR_SEP "%s", folder, file);
-    FILE *f = fopen(path, "rb");
+    FILE *f = plat_fopen(path, "rb");
     if (!f) return NULL;
     char *buf = malloc(65536);
     size_t n = buf ? fread(buf, 1, 65535, f) : 0;
@@ -191,8 +193,13 @@ static void *optional_sym(plat_lib h, const char *name) { return plat_lib_sym(h,
 /* name as the wide string Py_SetProgramName and Py_SetPythonHome keep (never freed: Python keeps it). */
 static void *wide(plat_lib h, const char *text)
 {
+#ifdef _WIN32
+    (void)h;
+    return w_of(text); /* UTF-8 -> UTF-16 (Py_DecodeLocale would take the bytes as the C locale's) */
+#else
     void *(*decode)(const char *, size_t *) = (void *(*)(const char *, size_t *))optional_sym(h, "Py_DecodeLocale");
     return decode ? decode(text, NULL) : NULL;
+#endif
 }
 
 /*
@@ -451,7 +458,7 @@ static void host_log(Instance *in, fmi2Status st, const char *cat, const char *m
 static void drain_log(Instance *in)
 {
     if (in->queue) {
-        long queued = py.PyList_Size(in->queue);
+        Py_ssize_t queued = py.PyList_Size(in->queue);
         if (queued == 0) return; /* nothing logged: no call (most FMI calls) */
         if (queued < 0) py.PyErr_Clear();
     }
@@ -460,8 +467,8 @@ static void drain_log(Instance *in)
         py.PyErr_Clear();
         return;
     }
-    long n = py.PyList_Size(lst);
-    for (long i = 0; i < n; ++i) {
+    Py_ssize_t n = py.PyList_Size(lst);
+    for (Py_ssize_t i = 0; i < n; ++i) {
         PyObject *t = py.PyList_GetItem(lst, i);
         long st = py.PyLong_AsLong(py.PyTuple_GetItem(t, 0));
         const char *cat = py.PyUnicode_AsUTF8(py.PyTuple_GetItem(t, 1));
@@ -514,8 +521,8 @@ static fmi2Status call(Instance *in, const char *name, PyObject *args, PyObject 
 
 static PyObject *vr_list(const fmi2ValueReference vr[], size_t n)
 {
-    PyObject *l = py.PyList_New((long)n);
-    for (size_t i = 0; i < n; ++i) py.PyList_SetItem(l, (long)i, py.PyLong_FromUnsignedLong(vr[i]));
+    PyObject *l = py.PyList_New((Py_ssize_t)n);
+    for (size_t i = 0; i < n; ++i) py.PyList_SetItem(l, (Py_ssize_t)i, py.PyLong_FromUnsignedLong(vr[i]));
     return l;
 }
 
@@ -529,6 +536,9 @@ static char *uri_to_path(const char *uri)
     if (strncmp(p, "file://", 7) == 0) {
         p += 7;
         if (strncmp(p, "localhost/", 10) == 0) p += 9;
+#ifdef _WIN32
+        else if (*p != '/') p -= 2; /* file://server/share/dir -> //server/share/dir (a UNC path) */
+#endif
     } else if (strncmp(p, "file:", 5) == 0) {
         p += 5;
     }
@@ -556,7 +566,7 @@ static char *read_first_line(const char *resources, const char *file)
 {
     char path[4096];
     snprintf(path, sizeof path, "%s/%s", resources, file);
-    FILE *f = fopen(path, "r");
+    FILE *f = plat_fopen(path, "r");
     if (!f) return NULL;
     char line[1024];
     char *out = NULL;
@@ -727,7 +737,7 @@ fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n,
     PyObject *l;
     st = get_values(in, "get_real", vr, n, &l);
     if (l) {
-        for (size_t i = 0; i < n; ++i) value[i] = py.PyFloat_AsDouble(py.PyList_GetItem(l, (long)i));
+        for (size_t i = 0; i < n; ++i) value[i] = py.PyFloat_AsDouble(py.PyList_GetItem(l, (Py_ssize_t)i));
         py.Py_DecRef(l);
         st = conversion_status(in, st);
     }
@@ -740,7 +750,7 @@ fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t
     PyObject *l;
     st = get_values(in, "get_integer", vr, n, &l);
     if (l) {
-        for (size_t i = 0; i < n; ++i) value[i] = (fmi2Integer)py.PyLong_AsLong(py.PyList_GetItem(l, (long)i));
+        for (size_t i = 0; i < n; ++i) value[i] = (fmi2Integer)py.PyLong_AsLong(py.PyList_GetItem(l, (Py_ssize_t)i));
         py.Py_DecRef(l);
         st = conversion_status(in, st);
     }
@@ -753,7 +763,7 @@ fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t
     PyObject *l;
     st = get_values(in, "get_boolean", vr, n, &l);
     if (l) {
-        for (size_t i = 0; i < n; ++i) value[i] = py.PyObject_IsTrue(py.PyList_GetItem(l, (long)i)) ? fmi2True : fmi2False;
+        for (size_t i = 0; i < n; ++i) value[i] = py.PyObject_IsTrue(py.PyList_GetItem(l, (Py_ssize_t)i)) ? fmi2True : fmi2False;
         py.Py_DecRef(l);
     }
     END
@@ -765,7 +775,7 @@ fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t 
     PyObject *l;
     st = get_values(in, "get_string", vr, n, &l);
     if (l) {
-        for (size_t i = 0; i < n; ++i) value[i] = py.PyUnicode_AsUTF8(py.PyList_GetItem(l, (long)i));
+        for (size_t i = 0; i < n; ++i) value[i] = py.PyUnicode_AsUTF8(py.PyList_GetItem(l, (Py_ssize_t)i));
         if (in->held) py.Py_DecRef(in->held);
         in->held = l; /* the strings stay valid until the next fmi2GetString */
     }
@@ -776,8 +786,8 @@ fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t 
     fmi2Status FN(fmi2Component c, const fmi2ValueReference vr[], size_t n, const CTYPE value[]) \
     {                                                                                        \
         BEGIN                                                                                \
-        PyObject *vals = py.PyList_New((long)n);                                             \
-        for (size_t i = 0; i < n; ++i) py.PyList_SetItem(vals, (long)i, MAKE(value[i]));     \
+        PyObject *vals = py.PyList_New((Py_ssize_t)n);                                             \
+        for (size_t i = 0; i < n; ++i) py.PyList_SetItem(vals, (Py_ssize_t)i, MAKE(value[i]));     \
         st = call(in, NAME, py.Py_BuildValue("(NN)", vr_list(vr, n), vals), NULL);          \
         END                                                                                  \
     }
@@ -853,7 +863,7 @@ fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate state, fmi2Byte o
 fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte data[], size_t size, fmi2FMUstate *state)
 {
     BEGIN
-    PyObject *blob = py.PyBytes_FromStringAndSize(data, (long)size);
+    PyObject *blob = py.PyBytes_FromStringAndSize(data, (Py_ssize_t)size);
     if (*state) py.Py_DecRef((PyObject *)*state);
     *state = blob;
     st = blob ? fmi2OK : fmi2Error;

@@ -12,6 +12,7 @@
 #define RDV_PLATFORM_H
 
 #include <stddef.h>
+#include <stdio.h>
 
 /* Internal to the one translation unit: nothing but the FMI functions is exported. */
 #define PLAT_API static
@@ -57,6 +58,9 @@ PLAT_API char *plat_path_python(void);
 /* The Python executable of a virtual environment or installation folder dir (bin/python3, bin/python
  * on Linux; Scripts\python.exe, python.exe on Windows), as a malloc'ed string, or NULL. */
 PLAT_API char *plat_folder_python(const char *dir);
+
+/* fopen for a UTF-8 path (on Windows _wfopen: the C runtime's fopen takes the ANSI code page). */
+PLAT_API FILE *plat_fopen(const char *path, const char *mode);
 
 /* Environment variables: a malloc'ed copy of the value or NULL; set (value NULL: unset). */
 PLAT_API char *plat_getenv(const char *name);

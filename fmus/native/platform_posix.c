@@ -162,6 +162,8 @@ PLAT_API char *plat_folder_python(const char *dir)
     return NULL;
 }
 
+PLAT_API FILE *plat_fopen(const char *path, const char *mode) { return fopen(path, mode); }
+
 PLAT_API char *plat_getenv(const char *name)
 {
     const char *v = getenv(name);

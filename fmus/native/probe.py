@@ -37,8 +37,16 @@ def _version(text):
     return tuple(parts)
 
 
+def _write(text):
+    # UTF-8, as the binary reads it: on Windows a pipe's encoding is the ANSI code page, which
+    # mangles or cannot encode paths of other scripts (surrogateescape: Linux's undecodable bytes)
+    sys.stdout.flush()
+    sys.stdout.buffer.write(text.encode("utf-8", "surrogateescape"))
+    sys.stdout.flush()
+
+
 def _refuse(reason):
-    sys.stdout.write("refused=%s\n" % reason)
+    _write("refused=%s\n" % reason)
     sys.exit(0)
 
 
@@ -88,7 +96,7 @@ def main():
     for p in sys.path:
         if p and os.path.isdir(p) and os.path.abspath(p) != os.path.abspath(os.path.dirname(__file__)):
             out.append("path=" + os.path.abspath(p))
-    sys.stdout.write("\n".join(out) + "\n")
+    _write("\n".join(out) + "\n")
 
 
 if __name__ == "__main__":

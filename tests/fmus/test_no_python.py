@@ -1,0 +1,268 @@
+"""The FMUs in native hosts, and the standalone FMUs on a machine with no Python at all.
+
+(a) The C host (``native_host.c --system``, plain C, dlopen) runs the default FMUs bit for bit like
+    the same loop through fmpy: the plant alone, and the closed position loop of
+    ``paper-position.ssd`` (components, bindings, connections and the project's Gauss-Seidel order,
+    stopped early).
+(b) In a private mount namespace where every Python installation of this machine is hidden (empty
+    tmpfs over the interpreters' prefixes, pyenv and the system's ``lib/python*``; ``/dev/null``
+    over every ``libpython*.so*`` and ``python*`` executable), after proving Python is gone and the
+    default plant FMU cannot start there, the standalone FMUs (``build_all(standalone=True)``)
+    give in the C host exactly the numbers the default FMUs give through fmpy outside.
+(c) Ecos' C++ program ``ecos simulate`` on a packed SSP of the standalone FMUs inside the
+    namespace writes the same CSV as on the default FMUs outside.
+
+Run with ``-s`` to see the report (what was hidden, the proof, the sizes, the comparisons).
+"""
+
+import os
+import re
+import shlex
+import subprocess
+import sys
+import time
+import zipfile
+from pathlib import Path
+
+import pytest
+
+from fmus.build import FMUS, build_all
+from tests.fmus import hosts
+
+SSD = Path(__file__).resolve().parents[2] / "orchestrator" / "scenarios" / "paper-position.ssd"
+PLANT_STEPS, PLANT_STEP = 20, 60.0
+LOOP_STEPS = 60  # of the scenario's 10 s step: 600 s of the 30000 s run
+ECOS_STOP = 600.0
+ECOS_VARIABLES = ["plant.r[1]", "plant.r[2]", "plant.r[3]", "plant.v[1]", "controller.F[1]", "controller.F[2]"]
+CASES = ("plant", "loop")
+
+
+def say(*lines):
+    for ln in lines:
+        print(ln)
+    sys.stdout.flush()
+
+
+@pytest.fixture(scope="module")
+def work(tmp_path_factory):
+    """The module's folder (under /tmp, never hidden): host, extracted FMUs, descriptions."""
+    return tmp_path_factory.mktemp("nopy")
+
+
+@pytest.fixture(scope="module")
+def host(work):
+    h = hosts.compile_host(work / "native_host")
+    if h is None:
+        pytest.skip("no C compiler for the test host")
+    return h
+
+
+def descriptions(fmu_dir, root, tag):
+    """The two systems on the FMUs of fmu_dir, written as description files: {case: path}."""
+    plant = hosts.plant_alone(fmu_dir, root / tag, steps=PLANT_STEPS, step=PLANT_STEP)
+    loop = hosts.from_ssd(SSD, fmu_dir, root / tag, steps=LOOP_STEPS)
+    return {"plant": plant.write(root / f"{tag}-plant.txt"), "loop": loop.write(root / f"{tag}-loop.txt")}
+
+
+@pytest.fixture(scope="module")
+def reference(fmu_dir, work):
+    """The default FMUs through the fmpy loop: {case: (description, CSV text)}."""
+    desc = descriptions(fmu_dir, work, "default")
+    return {c: (desc[c], hosts.run_fmpy(desc[c])) for c in CASES}
+
+
+def test_c_host_equals_the_fmpy_loop_on_the_default_fmus(host, reference):
+    env = {"PATH": "/usr/bin:/bin"}  # no PYTHONPATH, no LD_PRELOAD: the binary finds the build's Python
+    for case in CASES:
+        path, ref = reference[case]
+        r = hosts.run_c(host, path, env=env)
+        assert r.returncode == 0, r.stderr[-3000:]
+        cmp = hosts.compare(ref, r.stdout)
+        say(f"[a] {case}: C host vs fmpy loop on the default FMUs: {cmp}")
+        assert cmp["identical"], cmp
+    # the loop is closed: the controller commands a force and the plant moves under it
+    header, rows = hosts.table(reference["loop"][1])
+    f1 = header.index("controller.F[1]")
+    assert rows[0][f1] != 0.0 and rows[-1][f1] != rows[0][f1]
+
+
+# -- no Python at all ------------------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def hidden(work):
+    """Every Python installation of the machine: (tmpfs folders, /dev/null files); skips without namespaces."""
+    why = hosts.namespace_problem()
+    if why:
+        pytest.skip(why)
+    t = time.perf_counter()
+    dirs, files, notes = hosts.find_python(keep=[work])
+    say("", "== hidden in the namespace (found in %.1f s)" % (time.perf_counter() - t),
+        "   searched: " + ", ".join(dict.fromkeys(notes["searched"])), "   walked: " + notes["walked"],
+        "   empty tmpfs over:", *[f"     {d}" for d in dirs], "   /dev/null over:", *[f"     {f}" for f in files])
+    for prefix in (sys.prefix, sys.base_prefix):  # this very interpreter, and its virtual environment
+        assert hosts.under(os.path.realpath(prefix), dirs), prefix
+    return dirs, files
+
+
+def namespace_env():
+    """The host's environment in the namespace: this process's PATH (every Python on it hidden), no PYTHON*."""
+    return {"PATH": os.environ.get("PATH", "/usr/bin:/bin"), "HOME": os.environ.get("HOME", "/root")}
+
+
+@pytest.fixture(scope="module")
+def standalone(tmp_path_factory, fmu_dir, work):
+    """The five standalone FMUs, built once, and their description files (extracted under work)."""
+    d = tmp_path_factory.mktemp("standalone")
+    t = time.perf_counter()
+    build_all(d, standalone=True)
+    built = time.perf_counter() - t
+    sizes = {n: (d / f"{n}.fmu").stat().st_size for n in FMUS}
+    say("", f"== standalone FMUs (built in {built:.1f} s)",
+        *[f"   {n}.fmu: {s} bytes ({s / 2**20:.1f} MiB)" for n, s in sizes.items()])
+    for n in FMUS:  # the same model code as the default FMUs (no source changed between the builds)
+        with zipfile.ZipFile(d / f"{n}.fmu") as a, zipfile.ZipFile(fmu_dir / f"{n}.fmu") as b:
+            assert a.read("resources/slavemodule.txt") == b.read("resources/slavemodule.txt"), n
+            assert "resources/python/runtime.txt" in a.namelist() and "resources/python.txt" not in a.namelist()
+    return d, descriptions(d, work, "standalone"), sizes
+
+
+@pytest.mark.slow
+def test_standalone_fmus_run_in_a_c_host_on_a_machine_without_python(host, reference, hidden, standalone,
+                                                                         fmu_dir, work):
+    dirs, files = hidden
+    sa_dir, sa_desc, sizes = standalone
+    env = namespace_env()
+
+    # 1. Python is gone
+    r = hosts.in_namespace(dirs, files, hosts.proof_script(dirs, files, os.path.realpath(sys.prefix)), env=env)
+    assert r.returncode == 0, r.stderr
+    proof = hosts.parse_proof(r.stdout)
+    say("", "== proof inside the namespace", *[f"   {ln}" for ln in r.stdout.splitlines()])
+    assert proof["end"]
+    for line in proof["run"]:
+        assert int(re.search(r"rc=(\d+)", line).group(1)) != 0, line
+    assert proof["which"] == "none"
+    assert proof["venv_entries"] == 0
+    assert proof["dir_entries"] and all(n == 0 for n in proof["dir_entries"].values()), proof["dir_entries"]
+    assert all(k == "character special file" for k in proof["file"].values()), proof["file"]
+    assert all(k == "character special file" for k in proof["ldconfig"].values()), proof["ldconfig"]
+    assert proof["left"] == [], proof["left"]
+
+    # 2. the default plant FMU cannot start there, and says why
+    desc = hosts.parse(reference["plant"][0])
+    plant = desc.components[0]
+    vr = str(desc.outputs[0][2])
+    cmd = " ".join(shlex.quote(str(x)) for x in (host, plant.binary, plant.resources, PLANT_STEP, 1, vr))
+    r = hosts.in_namespace(dirs, files, "exec " + cmd, env=env)
+    say("", "== the default plant FMU in the namespace", f"   exit status {r.returncode}; stdout: {r.stdout.strip()}",
+        *[f"   {ln}" for ln in r.stderr.strip().splitlines()])
+    assert r.returncode == 1 and "instantiate failed" in r.stdout
+    for text in ("no usable Python for this FMU", "RENDEZVOUS_FMU_PYTHON: not set",
+                 "the interpreter recorded at build time", "does not exist", "the Python on PATH",
+                 "no python3 in the PATH folders", "rendezvous build --standalone"):
+        assert text in r.stderr, text
+
+    # 3. the standalone FMUs run there, with the numbers of the default FMUs through fmpy outside
+    say("", "== standalone FMUs in the C host inside the namespace vs the default FMUs in the fmpy loop outside")
+    for case in CASES:
+        t = time.perf_counter()
+        cmd = " ".join(shlex.quote(str(x)) for x in (host, "--system", sa_desc[case]))
+        r = hosts.in_namespace(dirs, files, "exec " + cmd, env=env)
+        took = time.perf_counter() - t
+        assert r.returncode == 0, r.stderr[-3000:]
+        cmp = hosts.compare(reference[case][1], r.stdout)
+        say(f"   {case}: {cmp['rows']} rows x {cmp['columns']} columns, {took:.1f} s: "
+            + ("bitwise identical" if cmp["identical"] else f"DIFFERENT: {cmp}"))
+        assert cmp["identical"], cmp
+
+
+def pack(fmu_dir, out_dir) -> Path:
+    """``rendezvous pack`` of paper-position on the FMUs of fmu_dir (given by absolute path in a copy of the
+    SSD, so that the command takes them as they are and never rebuilds them)."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    text = SSD.read_text()
+    text = re.sub(r'source="resources/([A-Za-z]+\.fmu)"', lambda m: f'source="{Path(fmu_dir) / m.group(1)}"', text)
+    ssd = out_dir / "paper-position.ssd"
+    ssd.write_text(text)
+    exe = Path(sys.executable).with_name("rendezvous")
+    cmd = [str(exe)] if exe.exists() else [sys.executable, "-c", "from orchestrator.cli import main; main()"]
+    ssp = out_dir / "paper-position.ssp"
+    r = subprocess.run(cmd + ["pack", str(ssd), "--out", str(ssp)], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stdout + r.stderr
+    with zipfile.ZipFile(ssp) as z:  # the archive carries exactly these FMUs
+        for name in z.namelist():
+            if name.endswith(".fmu"):
+                assert z.read(name) == (Path(fmu_dir) / Path(name).name).read_bytes(), name
+    return ssp
+
+
+@pytest.mark.slow
+def test_ecos_runs_the_standalone_ssp_without_python_like_the_default_one_with(hidden, standalone, fmu_dir, work):
+    from orchestrator import interop
+    from orchestrator.ssp import PARAMETER_SET_NAME
+
+    try:
+        exe = interop.ecos_executable()
+    except interop.ToolUnavailableError as exc:
+        pytest.skip(str(exc))
+    dirs, files = hidden
+    assert not any(hosts.under(os.path.realpath(exe), [d]) for d in dirs) and os.path.realpath(exe) not in files
+    sa_dir = standalone[0]
+    default_ssp = pack(fmu_dir, work / "ssp-default")
+    sa_ssp = pack(sa_dir, work / "ssp-standalone")
+    step = 10.0
+
+    out_dir = work / "ecos-outside"
+    out_dir.mkdir()
+    t = time.perf_counter()
+    outside = interop.run_ecos_cli(str(default_ssp), ECOS_STOP, step, ECOS_VARIABLES, workdir=str(out_dir))
+    t_out = time.perf_counter() - t
+
+    in_dir = work / "ecos-inside"
+    in_dir.mkdir()
+    # the command of interop.run_ecos_cli, with the same empty environment
+    n = int(round(ECOS_STOP / step))
+    cmd = [exe, "simulate", "--path", str(sa_ssp), "--stepSize", repr(step), "--stopTime", repr(float(n * step)),
+           "--parameterSet", PARAMETER_SET_NAME, "--noParallel", "--logLevel", "warn"]
+    t = time.perf_counter()
+    r = hosts.in_namespace(dirs, files, "exec " + " ".join(shlex.quote(c) for c in cmd), env={"PATH": "/usr/bin:/bin"},
+                           cwd=str(in_dir))
+    t_in = time.perf_counter() - t
+    assert r.returncode == 0, (r.stdout + r.stderr)[-3000:]
+    a = [p for p in out_dir.iterdir() if p.suffix == ".csv"]
+    b = [p for p in in_dir.iterdir() if p.suffix == ".csv"]
+    assert len(a) == 1 and len(b) == 1, (a, b)
+    ta, tb = a[0].read_text(), b[0].read_text()
+    rows_a = [ln.split(", ") for ln in ta.splitlines() if ln.strip()]
+    rows_b = [ln.split(", ") for ln in tb.splitlines() if ln.strip()]
+    header = rows_a[0]
+    assert header[:2] == ["iterations", "time"]  # no wall-clock column: the bytes can be compared
+    same_values = rows_a[0] == rows_b[0] and [[float(x) for x in r] for r in rows_a[1:]] == \
+        [[float(x) for x in r] for r in rows_b[1:]]
+    say("", "== Ecos (ecos simulate, C++) on paper-position to %g s at %g s" % (ECOS_STOP, step),
+        f"   default SSP outside the namespace: {t_out:.1f} s; standalone SSP inside: {t_in:.1f} s",
+        f"   CSV: {len(rows_a) - 1} rows x {len(header)} columns; bytes identical: {ta == tb}; "
+        f"values identical: {same_values}")
+    assert len(outside.columns["time"]) == n + 1
+    assert same_values
+    assert ta == tb
+
+
+@pytest.mark.slow
+def test_a_stale_standalone_fmu_is_rebuilt_standalone(standalone, fmu_dir, tmp_path):
+    """`run`/`pack` rebuild an FMU older than its sources as the kind it was, not as a default FMU."""
+    import shutil
+
+    from fmus.build import is_standalone
+    from orchestrator.run import ensure_fmus
+
+    d, _, _ = standalone
+    shutil.copy(d / "ThrusterActuator.fmu", tmp_path / "ThrusterActuator.fmu")
+    shutil.copy(fmu_dir / "LQRController.fmu", tmp_path / "LQRController.fmu")
+    for n in ("ThrusterActuator", "LQRController"):
+        os.utime(tmp_path / f"{n}.fmu", (0, 0))  # 1970: older than every source
+    logged = []
+    ensure_fmus(["ThrusterActuator", "LQRController"], tmp_path, log=logged.append)
+    assert logged == [f"building {tmp_path / 'ThrusterActuator.fmu'} (standalone)",
+                      f"building {tmp_path / 'LQRController.fmu'}"]
+    assert is_standalone(tmp_path / "ThrusterActuator.fmu") and not is_standalone(tmp_path / "LQRController.fmu")
+    assert (tmp_path / "ThrusterActuator.fmu").read_bytes() == (d / "ThrusterActuator.fmu").read_bytes()
