@@ -90,6 +90,7 @@ static struct {
     char *(*PyBytes_AsString)(PyObject *);
     Py_ssize_t (*PyBytes_Size)(PyObject *);
     PyObject *(*PySys_GetObject)(const char *);
+    int (*PySys_SetObject)(const char *, PyObject *);
     PyObject *(*PyErr_Occurred)(void);
     void (*PyErr_Print)(void);
     void (*PyErr_Clear)(void);
@@ -98,6 +99,32 @@ static struct {
 } py;
 
 static int py_loaded = 0;
+
+/*
+ * A host that is not Python may call exit() while another of its threads is still inside an FMI
+ * call. The JVM does (on SIGINT or SIGTERM, System.exit or the end of main it does not stop the
+ * threads that are in native code), and FMI4j's shutdown hook frees the instances meanwhile. exit()
+ * then runs the loaded libraries' destructors under that thread's Python code: OpenBLAS's
+ * (gotoblas_quit) sets its kernel table to NULL, and the thread's next BLAS call dereferences it
+ * (SIGSEGV in cblas_dgemv). So when this binary initialised Python itself it registers
+ * hold_python_at_exit, which exit() runs before those destructors: it takes the GIL and keeps it,
+ * so that no other thread runs Python from then on (they wait for the GIL until the process ends).
+ * The handler is this binary's code, so the binary stays loaded until the process ends
+ * (plat_pin_self), as does every other copy of it that uses that interpreter (OWNED_MARK): a host
+ * may unload a binary while another of its threads is still executing in it.
+ */
+#define OWNED_MARK "_rendezvous_fmu_owned_python" /* attribute of sys: a binary like this one started it */
+
+static volatile int calls_in_flight = 0; /* FMI calls in progress, in every thread (changed with the GIL held) */
+
+static void hold_python_at_exit(void)
+{
+    if (!py.Py_IsInitialized()) return;
+    py.PyGILState_Ensure(); /* never released */
+    /* A thread in a call may be inside numpy or LAPACK with the GIL released: let it leave that
+     * (small matrices: microseconds) and block on the GIL before the destructors run. */
+    if (calls_in_flight > 0) plat_sleep_ms(200);
+}
 
 #define SYM(name)                                                                     \
     do {                                                                              \
@@ -118,7 +145,7 @@ static int load_symbols(plat_lib handle, char *err, size_t errlen)
     SYM(PyLong_FromUnsignedLong); SYM(PyLong_FromLong); SYM(PyLong_AsLong); SYM(PyFloat_FromDouble);
     SYM(PyFloat_AsDouble); SYM(PyBool_FromLong); SYM(PyObject_IsTrue); SYM(PyUnicode_FromString);
     SYM(PyUnicode_AsUTF8); SYM(PyBytes_FromStringAndSize); SYM(PyBytes_AsString); SYM(PyBytes_Size);
-    SYM(PySys_GetObject); SYM(PyErr_Occurred); SYM(PyErr_Print); SYM(PyErr_Clear);
+    SYM(PySys_GetObject); SYM(PySys_SetObject); SYM(PyErr_Occurred); SYM(PyErr_Print); SYM(PyErr_Clear);
     SYM(Py_IncRef); SYM(Py_DecRef);
     return 1;
 }
@@ -263,8 +290,13 @@ static int start_python(const char *lib, const char *home, const char *program, 
                 free(p);
             }
         }
+        PyObject *mark = py.PyBool_FromLong(1);
+        py.PySys_SetObject(OWNED_MARK, mark);
+        py.Py_DecRef(mark);
         py.PyGILState_Release(g);
         py.PyEval_SaveThread(); /* the interpreter is ours: release the GIL between calls */
+        plat_pin_self();
+        atexit(hold_python_at_exit);
     }
     return 1;
 }
@@ -434,6 +466,8 @@ typedef struct {
     fmi2CallbackFunctions cb;
     char *name;
     int logging_on;
+    int busy;  /* a call on this instance is in progress (changed with the GIL held) */
+    int freed; /* fmi2FreeInstance came during that call: the call frees the instance when it returns */
 } Instance;
 
 /* The message is passed as the format string (with any '%' doubled), so that hosts which do not
@@ -510,13 +544,37 @@ static fmi2Status call(Instance *in, const char *name, PyObject *args, PyObject 
     return st;
 }
 
-#define BEGIN                                                          \
-    Instance *in = (Instance *)c;                                      \
-    if (!in) return fmi2Error;                                         \
-    PyGILState_STATE gil = py.PyGILState_Ensure();                     \
-    fmi2Status st;
-#define END                                                            \
-    py.PyGILState_Release(gil);                                        \
+/* The slave's free() and the instance's memory. Called with the GIL held. */
+static void release_instance(Instance *in)
+{
+    call(in, "free", py.Py_BuildValue("()"), NULL);
+    py.Py_DecRef(in->slave);
+    if (in->queue) py.Py_DecRef(in->queue);
+    if (in->held) py.Py_DecRef(in->held);
+    free(in->name);
+    free(in);
+}
+
+/* One call at a time per instance (the Python code of a call lets other threads run): a call from
+ * another thread meanwhile returns fmi2Error without touching the slave, and fmi2FreeInstance is
+ * left to the call in progress, which frees the instance when it returns. */
+#define BEGIN                                                                                      \
+    Instance *in = (Instance *)c;                                                                  \
+    if (!in) return fmi2Error;                                                                     \
+    PyGILState_STATE gil = py.PyGILState_Ensure();                                                 \
+    fmi2Status st;                                                                                 \
+    if (in->busy) {                                                                                \
+        host_log(in, fmi2Error, "logStatusError", "another thread is in a call on this instance"); \
+        py.PyGILState_Release(gil);                                                                \
+        return fmi2Error;                                                                          \
+    }                                                                                              \
+    in->busy = 1;                                                                                  \
+    ++calls_in_flight;
+#define END                                                                                        \
+    --calls_in_flight;                                                                             \
+    in->busy = 0;                                                                                  \
+    if (in->freed) release_instance(in);                                                           \
+    py.PyGILState_Release(gil);                                                                    \
     return st;
 
 static PyObject *vr_list(const fmi2ValueReference vr[], size_t n)
@@ -608,6 +666,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
         return NULL;
     }
     PyGILState_STATE gil = py.PyGILState_Ensure();
+    if (py.PySys_GetObject(OWNED_MARK)) plat_pin_self(); /* a binary like this one started Python: see OWNED_MARK */
     Instance *in = calloc(1, sizeof *in);
     in->cb = *functions;
     in->name = strdup(instanceName);
@@ -653,13 +712,11 @@ void fmi2FreeInstance(fmi2Component c)
     Instance *in = (Instance *)c;
     if (!in) return;
     PyGILState_STATE gil = py.PyGILState_Ensure();
-    call(in, "free", py.Py_BuildValue("()"), NULL);
-    py.Py_DecRef(in->slave);
-    if (in->queue) py.Py_DecRef(in->queue);
-    if (in->held) py.Py_DecRef(in->held);
+    if (in->busy)
+        in->freed = 1; /* another thread is in a call on it: that call frees it */
+    else
+        release_instance(in);
     py.PyGILState_Release(gil);
-    free(in->name);
-    free(in);
 }
 
 fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t n, const fmi2String cats[])

@@ -62,6 +62,12 @@ PLAT_API char *plat_folder_python(const char *dir);
 /* fopen for a UTF-8 path (on Windows _wfopen: the C runtime's fopen takes the ANSI code page). */
 PLAT_API FILE *plat_fopen(const char *path, const char *mode);
 
+/* Sleep for ms milliseconds. */
+PLAT_API void plat_sleep_ms(int ms);
+
+/* Keep the library this code is in loaded until the process ends, whatever the host unloads. */
+PLAT_API void plat_pin_self(void);
+
 /* Environment variables: a malloc'ed copy of the value or NULL; set (value NULL: unset). */
 PLAT_API char *plat_getenv(const char *name);
 PLAT_API void plat_setenv(const char *name, const char *value);

@@ -177,3 +177,18 @@ PLAT_API void plat_setenv(const char *name, const char *value)
     else
         unsetenv(name);
 }
+
+PLAT_API void plat_pin_self(void)
+{
+    static int pinned = 0;
+    Dl_info info;
+    if (!pinned && dladdr((void *)&plat_pin_self, &info) && info.dli_fname)
+        pinned = dlopen(info.dli_fname, RTLD_NOW | RTLD_NOLOAD | RTLD_NODELETE) != NULL;
+}
+
+PLAT_API void plat_sleep_ms(int ms)
+{
+    struct timespec ts = {ms / 1000, (long)(ms % 1000) * 1000000L};
+    while (nanosleep(&ts, &ts) != 0 && errno == EINTR) {
+    }
+}

@@ -539,3 +539,12 @@ PLAT_MAYBE_UNUSED static FILE *plat_fopen(const char *path, const char *mode)
     free(wm);
     return f;
 }
+
+PLAT_API void plat_pin_self(void)
+{
+    HMODULE h;
+    GetModuleHandleExW(GET_MODULE_HANDLE_EX_FLAG_FROM_ADDRESS | GET_MODULE_HANDLE_EX_FLAG_PIN,
+                       (LPCWSTR)(void *)&plat_pin_self, &h);
+}
+
+PLAT_API void plat_sleep_ms(int ms) { Sleep((DWORD)ms); }
