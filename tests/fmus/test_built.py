@@ -325,3 +325,40 @@ def test_controller_without_navigation_data_gives_no_command(fmu_dir):
         f.set({"r_T": 0.0, "q[4]": 0.0})
         got = f.get(["F[1]", "tau[1]", "riccati_ok"])
         assert got["F[1]"] == 0.0 and got["tau[1]"] == 0.0 and not got["riccati_ok"]
+
+
+def test_model_exchange_functions_are_exported_stubs_that_fail_with_a_log_line(fmu_dir, tmp_path):
+    """Loaders that bind every FMI 2.0 function (fmuloader) need them; each returns fmi2Error and says why."""
+    import ctypes
+
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import (FMU2Slave, calloc, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
+                           fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, free)
+
+    d = extract(path(fmu_dir, "RelativeMotionPlant"), unzipdir=str(tmp_path / "plant"))
+    md = read_model_description(d)
+    messages = []
+    callbacks = fmi2CallbackFunctions()
+    callbacks.logger = fmi2CallbackLoggerTYPE(lambda env, name, status, cat, msg: messages.append((status,
+                                                                                                   msg.decode())))
+    callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+    callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+    fmu = FMU2Slave(guid=md.guid, unzipDirectory=d, modelIdentifier="RelativeMotionPlant", instanceName="me")
+    fmu.instantiate(callbacks=callbacks)
+    component = ctypes.c_void_p(fmu.component)
+    try:
+        stubs = {"fmi2EnterEventMode": (), "fmi2EnterContinuousTimeMode": (),
+                 "fmi2SetTime": (ctypes.c_double(0.0),), "fmi2GetDerivatives": (None, ctypes.c_size_t(0)),
+                 "fmi2GetContinuousStates": (None, ctypes.c_size_t(0)),
+                 "fmi2GetEventIndicators": (None, ctypes.c_size_t(0)),
+                 "fmi2SetContinuousStates": (None, ctypes.c_size_t(0)),
+                 "fmi2GetNominalsOfContinuousStates": (None, ctypes.c_size_t(0)),
+                 "fmi2NewDiscreteStates": (None,), "fmi2CompletedIntegratorStep": (0, None, None)}
+        for name, args in stubs.items():
+            f = getattr(fmu.dll, name)
+            f.restype = ctypes.c_int
+            assert f(component, *args) == 3, name  # fmi2Error
+    finally:
+        fmu.freeInstance()
+    for name in stubs:
+        assert (3, f"{name} (Model Exchange) is not supported by this FMU") in messages, messages
