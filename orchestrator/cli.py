@@ -290,6 +290,9 @@ def _cmd_build(args) -> int:
     except BuildError as exc:
         print(f"rendezvous: error: {exc}", file=sys.stderr)
         return 1
+    except OSError as exc:  # the output folder: a file, not writable, a full disk
+        print(f"rendezvous: error: cannot write {exc.filename or args.out}: {exc.strerror or exc}", file=sys.stderr)
+        return 2
     return 0
 
 

@@ -139,3 +139,27 @@ def test_stop_time_not_multiple_of_step_is_honoured_or_rejected(tmp_path):
     _, data = read_csv(tmp_path / "results.csv")
     assert data[-1, 0] <= 1.0 + 1e-12                   # never simulates past the requested stop time
     assert math.isclose(data[-1, 0], 1.0, abs_tol=1e-9)  # and reaches it
+
+
+def test_build_help_lists_every_fmu_and_the_export_options():
+    from fmus.build import FMUS
+    from orchestrator.cli import FMU_NAMES
+
+    assert FMU_NAMES == tuple(FMUS)
+    p = run_cli("build", "--help")
+    assert p.returncode == 0, p.stderr
+    text = " ".join(p.stdout.split())
+    assert all(n in text for n in FMUS) and "--standalone" in text and "--cross-check DIR" in text
+
+
+@pytest.mark.parametrize("args, message", [
+    (("--out", "/etc/hostname", "ThrusterActuator"), "cannot write /etc/hostname: File exists"),
+    (("--cross-check", "/etc/hostname/x"), "cannot write /etc/hostname/x/"),
+    (("--standalone", "--fmi-version", "3"), "--standalone builds FMI 2.0 FMUs only"),
+    (("--cross-check", "x", "--standalone"), "--cross-check writes the five default FMI 2.0 FMUs"),
+    (("NoSuchFMU",), "unknown FMU 'NoSuchFMU'"),
+])
+def test_build_bad_input_is_exit_2_with_the_path_and_the_reason(args, message):
+    p = run_cli("build", *args)
+    assert p.returncode == 2, p.stdout + p.stderr
+    assert message in p.stderr and "Traceback" not in p.stderr
