@@ -403,8 +403,11 @@ def find_python(keep=()) -> tuple[list, list, dict]:
             if prefix not in ("/", "/usr", "/usr/local"):
                 dirs.update(os.path.realpath(p) for p in glob.glob(os.path.join(prefix, "lib", "python*"))
                             if os.path.isdir(p))
-    dirs = {d for d in dirs if os.path.isdir(d) and not under(d, keep)
-            and not any(under(k, [d]) for k in keep)}
+    # /tmp itself stays visible (the hosts and FMUs live there), but not a Python installation under it:
+    # the running interpreter's own virtual environment may be there (a clone in a temporary folder)
+    own = {os.path.realpath(p) for p in (sys.prefix, sys.exec_prefix, sys.base_prefix, sys.base_exec_prefix)}
+    dirs = {d for d in dirs if os.path.isdir(d) and not any(under(k, [d]) for k in keep)
+            and (d in own or not under(d, keep))}
     outer = sorted(d for d in dirs if not any(d != o and under(d, [o]) for o in dirs))
     files = sorted(f for f in files if not under(f, outer) and not under(f, keep))
     return outer, files, {"searched": where, "walked": "/ (one file system; not " + ", ".join(NOT_SEARCHED) + ")"}

@@ -256,6 +256,7 @@ X void *PyBytes_FromStringAndSize(const char *s, ssize n) { (void)s; (void)n; re
 X char *PyBytes_AsString(void *o) { (void)o; return dummy; }
 X ssize PyBytes_Size(void *o) { (void)o; return 0; }
 X void *PySys_GetObject(const char *n) { (void)n; return dummy; }
+X int PySys_SetObject(const char *n, void *o) { (void)n; (void)o; return 0; }
 X void *PyErr_Occurred(void) { return NULL; }
 X void PyErr_Print(void) { printf("FAKEPY PyErr_Print\n"); }
 X void PyErr_Clear(void) {}
