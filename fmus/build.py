@@ -105,7 +105,7 @@ _native_cache: dict = {}
 def c_compiler() -> list[str]:
     """The machine's C compiler: ``$CC``, ``cc``, ``gcc`` or ``clang``, else ziglang's (``pip install ziglang``).
 
-    For the master's step loop and the bench's trivial FMUs; the FMU binaries use :func:`zig_cc`.
+    For the bench's trivial FMUs; the FMU binaries use :func:`zig_cc`.
     """
     if os.environ.get("CC"):
         return os.environ["CC"].split()
@@ -214,10 +214,8 @@ def fmu_contents(name: str, standalone: bool = False) -> dict:
     comp = COMPONENTS[name]
     pkg, shared = bundle()
     module = f"{name}_{pkg[4:]}"
-    script = FMUS[name].read_text()
-    script = re.sub(r"^from (fmus|models)\.", rf"from {pkg}.\1.", script, flags=re.MULTILINE)
     files = {f"resources/{k}": v for k, v in shared.items()}
-    files[f"resources/{module}.py"] = script.encode()
+    files[f"resources/{module}.py"] = bundled_script(FMUS[name], pkg)
     files["resources/slavemodule.txt"] = module.encode()
     files["resources/slaveclass.txt"] = name.encode()
     files["resources/probe_python.py"] = PROBE.read_bytes()
@@ -228,14 +226,24 @@ def fmu_contents(name: str, standalone: bool = False) -> dict:
     else:
         files[HINTS] = python_config()
     files.update(_binaries(name))
-    doc = (f"<html><head><meta charset='utf-8'><title>{name}</title></head><body>"
-           f"<h1>{name}</h1><p>{comp.DESCRIPTION}</p>{variables_table(comp, 'html')}</body></html>\n")
-    files["documentation/index.html"] = doc.encode()
+    files["documentation/index.html"] = documentation(comp, name)
     tool = f"rendezvous-fmu (pythonfmu {pythonfmu.__version__})"
     draft = model_description(comp, generation_tool=tool)
     guid = deterministic_guid(draft.encode(), *[k.encode() + b"\0" + files[k] for k in sorted(files) if k != HINTS])
     files["modelDescription.xml"] = model_description(comp, guid=guid, generation_tool=tool).encode()
     return files
+
+
+def bundled_script(script: Path, pkg: str) -> bytes:
+    """The FMU script ``script`` importing ``fmus``/``models`` from the bundle ``pkg`` (``resources/<module>.py``)."""
+    text = re.sub(r"^from (fmus|models)\.", rf"from {pkg}.\1.", script.read_text(), flags=re.MULTILINE)
+    return text.encode()
+
+
+def documentation(comp, heading: str) -> bytes:
+    """``documentation/index.html`` of the component class ``comp``: its description and variables table."""
+    return (f"<html><head><meta charset='utf-8'><title>{comp.NAME}</title></head><body>"
+            f"<h1>{heading}</h1><p>{comp.DESCRIPTION}</p>{variables_table(comp, 'html')}</body></html>\n").encode()
 
 
 def write_zip(path: Path, files: dict):
@@ -251,6 +259,16 @@ def write_zip(path: Path, files: dict):
     path.write_bytes(buf.getvalue())
 
 
+def write_fmu(path, files: dict) -> Path:
+    """Write the FMU archive ``path`` (:func:`write_zip`), atomically: never a half-written FMU; return ``path``."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(".fmu.tmp")
+    write_zip(tmp, files)
+    tmp.replace(path)
+    return path
+
+
 def build(name: str, out_dir, standalone: bool = False) -> Path:
     """Build FMU ``name`` (a key of :data:`FMUS`) into ``out_dir``; return its path.
 
@@ -258,13 +276,7 @@ def build(name: str, out_dir, standalone: bool = False) -> Path:
     """
     if name not in FMUS:
         raise KeyError(f"unknown FMU {name!r}; known: {', '.join(FMUS)}")
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    path = out_dir / f"{name}.fmu"
-    tmp = path.with_suffix(".fmu.tmp")
-    write_zip(tmp, fmu_contents(name, standalone=standalone))
-    tmp.replace(path)  # atomic: never a half-written FMU
-    return path
+    return write_fmu(Path(out_dir) / f"{name}.fmu", fmu_contents(name, standalone=standalone))
 
 
 def is_standalone(path) -> bool:

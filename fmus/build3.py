@@ -30,7 +30,6 @@ from __future__ import annotations
 
 import argparse
 import hashlib
-import re
 import sys
 import tempfile
 import xml.etree.ElementTree as ET
@@ -43,8 +42,8 @@ from pythonfmu3 import FmuBuilder
 
 from models.components import COMPONENTS
 
-from .build import FMU_DIR, bundle, write_zip
-from .modeldescription import deterministic_guid, variables_table
+from .build import FMU_DIR, bundle, bundled_script, documentation, write_fmu
+from .modeldescription import deterministic_guid
 
 #: The FMI 3.0 FMUs: model name -> script in fmus/fmi3/.
 FMUS3 = {name: FMU_DIR / "fmi3" / f"{name}.py" for name in COMPONENTS}
@@ -125,15 +124,11 @@ def fmu3_contents(name: str) -> dict:
     # pythonfmu3's archive, minus the script under its own name (it is renamed below) and its loader file
     files = {arc: data for arc, data in built.items()
              if arc not in ("modelDescription.xml", f"resources/{script.name}", "resources/slavemodule.txt")}
-    text = script.read_text()
-    text = re.sub(r"^from (fmus|models)\.", rf"from {pkg}.\1.", text, flags=re.MULTILINE)
-    files[f"resources/{module}.py"] = text.encode()
+    files[f"resources/{module}.py"] = bundled_script(script, pkg)
     files["resources/slavemodule.txt"] = module.encode()
     for arc, data in shared.items():
         files[f"resources/{arc}"] = data
-    doc = (f"<html><head><meta charset='utf-8'><title>{name}</title></head><body>"
-           f"<h1>{name} (FMI 3.0)</h1><p>{comp.DESCRIPTION}</p>{variables_table(comp, 'html')}</body></html>\n")
-    files["documentation/index.html"] = doc.encode()
+    files["documentation/index.html"] = documentation(comp, f"{name} (FMI 3.0)")
     draft = _model_description(built["modelDescription.xml"], _TOKEN_PLACEHOLDER)
     token = deterministic_guid(draft, *[files[k] for k in sorted(files)])
     files["modelDescription.xml"] = _model_description(built["modelDescription.xml"], token)
@@ -144,13 +139,7 @@ def build3(name: str, out_dir) -> Path:
     """Build the FMI 3.0 FMU ``name`` (a key of :data:`FMUS3`) into ``out_dir``; return its path."""
     if name not in FMUS3:
         raise KeyError(f"unknown FMU {name!r}; known: {', '.join(FMUS3)}")
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    path = out_dir / f"{name}.fmu"
-    tmp = path.with_suffix(".fmu.tmp")
-    write_zip(tmp, fmu3_contents(name))
-    tmp.replace(path)  # atomic: never a half-written FMU
-    return path
+    return write_fmu(Path(out_dir) / f"{name}.fmu", fmu3_contents(name))
 
 
 def build3_all(out_dir="build/fmus3", names=None) -> list[Path]:

@@ -10,6 +10,15 @@ description, the FMU state) comes from the component's declaration in
 :mod:`models.components`. This module imports only pythonfmu and numpy, so
 that it can be bundled into each FMU next to a copy of ``models``.
 
+It holds two classes: :class:`ComponentMixin`, everything that does not
+depend on the FMI version (port registration from the declaration, the
+accessors and the lazy output refresh, parameter validation and its log
+line, the checks and the rollback of ``doStep``, the FMU state), which the
+FMI 3.0 slave (:mod:`fmus.slave3`, over pythonfmu3) shares; and
+:class:`ComponentSlave`, the FMI 2.0 slave over pythonfmu (its enumerations,
+the fast ``fmi2GetReal``/``fmi2SetReal`` paths, ``fmi2Reset`` and the bridge
+to this project's FMU binary).
+
 Behaviour, as FMI 2.0 co-simulation asks
 ----------------------------------------
 * Outputs are computed at communication points from the state and the
@@ -40,9 +49,6 @@ import numpy as np
 from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real, String
 from pythonfmu.enums import Fmi2Initial, Fmi2Status
 
-_TYPES = {"Real": Real, "Integer": Integer, "Boolean": Boolean, "String": String}
-_CAUS = {"parameter": Fmi2Causality.parameter, "input": Fmi2Causality.input, "output": Fmi2Causality.output}
-
 
 def fmi_attributes(var):
     """(causality, variability, initial) of a declared variable, as FMI 2.0 wants them."""
@@ -54,14 +60,29 @@ def fmi_attributes(var):
     return "output", "discrete" if discrete else "continuous", "calculated"
 
 
-class ComponentSlave(Fmi2Slave):
-    """pythonfmu slave over a :class:`models.components.Component` subclass (set ``component``)."""
+class ComponentMixin:
+    """What a slave over a :class:`models.components.Component` subclass does in any FMI version.
+
+    Mixed in before the version's base class (pythonfmu's ``Fmi2Slave``,
+    pythonfmu3's ``Fmi3Slave``: ``register_variable``, ``log``), whose
+    variable classes and enumerations the version's class names in the class
+    attributes below. It calls no FMI type of its own.
+    """
 
     component = None  # the Component class, set by each FMU file
+    #: declared type -> the version's variable class
+    _TYPES: dict = {}
+    #: the version's causality, variability and initial enumerations (looked up by FMI name) and error status
+    _CAUSALITY = _VARIABILITY = _INITIAL = _ERROR = None
+    #: whether the variables carry their unit (pythonfmu3 writes the description from them; the FMI 2.0
+    #: description is generated from the declaration, :mod:`fmus.modeldescription`)
+    _VARIABLE_UNITS = False
 
-    def __init__(self, **kwargs):
-        super().__init__(**kwargs)
+    def _init_component(self):
+        """The instance's own state: a new component, time 0, nothing built (after the base class's __init__)."""
         comp = self.component
+        if comp is None:
+            raise TypeError(f"{type(self).__name__}: set the class attribute 'component' to a Component class")
         self.modelName = comp.NAME
         self.description = comp.DESCRIPTION
         self.c = comp()
@@ -72,39 +93,35 @@ class ComponentSlave(Fmi2Slave):
         self._failed = None
         # inputs that some output depends on directly: only setting one of them makes the outputs stale
         self._feedthrough = {d for v in comp.VARIABLES if v.causality == "output" for d in v.depends}
-        self._real_get = {}  # value reference -> (is output, getter without the refresh): get_real's fast path
-        self._real_set = {}  # Real input's value reference -> (name, flat index or None, feedthrough): set_real's
-        # whether doStep must check the inputs for NaN and infinity: set_real's fast path checks every value
-        # it writes and clears nothing; any other way of changing an input (pythonfmu's setters, a
+        # whether doStep must check the inputs for NaN and infinity: a fast setter (fmi2SetReal's) checks every
+        # value it writes and clears nothing; any other way of changing an input (the base class's setters, a
         # restored FMU state, reset) sets it
         self._check_inputs = True
-        self._output_vrs = set()
-        for var in comp.VARIABLES:
-            self._register(var)
-        self._initial_values = {k: (v.copy() if isinstance(v, np.ndarray) else v) for k, v in self.c.values.items()}
 
     # -- registration ------------------------------------------------------------
-    def _register(self, var):
+    def _register_ports(self, var):
+        """Register each scalar element of the declared ``var`` as an FMI variable; return ``[(index, variable)]``.
+
+        In declaration order, so every FMI version gives a variable the same value reference.
+        """
         caus, variab, initial = fmi_attributes(var)
-        cls = _TYPES[var.type]
-        names = var.element_names()
-        starts = var.start_values()
-        for i, (name, start) in enumerate(zip(names, starts)):
+        ports = []
+        for i, (name, start) in enumerate(zip(var.element_names(), var.start_values())):
             getter, setter = self._accessors(var, i)
-            kw = dict(causality=_CAUS[caus], variability=getattr(Fmi2Variability, variab),
+            kw = dict(causality=self._CAUSALITY[caus], variability=self._VARIABILITY[variab],
                       description=var.description, getter=getter, setter=setter)
             if initial is not None:
-                kw["initial"] = getattr(Fmi2Initial, initial)
+                kw["initial"] = self._INITIAL[initial]
             if start is not None and var.causality != "output":
                 kw["start"] = start
-            self.register_variable(cls(name, **kw), nested=False)
-            vr = self.vars[next(reversed(self.vars))].value_reference
-            if var.causality == "output":
-                self._output_vrs.add(vr)
-            if var.type == "Real":
-                self._real_get[vr] = self._raw_real_getter(var, i)
-                if var.causality == "input":
-                    self._real_set[vr] = (var.name, i if var.shape else None, var.name in self._feedthrough)
+            if self._VARIABLE_UNITS and var.type == "Real" and var.unit:
+                kw["unit"] = var.unit
+            v = self._TYPES[var.type](name, **kw)
+            self.register_variable(v, nested=False)
+            if setter is None:
+                v.setter = None  # outputs are never set (the base class may attach a setter by name)
+            ports.append((i, v))
+        return ports
 
     def _accessors(self, var, i):
         c = self.c
@@ -143,44 +160,6 @@ class ComponentSlave(Fmi2Slave):
                 self._touched(var)
         return get, (None if out else set_)
 
-    def _raw_real_getter(self, var, i):
-        values, name = self.c.values, var.name
-        if not var.shape:
-            return lambda: float(values[name])
-        return lambda: float(values[name].flat[i])
-
-    def get_real(self, vrs):
-        """fmi2GetReal: outputs brought up to date once for the whole call, then read directly."""
-        fast = self._real_get
-        try:
-            getters = [fast[vr] for vr in vrs]
-        except (KeyError, TypeError):
-            return super().get_real(vrs)  # not Real, or no such variable: pythonfmu's own error
-        if not self._output_vrs.isdisjoint(vrs):
-            self._refresh()
-        return [g() for g in getters]
-
-    def set_real(self, vrs, values):
-        """fmi2SetReal: inputs written straight into the component's arrays (pythonfmu's loop for anything else)."""
-        fast = self._real_set
-        try:
-            targets = [fast[vr] for vr in vrs]
-        except (KeyError, TypeError):
-            return super().set_real(vrs, values)  # parameters, outputs, unknown references: pythonfmu's path
-        store = self.c.values
-        stale = False
-        for (name, i, feedthrough), x in zip(targets, values):
-            x = float(x)
-            if not math.isfinite(x):
-                self._check_inputs = True  # doStep names it (Component.check_inputs)
-            if i is None:
-                store[name] = np.array(x)
-            else:
-                store[name].flat[i] = x
-            stale = stale or feedthrough
-        if stale:
-            self._stale = True
-
     def _touched(self, var):
         self._check_inputs = True
         if var.causality == "parameter":
@@ -216,7 +195,8 @@ class ComponentSlave(Fmi2Slave):
 
     def _fail(self, msg, where):
         self._failed = msg
-        self.log(f"{self.instance_name} ({self.modelName}), {where}: {msg}", Fmi2Status.error)
+        self.log(f"{self.instance_name} ({self.modelName}), {where}: {msg}", self._ERROR)
+
 
     def do_step(self, current_time, step_size):
         if not (math.isfinite(step_size) and step_size > 0):
@@ -245,6 +225,102 @@ class ComponentSlave(Fmi2Slave):
             self._stale = True
         return True
 
+
+    # -- FMU state -------------------------------------------------------------
+    def _get_fmu_state(self):
+        self._build()
+        vals = {}
+        for k, v in self.c.values.items():
+            vals[k] = v.tolist() if isinstance(v, np.ndarray) else v
+        return {"values": vals, "component": self.c.get_state(), "time": self._time, "t0": self._t0,
+                "stale": self._stale}
+
+    def _set_fmu_state(self, state):
+        self._check_inputs = True
+        self._build()
+        for k, v in state["values"].items():
+            cur = self.c.values[k]
+            self.c.values[k] = np.array(v, dtype=float).reshape(cur.shape) if isinstance(cur, np.ndarray) else v
+        self.c.set_state(state["component"])
+        self._time = state["time"]
+        self._t0 = state["t0"]
+        self._stale = state["stale"]
+
+    @staticmethod
+    def _fmu_state_to_bytes(state) -> bytes:
+        return json.dumps(state, allow_nan=True).encode("utf-8")
+
+    @staticmethod
+    def _fmu_state_from_bytes(data: bytes):
+        return json.loads(data.decode("utf-8"))
+
+
+class ComponentSlave(ComponentMixin, Fmi2Slave):
+    """pythonfmu slave over a :class:`models.components.Component` subclass (set ``component``)."""
+
+    _TYPES = {"Real": Real, "Integer": Integer, "Boolean": Boolean, "String": String}
+    _CAUSALITY, _VARIABILITY, _INITIAL, _ERROR = Fmi2Causality, Fmi2Variability, Fmi2Initial, Fmi2Status.error
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self._init_component()
+        self._real_get = {}  # value reference -> (is output, getter without the refresh): get_real's fast path
+        self._real_set = {}  # Real input's value reference -> (name, flat index or None, feedthrough): set_real's
+        self._output_vrs = set()
+        for var in self.component.VARIABLES:
+            self._register(var)
+        self._initial_values = {k: (v.copy() if isinstance(v, np.ndarray) else v) for k, v in self.c.values.items()}
+
+    def _register(self, var):
+        for i, v in self._register_ports(var):
+            vr = v.value_reference
+            if var.causality == "output":
+                self._output_vrs.add(vr)
+            if var.type == "Real":
+                self._real_get[vr] = self._raw_real_getter(var, i)
+                if var.causality == "input":
+                    self._real_set[vr] = (var.name, i if var.shape else None, var.name in self._feedthrough)
+
+    def _raw_real_getter(self, var, i):
+        values, name = self.c.values, var.name
+        if not var.shape:
+            return lambda: float(values[name])
+        return lambda: float(values[name].flat[i])
+
+
+    def get_real(self, vrs):
+        """fmi2GetReal: outputs brought up to date once for the whole call, then read directly."""
+        fast = self._real_get
+        try:
+            getters = [fast[vr] for vr in vrs]
+        except (KeyError, TypeError):
+            return super().get_real(vrs)  # not Real, or no such variable: pythonfmu's own error
+        if not self._output_vrs.isdisjoint(vrs):
+            self._refresh()
+        return [g() for g in getters]
+
+    def set_real(self, vrs, values):
+        """fmi2SetReal: inputs written straight into the component's arrays (pythonfmu's loop for anything else)."""
+        fast = self._real_set
+        try:
+            targets = [fast[vr] for vr in vrs]
+        except (KeyError, TypeError):
+            return super().set_real(vrs, values)  # parameters, outputs, unknown references: pythonfmu's path
+        store = self.c.values
+        stale = False
+        for (name, i, feedthrough), x in zip(targets, values):
+            x = float(x)
+            if not math.isfinite(x):
+                self._check_inputs = True  # doStep names it (Component.check_inputs)
+            if i is None:
+                store[name] = np.array(x)
+            else:
+                store[name].flat[i] = x
+            stale = stale or feedthrough
+        if stale:
+            self._stale = True
+
+
     def reset(self):
         """fmi2Reset: back to the state after instantiation (start values, time 0)."""
         self._check_inputs = True
@@ -255,6 +331,7 @@ class ComponentSlave(Fmi2Slave):
         self._stale = True
         self._failed = None
         self._t0 = self._time = 0.0
+
 
     # -- the bridge to this project's FMU binary (fmus/native/fmi2_python.c) -----
     def _fmi(self, name, args):
@@ -296,31 +373,3 @@ class ComponentSlave(Fmi2Slave):
                if logging_on or int(m.status) >= int(Fmi2Status.warning)]
         self.log_queue.clear()
         return out
-
-    # -- FMU state -------------------------------------------------------------
-    def _get_fmu_state(self):
-        self._build()
-        vals = {}
-        for k, v in self.c.values.items():
-            vals[k] = v.tolist() if isinstance(v, np.ndarray) else v
-        return {"values": vals, "component": self.c.get_state(), "time": self._time, "t0": self._t0,
-                "stale": self._stale}
-
-    def _set_fmu_state(self, state):
-        self._check_inputs = True
-        self._build()
-        for k, v in state["values"].items():
-            cur = self.c.values[k]
-            self.c.values[k] = np.array(v, dtype=float).reshape(cur.shape) if isinstance(cur, np.ndarray) else v
-        self.c.set_state(state["component"])
-        self._time = state["time"]
-        self._t0 = state["t0"]
-        self._stale = state["stale"]
-
-    @staticmethod
-    def _fmu_state_to_bytes(state) -> bytes:
-        return json.dumps(state, allow_nan=True).encode("utf-8")
-
-    @staticmethod
-    def _fmu_state_from_bytes(data: bytes):
-        return json.loads(data.decode("utf-8"))

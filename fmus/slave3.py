@@ -14,11 +14,12 @@ Everything comes from the component's declaration in
 same order, so the same value references and names (vector elements
 ``r[1]``..., matrix elements ``I_C[1,2]``..., as scalars), with FMI 3.0
 types (Real -> Float64, Integer -> Int32, Boolean, String) and the same
-units. The behaviour is the FMI 2.0 slave's: the accessors, the lazy output
-evaluation, parameter validation, the checks of ``doStep`` and the FMU state
-are :class:`fmus.slave.ComponentSlave`'s own functions, reused here, not
-copies; only what differs between pythonfmu and pythonfmu3 (variable
-classes, status enumeration, step result) is written here.
+units. The behaviour is the FMI 2.0 slave's: the registration, the accessors,
+the lazy output evaluation, parameter validation, the checks of ``doStep``
+and the FMU state are :class:`fmus.slave.ComponentMixin`'s, shared with
+:class:`fmus.slave.ComponentSlave`, not copies; only what differs between
+pythonfmu and pythonfmu3 (variable classes, enumerations, the independent
+variable, the step result, the model description) is written here.
 
 What differs with pythonfmu3's runtime (0.3.4)
 ----------------------------------------------
@@ -46,83 +47,32 @@ import math
 from pythonfmu3 import (Boolean, DefaultExperiment, Float64, Fmi3Causality, Fmi3Initial, Fmi3Slave, Fmi3Status,
                         Fmi3StepResult, Fmi3Variability, Int32, String, Unit)
 
-from .modeldescription import UNITS
-from .slave import ComponentSlave, fmi_attributes
+from .modeldescription import UNITS, scalar_variables
+from .slave import ComponentMixin
 
 __all__ = ["ComponentSlave3", "Fmi3Slave"]
 
-#: Declared type -> pythonfmu3 variable class.
-_TYPES = {"Real": Float64, "Integer": Int32, "Boolean": Boolean, "String": String}
 
-
-def _shared(name):
-    """A function of the FMI 2.0 slave, as it is defined there (``staticmethod`` objects kept as such)."""
-    return ComponentSlave.__dict__[name]
-
-
-class ComponentSlave3(Fmi3Slave):
+class ComponentSlave3(ComponentMixin, Fmi3Slave):
     """pythonfmu3 co-simulation slave over a :class:`models.components.Component` subclass (set ``component``)."""
 
-    component = None  # the Component class, set by each FMU file
+    _TYPES = {"Real": Float64, "Integer": Int32, "Boolean": Boolean, "String": String}
+    _CAUSALITY, _VARIABILITY, _INITIAL, _ERROR = Fmi3Causality, Fmi3Variability, Fmi3Initial, Fmi3Status.error
+    _VARIABLE_UNITS = True
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
-        comp = self.component
-        if comp is None:
-            raise TypeError(f"{type(self).__name__}: set the class attribute 'component' to a Component class")
-        self.modelName = comp.NAME
-        self.description = comp.DESCRIPTION
-        self.default_experiment = DefaultExperiment(*map(float, comp.DEFAULT_EXPERIMENT))
-        self.c = comp()
-        self._t0 = 0.0
-        self._time = 0.0
-        self._stale = True
-        self._built = False
-        self._failed = None
-        # as ComponentSlave: only inputs some output depends on make the outputs stale
-        self._feedthrough = {d for v in comp.VARIABLES if v.causality == "output" for d in v.depends}
+        self._init_component()
+        self.default_experiment = DefaultExperiment(*map(float, self.component.DEFAULT_EXPERIMENT))
         self._stepped = False  # no step taken and no state restored yet: the start time may still be set
-        for var in comp.VARIABLES:
-            self._register(var)
+        for var in self.component.VARIABLES:
+            self._register_ports(var)
         # FMI 3.0 requires the independent variable; registered last, so that every declared variable has
         # the value reference it has in the FMI 2.0 FMU
         t = Float64("time", causality=Fmi3Causality.independent, variability=Fmi3Variability.continuous, unit="s",
                     description="simulation time", getter=lambda: self._time)
         self.register_variable(t, nested=False)
         t.setter = None
-
-    # -- registration ------------------------------------------------------------
-    def _register(self, var):
-        caus, variab, initial = fmi_attributes(var)
-        cls = _TYPES[var.type]
-        for i, (name, start) in enumerate(zip(var.element_names(), var.start_values())):
-            getter, setter = self._accessors(var, i)
-            kw = dict(causality=Fmi3Causality[caus], variability=Fmi3Variability[variab],
-                      description=var.description, getter=getter, setter=setter)
-            if initial is not None:
-                kw["initial"] = Fmi3Initial[initial]
-            if start is not None and var.causality != "output":
-                kw["start"] = start
-            if var.type == "Real" and var.unit:
-                kw["unit"] = var.unit
-            v = cls(name, **kw)
-            self.register_variable(v, nested=False)
-            if setter is None:
-                v.setter = None  # outputs are never set (pythonfmu3 may attach a setter by name)
-
-    # the FMI 2.0 slave's accessors and lifecycle, shared (they use no pythonfmu type)
-    _accessors = _shared("_accessors")
-    _touched = _shared("_touched")
-    setup_experiment = _shared("setup_experiment")
-    _build = _shared("_build")
-    _refresh = _shared("_refresh")
-    exit_initialization_mode = _shared("exit_initialization_mode")
-    _fmu_state_to_bytes = _shared("_fmu_state_to_bytes")
-    _fmu_state_from_bytes = _shared("_fmu_state_from_bytes")
-
-    def _fail(self, msg, where):
-        self._failed = msg
-        self.log(f"{self.instance_name} ({self.modelName}), {where}: {msg}", Fmi3Status.error)
 
     # -- lifecycle -------------------------------------------------------------
     def do_step(self, current_time, step_size):
@@ -133,8 +83,7 @@ class ComponentSlave3(Fmi3Slave):
             self._t0 = self._time = float(current_time)
             self._built = False
             self._stale = True
-        ok = ComponentSlave.do_step(self, current_time, step_size)
-        if ok:
+        if super().do_step(current_time, step_size):
             self._stepped = True
             return Fmi3StepResult(status=Fmi3Status.ok)
         return Fmi3StepResult(status=Fmi3Status.error)
@@ -142,10 +91,10 @@ class ComponentSlave3(Fmi3Slave):
     # -- FMU state -------------------------------------------------------------
     def _get_fmu_state(self):
         # an independent copy, in the serialised form (what an FMI 2.0 restore receives)
-        return json.loads(json.dumps(ComponentSlave._get_fmu_state(self), allow_nan=True))
+        return json.loads(json.dumps(super()._get_fmu_state(), allow_nan=True))
 
     def _set_fmu_state(self, state):
-        ComponentSlave._set_fmu_state(self, json.loads(json.dumps(state, allow_nan=True)))
+        super()._set_fmu_state(json.loads(json.dumps(state, allow_nan=True)))
         self._stepped = True
 
     # -- model description -----------------------------------------------------
@@ -169,21 +118,16 @@ class ComponentSlave3(Fmi3Slave):
         self.register_units([Unit(u, **UNITS[u]) for u in used])
         root = super().to_xml(model_options or {})
 
+        rows = scalar_variables(comp)  # the FMI 2.0 description's variables: value reference = index - 1
         vrs = {}  # declared name -> value references of its elements
-        decl = {}  # value reference -> declaration
-        vr = 0
-        for var in comp.VARIABLES:
-            for _ in range(var.size):
-                vrs.setdefault(var.name, []).append(vr)
-                decl[vr] = var
-                vr += 1
+        for idx, _, var, _ in rows:
+            vrs.setdefault(var.name, []).append(idx - 1)
         for el in root.find("ModelVariables"):
-            ref = int(el.get("valueReference"))
             if el.tag == "Float64" and el.get("start") is not None:
-                el.set("start", repr(float(self.get_float64([ref])[0])))
+                el.set("start", repr(float(self.get_float64([int(el.get("valueReference"))])[0])))
         for el in root.find("ModelStructure"):
             if el.tag == "Output":
-                var = decl[int(el.get("valueReference"))]
+                var = rows[int(el.get("valueReference"))][2]
                 deps = sorted(j for d in var.depends for j in vrs[d])
                 el.set("dependencies", " ".join(map(str, deps)))
         return root
