@@ -13,13 +13,10 @@ coefficient of determination R^2: 1 for a straight line):
     1, 2 and 4 chasers in one system, each its own ``paper-position`` loop
     (plant, SDRE controller and thrusters: 3, 6 and 12 FMUs), written with
     :func:`orchestrator.ssp.write_ssd`: wall time against the number of FMUs.
-``FMUs, trivial pairs, C loop`` and ``FMUs, trivial pairs, Python loop``
+``FMUs, trivial pairs``
     1 to 16 independent trivial pairs (2 to 32 FMUs): the master's cost per
     macro step (set-up removed, as in :mod:`bench.master_overhead`) against
-    the number of FMUs, with its C loop (the default) and its Python loop.
-    At a few nanoseconds per FMI call, the C loop's series also shows the
-    machine: each FMU is its own copy of the shared library, and 32 of them
-    no longer share the instruction cache.
+    the number of FMUs.
 
 Each series also gives the cost per unit (per simulated second, or per FMU)
 at its smallest and largest point: equal for linear growth.
@@ -38,12 +35,11 @@ ITEM = "growth"
 #: Sizes per mode: the longest paper-position duration [s] (the series: 1/4, 1/2, 1 of it), the trivial pair's
 #: largest number of steps (likewise), the chasers' duration [s], the trivial pairs' two run lengths (steps),
 #: repeats of the real systems' runs and of the trivial ones.
-#: (The trivial FMUs' runs are long: the master's C loop takes some 20 ns per macro step for a pair.)
 SIZES = {"quick": {"duration_s": 2000.0, "pair_steps": 1_000_000, "chasers_s": 500.0,
-                   "pairs_steps": (100_000, 400_000), "pairs_steps_python": (3000, 12000), "repeat": 1,
+                   "pairs_steps": (3000, 12000), "repeat": 1,
                    "repeat_trivial": 3},
          "full": {"duration_s": 12000.0, "pair_steps": 4_000_000, "chasers_s": 2000.0,
-                  "pairs_steps": (250_000, 1_000_000), "pairs_steps_python": (5000, 20000), "repeat": 2,
+                  "pairs_steps": (5000, 20000), "repeat": 2,
                   "repeat_trivial": 5}}
 
 
@@ -178,40 +174,37 @@ def bench_growth(quick: bool = False, fmu_dir="build/fmus", work_dir=None, log=N
                 walls[c].append(_run_system(ssds[c], T, fmu_dir, out_csv))
         rows += _series_rows(f"FMUs, paper-position chasers ({T:g} s)", "fmus", [3 * c for c in counts],
                              [min(walls[c]) for c in counts], "wall_s", {"repeats": repeat})
-        # FMUs, trivial pairs: cost per macro step, set-up removed; the counts interleaved round by round; the
-        # master's C loop (its default here) and its Python loop
+        # FMUs, trivial pairs: cost per macro step, set-up removed; the counts interleaved round by round
         pairs = [1, 2, 4, 8, 16]
         specs = {p: prepare(pairs_ssd(work / f"pairs-{p}.ssd", fmus, p))[:2] for p in pairs}
-        for native, label, (n1, n2) in ((True, "C loop", size["pairs_steps"]),
-                                        (False, "Python loop", size["pairs_steps_python"])):
-            runs = {}
+        n1, n2 = size["pairs_steps"]
+        runs = {}
+        for p in pairs:
+            runs[p] = _pairs_runner(*specs[p])
+            runs[p](200)
+        t = {p: {n1: [], n2: []} for p in pairs}
+        for _ in range(repeat_trivial):
             for p in pairs:
-                runs[p] = _pairs_runner(*specs[p], native)
-                runs[p](200)
-            t = {p: {n1: [], n2: []} for p in pairs}
-            for _ in range(repeat_trivial):
-                for p in pairs:
-                    for n in (n1, n2):
-                        t[p][n].append(runs[p](n))
-            per_step = [(min(t[p][n2]) - min(t[p][n1])) / (n2 - n1) * 1e6 for p in pairs]
-            log(f"bench: growth, trivial pairs, {label}: " +
-                ", ".join(f"{p}: {c:.3f} us" for p, c in zip(pairs, per_step)))
-            rows += _series_rows(f"FMUs, trivial pairs, {label} (cost per macro step)", "fmus",
-                                 [2 * p for p in pairs], per_step, "us_per_step", {"steps": f"{n1}/{n2}"})
+                for n in (n1, n2):
+                    t[p][n].append(runs[p](n))
+        per_step = [(min(t[p][n2]) - min(t[p][n1])) / (n2 - n1) * 1e6 for p in pairs]
+        log("bench: growth, trivial pairs: " + ", ".join(f"{p}: {c:.3f} us" for p, c in zip(pairs, per_step)))
+        rows += _series_rows("FMUs, trivial pairs (cost per macro step)", "fmus",
+                             [2 * p for p in pairs], per_step, "us_per_step", {"steps": f"{n1}/{n2}"})
         return rows
     finally:
         if own:
             shutil.rmtree(work, ignore_errors=True)
 
 
-def _pairs_runner(spec, mds, native=None):
+def _pairs_runner(spec, mds):
     from orchestrator.master import Simulation
 
     from .trivial import STEP
 
     def run(n):
         wall0 = time.perf_counter()
-        res = Simulation(spec, mds, STEP, n * STEP, "gauss-seidel", native_loop=native).run()
+        res = Simulation(spec, mds, STEP, n * STEP, "gauss-seidel").run()
         if res.status != "completed":
             raise RuntimeError(f"trivial pairs: {res.status}: {res.error}")
         return time.perf_counter() - wall0

@@ -5,10 +5,8 @@ Every peer runs the same system, the same two trivial C FMUs
 1 ms step), in the same process, interleaved round by round:
 
 ``ours-gauss-seidel``, ``ours-jacobi``
-    This project's master (:class:`orchestrator.master.Simulation`), no observer: its compiled macro step
-    run by its C loop (:mod:`orchestrator.steploop`), as a run without observers does by default.
-``ours-gauss-seidel-python``
-    The same master with its C loop switched off (``native_loop=False``): the compiled step run by Python.
+    This project's master (:class:`orchestrator.master.Simulation`), no observer to call per step: its
+    compiled macro step (raw FMI calls) run by its Python loop.
 ``ours-gauss-seidel+recorder``
     The same with the :class:`~orchestrator.master.Recorder` in memory (what a run records); shown, not a goal.
 ``raw-ctypes``
@@ -33,12 +31,10 @@ freeing): each peer runs ``n1`` and ``n2 = 4 n1`` steps, several times; the
 cost per step is ``(min T(n2) - min T(n1)) / (n2 - n1)``. ``n2`` is chosen per
 peer from two calibration runs (made longer until their difference is a
 quarter of the target) so that the longer run takes a fraction of a second
-(:data:`SIZES`). This master's Python loop runs the floor's ``n1`` and
-``n2``, run by run beside it: each round also gives its cost ratio to the floor
-measured within the same second, and the median of those ratios is the
-comparison least disturbed by a noisy machine. Its C loop is some 50 times
-cheaper than the floor: it calibrates its own (longer) runs, and its ratio to
-the floor is that of the best times.
+(:data:`SIZES`). This master (``ours-gauss-seidel``) runs the floor's ``n1``
+and ``n2``, run by run beside it: each round also gives its cost ratio to the
+floor measured within the same second, and the median of those ratios is the
+comparison least disturbed by a noisy machine.
 """
 
 from __future__ import annotations
@@ -251,16 +247,13 @@ def fmpy_wrapper_pair(fmus: dict, n: int, h: float = STEP, t0: float = 0.0):
     return time.perf_counter() - wall0, out[0], out[1]
 
 
-def ours_pair(spec, mds, n: int, algorithm: str = "gauss-seidel", record: bool = False, native=None):
-    """This project's master on the prepared trivial system; ``(wall_s, x, y)`` at the last point.
-
-    ``native``: the master's ``native_loop`` (None: its default, the C loop when it can be built).
-    """
+def ours_pair(spec, mds, n: int, algorithm: str = "gauss-seidel", record: bool = False):
+    """This project's master on the prepared trivial system; ``(wall_s, x, y)`` at the last point."""
     from orchestrator.master import Recorder, Simulation
 
     wall0 = time.perf_counter()
     rec, last = Recorder(), _last_values_observer()
-    sim = Simulation(spec, mds, STEP, n * STEP, algorithm, observers=[rec if record else last], native_loop=native)
+    sim = Simulation(spec, mds, STEP, n * STEP, algorithm, observers=[rec if record else last])
     res = sim.run()
     wall = time.perf_counter() - wall0
     if res.status != "completed":
@@ -334,11 +327,10 @@ def ecos_pair(ssp, n: int):
     return time.perf_counter() - wall0, x, y
 
 
-PEERS = ("ours-gauss-seidel", "ours-jacobi", "ours-gauss-seidel-python", "ours-gauss-seidel+recorder", "raw-ctypes",
+PEERS = ("ours-gauss-seidel", "ours-jacobi", "ours-gauss-seidel+recorder", "raw-ctypes",
          "raw-ctypes-argtypes", "fmpy-FMU2Slave", "fmpy.ssp", "libcosim", "ecos")
-#: Peers run with the floor's numbers of steps, run by run beside it (a paired ratio). The C loop's peers
-#: calibrate their own: at the floor's numbers of steps their runs would be too short to time.
-SAME_SIZE_AS_FLOOR = ("ours-gauss-seidel-python",)
+#: Peers run with the floor's numbers of steps, run by run beside it (a paired ratio).
+SAME_SIZE_AS_FLOOR = ("ours-gauss-seidel",)
 #: Peers the goal "faster than every peer" is checked against.
 OTHER_TOOLS = ("fmpy-FMU2Slave", "fmpy.ssp", "libcosim", "ecos")
 
@@ -355,7 +347,6 @@ def runners(work_dir) -> dict:
     return {
         "ours-gauss-seidel": lambda n: ours_pair(spec, mds, n, "gauss-seidel"),
         "ours-jacobi": lambda n: ours_pair(spec, mds, n, "jacobi"),
-        "ours-gauss-seidel-python": lambda n: ours_pair(spec, mds, n, "gauss-seidel", native=False),
         "ours-gauss-seidel+recorder": lambda n: ours_pair(spec, mds, n, "gauss-seidel", record=True),
         "raw-ctypes": lambda n: raw_pair(fmus, n),
         "raw-ctypes-argtypes": lambda n: raw_pair(fmus, n, argtypes=True),
@@ -398,7 +389,7 @@ def bench_master_overhead(quick: bool = False, work_dir=None, log=None, peers=No
         size = SIZES["quick" if quick else "full"]
         repeat, nc = size["repeat"], size["calibration_steps"]
         sizes, errors = {}, {}
-        # the floor first: this master's two loops then run the floor's numbers of steps (a like-for-like pair)
+        # the floor first: this master then runs the floor's numbers of steps (a like-for-like pair)
         names.sort(key=lambda p: p != "raw-ctypes")
         for p in names:  # warm-up, and calibration from two run lengths (set-up costs cancel)
             if p in SAME_SIZE_AS_FLOOR and "raw-ctypes" in sizes:
@@ -422,7 +413,7 @@ def bench_master_overhead(quick: bool = False, work_dir=None, log=None, peers=No
                 errors[p] = f"{type(exc).__name__}: {exc}"
                 log(f"bench: {p} unavailable: {errors[p]}")
         times = {p: {n: [] for n in sizes[p]} for p in sizes}
-        # the floor and this master's loops run as one block, run by run (floor n1, ours n1, ..., floor n2,
+        # the floor and this master run as one block, run by run (floor n1, ours n1, ..., floor n2,
         # ours n2, ...): each round gives a paired ratio to the floor, measured within a second
         block = [p for p in ("raw-ctypes",) + SAME_SIZE_AS_FLOOR if p in sizes and sizes[p] == sizes.get("raw-ctypes")]
         units = [block] + [[p] for p in sizes if p not in block]

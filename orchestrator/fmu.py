@@ -116,10 +116,6 @@ class FMUInstance:
         self.variables = {v.name: v for v in self.md.modelVariables}
         self.log: list[tuple[str, str, str]] = []
         self.call_log: list[tuple[str, str, str]] = []  # lines since call_log was last cleared (raw calls)
-        # set by the master's C loop (orchestrator.steploop): a counter it increments before every fmi2DoStep;
-        # call_log then holds the lines of the last call that logged, tagged with the counter's value
-        self.log_seq = None
-        self._log_tag = None
         self.time = None
         self.worst = "ok"  # worst status an FMI call returned: after error/fatal, FMI limits what may follow
         self._experiment = (None, 0.0, None)  # FMI 3.0: (tolerance, start, stop) for enterInitializationMode
@@ -163,9 +159,6 @@ class FMUInstance:
         line = (STATUS.get(status, str(status)), category.decode("utf-8", "replace") if category else "",
                 message.decode("utf-8", "replace") if message else "")
         self.log.append(line)
-        if self.log_seq is not None and self.log_seq.value != self._log_tag:
-            self.call_log.clear()  # the first line of another call
-            self._log_tag = self.log_seq.value
         self.call_log.append(line)
 
     def _logger3(self, env, status, category, message):
@@ -281,8 +274,6 @@ class FMUInstance:
             self.worst = st
         self.time = t
         lines = self.call_log
-        if self.log_seq is not None and self._log_tag != self.log_seq.value:
-            lines = []  # the C loop: those lines are an earlier call's
         return FMUCallError(self.name, f"{self.fmi}DoStep", st, t, list(lines) or self.log[-5:])
 
     # -- calls -----------------------------------------------------------------

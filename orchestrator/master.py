@@ -48,13 +48,6 @@ at every call, it saves calls that cannot change any result:
 The state at every step, every exchanged value and every recorded output are
 the same as with the general loop (a test runs both and compares them bit for
 bit); so are the errors a failing FMI call gives.
-
-With no observer to call between steps, the compiled calls run in a small C
-loop (:mod:`orchestrator.steploop`, built once with the machine's C compiler):
-the same calls with the same arguments, so the same values, bit for bit, and
-the same errors; about 20 ns per macro step of master on trivial FMUs instead
-of 1.5 us. ``native_loop=False`` or ``RENDEZVOUS_NATIVE_LOOP=0`` keep the
-Python loop; without a C compiler it is used anyway.
 """
 
 from __future__ import annotations
@@ -62,7 +55,6 @@ from __future__ import annotations
 import csv
 import ctypes
 import math
-import os
 import time as _time
 from dataclasses import dataclass, field
 
@@ -386,21 +378,16 @@ class Simulation:
     observers : list of Observer
     logging_on : bool
         FMU debug logging (their log lines go into error messages).
-    native_loop : bool, optional
-        Run the compiled loop in C (:mod:`orchestrator.steploop`) when no
-        observer needs calling between steps: the same calls and values, less
-        time per step. Default: yes unless ``RENDEZVOUS_NATIVE_LOOP=0``, and
-        only if the C loop can be built (else the Python loop runs).
 
     Attributes
     ----------
     loop : str
-        After :meth:`run`: the loop that ran, ``"native"`` (C), ``"compiled"``
-        (Python over raw calls) or ``"general"`` (fmpy's bindings).
+        After :meth:`run`: the loop that ran, ``"compiled"`` (raw FMI calls)
+        or ``"general"`` (fmpy's bindings).
     """
 
     def __init__(self, spec, mds, step, stop_time, algorithm="gauss-seidel", overrides=None, observers=(),
-                 logging_on=False, native_loop=None):
+                 logging_on=False):
         from models.closedloop import number_of_steps
 
         if algorithm not in ALGORITHMS:
@@ -426,7 +413,6 @@ class Simulation:
         self.last_step = False
         self.time = self.t0
         self.terminated_by = None  # the first component that asked to end the run (FMI 3.0 terminateSimulation)
-        self.native_loop = native_loop
         self.loop = None
 
     # -- set-up ------------------------------------------------------------------
@@ -527,9 +513,9 @@ class Simulation:
                 self.loop = "general"
                 status, error = self._loop_general()
             else:
+                self.loop = "compiled"
                 stepping = [ob for ob in self.observers if _steps(ob)]
                 if stepping:
-                    self.loop = "compiled"
                     status = self._loop_observed(plan, stepping)
                 else:
                     status = self._loop_fast(plan)
@@ -783,46 +769,17 @@ class Simulation:
                                src.log[-3:] + dst.log[-3:])
         raise FMICallException(function=name, status=status)
 
-    def _native(self, cycles):
-        """The C loop over ``cycles``, or None (switched off, or it cannot be built)."""
-        from . import steploop
-
-        want = steploop.enabled() if self.native_loop is None else self.native_loop
-        if not want:
-            return None
-        try:
-            return steploop.NativeLoop(cycles, self._tb, ctypes.c_long(0), _Affine)
-        except steploop.NativeLoopUnavailable:
-            return None
-
     def _loop_fast(self, plan):
         """The compiled loop with no observer to call: only FMI calls and status checks per step."""
         first, cycles, period = plan
         t0, H, n, tb, failed = self.t0, self.step_size, self.n_steps, self._tb, self._op_failed
         self._failed = False
         k = 0
-        native = self._native(cycles)
-        self.loop = "compiled" if native is None else "native"
         try:
             for op in first:
                 if (st := op()):
                     failed(op, st, 0)
-            if native is not None:
-                from .steploop import CHUNK
-
-                for inst in self.instances.values():  # the C loop tags log lines instead of clearing call_log
-                    inst.call_log.clear()
-                    inst.log_seq = native.seq
-                try:
-                    while k < n:
-                        st, k_at, op = native.run(k, min(n, k + CHUNK), t0, H)
-                        if st:
-                            failed(op, st, k_at)  # raises: the call's error, as the Python loop's
-                        k = k_at
-                finally:
-                    for inst in self.instances.values():
-                        inst.log_seq = None
-            elif period == 1:
+            if period == 1:
                 ops = cycles[0]
                 for k in range(n):
                     tb.value = t0 + k * H

@@ -1,5 +1,5 @@
-"""Smoke tests of the bench (tiny sizes, no timing assertions), and the master's compiled loop against its
-general loop on the bench's trivial FMUs, value for value."""
+"""Smoke tests of the bench (tiny sizes, no timing assertions). (The master's loops against each other, on the
+bench's trivial FMUs: tests/orchestrator/test_master.py.)"""
 
 import json
 
@@ -7,10 +7,8 @@ import pytest
 
 from bench import endtoend, growth, master_overhead, report, runner
 from bench.master_overhead import PEERS, fmpy_wrapper_pair, ours_pair, raw_pair
-from bench.trivial import STEP, build_trivial, pair_ssd
-from orchestrator.master import Observer, Recorder, Simulation, _steps
+from bench.trivial import build_trivial, pair_ssd
 from orchestrator.run import prepare
-from orchestrator.ssp import write_ssd
 
 
 @pytest.fixture(scope="module")
@@ -49,117 +47,12 @@ def test_raw_ctypes_floor_and_fmpy_loop_give_the_masters_numbers(trivial, algori
         assert (xr, yr) == (x, y)
 
 
-def _system(path, fmus, m_int, m_gain):
-    """Two integrator-gain pairs with rate multiples and a linear transformation on one connection."""
-    comps, conns = [], []
-    for i in range(2):
-        comps += [(f"int{i}", fmus["BenchIntegrator"], {"x0": ("Real", 0.25 * i)}, m_int),
-                  (f"gain{i}", fmus["BenchGain"], {}, m_gain)]
-        conns += [(f"int{i}", "x", f"gain{i}", "u"), (f"gain{i}", "y", f"int{i}", "u")]
-    write_ssd(path, "rates", comps, conns, "", 0.0, 1.0, STEP)
-    spec, mds, _ = prepare(path)
-    for c in spec.connections:
-        if c.start_element == "gain1":
-            c.factor, c.offset = 0.7, 0.1
-    return spec, mds
-
-
-def _run(spec, mds, algorithm, compiled, observers=(), overrides=None, stop=0.06, native=False):
-    sim = Simulation(spec, mds, STEP, stop, algorithm, overrides, list(observers), native_loop=native)
-    if not compiled:
-        sim._compilable = lambda: False
-    res = sim.run()
-    if native and compiled and not any(_steps(ob) for ob in observers):
-        assert sim.loop == "native"  # the C loop ran (a C compiler is there: the FMUs need one too)
-    return res.status, res.steps, res.end_time, res.error
-
-
-class _Last(Observer):
-    """Reads every output once the run has ended (no step(): the loop needs not call it)."""
-
-    def start(self, sim):
-        self.sim = sim
-
-    def finish(self, sim, status):
-        self.values = {}
-        for n, inst in sim.instances.items():
-            outs = [v.name for v in sim.mds[n].modelVariables if v.causality == "output"]
-            self.values[n] = dict(zip(outs, inst.get_real(inst.vr(outs))))
-
-
-@pytest.mark.parametrize("algorithm", ["gauss-seidel", "jacobi"])
-@pytest.mark.parametrize("rates", [(1, 1), (1, 2), (3, 2)])
-def test_c_loop_computes_what_the_python_loops_compute(trivial, tmp_path, algorithm, rates):
-    """The master's C loop (orchestrator.steploop) against its Python loops: the same outputs, bit for bit."""
-    fmus = trivial[0]
-    spec, mds = _system(tmp_path / "rates.ssd", fmus, *rates)
-    out = []
-    for compiled, native in ((True, True), (True, False), (False, False)):
-        last = _Last()
-        status = _run(spec, mds, algorithm, compiled, [last], stop=0.3, native=native)
-        out.append((status, last.values))
-    assert out[0][0] == ("completed", 300, pytest.approx(0.3), None)
-    assert out[0] == out[1] == out[2]
-
-
-def test_without_a_c_compiler_or_when_switched_off_the_python_loop_runs(trivial, tmp_path, monkeypatch):
-    from orchestrator import steploop
-
-    _, spec, mds, _ = trivial
-    ref = _Last()
-    _run(spec, mds, "gauss-seidel", True, [ref], native=True)
-
-    def check_python_loop_ran():
-        sim = Simulation(spec, mds, STEP, 0.06, "gauss-seidel", observers=[last := _Last()])
-        assert sim.run().status == "completed" and sim.loop == "compiled" and last.values == ref.values
-
-    monkeypatch.setenv(steploop.ENV_SWITCH, "0")
-    check_python_loop_ran()
-    monkeypatch.delenv(steploop.ENV_SWITCH)
-    # no compiler: a fresh cache and a compiler that fails; the Python loop runs, with the same values
-    monkeypatch.setattr(steploop, "_lib", None)
-    monkeypatch.setattr(steploop, "_lib_error", None)
-    monkeypatch.setenv("RENDEZVOUS_CACHE", str(tmp_path / "cache"))
-    monkeypatch.setenv("CC", "false")
-    with pytest.raises(steploop.NativeLoopUnavailable, match="compiling steploop.c failed"):
-        steploop.library()
-    check_python_loop_ran()
-
-
-@pytest.mark.parametrize("algorithm", ["gauss-seidel", "jacobi"])
-@pytest.mark.parametrize("rates", [(1, 1), (1, 2), (3, 2)])
-def test_compiled_loop_records_what_the_general_loop_records(trivial, tmp_path, algorithm, rates):
-    fmus = trivial[0]
-    spec, mds = _system(tmp_path / "rates.ssd", fmus, *rates)
-    out = []
-    for compiled in (True, False):
-        rec = Recorder(str(tmp_path / f"{compiled}.csv"))
-        out.append((_run(spec, mds, algorithm, compiled, [rec]), rec.rows))
-    assert out[0][0] == ("completed", 60, pytest.approx(0.06), None)
-    assert out[0] == out[1]
-    assert (tmp_path / "True.csv").read_bytes() == (tmp_path / "False.csv").read_bytes()
-
-
-@pytest.mark.parametrize("algorithm", ["gauss-seidel", "jacobi"])
-@pytest.mark.parametrize("component,parameter", [("integrator", "fail_step_at"), ("gain", "fail_step_at"),
-                                                 ("integrator", "fail_get_at"), ("gain", "fail_get_at")])
-def test_compiled_loop_fails_as_the_general_loop_fails(trivial, algorithm, component, parameter):
-    _, spec, mds, _ = trivial
-    results = [_run(spec, mds, algorithm, compiled, obs, {component: {parameter: "0.005"}}, 0.01, native)
-               for compiled, native in ((True, True), (True, False), (False, False)) for obs in ([], [Recorder()])]
-    status, _, end, error = results[0]
-    assert status == "failed" and "t = 0.005" in error and end <= 0.005
-    if parameter == "fail_step_at" or algorithm == "gauss-seidel":  # Jacobi's read failures carry no log
-        assert "failure requested at t = 0.005" in error
-    assert all(r == results[0] for r in results), results
-
-
 def test_runner_writes_every_item_and_peer(fmu_dir, tmp_path, monkeypatch):
     monkeypatch.setitem(master_overhead.SIZES, "quick", {"target_s": 0.002, "repeat": 1, "calibration_steps": 200,
                                                          "min_steps": 400, "max_steps": 400})
     monkeypatch.setattr(endtoend, "DURATIONS", {"paper-position": (20.0, 20.0), "docking-6dof": (0.08, 0.08)})
     monkeypatch.setitem(growth.SIZES, "quick", {"duration_s": 40.0, "pair_steps": 400, "chasers_s": 10.0,
-                                                "pairs_steps": (100, 400), "pairs_steps_python": (100, 400),
+                                                "pairs_steps": (100, 400),
                                                 "repeat": 1, "repeat_trivial": 1})
     import bench.sdre
 
@@ -184,7 +77,7 @@ def test_runner_writes_every_item_and_peer(fmu_dir, tmp_path, monkeypatch):
                                                      for i in ("co-simulation", "monolithic")}
     assert all(r["max_diff_r_m"] < 1e-6 for r in e2e)  # the same physics in both
     cases = {r["case"] for r in saved["items"]["growth"]}
-    assert len(cases) == 5  # duration x2, chasers, trivial pairs with the C loop and the Python loop
+    assert len(cases) == 4  # duration x2, chasers, trivial pairs
     assert {g for gs in saved["goals"].values() for g in gs} >= {"within 10 % of the raw-ctypes floor",
                                                                   "faster than every peer"}
     assert "## Goals" in md

@@ -1,16 +1,18 @@
-"""The master: execution order, initialisation, recorder options, stop conditions."""
+"""The master: execution order, initialisation, recorder options, stop conditions; its compiled loops against
+its general loop on the bench's trivial FMUs, value for value."""
 
 import numpy as np
 import pytest
 
+from bench.trivial import STEP, build_trivial, pair_ssd
 from models import paper
 from models.constants import MU_EARTH
 from models.plant import PlantParams
 from models.sdre import SDREPositionController
-from orchestrator.master import execution_order
-from orchestrator.run import resolve_sources, run_system
+from orchestrator.master import Observer, Recorder, Simulation, execution_order
+from orchestrator.run import prepare, resolve_sources, run_system
 from orchestrator.scenarios import ssd_path
-from orchestrator.ssp import ConnectionSpec, SystemSpecError, read_system
+from orchestrator.ssp import ConnectionSpec, SystemSpecError, read_system, write_ssd
 from orchestrator.validate import validate
 
 
@@ -75,3 +77,94 @@ def test_docked_stop_condition(fmu_dir, tmp_path):
 
     doc = json.loads((tmp_path / "metrics.json").read_text())
     assert doc["status"] == "stopped" and doc["docked_at_s"] == out.result.end_time
+
+
+# -- the compiled loops against the general loop, on the bench's trivial C FMUs -----------------------------------
+@pytest.fixture(scope="module")
+def trivial(tmp_path_factory):
+    d = tmp_path_factory.mktemp("trivial")
+    fmus = build_trivial(d)
+    spec, mds, _ = prepare(pair_ssd(d / "pair.ssd", fmus))
+    yield fmus, spec, mds, d
+    spec.cleanup()
+
+
+def _system(path, fmus, m_int, m_gain):
+    """Two integrator-gain pairs with rate multiples and a linear transformation on one connection."""
+    comps, conns = [], []
+    for i in range(2):
+        comps += [(f"int{i}", fmus["BenchIntegrator"], {"x0": ("Real", 0.25 * i)}, m_int),
+                  (f"gain{i}", fmus["BenchGain"], {}, m_gain)]
+        conns += [(f"int{i}", "x", f"gain{i}", "u"), (f"gain{i}", "y", f"int{i}", "u")]
+    write_ssd(path, "rates", comps, conns, "", 0.0, 1.0, STEP)
+    spec, mds, _ = prepare(path)
+    for c in spec.connections:
+        if c.start_element == "gain1":
+            c.factor, c.offset = 0.7, 0.1
+    return spec, mds
+
+
+def _run(spec, mds, algorithm, compiled, observers=(), overrides=None, stop=0.06):
+    sim = Simulation(spec, mds, STEP, stop, algorithm, overrides, list(observers))
+    if not compiled:
+        sim._compilable = lambda: False
+    res = sim.run()
+    assert sim.loop == ("compiled" if compiled else "general")
+    return res.status, res.steps, res.end_time, res.error
+
+
+class _Last(Observer):
+    """Reads every output once the run has ended (no step(): the loop needs not call it)."""
+
+    def start(self, sim):
+        self.sim = sim
+
+    def finish(self, sim, status):
+        self.values = {}
+        for n, inst in sim.instances.items():
+            outs = [v.name for v in sim.mds[n].modelVariables if v.causality == "output"]
+            self.values[n] = dict(zip(outs, inst.get_real(inst.vr(outs))))
+
+
+@pytest.mark.parametrize("algorithm", ["gauss-seidel", "jacobi"])
+@pytest.mark.parametrize("rates", [(1, 1), (1, 2), (3, 2)])
+def test_compiled_loop_without_observers_computes_what_the_general_loop_computes(trivial, tmp_path, algorithm,
+                                                                                 rates):
+    """No observer to call per step (the compiled loop's fast path) against the general loop: bit for bit."""
+    fmus = trivial[0]
+    spec, mds = _system(tmp_path / "rates.ssd", fmus, *rates)
+    out = []
+    for compiled in (True, False):
+        last = _Last()
+        status = _run(spec, mds, algorithm, compiled, [last], stop=0.3)
+        out.append((status, last.values))
+    assert out[0][0] == ("completed", 300, pytest.approx(0.3), None)
+    assert out[0] == out[1]
+
+
+@pytest.mark.parametrize("algorithm", ["gauss-seidel", "jacobi"])
+@pytest.mark.parametrize("rates", [(1, 1), (1, 2), (3, 2)])
+def test_compiled_loop_records_what_the_general_loop_records(trivial, tmp_path, algorithm, rates):
+    fmus = trivial[0]
+    spec, mds = _system(tmp_path / "rates.ssd", fmus, *rates)
+    out = []
+    for compiled in (True, False):
+        rec = Recorder(str(tmp_path / f"{compiled}.csv"))
+        out.append((_run(spec, mds, algorithm, compiled, [rec]), rec.rows))
+    assert out[0][0] == ("completed", 60, pytest.approx(0.06), None)
+    assert out[0] == out[1]
+    assert (tmp_path / "True.csv").read_bytes() == (tmp_path / "False.csv").read_bytes()
+
+
+@pytest.mark.parametrize("algorithm", ["gauss-seidel", "jacobi"])
+@pytest.mark.parametrize("component,parameter", [("integrator", "fail_step_at"), ("gain", "fail_step_at"),
+                                                 ("integrator", "fail_get_at"), ("gain", "fail_get_at")])
+def test_compiled_loop_fails_as_the_general_loop_fails(trivial, algorithm, component, parameter):
+    _, spec, mds, _ = trivial
+    results = [_run(spec, mds, algorithm, compiled, obs, {component: {parameter: "0.005"}}, 0.01)
+               for compiled in (True, False) for obs in ([], [Recorder()])]
+    status, _, end, error = results[0]
+    assert status == "failed" and "t = 0.005" in error and end <= 0.005
+    if parameter == "fail_step_at" or algorithm == "gauss-seidel":  # Jacobi's read failures carry no log
+        assert "failure requested at t = 0.005" in error
+    assert all(r == results[0] for r in results), results
