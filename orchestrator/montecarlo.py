@@ -805,14 +805,15 @@ def _write_campaign(plan, session=None) -> dict:
 # Summary, Markdown, plots
 # ----------------------------------------------------------------------------
 def wilson(k: int, n: int, z: float = 1.959963984540054):
-    """95 % Wilson score interval of a success rate k / n."""
+    """95 % Wilson score interval of a success rate k / n (scipy's; ``z`` sets the confidence level,
+    2 Phi(z) - 1: 0.95 by default). ``None`` when there are no runs."""
     if n == 0:
         return None
-    p = k / n
-    d = 1 + z * z / n
-    c = (p + z * z / (2 * n)) / d
-    h = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / d
-    return [max(0.0, c - h), min(1.0, c + h)]
+    from scipy.stats import binomtest, norm
+
+    level = 0.95 if z == 1.959963984540054 else float(2.0 * norm.cdf(z) - 1.0)
+    ci = binomtest(int(k), int(n)).proportion_ci(confidence_level=level, method="wilson")
+    return [float(ci.low), float(ci.high)]
 
 
 def _stats(vals) -> dict:

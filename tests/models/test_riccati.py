@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 import scipy.linalg as sla
-from hypothesis import given, settings
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from models import paper
@@ -13,6 +13,9 @@ from models.plant import PlantParams
 from models.riccati import lyapunov_symmetric, riccati_residual, solve_care, solve_eigen, solve_schur
 from models.sdc import attitude_AB, position_A, position_B
 from models.sdre import SDREAttitudeController, SDREPositionController, saturate
+
+
+EPS = np.finfo(float).eps
 
 
 def rel(P, Ps):
@@ -80,7 +83,9 @@ def test_auto_residual_is_no_worse_than_scipys_on_the_papers_problems(name):
     P = solve_care(A, B, Q, R)
     ours, theirs = riccati_residual(P, A, B, Q, R), riccati_residual(Ps, A, B, Q, R)
     print(f"\nRiccati {name}: residual ours {ours:.2e}, scipy {theirs:.2e}; relative difference {rel(P, Ps):.1e}")
-    assert ours <= theirs
+    # no worse than scipy's, or at the rounding floor of a relative residual (2 eps): a figure at 1e-16 may differ
+    # by a few ulps between LAPACK builds, so "ours <= theirs" alone would compare rounding noise
+    assert ours <= max(theirs, 2 * EPS)
 
 
 def test_decoupled_axes_stay_exactly_decoupled():
@@ -104,8 +109,8 @@ def test_symmetric_lyapunov_solve_matches_bartels_stewart(seed, n, stable):
     C = rng.normal(size=(n, n))  # not symmetric: the equation is solved with its symmetric part
     Cs = 0.5 * (C + C.T)
     Xs = sla.solve_continuous_lyapunov(M.T, Cs)
-    if not np.all(np.isfinite(Xs)) or np.linalg.cond(np.kron(np.eye(n), M.T) + np.kron(M.T, np.eye(n))) > 1e8:
-        return  # (nearly) singular operator: eigenvalues a and -a
+    # (nearly) singular operator, eigenvalues a and -a: no well-defined solution to compare
+    assume(np.all(np.isfinite(Xs)) and np.linalg.cond(np.kron(np.eye(n), M.T) + np.kron(M.T, np.eye(n))) <= 1e8)
     X = lyapunov_symmetric(M, C)
     np.testing.assert_array_equal(X, X.T)
     assert rel(X, Xs) < 1e-9
@@ -131,8 +136,7 @@ def test_random_stabilisable_problems_match_scipy(seed, n, m):
     D = rng.normal(size=(m, m))
     R = D @ D.T + 0.1 * np.eye(m)
     Ps = sla.solve_continuous_are(A, B, Q, R)
-    if np.linalg.cond(Ps) > 1e10:
-        return  # hopelessly ill-conditioned: neither solver is meaningful
+    assume(np.linalg.cond(Ps) <= 1e10)  # hopelessly ill-conditioned: neither solver is meaningful
     P = solve_care(A, B, Q, R)
     assert riccati_residual(P, A, B, Q, R) <= 10 * riccati_residual(Ps, A, B, Q, R) + 1e-14
     if np.linalg.cond(Ps) < 1e6:  # well-conditioned: the two solutions agree closely

@@ -2,7 +2,6 @@
 
 import csv
 import json
-import math
 import os
 import subprocess
 import sys
@@ -129,16 +128,18 @@ def test_bad_input(tmp_path, args, words):
     assert not (out / "results.csv").exists()   # nothing run
 
 
-def test_stop_time_not_multiple_of_step_is_honoured_or_rejected(tmp_path):
-    p = run_cli("monolithic", "paper-attitude-thrusters", "--out", tmp_path, "--stop-time", 1, "--step", 0.6,
+def test_stop_time_not_multiple_of_step_is_rejected(tmp_path):
+    """A stop time that is not a whole number of steps is bad input: exit status 2, one error line that names
+    the option and both values (and the nearest whole number of steps), and nothing is run or written."""
+    out = tmp_path / "out"
+    p = run_cli("monolithic", "paper-attitude-thrusters", "--out", out, "--stop-time", 1, "--step", 0.6,
                 "--quiet", "--no-plots")
+    assert p.returncode == 2, (p.stdout, p.stderr)
     assert "Traceback" not in p.stdout + p.stderr
-    if p.returncode == 2:  # rejected as bad input: fine
-        return
-    assert p.returncode == 0, p.stderr
-    _, data = read_csv(tmp_path / "results.csv")
-    assert data[-1, 0] <= 1.0 + 1e-12                   # never simulates past the requested stop time
-    assert math.isclose(data[-1, 0], 1.0, abs_tol=1e-9)  # and reaches it
+    errors = [line for line in p.stderr.splitlines() if "error:" in line]
+    assert errors == ["rendezvous: error: --stop-time 1.0 is not a whole number of steps of 0.6 s "
+                      "(nearest: 1.2 s)"], p.stderr
+    assert not out.exists()  # nothing run, nothing written
 
 
 def test_build_help_lists_every_fmu_and_the_export_options():

@@ -16,7 +16,38 @@ import pytest
 from orchestrator import interop
 from orchestrator.run import pack, prepare, run_system
 
-pytest.importorskip("libcosimpy", reason="libcosimpy is in the test extra: run .ci/setup")
+
+def _missing(tool):
+    """Why ``tool`` cannot run here (None when it can): each test skips for the tools it needs, no others."""
+    import importlib.util
+
+    if tool == "libcosim":
+        if importlib.util.find_spec("libcosimpy") is None:
+            return "libcosimpy is not installed (it is in the test extra: run .ci/setup)"
+    elif tool == "ecos":
+        try:
+            interop._import_ecospy()  # also loads the native library: libtbb
+        except interop.ToolUnavailableError as exc:
+            return f"{exc} (ecospy is in the test extra: run .ci/setup)"
+    elif tool == "ecos-cli":
+        spec = importlib.util.find_spec("ecospy")
+        if spec is None or not spec.submodule_search_locations:
+            return "ecospy is not installed: no native ecos program (run .ci/setup)"
+        if not os.path.isfile(os.path.join(list(spec.submodule_search_locations)[0], "binaries", "ecos")):
+            return "this ecospy wheel has no native ecos program"
+    elif tool == "fmpy":
+        if importlib.util.find_spec("fmpy") is None:
+            return "fmpy is not installed"
+    else:
+        raise ValueError(tool)
+    return None
+
+
+def needs(*tools):
+    """Skip the test, with the reason, when any of ``tools`` is unavailable."""
+    reasons = [r for r in map(_missing, tools) if r]
+    return pytest.mark.skipif(bool(reasons), reason="; ".join(reasons))
+
 
 #: scenario, stop time [s] (short: the tools and this master are compared step by step)
 CASES = {"paper-attitude-hr12": 4.0, "paper-position": 2000.0, "docking-6dof": 20.0}
@@ -63,7 +94,7 @@ def _worst(diffs, floor):
     return sorted(bad.items(), key=lambda kv: -kv[1]["max_abs"])[:5]
 
 
-@pytest.mark.parametrize("tool", ["libcosim", "ecos"])
+@pytest.mark.parametrize("tool", [pytest.param(t, marks=needs(t)) for t in ("libcosim", "ecos")])
 @pytest.mark.parametrize("case", list(CASES))
 def test_tool_matches_our_jacobi_tightly(cases, case, tool):
     c = cases[case]
@@ -74,6 +105,7 @@ def test_tool_matches_our_jacobi_tightly(cases, case, tool):
     assert _worst(d, FLOOR) == []
 
 
+@needs("ecos-cli")
 @pytest.mark.parametrize("case", list(CASES))
 def test_ecos_native_program_matches_to_its_print_precision(cases, case):
     """``ecos simulate`` (C++), run with no LD_PRELOAD and no PYTHONPATH, agrees to its 6 printed decimals."""
@@ -84,6 +116,7 @@ def test_ecos_native_program_matches_to_its_print_precision(cases, case):
     assert _worst(d, 5.0e-7 + 1e-9) == []
 
 
+@needs("libcosim", "ecos", "ecos-cli")
 def test_bindings_are_applied_by_libcosim_and_ecos(cases):
     """The HR12 archive's bindings: wheels limited to 0.2 N.m, position control off."""
     c = cases["paper-attitude-hr12"]
@@ -93,6 +126,7 @@ def test_bindings_are_applied_by_libcosim_and_ecos(cases):
         assert np.max(np.abs(cols["controller.F[1]"])) == 0.0, tool
 
 
+@needs("libcosim")
 def test_gauss_seidel_differs_by_the_first_order_cosimulation_error(cases, fmu_dir, tmp_path):
     """Against our Gauss-Seidel the tools differ by the splitting error: small, and halved with the step."""
     c = cases["paper-attitude-hr12"]
@@ -110,6 +144,7 @@ def test_gauss_seidel_differs_by_the_first_order_cosimulation_error(cases, fmu_d
     assert 0.4 < ratio < 0.6, ratio
 
 
+@needs("fmpy")
 def test_fmpy_ssp_ignores_the_bindings(cases):
     """fmpy.ssp runs the archive, but with each FMU's own start values: position control stays on."""
     c = cases["paper-attitude-hr12"]
@@ -119,6 +154,7 @@ def test_fmpy_ssp_ignores_the_bindings(cases):
     assert np.all(np.isfinite(tr.columns["plant.w[1]"]))
 
 
+@needs("fmpy")
 @pytest.mark.parametrize("name", ["RelativeMotionPlant", "SDREController", "ReactionWheelActuator",
                                   "LQRController", "ThrusterActuator"])
 def test_each_fmu_alone_in_the_fmpy_command(fmu_dir, tmp_path, name):
@@ -132,6 +168,7 @@ def test_each_fmu_alone_in_the_fmpy_command(fmu_dir, tmp_path, name):
     assert "nan" not in out.read_text().lower()
 
 
+@needs("ecos-cli")
 def test_ecos_native_program_reports_a_bad_archive(tmp_path):
     bad = tmp_path / "broken.ssp"
     bad.write_bytes(b"not a zip archive")
@@ -139,6 +176,7 @@ def test_ecos_native_program_reports_a_bad_archive(tmp_path):
         interop.run_ecos_cli(str(bad), 1.0, 0.5, ["plant.r[1]"])
 
 
+@needs("libcosim", "ecos-cli")
 def test_crosscheck_command(fmu_dir, tmp_path):
     """`rendezvous crosscheck` prints each tool's largest difference and writes crosscheck.json."""
     exe = os.path.join(os.path.dirname(sys.executable), "rendezvous")

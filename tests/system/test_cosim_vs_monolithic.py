@@ -51,7 +51,8 @@ def test_scenario_cosimulation_agrees_with_monolithic(name, fmu_dir, tmp_path, d
         a, b = co.metrics.get(key), mo.metrics.get(key)
         if a is not None or b is not None:
             assert a == pytest.approx(b, rel=2e-3), key
-    # and the co-simulation's headline numbers are the documented ones (docs/results)
+    # and a regression pin: the co-simulation's headline numbers are the documented ones (docs/results/summary.json,
+    # written by this code); the independent check beside it is the monolithic comparison above
     from orchestrator.report import HEADLINE
 
     for key in HEADLINE[name]:
@@ -127,13 +128,51 @@ def documented():
     return json.loads((Path(__file__).resolve().parents[2] / "docs" / "results" / "summary.json").read_text())
 
 
+def check_metrics_against_the_series(res):
+    """Each headline metric recomputed here from the run's own time series (not by models.metrics):
+    efforts are the integrals of the held |F| and |tau| (the control is constant over each step), maxima are
+    the largest sampled magnitudes, the rendezvous time is bracketed by the first sample below 1 m, and the
+    settling time by the last sample where q1..q3 or w1..w3 is outside 2 % of its peak."""
+    t, S, m = res.t, res.series, res.metrics
+    dt = np.diff(t)
+    checked = []
+    for key, series, scale in (("force_effort_kNs", "F", 1e-3), ("torque_effort_Nms", "tau", 1.0)):
+        if m.get(key) is not None:
+            held = np.linalg.norm(S[series], axis=1)[:-1]
+            assert m[key] == pytest.approx(scale * np.dot(held, dt), rel=1e-12), key
+            checked.append(key)
+    for key, series in (("max_force_N", "F"), ("max_torque_Nm", "tau")):
+        if m.get(key) is not None:
+            assert m[key] == pytest.approx(np.linalg.norm(S[series], axis=1).max(), rel=1e-14), key
+            checked.append(key)
+    if m.get("time_to_1m_s") is not None:
+        rng = np.linalg.norm(S["r"], axis=1)
+        i = int(np.argmax(rng < 1.0))
+        assert rng[i] < 1.0 and np.all(rng[:i] >= 1.0)
+        assert t[max(i - 1, 0)] <= m["time_to_1m_s"] <= t[i]
+        checked.append("time_to_1m_s")
+    if m.get("settling_time_s") is not None:
+        q = np.where(S["q"][:, 3:4] < 0, -S["q"], S["q"])
+        sig = np.abs(np.hstack((q[:, :3], S["w"])))
+        outside = np.any(sig > 0.02 * sig.max(axis=0), axis=1)
+        last = int(np.nonzero(outside)[0][-1])
+        assert t[last] <= m["settling_time_s"] <= t[last + 1]
+        checked.append("settling_time_s")
+    return checked
+
+
 @pytest.mark.parametrize("name", ["paper-position", "paper-attitude-thrusters", "paper-attitude-hr0610",
                                   "paper-attitude-hr12", "docking-6dof"])
-def test_headline_metrics_match_the_documented_results(name, documented):
-    """docs/results/summary.json (written by `rendezvous report`) against a fresh run: a regression is caught."""
+def test_regression_pin_headline_metrics_match_the_documented_results(name, documented):
+    """Regression pin: a fresh run against docs/results/summary.json, which `rendezvous report` wrote from this
+    same code, so it catches a change, not an error. Beside it, the independent check: every headline
+    metric of the fresh run recomputed from its own time series."""
     from orchestrator.report import HEADLINE
 
     doc = documented["cases"][name]["metrics"]
-    got = mono(name).metrics  # the monolithic loop: equal to the co-simulation (test above)
+    res = mono(name)  # the monolithic loop: equal to the co-simulation (test above)
+    got = res.metrics
     for key in HEADLINE[name]:
         assert got[key] == pytest.approx(doc[key], rel=PIN_TOLERANCE), key
+    checked = check_metrics_against_the_series(res)
+    assert set(HEADLINE[name]) - {"target_periods_at_1m"} <= set(checked), checked
