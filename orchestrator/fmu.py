@@ -24,7 +24,6 @@ from __future__ import annotations
 import ctypes
 import functools
 import shutil
-from ctypes import byref
 
 from fmpy import extract, read_model_description
 from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,

@@ -30,15 +30,15 @@ TYPES = {"Real": "real", "Integer": "integer", "Enumeration": "integer", "Boolea
 
 
 # -- the C host --------------------------------------------------------------------------------------
-def compile_host(out: Path) -> Path | None:
-    """Compile ``native_host.c`` to ``out``; None when there is no C compiler."""
+def compile_host(out: Path, src: Path = HOST_SRC, libs=("-ldl",)) -> Path | None:
+    """Compile a test host (default ``native_host.c``) to ``out``; None when there is no C compiler."""
     import fmpy
 
     cc = shutil.which("cc") or shutil.which("gcc") or shutil.which("clang")
     if cc is None:
         return None
     headers = os.path.join(os.path.dirname(fmpy.__file__), "c-code")
-    subprocess.run([cc, "-std=c99", "-O2", "-Wall", "-I", headers, str(HOST_SRC), "-o", str(out), "-ldl"],
+    subprocess.run([cc, "-std=c99", "-O2", "-Wall", "-I", headers, str(src), "-o", str(out), *libs],
                    check=True, capture_output=True, text=True)
     return Path(out)
 

@@ -10,8 +10,6 @@ thread calls exit() at several moments. Before the fix, 18 of 30 such runs crash
 the test needs every run to end with status 0. (tests/hosts/test_fmi4j.py runs the JVM case.)
 """
 
-import os
-import shutil
 import subprocess
 import sys
 import zipfile
@@ -19,18 +17,17 @@ from pathlib import Path
 
 import pytest
 
+from . import hosts
+
 
 @pytest.fixture(scope="module")
 def race_host(tmp_path_factory):
-    import fmpy
-
-    cc = shutil.which("cc") or shutil.which("gcc")
-    if cc is None:
+    # -std=c99 hides nanosleep and pthreads unless POSIX is asked for
+    out = hosts.compile_host(tmp_path_factory.mktemp("race") / "exit_race_host",
+                             Path(__file__).with_name("exit_race_host.c"), ("-D_POSIX_C_SOURCE=200809L", "-ldl",
+                                                                             "-lpthread"))
+    if out is None:
         pytest.skip("no C compiler for the test host")
-    out = tmp_path_factory.mktemp("race") / "exit_race_host"
-    headers = os.path.join(os.path.dirname(fmpy.__file__), "c-code")
-    subprocess.run([cc, "-I", headers, str(Path(__file__).with_name("exit_race_host.c")), "-o", str(out), "-ldl",
-                    "-lpthread"], check=True)
     return out
 
 

@@ -11,7 +11,6 @@ the order, and every refusal's message, against a real run.
 
 import os
 import re
-import shutil
 import subprocess
 import sys
 import tomllib
@@ -25,21 +24,17 @@ from fmus.build import HINTS, PROBE, fmu_contents
 from models.plant import PlantParams
 from models.plant import RelativeMotionPlant as Plant
 
+from . import hosts
+
 ROOT = Path(__file__).resolve().parents[2]
 VENV = Path(sys.prefix)  # the test run's virtual environment: it has numpy and scipy
 
 
 @pytest.fixture(scope="module")
 def host(tmp_path_factory):
-    import fmpy
-
-    cc = shutil.which("cc") or shutil.which("gcc")
-    if cc is None:
+    out = hosts.compile_host(tmp_path_factory.mktemp("host") / "native_host")
+    if out is None:
         pytest.skip("no C compiler for the test host")
-    out = tmp_path_factory.mktemp("host") / "native_host"
-    headers = os.path.join(os.path.dirname(fmpy.__file__), "c-code")
-    subprocess.run([cc, "-I", headers, str(Path(__file__).with_name("native_host.c")), "-o", str(out), "-ldl"],
-                   check=True)
     return out
 
 
