@@ -321,8 +321,9 @@ def _cmd_monolithic(args) -> int:
     if args.step is not None:
         changes["step"] = args.step
     sc = sc.with_(**changes)
-    from models.closedloop import number_of_steps
     from models.errors import ParameterError
+
+    from .timegrid import number_of_steps
 
     try:
         number_of_steps(sc.stop_time, sc.step)
@@ -357,23 +358,11 @@ def _cmd_monolithic(args) -> int:
     return 0
 
 
-def _import_bench():
-    """The ``bench`` package (part of this project's distribution), or a clear error."""
-    import importlib
-
-    try:
-        return importlib.import_module("bench.runner")
-    except ModuleNotFoundError as exc:
-        if exc.name not in ("bench", "bench.runner"):
-            raise
-        raise UsageError("the bench package is not installed: reinstall this project "
-                         "(`pip install -e .` in its folder, as .ci/setup does)") from None
-
-
 def _cmd_bench(args) -> int:
     if os.path.exists(args.out) and not os.path.isdir(args.out):
         raise UsageError(f"--out {args.out}: exists and is not a folder")
-    runner = _import_bench()
+    from .bench import runner  # only here: nothing else in the product imports the bench
+
     doc = runner.run_bench(args.quick, args.out, args.fmu_dir, args.item, log=lambda m: print(m, file=sys.stderr))
     for item, gs in doc["goals"].items():
         for name, g in gs.items():

@@ -49,6 +49,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .ssp import PARAMETER_SET_NAME
+from .timegrid import number_of_steps
 
 TOOLS = ("libcosim", "ecos", "ecos-cli", "fmpy")
 
@@ -95,13 +96,6 @@ def _split(variables):
     return out
 
 
-def _steps(stop_time, step):
-    n = int(round(stop_time / step))
-    if n < 1 or abs(n * step - stop_time) > 1e-9 * max(1.0, stop_time):
-        raise ValueError(f"stop time {stop_time!r} is not a whole number of steps of {step!r}")
-    return n
-
-
 # -- libcosim ------------------------------------------------------------------
 def run_libcosim(ssp, stop_time, step, variables) -> Trajectory:
     """Run ``ssp`` in libcosim at a fixed ``step`` [s] to ``stop_time`` [s], recording ``variables``.
@@ -114,7 +108,7 @@ def run_libcosim(ssp, stop_time, step, variables) -> Trajectory:
         from libcosimpy.CosimObserver import CosimObserver
     except ImportError as exc:
         raise ToolUnavailableError(f"libcosim: {exc}; install it with `pip install libcosimpy`") from exc
-    n = _steps(stop_time, step)
+    n = number_of_steps(stop_time, step)
     log_output_level(CosimLogLevel.WARNING)
     ex = CosimExecution.from_ssp_file(ssp_path=os.path.abspath(ssp), step_size=int(round(step * 1e9)))
     if ex is None:
@@ -153,7 +147,20 @@ def _columns(rows, names):
 
 
 # -- Ecos in process -----------------------------------------------------------
-def _import_ecospy():
+def import_ecospy():
+    """The ``ecospy`` module (Ecos' Python bindings), imported on first use.
+
+    Returns
+    -------
+    module
+        ``ecospy``, with its native library loaded.
+
+    Raises
+    ------
+    ToolUnavailableError
+        If ``ecospy`` is not installed, or its shared library's dependencies
+        (``libtbb.so.12``) are missing; the message says how to install it.
+    """
     try:
         return importlib.import_module("ecospy")
     except ImportError as exc:
@@ -165,8 +172,8 @@ def _import_ecospy():
 
 def run_ecos(ssp, stop_time, step, variables) -> Trajectory:
     """Run ``ssp`` in Ecos (in this process) at a fixed ``step`` [s], recording ``variables`` from ``t = 0``."""
-    ecospy = _import_ecospy()
-    n = _steps(stop_time, step)
+    ecospy = import_ecospy()
+    n = number_of_steps(stop_time, step)
     ids = [(f"{c}.{v}", f"{c}::{v}") for c, v in _split(variables)]
     try:
         sim = ecospy.EcosSimulation(step_size=step, ssp_path=os.path.abspath(ssp))
@@ -233,7 +240,7 @@ def run_ecos_cli(ssp, stop_time, step, variables, workdir=None, timeout=600) -> 
     CSV, printed with 6 decimals.
     """
     exe = ecos_executable()
-    n = _steps(stop_time, step)
+    n = number_of_steps(stop_time, step)
     own = workdir is None
     workdir = workdir or tempfile.mkdtemp(prefix="rdv_ecos_")
     try:

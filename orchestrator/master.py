@@ -388,7 +388,7 @@ class Simulation:
 
     def __init__(self, spec, mds, step, stop_time, algorithm="gauss-seidel", overrides=None, observers=(),
                  logging_on=False):
-        from models.closedloop import number_of_steps
+        from .timegrid import number_of_steps
 
         if algorithm not in ALGORITHMS:
             raise SystemSpecError([f"algorithm {algorithm!r}: use one of {', '.join(ALGORITHMS)}"])

@@ -439,7 +439,7 @@ def plan_campaign(system, runs, seed, dispersion=None, out_dir=None, stop_time=N
     """
     from . import dispersion as dsp
     from .master import Simulation
-    from .run import _controls, pack, prepare
+    from .run import controls, pack, prepare
 
     log = log or (lambda m: print(m, file=sys.stderr))
     problems = []
@@ -463,7 +463,7 @@ def plan_campaign(system, runs, seed, dispersion=None, out_dir=None, stop_time=N
             sha = hashlib.sha256(fh.read()).hexdigest()
         spec, mds, overrides = prepare(tmp, sets, (), fmu_dir, log)
         try:
-            loops = _controls(spec, mds, overrides)
+            loops = controls(spec, mds, overrides)
             loops = {k: loops.get(k) for k in dsp.LOOPS}
             nominal = _nominals(disp, loops, spec, mds, overrides, problems)
             H = step if step is not None else spec.step

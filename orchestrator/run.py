@@ -122,8 +122,29 @@ def compute_metrics(columns: dict, controls=None) -> dict:
               target_period=period)
 
 
-def _controls(spec: SystemSpec, mds: dict, overrides: dict) -> dict:
-    """Which loops are closed and the numbers the metrics need, from bindings and FMU defaults."""
+def controls(spec: SystemSpec, mds: dict, overrides: dict) -> dict:
+    """Which loops are closed and the numbers the metrics need, from bindings and FMU defaults.
+
+    Each value is the override (``--set``), else the SSD's binding, else the
+    FMU's start value.
+
+    Parameters
+    ----------
+    spec : SystemSpec
+        The system.
+    mds : dict
+        ``{component: fmpy model description}``.
+    overrides : dict
+        ``{component: {variable: value}}``, the ``--set`` values.
+
+    Returns
+    -------
+    dict
+        ``position``, ``attitude``: whether the controller closes that loop
+        (``None`` without a controller); ``mass``: the chaser's mass [kg] or
+        ``None``; ``orbit``: the plant's orbit (``perigee_altitude``,
+        ``apogee_altitude``, ``earth_radius``, ``mu``) or ``None``.
+    """
 
     def value(comp, var, default=None):
         if comp not in mds:
@@ -261,8 +282,8 @@ def _run(spec, mds, overrides, out_dir, stop_time, step, algorithm, progress, pl
     sim = Simulation(spec, mds, H, T, algo, overrides, obs, logging_on)
     res = sim.run()
     cols = rec.columns()
-    controls = _controls(spec, mds, overrides)
-    metrics = compute_metrics(cols, controls) if len(cols["time"]) > 1 else {}
+    loops = controls(spec, mds, overrides)
+    metrics = compute_metrics(cols, loops) if len(cols["time"]) > 1 else {}
     doc = {"system": spec.name, "file": spec.file, "status": res.status, "error": res.error,
            "algorithm": algo, "step_s": H, "stop_time_s": T, "end_time_s": res.end_time,
            "macro_steps": res.steps, "order": res.order, "wall_time_s": res.wall_time_s,
@@ -274,7 +295,7 @@ def _run(spec, mds, overrides, out_dir, stop_time, step, algorithm, progress, pl
         json.dump(doc, fh, indent=2)
     files = [csv_path, metrics_path]
     if plots and len(cols["time"]) > 1:
-        files += make_plots(cols, controls, out_dir)
+        files += make_plots(cols, loops, out_dir)
     return RunOutput(spec, res, metrics, files, out_dir, cols)
 
 

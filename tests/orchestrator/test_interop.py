@@ -26,7 +26,7 @@ def _missing(tool):
             return "libcosimpy is not installed (it is in the test extra: run .ci/setup)"
     elif tool == "ecos":
         try:
-            interop._import_ecospy()  # also loads the native library: libtbb
+            interop.import_ecospy()  # also loads the native library: libtbb
         except interop.ToolUnavailableError as exc:
             return f"{exc} (ecospy is in the test extra: run .ci/setup)"
     elif tool == "ecos-cli":

@@ -4,7 +4,7 @@ its general loop on the bench's trivial FMUs, value for value."""
 import numpy as np
 import pytest
 
-from bench.trivial import STEP, build_trivial, pair_ssd
+from orchestrator.bench.trivial import STEP, build_trivial, pair_ssd
 from models import paper
 from models.constants import MU_EARTH
 from models.plant import PlantParams

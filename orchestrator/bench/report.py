@@ -67,7 +67,7 @@ TITLES = {
 
 
 def markdown(doc: dict) -> str:
-    """The Markdown report of a bench document (see :func:`bench.runner.run_bench`)."""
+    """The Markdown report of a bench document (see :func:`orchestrator.bench.runner.run_bench`)."""
     m = doc["machine"]
     out = [f"# Bench results{' (quick)' if doc['quick'] else ''}", "",
            f"Run {doc['started']} on {m['cpu']} ({m['cpus']} CPUs, load average {m['load_start']} at the start, "

@@ -1,6 +1,6 @@
 """The bench's trivial FMUs and the systems made of them (bench items 2 and 4).
 
-Two FMI 2.0 co-simulation FMUs, compiled from ``bench/trivial_fmu.c`` with the
+Two FMI 2.0 co-simulation FMUs, compiled from ``orchestrator/bench/trivial_fmu.c`` with the
 machine's C compiler (the one :func:`fmus.build.c_compiler` finds) against the
 FMI 2.0 headers fmpy ships:
 

@@ -5,9 +5,9 @@ import json
 
 import pytest
 
-from bench import endtoend, growth, master_overhead, report, runner
-from bench.master_overhead import PEERS, fmpy_wrapper_pair, ours_pair, raw_pair
-from bench.trivial import build_trivial, pair_ssd
+from orchestrator.bench import endtoend, growth, master_overhead, report, runner
+from orchestrator.bench.master_overhead import PEERS, fmpy_wrapper_pair, ours_pair, raw_pair
+from orchestrator.bench.trivial import build_trivial, pair_ssd
 from orchestrator.run import prepare
 
 
@@ -54,9 +54,9 @@ def test_runner_writes_every_item_and_peer(fmu_dir, tmp_path, monkeypatch):
     monkeypatch.setitem(growth.SIZES, "quick", {"duration_s": 40.0, "pair_steps": 400, "chasers_s": 10.0,
                                                 "pairs_steps": (100, 400),
                                                 "repeat": 1, "repeat_trivial": 1})
-    import bench.sdre
+    import orchestrator.bench.sdre
 
-    monkeypatch.setattr(bench.sdre, "bench_sdre", lambda quick=False: [
+    monkeypatch.setattr(orchestrator.bench.sdre, "bench_sdre", lambda quick=False: [
         {"item": "sdre", "case": "position", "impl": "ours", "us_per_solve": 1.0, "error": None}])
     doc = runner.run_bench(quick=True, out_dir=str(tmp_path / "out"), fmu_dir=str(fmu_dir))
     assert doc["errors"] == {}
@@ -96,7 +96,7 @@ def test_report_renders_generic_rows():
 
 
 def test_sdre_bench_gives_every_peer_and_the_floor_for_every_case():
-    import bench.sdre as sdre
+    import orchestrator.bench.sdre as sdre
 
     rows = sdre.bench_sdre(quick=True)
     by = {(r["case"], r["impl"]): r for r in rows}

@@ -3,13 +3,13 @@
 Items, in order (each module's docstring says what it measures and how):
 
 ``sdre``
-    :func:`bench.sdre.bench_sdre`, when ``bench/sdre.py`` exists.
+    :func:`orchestrator.bench.sdre.bench_sdre`, when ``orchestrator/bench/sdre.py`` exists.
 ``master-overhead``
-    :func:`bench.master_overhead.bench_master_overhead`.
+    :func:`orchestrator.bench.master_overhead.bench_master_overhead`.
 ``end-to-end``
-    :func:`bench.endtoend.bench_endtoend`.
+    :func:`orchestrator.bench.endtoend.bench_endtoend`.
 ``growth``
-    :func:`bench.growth.bench_growth`.
+    :func:`orchestrator.bench.growth.bench_growth`.
 
 Every ratio in the report compares figures measured in this run, on this
 machine; none is a pass/fail test. The goals are evaluated from the rows and
@@ -62,9 +62,9 @@ def _versions() -> dict:
 
 
 def _sdre(quick, fmu_dir, log):
-    if importlib.util.find_spec("bench.sdre") is None:
+    if importlib.util.find_spec(f"{__package__}.sdre") is None:
         return None  # not written yet: the item is left out
-    mod = importlib.import_module("bench.sdre")
+    mod = importlib.import_module(f"{__package__}.sdre")
     return mod.bench_sdre(quick)
 
 
@@ -153,7 +153,7 @@ def run_bench(quick: bool = False, out_dir="bench/results", fmu_dir="build/fmus"
             log(f"bench: {item} failed:\n{traceback.format_exc()}")
             continue
         if rows is None:
-            log(f"bench: {item}: not available (bench/sdre.py is missing), left out")
+            log(f"bench: {item}: not available (orchestrator/bench/sdre.py is missing), left out")
             continue
         doc["items"][item] = rows
         log(f"bench: {item} took {time.perf_counter() - t0:.1f} s")

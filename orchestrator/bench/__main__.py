@@ -1,4 +1,4 @@
-"""``python -m bench [--quick] [--out DIR] ...``: the same as ``rendezvous bench``."""
+"""``python -m orchestrator.bench [--quick] [--out DIR] ...``: the same as ``rendezvous bench``."""
 
 import sys
 

@@ -2,7 +2,7 @@
  * The bench's trivial FMI 2.0 co-simulation FMUs: one-line models whose FMI calls cost almost nothing,
  * so that a master loop over them measures the master, not the models.
  *
- * Compiled twice by bench/trivial.py, with -DBENCH_INTEGRATOR or -DBENCH_GAIN:
+ * Compiled twice by orchestrator/bench/trivial.py, with -DBENCH_INTEGRATOR or -DBENCH_GAIN:
  *
  *   BenchIntegrator  x += h * u over each step (explicit Euler);  u: input, x: output, x0: parameter
  *   BenchGain        y = c - u at every communication point;     u: input, y: output, c: parameter

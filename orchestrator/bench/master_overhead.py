@@ -1,7 +1,7 @@
 """Bench item 2: the master's cost per macro step, on the trivial two-FMU loop, against its peers.
 
 Every peer runs the same system, the same two trivial C FMUs
-(:mod:`bench.trivial`, ``integrator.x -> gain.u``, ``gain.y -> integrator.u``,
+(:mod:`orchestrator.bench.trivial`, ``integrator.x -> gain.u``, ``gain.y -> integrator.u``,
 1 ms step), in the same process, interleaved round by round:
 
 ``ours-gauss-seidel``, ``ours-jacobi``
@@ -310,10 +310,10 @@ def libcosim_pair(ssp, n: int):
 
 def ecos_pair(ssp, n: int):
     """Ecos in process on the packed pair: load, ``init``, ``step(n)`` (its own loop), free; ``(wall_s, x, y)``."""
-    from orchestrator.interop import _import_ecospy
+    from orchestrator.interop import import_ecospy
     from orchestrator.ssp import PARAMETER_SET_NAME
 
-    ecospy = _import_ecospy()
+    ecospy = import_ecospy()
     wall0 = time.perf_counter()
     sim = ecospy.EcosSimulation(step_size=STEP, ssp_path=os.path.abspath(ssp))
     try:

@@ -7,7 +7,7 @@ coefficient of determination R^2: 1 for a straight line):
     The ``paper-position`` system (3 FMUs) at three durations: wall time
     against simulated time. Slope: wall seconds per simulated second.
 ``duration, trivial pair``
-    The trivial two-FMU loop (:mod:`bench.trivial`) at three numbers of steps:
+    The trivial two-FMU loop (:mod:`orchestrator.bench.trivial`) at three numbers of steps:
     the master alone.
 ``FMUs, chasers``
     1, 2 and 4 chasers in one system, each its own ``paper-position`` loop
@@ -15,7 +15,7 @@ coefficient of determination R^2: 1 for a straight line):
     :func:`orchestrator.ssp.write_ssd`: wall time against the number of FMUs.
 ``FMUs, trivial pairs``
     1 to 16 independent trivial pairs (2 to 32 FMUs): the master's cost per
-    macro step (set-up removed, as in :mod:`bench.master_overhead`) against
+    macro step (set-up removed, as in :mod:`orchestrator.bench.master_overhead`) against
     the number of FMUs.
 
 Each series also gives the cost per unit (per simulated second, or per FMU)
