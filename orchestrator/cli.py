@@ -146,7 +146,7 @@ def _parser() -> argparse.ArgumentParser:
                     choices=["sdre", "master-overhead", "end-to-end", "growth"],
                     help="run only this item (repeatable; default: all)")
     bn.add_argument("--fmu-dir", default="build/fmus")
-    from .montecarlo import add_parser as _montecarlo_parser
+    from .campaign import add_parser as _montecarlo_parser
 
     _montecarlo_parser(sub)
     return p
@@ -240,7 +240,7 @@ def _cmd_crosscheck(args) -> int:
 
 
 def _cmd_montecarlo(args) -> int:
-    from .montecarlo import main_montecarlo
+    from .campaign import main_montecarlo
 
     return main_montecarlo(args)
 

@@ -18,9 +18,9 @@ from pathlib import Path
 
 import pytest
 
-from orchestrator import dispersion as dsp
-from orchestrator.montecarlo import (RUNS_FILE, EXECUTION_COLUMNS, CampaignError, add_parser, main_montecarlo,
-                                     plan_campaign, read_table, run_campaign)
+from orchestrator.campaign import dispersion as dsp
+from orchestrator.campaign import (RUNS_FILE, EXECUTION_COLUMNS, CampaignError, add_parser, main_montecarlo,
+                                   plan_campaign, read_table, run_campaign)
 
 ROOT = Path(__file__).resolve().parents[2]
 SYSTEM = "paper-attitude-thrusters"
@@ -235,7 +235,7 @@ def test_killed_campaign_resumes_to_the_same_table(serial, fmu_dir, disp_file, t
     from distributed import LocalCluster
 
     out = tmp_path / "killed"
-    cmd = [sys.executable, "-m", "orchestrator.montecarlo", *_argv(out, fmu_dir, disp_file, "--workers", "2")]
+    cmd = [sys.executable, "-m", "orchestrator.campaign", *_argv(out, fmu_dir, disp_file, "--workers", "2")]
     import tempfile
 
     tmp = Path(tempfile.gettempdir())
@@ -326,12 +326,12 @@ def test_a_different_campaign_in_the_same_folder_is_refused(serial, fmu_dir, dis
     argv[argv.index(str(SEED))] = str(SEED + 1)
     with pytest.raises(CampaignError, match="holds a different campaign: seed: 7 -> 8"):
         main_montecarlo(_parse(argv))
-    r = subprocess.run([sys.executable, "-m", "orchestrator.montecarlo", *argv], cwd=ROOT, capture_output=True,
+    r = subprocess.run([sys.executable, "-m", "orchestrator.campaign", *argv], cwd=ROOT, capture_output=True,
                        text=True)
     assert r.returncode == 2 and "holds a different campaign" in r.stderr
     bad = tmp_path / "bad.json"
     bad.write_text('{"variable": [{"name": "plant.chaser_mass", "distribution": "uniform"}]}')
     argv = _argv(tmp_path / "x", fmu_dir, bad, "--serial")
-    r = subprocess.run([sys.executable, "-m", "orchestrator.montecarlo", *argv], cwd=ROOT, capture_output=True,
+    r = subprocess.run([sys.executable, "-m", "orchestrator.campaign", *argv], cwd=ROOT, capture_output=True,
                        text=True)
     assert r.returncode == 2 and f"{bad}: variable[0]: a uniform distribution needs" in r.stderr, r.stderr

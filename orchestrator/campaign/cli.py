@@ -1,0 +1,126 @@
+"""The ``rendezvous montecarlo`` arguments and handler (also ``python -m orchestrator.campaign``)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from ..ssp import SystemSpecError
+from .common import KEY_METRICS, RUNS_FILE, SUMMARY_JSON, SUMMARY_MD
+from .execute import run_campaign
+from .summary import _g
+
+
+def _positive(name):
+    def conv(s):
+        try:
+            v = float(s)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} must be a number, got {s!r}") from None
+        if not (0 < v < float("inf")):
+            raise argparse.ArgumentTypeError(f"{name} must be a finite number > 0, got {s!r}")
+        return v
+
+    return conv
+
+
+def _int(name, low):
+    def conv(s):
+        try:
+            v = int(s)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} must be an integer, got {s!r}") from None
+        if v < low:
+            raise argparse.ArgumentTypeError(f"{name} must be >= {low}, got {s!r}")
+        return v
+
+    return conv
+
+
+def add_arguments(p: argparse.ArgumentParser):
+    p.add_argument("system", help="scenario name (see 'rendezvous scenarios') or path to an .ssd or .ssp")
+    p.add_argument("--runs", type=_int("--runs", 1), required=True, help="number of runs")
+    p.add_argument("--seed", type=_int("--seed", 0), required=True,
+                   help="campaign seed: run i draws from SeedSequence(seed, spawn_key=(i,))")
+    p.add_argument("--dispersion", default=None, metavar="FILE",
+                   help="dispersion file (.toml or .json; default: the paper's 10 %% / 1e-4 case)")
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--workers", type=_int("--workers", 1), default=None, metavar="K",
+                   help="worker processes of a local dask cluster (default: one per core)")
+    g.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="run on an existing dask cluster (e.g. tcp://host:8786)")
+    g.add_argument("--serial", action="store_true", help="run in this process, without dask")
+    p.add_argument("--out", default=None, metavar="DIR", help="output folder (default results/montecarlo/SYSTEM)")
+    p.add_argument("--stop-time", type=_positive("--stop-time"), default=None, help="stop time of each run [s]")
+    p.add_argument("--step", type=_positive("--step"), default=None, help="communication step [s]")
+    p.add_argument("--algorithm", choices=["gauss-seidel", "jacobi"], default=None, help="master algorithm")
+    p.add_argument("--set", action="append", default=[], metavar="COMPONENT.VARIABLE=VALUE",
+                   help="a value for every run (the nominal of a relative dispersion; repeatable)")
+    p.add_argument("--replace", action="append", default=[], metavar="COMPONENT=FMU",
+                   help="replace a component's FMU (repeatable)")
+    p.add_argument("--fmu-dir", default="build/fmus", help="where this project's FMUs are built")
+    p.add_argument("--retry-failed", action="store_true", help="when resuming, run the failed runs again")
+    p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    return p
+
+
+def add_parser(subparsers):
+    """Add the ``montecarlo`` subcommand to the ``rendezvous`` parser's subparsers."""
+    p = subparsers.add_parser(
+        "montecarlo", help="dispersion campaign: many dispersed co-simulations on dask (results table, summary)",
+        description="Run a Monte Carlo dispersion campaign of a system on dask.distributed; re-running the same "
+                    "command resumes it.")
+    return add_arguments(p)
+
+
+def main_montecarlo(args) -> int:
+    """The ``rendezvous montecarlo`` handler: 0 when the campaign is complete (failed runs are results),
+    130 when interrupted, 1 when runs are missing; bad input raises (exit status 2 in the CLI)."""
+    res = run_campaign(args.system, args.runs, args.seed, args.dispersion, args.out, args.workers, args.scheduler,
+                       args.serial, args.stop_time, args.step, args.algorithm, args.set, args.replace, args.fmu_dir,
+                       progress=not args.quiet, plots=not args.no_plots, retry_failed=args.retry_failed)
+    summary = res.summary
+    rate = "-" if summary["success_rate"] is None else f"{100 * summary['success_rate']:.1f} %"
+    ci = summary["success_rate_ci95"]
+    print(f"{summary['system']}: {summary['finished']} of {summary['runs']} runs (seed {summary['seed']}): "
+          f"{summary['completed']} completed, {summary['failed']} failed; "
+          f"success {summary['successes']}/{summary['finished']} = {rate}"
+          + (f" (95 % interval {100 * ci[0]:.1f}-{100 * ci[1]:.1f} %)" if ci else ""))
+    for m in KEY_METRICS:
+        s = summary["metrics"].get(m)
+        if s:
+            print(f"  {m:24s} p5 {_g(s['p5'])}  p50 {_g(s['p50'])}  p95 {_g(s['p95'])}  (n = {s['n']})")
+    for kind, c in list(summary["failure_kinds"].items())[:5]:
+        print(f"  failed x{c}: {kind}")
+    execution = summary["execution"]
+    print(f"{execution['runs_this_session']} runs in {execution['wall_time_s']:.1f} s wall time "
+          f"({execution['mode']}, {execution['workers']} worker(s)); "
+          f"results in {res.out_dir}/ ({RUNS_FILE}, {SUMMARY_MD}, {SUMMARY_JSON}"
+          + (f", {len(summary['figures'])} plots" if summary.get("figures") else "") + ")")
+    if res.interrupted:
+        return 130
+    return 0 if res.complete else 1
+
+
+def _cli_main(argv=None) -> int:
+    p = add_arguments(argparse.ArgumentParser(prog="python -m orchestrator.campaign",
+                                              description="Monte Carlo dispersion campaign on dask.distributed"))
+    p.add_argument("--debug", action="store_true", help="show Python tracebacks on errors")
+    args = p.parse_args(argv)
+    try:
+        return main_montecarlo(args)
+    except KeyboardInterrupt:
+        print("montecarlo: interrupted", file=sys.stderr)
+        return 130
+    except Exception as exc:  # noqa: BLE001 - as the rendezvous CLI: one line per problem
+        if args.debug:
+            raise
+        if isinstance(exc, SystemSpecError):
+            print(f"montecarlo: error: {len(exc.problems)} problem{'s' if len(exc.problems) > 1 else ''}:",
+                  file=sys.stderr)
+            for x in exc.problems:
+                print(f"  {x}", file=sys.stderr)
+            return 2
+        print(f"montecarlo: error: {type(exc).__name__}: {exc}", file=sys.stderr)
+        return 1

@@ -1,0 +1,41 @@
+"""What the campaign modules share: the BLAS environment, the output file names, the table's fixed columns,
+:class:`CampaignError` and the metric names."""
+
+from __future__ import annotations
+
+import os
+
+# One BLAS thread (as the CLI): set before numpy is imported, in this process and, inherited, in the workers.
+BLAS_ENV = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+for _var, _val in BLAS_ENV.items():
+    os.environ.setdefault(_var, _val)
+
+from ..ssp import SystemSpecError  # noqa: E402
+
+RUNS_FILE = "runs.csv"
+CAMPAIGN_FILE = "campaign.json"
+SYSTEM_FILE = "system.ssp"
+SUMMARY_JSON = "summary.json"
+SUMMARY_MD = "summary.md"
+FORMAT = 1
+META_COLUMNS = ("run", "seed", "status", "success", "error")
+TAIL_COLUMNS = ("end_time_s", "wall_time_s", "cpu_time_s", "worker")
+#: Columns that differ between two executions of the same campaign (everything else is identical):
+#: the run's wall time and CPU time [s] and the worker (host:pid) that ran it.
+EXECUTION_COLUMNS = ("wall_time_s", "cpu_time_s", "worker")
+#: Metrics plotted against the dispersed values (those that apply to the system).
+KEY_METRICS = ("time_to_1m_s", "force_effort_kNs", "max_force_N", "settling_time_s", "torque_effort_Nms",
+               "max_torque_Nm")
+PERCENTILES = (5, 25, 50, 75, 95)
+
+
+class CampaignError(SystemSpecError):
+    """Bad campaign input, or a DIR that holds a different campaign (the CLI's exit status 2)."""
+
+
+def metric_names() -> list:
+    from models.metrics import METRIC_DOCS
+
+    from .dispersion import EXTRA_METRICS
+
+    return list(METRIC_DOCS) + list(EXTRA_METRICS)

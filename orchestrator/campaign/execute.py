@@ -1,0 +1,297 @@
+"""Running a campaign: in this process or on dask (a LocalCluster or an existing scheduler), the lock on
+the output folder, SIGTERM as an interrupt, and :func:`run_campaign`, which ties plan, table, execution and
+summary together."""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+import threading
+import time
+from dataclasses import dataclass, field
+
+from .common import BLAS_ENV, CAMPAIGN_FILE, RUNS_FILE, CampaignError, metric_names
+from .plan import plan_campaign
+from .summary import summarize, write_outputs
+from .table import RunTable
+from .worker import _clean, _forget, _probe, _remove_leftovers, run_one
+
+
+@dataclass
+class Execution:
+    mode: str  # "serial", "local-cluster", "scheduler"
+    workers: int = 0
+    address: str | None = None
+    worker_info: dict = field(default_factory=dict)
+
+
+def _run_serial(plan, jobs, on_row, execution):
+    execution.workers = 1
+    for row, task in jobs:
+        res = run_one(task, plan.ssp_path)
+        if res["status"] == "interrupted":
+            raise KeyboardInterrupt
+        on_row(plan.finish_row(row, res))
+
+
+def _run_dask(plan, jobs, on_row, execution, workers, scheduler, log):
+    import logging
+    import uuid
+
+    from distributed import Client, LocalCluster, as_completed
+
+    cluster = None
+    if scheduler:
+        try:
+            client = Client(scheduler, timeout="20s")
+        except Exception as exc:
+            raise RuntimeError(f"cannot connect to the dask scheduler at {scheduler}: {type(exc).__name__}: "
+                               f"{exc}") from None
+        execution.address = scheduler
+    else:
+        # the worker processes inherit an ignored SIGINT: Ctrl-C interrupts this client, which closes the
+        # cluster, instead of printing a traceback from every worker
+        import signal
+
+        main = threading.current_thread() is threading.main_thread()
+        old = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
+        try:
+            cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None,
+                                   silence_logs=logging.ERROR, env=dict(BLAS_ENV))
+        finally:
+            if main:
+                signal.signal(signal.SIGINT, old)
+        client = Client(cluster)
+        execution.address = cluster.scheduler_address
+    try:
+        try:
+            info = client.run(_probe)
+        except Exception as exc:
+            raise RuntimeError(f"the dask workers cannot run orchestrator.campaign ({type(exc).__name__}: {exc}); "
+                               "install this project (pip install -e .) in every worker's environment") from None
+        execution.worker_info = info
+        execution.workers = len(info)
+        pys = sorted({i["python"] for i in info.values()})
+        log(f"montecarlo: {len(info)} dask worker{'s' if len(info) != 1 else ''} at {execution.address} "
+            f"(Python {', '.join(pys)})")
+        if not info:
+            log("montecarlo: warning: the cluster has no workers yet: the runs wait for some")
+        threads = [w for w, i in info.items() if i["OPENBLAS_NUM_THREADS"] != "1"]
+        if threads:
+            log(f"montecarlo: warning: {len(threads)} worker(s) without OPENBLAS_NUM_THREADS=1: start them with it "
+                "(BLAS threads only contend on these small matrices)")
+        with open(plan.ssp_path, "rb") as fh:
+            data = client.scatter(fh.read(), broadcast=bool(info), hash=False)
+        token = uuid.uuid4().hex[:8]
+        futures = {}
+        for row, task in jobs:
+            f = client.submit(run_one, task, data, key=f"rdv-montecarlo-{plan.sha256[:8]}-{token}-run-{task['run']}",
+                              pure=False, priority=-task["run"])
+            futures[f] = row
+        for f in as_completed(list(futures)):
+            row = futures.pop(f)
+            if f.status == "finished":
+                res = f.result()
+            else:  # the worker died (a crash in an FMU's native code, killed, out of memory) or a bug
+                exc = f.exception()
+                res = {"run": row["run"], "status": "failed", "metrics": {}, "end_time_s": None, "wall_time_s": None,
+                       "error": _clean(f"dask: {type(exc).__name__}: {exc}")}
+            f.release()
+            if res["status"] == "interrupted":  # a worker got the terminal's SIGINT: not a result
+                continue
+            on_row(plan.finish_row(row, res))
+        try:
+            client.run(_forget, plan.sha256, on_error="ignore")  # the workers' cached copies of the system
+        except Exception:  # noqa: BLE001 - best effort: a worker may be gone
+            pass
+    finally:
+        try:
+            client.close()
+        finally:
+            if cluster is not None:
+                cluster.close()
+                for i in execution.worker_info.values():  # after an interrupt: what local workers left
+                    _remove_leftovers(plan.sha256, i["pid"])
+
+
+class _Lock:
+    """An exclusive lock on DIR (another campaign writing the same table would corrupt it)."""
+
+    def __init__(self, out_dir):
+        self.path = os.path.join(out_dir, ".lock")
+        self.fh = None
+
+    def __enter__(self):
+        try:
+            import fcntl
+        except ImportError:  # not POSIX: no lock
+            return self
+        self.fh = open(self.path, "w")
+        try:
+            fcntl.flock(self.fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            self.fh.close()
+            raise CampaignError([f"{os.path.dirname(self.path)}: another campaign is running in this folder"]) from None
+        return self
+
+    def __exit__(self, *a):
+        if self.fh:
+            self.fh.close()
+
+
+class _TermAsInterrupt:
+    """SIGTERM ends the campaign as Ctrl-C does (rows on disk, partial summary)."""
+
+    def __enter__(self):
+        import signal
+
+        self.old = None
+        if threading.current_thread() is threading.main_thread():
+            def handler(signum, frame):
+                raise KeyboardInterrupt
+
+            self.old = signal.signal(signal.SIGTERM, handler)
+        return self
+
+    def __exit__(self, *a):
+        import signal
+
+        if self.old is not None:
+            signal.signal(signal.SIGTERM, self.old)
+
+
+@dataclass
+class CampaignResult:
+    summary: dict
+    rows: list
+    files: list
+    complete: bool
+    interrupted: bool
+    out_dir: str
+
+
+def run_campaign(system, runs, seed, dispersion=None, out_dir=None, workers=None, scheduler=None, serial=False,
+                 stop_time=None, step=None, algorithm=None, sets=(), replaces=(), fmu_dir="build/fmus",
+                 progress=True, plots=True, retry_failed=False, log=None, _stop_after=None) -> CampaignResult:
+    """Run (or resume) a campaign; see the module docstring.
+
+    ``workers``: LocalCluster worker processes (default: one per core); ``scheduler``: the address of
+    an existing dask scheduler; ``serial``: in this process, no dask. ``retry_failed`` runs again the
+    runs recorded as failed. ``_stop_after`` (tests): raise KeyboardInterrupt after that many new rows.
+    """
+    from ..progress import ProgressBar
+
+    log = log or (lambda m: print(m, file=sys.stderr))
+    modes = [bool(serial), scheduler is not None, workers is not None]
+    if sum(modes) > 1:
+        raise CampaignError(["give at most one of --serial, --workers and --scheduler"])
+    if workers is not None and (not isinstance(workers, int) or workers < 1):
+        raise CampaignError([f"--workers {workers!r}: must be an integer >= 1"])
+    wall0 = time.perf_counter()
+    started = time.strftime("%Y-%m-%dT%H:%M:%S%z")
+    out_dir = out_dir or os.path.join("results", "montecarlo", os.path.splitext(os.path.basename(str(system)))[0])
+    if os.path.exists(out_dir) and not os.path.isdir(out_dir):
+        raise CampaignError([f"--out {out_dir}: exists and is not a folder"])
+    os.makedirs(out_dir, exist_ok=True)
+    with _Lock(out_dir):
+        plan = plan_campaign(system, runs, seed, dispersion, out_dir, stop_time, step, algorithm, sets, replaces,
+                             fmu_dir, log)
+        table = RunTable(os.path.join(out_dir, RUNS_FILE), plan.columns, log)
+        done = table.load()
+        beyond = [r for r in done if r >= runs]
+        if beyond:
+            raise CampaignError([f"{out_dir} already holds runs up to index {max(beyond)}: give --runs "
+                                 f"{max(beyond) + 1} or more (or use another --out)"])
+        if retry_failed:
+            again = [r for r, t in done.items() if t["status"] != "completed"]
+            for r in again:
+                del done[r]
+            if again:
+                log(f"montecarlo: running again {len(again)} failed run(s)")
+                table.rewrite_sorted()
+        _write_campaign(plan)
+        todo = [i for i in range(runs) if i not in done]
+        n_resumed = runs - len(todo)
+        execution = Execution("serial" if serial else ("scheduler" if scheduler else "local-cluster"))
+        if not serial and not scheduler:
+            workers = min(workers or _cores(), max(1, len(todo)))
+        how = {"serial": "in this process", "scheduler": f"on the dask cluster at {scheduler}",
+               "local-cluster": f"on a dask LocalCluster of {workers} worker process{'es' if workers != 1 else ''}"}
+        log(f"montecarlo: {plan.name}: {runs} runs, seed {seed}, dispersion {plan.dispersion.source}; "
+            + (f"{n_resumed} already done, " if n_resumed else "") + f"{len(todo)} to run {how[execution.mode]}")
+        bar = ProgressBar(f"{plan.name} montecarlo") if progress else None
+        interrupted = False
+        n_new = [0]
+        table.open()
+
+        def on_row(row):
+            table.append(row)
+            n_new[0] += 1
+            if bar:
+                bar(len(table.rows), runs)
+            if _stop_after is not None and n_new[0] >= _stop_after:
+                raise KeyboardInterrupt
+
+        try:
+            with _TermAsInterrupt():
+                jobs = []
+                for i in todo:
+                    row, task = plan.task(i)
+                    if task is None:  # no draw possible within the bounds: a failed run, recorded
+                        on_row(dict(row, **{m: None for m in metric_names()}))
+                    else:
+                        jobs.append((row, task))
+                if jobs:
+                    if serial:
+                        _run_serial(plan, jobs, on_row, execution)
+                    else:
+                        _run_dask(plan, jobs, on_row, execution, workers, scheduler, log)
+        except KeyboardInterrupt:
+            interrupted = True
+        finally:
+            table.close()
+        complete = len(table.rows) >= runs
+        if complete:
+            table.rewrite_sorted()
+        wall = time.perf_counter() - wall0
+        rows = table.values()
+        session = {"started": started, "mode": execution.mode, "workers": execution.workers,
+                   "address": execution.address, "runs": n_new[0], "wall_time_s": wall,
+                   "ended": "interrupted" if interrupted else ("complete" if complete else "incomplete")}
+        sessions = _write_campaign(plan, session if n_new[0] or not complete else None)["sessions"]
+        summary = summarize(plan, rows, execution, wall, n_new[0], n_resumed, complete)
+        summary["sessions"] = sessions
+        files = write_outputs(plan, rows, summary, plots)
+        if interrupted:
+            log(f"montecarlo: interrupted: {len(table.rows)} of {runs} runs are in {table.path}; run the same "
+                "command again to resume")
+        elif not complete:
+            log(f"montecarlo: {runs - len(table.rows)} run(s) did not finish; run the same command again to resume")
+        return CampaignResult(summary, rows, [table.path] + files, complete, interrupted, out_dir)
+
+
+def _cores() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:
+        return os.cpu_count() or 1
+
+
+def _write_campaign(plan, session=None) -> dict:
+    """Write ``campaign.json`` (identity, runs, nominal values, and one entry per session); return it."""
+    doc = {"identity": plan.identity, "runs": plan.runs, "system": plan.system,
+           "dispersion_source": plan.dispersion.source, "nominal": plan.nominal,
+           "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "sessions": []}
+    p = os.path.join(plan.out_dir, CAMPAIGN_FILE)
+    if os.path.exists(p):
+        with open(p) as fh:
+            old = json.load(fh)
+        doc["created"] = old.get("created", doc["created"])
+        doc["sessions"] = old.get("sessions", [])
+    if session:
+        doc["sessions"].append(session)
+    with open(p + ".tmp", "w") as fh:
+        json.dump(doc, fh, indent=2, allow_nan=True)
+    os.replace(p + ".tmp", p)
+    return doc

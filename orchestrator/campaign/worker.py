@@ -1,0 +1,131 @@
+"""One run of a campaign, executed on a dask worker (or in this process with ``--serial``).
+
+:func:`run_one` is what dask pickles by reference (``orchestrator.campaign.worker.run_one``); the system
+archive is cached once per worker process, and the helpers here remove what a worker leaves behind.
+"""
+
+from __future__ import annotations
+
+import os
+import platform
+import re
+import shutil
+import tempfile
+import threading
+import time
+
+from ..ssp import SystemSpecError
+from .common import SYSTEM_FILE
+
+
+_CACHE = {}  # sha256 -> path of the system archive in this process
+_LOCK = threading.Lock()  # one run at a time per process (pythonfmu FMUs share the interpreter)
+_HOST = platform.node()
+
+
+def _cached_path(sha256, pid) -> str:
+    """Where a worker process keeps its copy of the system (one per process: no other writes or removes it)."""
+    return os.path.join(tempfile.gettempdir(), f"rdv-montecarlo-{sha256[:20]}-{pid}.ssp")
+
+
+def _system_file(system, sha256) -> str:
+    """A path to the system archive: ``system`` itself, or its bytes cached once per process."""
+    if isinstance(system, str):
+        return system
+    p = _CACHE.get(sha256)
+    if p and os.path.exists(p):
+        return p
+    p = _cached_path(sha256, os.getpid())
+    with open(p + ".tmp", "wb") as fh:
+        fh.write(system)
+    os.replace(p + ".tmp", p)
+    _CACHE[sha256] = p
+    return p
+
+
+def _clean(msg, *paths) -> str:
+    """An error message on one line, without this run's temporary paths (the same on every worker)."""
+    msg = str(msg)
+    for p in paths:
+        if p:
+            msg = msg.replace(p, SYSTEM_FILE if p.endswith(".ssp") else "<tmp>")
+    msg = re.sub(re.escape(tempfile.gettempdir()) + r"/[^\s'\":,)]*", "<tmp>", msg)
+    return " | ".join(x.strip() for x in msg.splitlines() if x.strip())
+
+
+def run_one(task: dict, system) -> dict:
+    """Run one dispersed co-simulation; never raises for a failing run (the failure is the result).
+
+    Parameters
+    ----------
+    task : dict
+        ``run``, ``sets`` (``--set`` texts), ``stop_time``, ``step``, ``algorithm``, ``sha256``.
+    system : str or bytes
+        The packed system (``.ssp``): a path, or its bytes (sent once to each dask worker).
+
+    Returns
+    -------
+    dict
+        ``run``, ``status``, ``error``, ``metrics``, ``riccati_fallback_steps``, ``end_time_s``,
+        ``wall_time_s``. ``status`` is ``interrupted`` when the run was interrupted (not a result).
+    """
+    from ..run import run_system
+
+    with _LOCK:
+        t0, c0 = time.perf_counter(), time.process_time()
+        path = _system_file(system, task["sha256"])
+        d = tempfile.mkdtemp(prefix=f"rdv_mc_run_{os.getpid()}_")
+        out = {"run": task["run"], "status": "failed", "error": None, "metrics": {},
+               "riccati_fallback_steps": None, "end_time_s": None}
+        try:
+            r = run_system(path, out_dir=d, stop_time=task["stop_time"], step=task["step"],
+                           algorithm=task["algorithm"], sets=task["sets"], fmu_dir=d, progress=False, plots=False,
+                           log=lambda m: None)
+            out.update(status=r.result.status, metrics=dict(r.metrics), end_time_s=r.result.end_time,
+                       error=None if r.result.error is None else _clean(r.result.error, path, d))
+            ok = r.columns.get("controller.riccati_ok")
+            if ok is not None and len(ok):
+                out["riccati_fallback_steps"] = int((ok == 0).sum())
+        except SystemSpecError as exc:  # a dispersed value the system rejects before running (NaN, wrong type)
+            out["error"] = _clean("invalid input: " + "; ".join(exc.problems), path, d)
+        except KeyboardInterrupt:
+            out.update(status="interrupted", error="interrupted")
+        except Exception as exc:  # noqa: BLE001 - a failed run is a result, not the end of the campaign
+            out["error"] = _clean(f"{type(exc).__name__}: {exc}", path, d)
+        finally:
+            shutil.rmtree(d, ignore_errors=True)
+        out["wall_time_s"] = time.perf_counter() - t0
+        out["cpu_time_s"] = time.process_time() - c0
+        out["worker"] = f"{_HOST}:{os.getpid()}"
+        return out
+
+
+def _remove_leftovers(sha256, pid):
+    """Remove the system copy and the run folders a (stopped) worker process left in the temporary folder."""
+    import glob
+
+    for p in [_cached_path(sha256, pid)] + glob.glob(os.path.join(tempfile.gettempdir(), f"rdv_mc_run_{pid}_*")):
+        if os.path.isdir(p):
+            shutil.rmtree(p, ignore_errors=True)
+        elif os.path.exists(p):
+            try:
+                os.remove(p)
+            except OSError:
+                pass
+
+
+def _forget(sha256) -> int:
+    """Remove this process's cached copy of a system archive (end of a campaign on a cluster)."""
+    p = _CACHE.pop(sha256, None)
+    if p and os.path.exists(p):
+        os.remove(p)
+        return 1
+    return 0
+
+
+def _probe() -> dict:
+    """What a worker runs with (checked before a campaign on an existing cluster)."""
+    import numpy
+
+    return {"python": platform.python_version(), "numpy": numpy.__version__, "host": platform.node(),
+            "pid": os.getpid(), "OPENBLAS_NUM_THREADS": os.environ.get("OPENBLAS_NUM_THREADS")}
