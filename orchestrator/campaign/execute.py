@@ -4,6 +4,7 @@ summary together."""
 
 from __future__ import annotations
 
+import itertools
 import json
 import os
 import sys
@@ -26,7 +27,12 @@ class Execution:
     worker_info: dict = field(default_factory=dict)
 
 
+IN_FLIGHT_PER_WORKER = 2  # dask: at most this many submitted runs per worker (at least MIN_IN_FLIGHT)
+MIN_IN_FLIGHT = 4
+
+
 def _run_serial(plan, jobs, on_row, execution):
+    """``jobs``: an iterator of ``(row, task)``, pulled one at a time."""
     execution.workers = 1
     for row, task in jobs:
         res = run_one(task, plan.ssp_path)
@@ -36,6 +42,9 @@ def _run_serial(plan, jobs, on_row, execution):
 
 
 def _run_dask(plan, jobs, on_row, execution, workers, scheduler, log):
+    """``jobs``: an iterator of ``(row, task)``, pulled in bounded batches: at most
+    ``max(MIN_IN_FLIGHT, IN_FLIGHT_PER_WORKER * workers)`` runs are submitted and not yet finished, one more
+    submitted as each finishes (so neither this client nor the scheduler holds every run of a long campaign)."""
     import logging
     import uuid
 
@@ -84,13 +93,21 @@ def _run_dask(plan, jobs, on_row, execution, workers, scheduler, log):
         with open(plan.ssp_path, "rb") as fh:
             data = client.scatter(fh.read(), broadcast=bool(info), hash=False)
         token = uuid.uuid4().hex[:8]
+        limit = max(MIN_IN_FLIGHT, IN_FLIGHT_PER_WORKER * execution.workers)
         futures = {}
-        for row, task in jobs:
+
+        def submit(row, task):
             f = client.submit(run_one, task, data, key=f"rdv-montecarlo-{plan.sha256[:8]}-{token}-run-{task['run']}",
                               pure=False, priority=-task["run"])
             futures[f] = row
-        for f in as_completed(list(futures)):
+            return f
+
+        jobs = iter(jobs)
+        pending = as_completed([submit(row, task) for row, task in itertools.islice(jobs, limit)])
+        for f in pending:
             row = futures.pop(f)
+            for nxt in itertools.islice(jobs, 1):  # keep the window full: one in for one out
+                pending.add(submit(*nxt))
             if f.status == "finished":
                 res = f.result()
             else:  # the worker died (a crash in an FMU's native code, killed, out of memory) or a bug
@@ -211,15 +228,15 @@ def run_campaign(system, runs, seed, dispersion=None, out_dir=None, workers=None
                 log(f"montecarlo: running again {len(again)} failed run(s)")
                 table.rewrite_sorted()
         _write_campaign(plan)
-        todo = [i for i in range(runs) if i not in done]
-        n_resumed = runs - len(todo)
+        n_resumed = len(done)  # every done run is < runs (checked above)
+        n_todo = runs - n_resumed
         execution = Execution("serial" if serial else ("scheduler" if scheduler else "local-cluster"))
         if not serial and not scheduler:
-            workers = min(workers or _cores(), max(1, len(todo)))
+            workers = min(workers or _cores(), max(1, n_todo))
         how = {"serial": "in this process", "scheduler": f"on the dask cluster at {scheduler}",
                "local-cluster": f"on a dask LocalCluster of {workers} worker process{'es' if workers != 1 else ''}"}
         log(f"montecarlo: {plan.name}: {runs} runs, seed {seed}, dispersion {plan.dispersion.source}; "
-            + (f"{n_resumed} already done, " if n_resumed else "") + f"{len(todo)} to run {how[execution.mode]}")
+            + (f"{n_resumed} already done, " if n_resumed else "") + f"{n_todo} to run {how[execution.mode]}")
         bar = ProgressBar(f"{plan.name} montecarlo") if progress else None
         interrupted = False
         n_new = [0]
@@ -235,14 +252,19 @@ def run_campaign(system, runs, seed, dispersion=None, out_dir=None, workers=None
 
         try:
             with _TermAsInterrupt():
-                jobs = []
-                for i in todo:
-                    row, task = plan.task(i)
-                    if task is None:  # no draw possible within the bounds: a failed run, recorded
-                        on_row(dict(row, **{m: None for m in metric_names()}))
-                    else:
-                        jobs.append((row, task))
-                if jobs:
+                skip = set(done)  # the done runs' indices (an int each), not their rows
+
+                def pull():  # lazy: each run is planned when the executor pulls it
+                    for row, task in plan.tasks(skip):
+                        if task is None:  # no draw possible within the bounds: a failed run, recorded
+                            on_row(dict(row, **{m: None for m in metric_names()}))
+                        else:
+                            yield row, task
+
+                jobs = pull()
+                first = next(jobs, None)  # none at all (every run done or its draw failed): no executor
+                if first is not None:
+                    jobs = itertools.chain([first], jobs)
                     if serial:
                         _run_serial(plan, jobs, on_row, execution)
                     else:

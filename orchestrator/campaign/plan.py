@@ -50,6 +50,16 @@ class Plan:
         return row, {"run": run, "sets": sets, "stop_time": self.stop_time, "step": self.step,
                      "algorithm": self.algorithm, "sha256": self.sha256}
 
+    def tasks(self, skip=()):
+        """The runs to do, lazily: ``(row, task)`` of every run ``0 .. runs-1`` not in ``skip`` (a set of
+        run indices), in run order, each planned only when it is pulled (``task`` is ``None`` for a run
+        whose draw failed: its row is final). Memory does not grow with ``runs``; run ``i``'s values are
+        drawn from its own generator (:func:`~.dispersion.run_rng`), so they do not depend on which
+        runs are skipped or in what order runs are pulled."""
+        for run in range(self.runs):
+            if run not in skip:
+                yield self.task(run)
+
     def finish_row(self, row: dict, result: dict) -> dict:
         m = {k: result["metrics"].get(k) for k in metric_names()}
         m["riccati_fallback_steps"] = result.get("riccati_fallback_steps")

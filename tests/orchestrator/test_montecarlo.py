@@ -335,3 +335,60 @@ def test_a_different_campaign_in_the_same_folder_is_refused(serial, fmu_dir, dis
     r = subprocess.run([sys.executable, "-m", "orchestrator.campaign", *argv], cwd=ROOT, capture_output=True,
                        text=True)
     assert r.returncode == 2 and f"{bad}: variable[0]: a uniform distribution needs" in r.stderr, r.stderr
+
+
+# ----------------------------------------------------------------------------
+# Lazy planning: memory does not grow with --runs
+# ----------------------------------------------------------------------------
+def test_a_billion_run_plan_is_lazy(fmu_dir, disp_file, tmp_path):
+    """Planning 10**9 runs and taking the first runs' specs stays small (tracemalloc peak), skips the done
+    runs, and gives each run the draws of its own generator (the values of a fully planned campaign)."""
+    import itertools
+    import tracemalloc
+
+    d = dsp.load(disp_file)
+    tracemalloc.start()
+    try:
+        plan = plan_campaign(SYSTEM, 10**9, SEED, d, tmp_path / "big", stop_time=1.0, fmu_dir=fmu_dir,
+                             log=lambda m: None)
+        first = list(itertools.islice(plan.tasks({0, 2}), 4))
+        _, peak = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    print(f"tracemalloc peak {peak / 2**20:.1f} MiB")
+    assert peak < 50 * 2**20, f"peak {peak / 2**20:.1f} MiB"
+    assert plan.runs == 10**9 and [row["run"] for row, _ in first] == [1, 3, 4, 5]
+    for row, task in first:
+        assert (row, task) == plan.task(row["run"])
+        values = d.sample(dsp.run_rng(SEED, row["run"]), plan.nominal, plan.loops)
+        assert {k: row[k] for k in values} == values
+        if task is not None:
+            assert task["run"] == row["run"] and all(f"{n}=" in " ".join(task["sets"]) for n in values)
+
+
+def test_dask_keeps_a_bounded_window_of_runs_in_flight(fmu_dir, disp_file, tmp_path):
+    """The dask executor pulls runs as others finish: never more than its window submitted and unfinished."""
+    import itertools
+
+    from orchestrator.campaign import execute
+
+    d = dsp.from_dict({"variable": [{"name": "plant.chaser_mass", "distribution": "uniform", "relative": 0.1}]},
+                      "mass")
+    plan = plan_campaign(SYSTEM, 10**9, SEED, d, tmp_path / "win", stop_time=0.4, fmu_dir=fmu_dir,
+                         log=lambda m: None)
+    pulled, in_flight, rows = [0], [], []
+
+    def jobs():
+        for job in itertools.islice(plan.tasks(), 12):
+            pulled[0] += 1
+            yield job
+
+    def on_row(row):
+        rows.append(row)
+        in_flight.append(pulled[0] - len(rows))  # submitted and not finished (refilled before this row)
+
+    execution = execute.Execution("local-cluster")
+    execute._run_dask(plan, jobs(), on_row, execution, 1, None, lambda m: None)
+    limit = max(execute.MIN_IN_FLIGHT, execute.IN_FLIGHT_PER_WORKER * execution.workers)
+    assert sorted(r["run"] for r in rows) == list(range(12)) and all(r["status"] == "completed" for r in rows)
+    assert max(in_flight) <= limit < 12, (in_flight, limit)
