@@ -192,16 +192,15 @@ def _cmd_run(args) -> int:
 
 
 def _cmd_validate(args) -> int:
-    from .run import prepare
+    from .system import load_system
 
-    spec, mds, _ = prepare(args.system, args.set, args.replace, args.fmu_dir)
-    spec.cleanup()
-    print(f"{spec.file}: valid ({len(spec.components)} components, {len(spec.connections)} connections)")
+    with load_system(args.system, args.set, args.replace, args.fmu_dir) as system:
+        print(f"{system.file}: valid ({len(system.components)} components, {len(system.connections)} connections)")
     return 0
 
 
 def _cmd_pack(args) -> int:
-    from .run import pack
+    from .system import pack
 
     if not args.out.endswith(".ssp"):
         raise UsageError(f"--out {args.out!r}: the file name must end in .ssp")
@@ -308,7 +307,7 @@ def _cmd_monolithic(args) -> int:
     from models.closedloop import scenarios, simulate
     from models.metrics import METRIC_DOCS
 
-    from .plots import attitude_plots, position_plots
+    from .results import attitude_plots, position_plots
     from .progress import ProgressBar
 
     scenarios = scenarios()
@@ -389,7 +388,7 @@ def main(argv=None) -> int:
             raise
         from models.errors import ParameterError
 
-        from .ssp import SystemSpecError
+        from .system import SystemSpecError
 
         if isinstance(exc, UsageError):
             print(f"rendezvous: error: {exc}", file=sys.stderr)

@@ -1,6 +1,6 @@
 """Run a packed SSP archive in other FMI tools and compare their trajectories with this master.
 
-The archive is what ``rendezvous pack`` writes (:func:`orchestrator.run.pack`):
+The archive is what ``rendezvous pack`` writes (:func:`orchestrator.system.pack`):
 ``SystemStructure.ssd`` with inline parameter bindings, and the FMUs under
 ``resources/``. Each tool here reads it with its own SSP parser and steps it
 with its own master:
@@ -11,7 +11,7 @@ with its own master:
 ``ecos``
     Ecos in this process through ``ecospy`` (``EcosSimulation``): Jacobi,
     bindings applied (Ecos applies the parameter sets of one name, which
-    :data:`orchestrator.ssp.PARAMETER_SET_NAME` gives them all). Needs the shared library ``libtbb.so.12`` (Debian
+    :data:`orchestrator.system.ssd.PARAMETER_SET_NAME` gives them all). Needs the shared library ``libtbb.so.12`` (Debian
     package ``libtbb12``; ``.ci/setup`` installs it).
 ``ecos-cli``
     Ecos' native command-line simulator ``ecos simulate`` (a C++ program),
@@ -48,7 +48,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .ssp import PARAMETER_SET_NAME
+from .system.ssd import PARAMETER_SET_NAME
 from .timegrid import number_of_steps
 
 TOOLS = ("libcosim", "ecos", "ecos-cli", "fmpy")
@@ -408,10 +408,11 @@ def crosscheck(system, tools=None, stop_time=None, step=None, fmu_dir="build/fmu
     import json
     import time
 
-    from .run import load, pack, prepare, run_system
+    from .run import run_system
+    from .system import load_system, pack, read_spec
 
     log = log or (lambda m: None)
-    spec = load(system)
+    spec = read_spec(system)
     H = step if step is not None else spec.step
     T = stop_time if stop_time is not None else spec.stop_time
     spec.cleanup()
@@ -422,8 +423,8 @@ def crosscheck(system, tools=None, stop_time=None, step=None, fmu_dir="build/fmu
     os.makedirs(out_dir, exist_ok=True)
     try:
         ssp = pack(system, os.path.join(out_dir, f"{spec.name}.ssp"), fmu_dir, log=log)
-        spec2, mds, _ = prepare(ssp, fmu_dir=fmu_dir, log=log)
-        spec2.cleanup()
+        with load_system(ssp, fmu_dir=fmu_dir, log=log) as packed:
+            mds = packed.model_descriptions
         variables = real_outputs(mds)
         ours = {}
         for algo in ("jacobi", "gauss-seidel"):

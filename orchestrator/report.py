@@ -215,7 +215,8 @@ def rewrite_markdown(out_dir="docs/results"):
 
 def generate(out_dir="docs/results", fmu_dir="build/fmus", runs=50, workers=2, quick=False, log=print):
     """Run everything and write the report; return the summary dict."""
-    from orchestrator.run import ensure_fmus, run_system
+    from orchestrator.run import run_system
+    from orchestrator.system import ensure_fmus
     from fmus.build import FMUS
 
     os.makedirs(out_dir, exist_ok=True)
@@ -292,8 +293,8 @@ def generate(out_dir="docs/results", fmu_dir="build/fmus", runs=50, workers=2, q
 
 
 def _figures(out, out_dir, prefix):
-    from orchestrator.plots import attitude_plots, position_plots
-    from orchestrator.run import vector
+    from orchestrator.results import attitude_plots, position_plots
+    from orchestrator.results import vector
 
     c = out.columns
     s = {k: vector(c, p, n) for k, p, n in (("r", "plant.r", 3), ("v", "plant.v", 3), ("F", "controller.F", 3),

@@ -17,7 +17,7 @@ from pathlib import Path
 
 from models import paper
 
-from .ssp import write_ssd
+from .system.ssd import write_ssd
 
 DIR = Path(__file__).resolve().parent / "scenarios"
 

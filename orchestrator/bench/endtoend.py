@@ -4,7 +4,7 @@ For each scenario, in the same process, alternately:
 
 ``co-simulation``
     The shipped SSP scenario on this project's FMUs under this master (its
-    algorithm, Gauss-Seidel), the :class:`~orchestrator.master.Recorder`
+    algorithm, Gauss-Seidel), the :class:`~orchestrator.engine.Recorder`
     writing ``results.csv`` as the run goes, then the run metrics: what
     ``rendezvous run SCENARIO --no-plots`` does after loading and validating
     the system (that part, and building the FMUs, are outside the timing).
@@ -42,24 +42,21 @@ REPEATS = (5, 3)
 
 def cosim(name, stop_time, fmu_dir, out_dir):
     """Run scenario ``name`` to ``stop_time`` in this master; ``(wall_s, loop_wall_s, r (N, 3))``."""
-    from orchestrator.master import Recorder, Simulation
-    from orchestrator.run import compute_metrics, prepare, vector
+    from orchestrator.engine import Execution, Recorder
+    from orchestrator.results import compute_metrics, signals
+    from orchestrator.system import load_system
 
-    spec, mds, overrides = prepare(name, fmu_dir=fmu_dir)
-    try:
+    with load_system(name, fmu_dir=fmu_dir) as system:
         os.makedirs(out_dir, exist_ok=True)
         wall0 = time.perf_counter()
         rec = Recorder(os.path.join(out_dir, "results.csv"))
-        sim = Simulation(spec, mds, spec.step, stop_time, spec.algorithm or "gauss-seidel", overrides, [rec])
-        res = sim.run()
+        res = Execution(system, stop_time=stop_time, observers=[rec]).run()
         if res.status != "completed":
             raise RuntimeError(f"co-simulation of {name}: {res.status}: {res.error}")
         cols = rec.columns()
         compute_metrics(cols)
         wall = time.perf_counter() - wall0
-    finally:
-        spec.cleanup()
-    return wall, res.wall_time_s, vector(cols, "plant.r", 3)
+    return wall, res.wall_time_s, signals(cols)["r"]
 
 
 def monolithic(name, stop_time, out_dir):
@@ -101,7 +98,7 @@ def bench_endtoend(quick: bool = False, fmu_dir="build/fmus", work_dir=None, log
         ``real_time_factor``, ``max_diff_r_m``, ``repeats``.
     """
     from models.closedloop import scenarios as mono_scenarios
-    from orchestrator.run import ensure_fmus
+    from orchestrator.system import ensure_fmus
 
     from fmus.build import FMUS
 

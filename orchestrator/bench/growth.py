@@ -12,7 +12,7 @@ coefficient of determination R^2: 1 for a straight line):
 ``FMUs, chasers``
     1, 2 and 4 chasers in one system, each its own ``paper-position`` loop
     (plant, SDRE controller and thrusters: 3, 6 and 12 FMUs), written with
-    :func:`orchestrator.ssp.write_ssd`: wall time against the number of FMUs.
+    :func:`orchestrator.system.write_ssd`: wall time against the number of FMUs.
 ``FMUs, trivial pairs``
     1 to 16 independent trivial pairs (2 to 32 FMUs): the master's cost per
     macro step (set-up removed, as in :mod:`orchestrator.bench.master_overhead`) against
@@ -61,7 +61,7 @@ def chasers_ssd(path, n_chasers: int, scenario="paper-position") -> str:
     """
     from models import paper
     from orchestrator.scenarios import CONNECTIONS, SCENARIOS
-    from orchestrator.ssp import write_ssd
+    from orchestrator.system import write_ssd
 
     s = SCENARIOS[scenario]
     comps, conns, kinds = [], [], {}
@@ -83,20 +83,15 @@ def chasers_ssd(path, n_chasers: int, scenario="paper-position") -> str:
 
 def _run_system(ssd, stop_time, fmu_dir, out_csv):
     """Prepare outside the timing, then time the run with the Recorder writing its CSV; wall seconds."""
-    from orchestrator.master import Recorder, Simulation
-    from orchestrator.run import prepare
+    from orchestrator.engine import Execution, Recorder
+    from orchestrator.system import load_system
 
-    spec, mds, overrides = prepare(ssd, fmu_dir=fmu_dir)
-    try:
+    with load_system(ssd, fmu_dir=fmu_dir) as system:
         wall0 = time.perf_counter()
-        sim = Simulation(spec, mds, spec.step, stop_time, spec.algorithm or "gauss-seidel", overrides,
-                         [Recorder(out_csv)])
-        res = sim.run()
+        res = Execution(system, stop_time=stop_time, observers=[Recorder(out_csv)]).run()
         wall = time.perf_counter() - wall0
         if res.status != "completed":
             raise RuntimeError(f"{ssd}: {res.status}: {res.error}")
-    finally:
-        spec.cleanup()
     return wall
 
 
@@ -124,7 +119,7 @@ def bench_growth(quick: bool = False, fmu_dir="build/fmus", work_dir=None, log=N
         ``fmus``), the measured value (``wall_s`` or ``us_per_step``), that value per unit of the abscissa,
         and the series' ``fit_slope``, ``fit_intercept`` and ``fit_r2``.
     """
-    from orchestrator.run import ensure_fmus, prepare
+    from orchestrator.system import ensure_fmus, load_system
     from orchestrator.scenarios import ssd_path
 
     from fmus.build import FMUS
@@ -153,14 +148,14 @@ def bench_growth(quick: bool = False, fmu_dir="build/fmus", work_dir=None, log=N
                              [min(walls[T]) for T in durations], "wall_s", {"repeats": repeat})
         # duration, trivial pair
         fmus = build_trivial(work / "fmus")
-        spec, mds, _ = prepare(pair_ssd(work / "pair.ssd", fmus))
+        pair = load_system(pair_ssd(work / "pair.ssd", fmus), work_dir=str(work))
         N = size["pair_steps"]
         steps = [N // 4, N // 2, N]
         walls = {n: [] for n in steps}
-        ours_pair(spec, mds, 500)
+        ours_pair(pair, 500)
         for r in range(repeat_trivial):
             for n in steps:
-                walls[n].append(ours_pair(spec, mds, n)[0])
+                walls[n].append(ours_pair(pair, n)[0])
         rows += _series_rows("duration, trivial pair (2 FMUs)", "simulated_s", [n * STEP for n in steps],
                              [min(walls[n]) for n in steps], "wall_s", [{"steps": n} for n in steps])
         # FMUs, chasers
@@ -176,11 +171,11 @@ def bench_growth(quick: bool = False, fmu_dir="build/fmus", work_dir=None, log=N
                              [min(walls[c]) for c in counts], "wall_s", {"repeats": repeat})
         # FMUs, trivial pairs: cost per macro step, set-up removed; the counts interleaved round by round
         pairs = [1, 2, 4, 8, 16]
-        specs = {p: prepare(pairs_ssd(work / f"pairs-{p}.ssd", fmus, p))[:2] for p in pairs}
+        systems = {p: load_system(pairs_ssd(work / f"pairs-{p}.ssd", fmus, p), work_dir=str(work)) for p in pairs}
         n1, n2 = size["pairs_steps"]
         runs = {}
         for p in pairs:
-            runs[p] = _pairs_runner(*specs[p])
+            runs[p] = _pairs_runner(systems[p])
             runs[p](200)
         t = {p: {n1: [], n2: []} for p in pairs}
         for _ in range(repeat_trivial):
@@ -197,14 +192,14 @@ def bench_growth(quick: bool = False, fmu_dir="build/fmus", work_dir=None, log=N
             shutil.rmtree(work, ignore_errors=True)
 
 
-def _pairs_runner(spec, mds):
-    from orchestrator.master import Simulation
+def _pairs_runner(system):
+    from orchestrator.engine import Execution
 
     from .trivial import STEP
 
     def run(n):
         wall0 = time.perf_counter()
-        res = Simulation(spec, mds, STEP, n * STEP, "gauss-seidel").run()
+        res = Execution(system, STEP, n * STEP, "gauss-seidel").run()
         if res.status != "completed":
             raise RuntimeError(f"trivial pairs: {res.status}: {res.error}")
         return time.perf_counter() - wall0

@@ -5,10 +5,10 @@ Every peer runs the same system, the same two trivial C FMUs
 1 ms step), in the same process, interleaved round by round:
 
 ``ours-gauss-seidel``, ``ours-jacobi``
-    This project's master (:class:`orchestrator.master.Simulation`), no observer to call per step: its
+    This project's master (:class:`orchestrator.engine.Execution`), no observer to call per step: its
     compiled macro step (raw FMI calls) run by its Python loop.
 ``ours-gauss-seidel+recorder``
-    The same with the :class:`~orchestrator.master.Recorder` in memory (what a run records); shown, not a goal.
+    The same with the :class:`~orchestrator.engine.Recorder` in memory (what a run records); shown, not a goal.
 ``raw-ctypes``
     The floor: a hand-written loop of ``fmi2SetReal``/``fmi2DoStep``/``fmi2GetReal`` through ctypes on the
     FMUs' own libraries, preallocated value-reference and value arrays, status checked, Gauss-Seidel in the
@@ -247,13 +247,13 @@ def fmpy_wrapper_pair(fmus: dict, n: int, h: float = STEP, t0: float = 0.0):
     return time.perf_counter() - wall0, out[0], out[1]
 
 
-def ours_pair(spec, mds, n: int, algorithm: str = "gauss-seidel", record: bool = False):
-    """This project's master on the prepared trivial system; ``(wall_s, x, y)`` at the last point."""
-    from orchestrator.master import Recorder, Simulation
+def ours_pair(system, n: int, algorithm: str = "gauss-seidel", record: bool = False):
+    """This project's master on the loaded trivial system; ``(wall_s, x, y)`` at the last point."""
+    from orchestrator.engine import Execution, Recorder
 
     wall0 = time.perf_counter()
     rec, last = Recorder(), _last_values_observer()
-    sim = Simulation(spec, mds, STEP, n * STEP, algorithm, observers=[rec if record else last])
+    sim = Execution(system, STEP, n * STEP, algorithm, observers=[rec if record else last])
     res = sim.run()
     wall = time.perf_counter() - wall0
     if res.status != "completed":
@@ -268,7 +268,7 @@ def ours_pair(spec, mds, n: int, algorithm: str = "gauss-seidel", record: bool =
 
 def _last_values_observer():
     """An observer that keeps ``integrator.x`` and ``gain.y`` as they are when the run ends."""
-    from orchestrator.master import Observer
+    from orchestrator.engine import Observer
 
     class LastValues(Observer):
         """Reads the pair's outputs at the last communication point only.
@@ -311,7 +311,7 @@ def libcosim_pair(ssp, n: int):
 def ecos_pair(ssp, n: int):
     """Ecos in process on the packed pair: load, ``init``, ``step(n)`` (its own loop), free; ``(wall_s, x, y)``."""
     from orchestrator.interop import import_ecospy
-    from orchestrator.ssp import PARAMETER_SET_NAME
+    from orchestrator.system.ssd import PARAMETER_SET_NAME
 
     ecospy = import_ecospy()
     wall0 = time.perf_counter()
@@ -337,17 +337,17 @@ OTHER_TOOLS = ("fmpy-FMU2Slave", "fmpy.ssp", "libcosim", "ecos")
 
 def runners(work_dir) -> dict:
     """``{peer: run(n) -> (wall_s, x, y)}`` on the trivial pair built in ``work_dir``."""
-    from orchestrator.run import pack, prepare
+    from orchestrator.system import load_system, pack
 
     work_dir = Path(work_dir)
     fmus = build_trivial(work_dir / "fmus")
     ssd = pair_ssd(work_dir / "pair.ssd", fmus)
     ssp = pack(ssd, work_dir / "pair.ssp")
-    spec, mds, _ = prepare(ssd)
+    system = load_system(ssd, work_dir=str(work_dir))  # its FMUs go with the work folder
     return {
-        "ours-gauss-seidel": lambda n: ours_pair(spec, mds, n, "gauss-seidel"),
-        "ours-jacobi": lambda n: ours_pair(spec, mds, n, "jacobi"),
-        "ours-gauss-seidel+recorder": lambda n: ours_pair(spec, mds, n, "gauss-seidel", record=True),
+        "ours-gauss-seidel": lambda n: ours_pair(system, n, "gauss-seidel"),
+        "ours-jacobi": lambda n: ours_pair(system, n, "jacobi"),
+        "ours-gauss-seidel+recorder": lambda n: ours_pair(system, n, "gauss-seidel", record=True),
         "raw-ctypes": lambda n: raw_pair(fmus, n),
         "raw-ctypes-argtypes": lambda n: raw_pair(fmus, n, argtypes=True),
         "fmpy-FMU2Slave": lambda n: fmpy_wrapper_pair(fmus, n),

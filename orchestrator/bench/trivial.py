@@ -16,8 +16,8 @@ the same for every master, which would hide the differences being measured.)
 
 Connected in a loop (``integrator.x -> gain.u``, ``gain.y -> integrator.u``),
 the pair integrates ``x' = 1 - x``. :func:`pair_ssd` writes that system as an
-SSD (:func:`orchestrator.ssp.write_ssd`), :func:`pairs_ssd` writes several
-independent pairs in one system, and :func:`orchestrator.run.pack` turns
+SSD (:func:`orchestrator.system.write_ssd`), :func:`pairs_ssd` writes several
+independent pairs in one system, and :func:`orchestrator.system.pack` turns
 either into the ``.ssp`` archive the other tools read.
 """
 
@@ -30,7 +30,7 @@ import tempfile
 import zipfile
 from pathlib import Path
 
-from orchestrator.ssp import write_ssd
+from orchestrator.system.ssd import write_ssd
 
 SOURCE = Path(__file__).resolve().parent / "trivial_fmu.c"
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from ..ssp import SystemSpecError
+from ..system.spec import SystemSpecError
 from .common import KEY_METRICS, RUNS_FILE, SUMMARY_JSON, SUMMARY_MD
 from .execute import run_campaign
 from .summary import _g

@@ -10,7 +10,7 @@ BLAS_ENV = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREAD
 for _var, _val in BLAS_ENV.items():
     os.environ.setdefault(_var, _val)
 
-from ..ssp import SystemSpecError  # noqa: E402
+from ..system.spec import SystemSpecError  # noqa: E402
 
 RUNS_FILE = "runs.csv"
 CAMPAIGN_FILE = "campaign.json"

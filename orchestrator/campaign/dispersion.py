@@ -43,7 +43,7 @@ import math
 import os
 from dataclasses import dataclass
 
-from ..ssp import SystemSpecError
+from ..system.spec import SystemSpecError
 
 DISTRIBUTIONS = ("uniform", "normal", "direction", "fixed")
 LOOPS = ("position", "attitude")

@@ -9,7 +9,7 @@ import os
 import sys
 from dataclasses import dataclass, field
 
-from ..ssp import SystemSpecError
+from ..system.spec import SystemSpecError
 from .common import (CAMPAIGN_FILE, FORMAT, META_COLUMNS, SYSTEM_FILE, TAIL_COLUMNS, CampaignError,
                      metric_names)
 from .table import _cell
@@ -69,12 +69,13 @@ class Plan:
                     cpu_time_s=result.get("cpu_time_s"), worker=result.get("worker"))
 
 
-def _nominals(disp, loops, spec, mds, overrides, problems):
+def _nominals(disp, loops, system, problems):
     """Nominal value of every dispersed name (binding, ``--set`` or start value), checking each name."""
     import difflib
 
-    from ..fmu import base_type
+    from ..engine.instance import base_type
 
+    spec, mds = system.spec, system.model_descriptions
     connected = {(c.end_element, c.end_connector): f"{c.start_element}.{c.start_connector}"
                  for c in spec.connections}
     needs = disp.needs_nominal(loops)
@@ -104,17 +105,13 @@ def _nominals(disp, loops, spec, mds, overrides, problems):
                 problems.append(f"{where}: is {mv.type}: a {v.distribution} distribution needs a Real variable "
                                 "(use 'fixed')")
                 continue
-            text = overrides.get(comp, {}).get(var)
-            if text is None and var in spec.components[comp].parameters:
-                text = spec.components[comp].parameters[var].value
-            if text is None:
-                text = mv.start
-            try:
-                nominal[name] = float(text)
-            except (TypeError, ValueError):
+            value = system.value(comp, var)
+            if isinstance(value, (int, float)) and not isinstance(value, bool):
+                nominal[name] = float(value)
+            else:
                 nominal[name] = None
                 if name in needs:
-                    problems.append(f"{where}: nominal value {text!r} is not a number, but the {v.distribution} "
+                    problems.append(f"{where}: nominal value {value!r} is not a number, but the {v.distribution} "
                                     "distribution is relative to it")
     return nominal
 
@@ -129,8 +126,9 @@ def plan_campaign(system, runs, seed, dispersion=None, out_dir=None, stop_time=N
         Bad input (every problem together), or DIR holding a different campaign.
     """
     from . import dispersion as dsp
-    from ..master import Simulation
-    from ..run import controls, pack, prepare
+    from ..engine import Execution
+    from ..results import loops as closed_loops
+    from ..system import load_system, pack
 
     log = log or (lambda m: print(m, file=sys.stderr))
     problems = []
@@ -152,11 +150,11 @@ def plan_campaign(system, runs, seed, dispersion=None, out_dir=None, stop_time=N
         pack(system, tmp, fmu_dir, (), replaces, log)
         with open(tmp, "rb") as fh:
             sha = hashlib.sha256(fh.read()).hexdigest()
-        spec, mds, overrides = prepare(tmp, sets, (), fmu_dir, log)
-        try:
-            loops = controls(spec, mds, overrides)
+        with load_system(tmp, sets, (), fmu_dir, log) as loaded:
+            spec = loaded.spec
+            loops = closed_loops(loaded)
             loops = {k: loops.get(k) for k in dsp.LOOPS}
-            nominal = _nominals(disp, loops, spec, mds, overrides, problems)
+            nominal = _nominals(disp, loops, loaded, problems)
             H = step if step is not None else spec.step
             T = stop_time if stop_time is not None else spec.stop_time
             algo = algorithm or spec.algorithm or "gauss-seidel"
@@ -166,12 +164,10 @@ def plan_campaign(system, runs, seed, dispersion=None, out_dir=None, stop_time=N
                 problems.append(f"{system}: no stop time: give --stop-time")
             if H is not None and T is not None:
                 try:
-                    Simulation(spec, mds, H, T, algo, overrides)  # checks step, stop time, rates, algorithm
+                    Execution(loaded, H, T, algo)  # checks step, stop time, rates, algorithm
                 except SystemSpecError as exc:
                     problems += exc.problems
             name = spec.name
-        finally:
-            spec.cleanup()
         if problems:
             raise CampaignError(problems)
         columns = list(META_COLUMNS) + disp.columns(loops) + metric_names() + list(TAIL_COLUMNS)

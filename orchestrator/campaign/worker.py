@@ -14,7 +14,7 @@ import tempfile
 import threading
 import time
 
-from ..ssp import SystemSpecError
+from ..system.spec import SystemSpecError
 from .common import SYSTEM_FILE
 
 

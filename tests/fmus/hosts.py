@@ -182,8 +182,8 @@ def plant_alone(fmu_dir, unzip_root, steps=20, step=60.0) -> Description:
 def from_ssd(ssd, fmu_dir, unzip_root, steps, step=None) -> Description:
     """The system of the SSD ``ssd`` (components, parameter bindings, connections, the project's
     Gauss-Seidel order and step), its FMUs taken from ``fmu_dir`` by file name; every output printed."""
-    from orchestrator.master import execution_order
-    from orchestrator.ssp import read_system
+    from orchestrator.engine import execution_order
+    from orchestrator.system import read_system
 
     spec = read_system(ssd)
     try:

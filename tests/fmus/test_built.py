@@ -13,7 +13,7 @@ from fmpy.validation import validate_fmu
 from fmus.build import FMUS, build_all
 from models.plant import PlantParams
 from models.plant import RelativeMotionPlant as Plant
-from orchestrator.fmu import FMUCallError, FMUInstance
+from orchestrator.engine import FMUCallError, FMUInstance
 
 NAMES = list(FMUS)
 

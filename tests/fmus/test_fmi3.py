@@ -15,7 +15,7 @@ from fmpy import read_model_description, simulate_fmu
 from fmpy.validation import validate_fmu
 
 from fmus.build3 import FMUS3, build3, build3_all
-from orchestrator.fmu import FMUCallError, FMUInstance, base_type
+from orchestrator.engine import FMUCallError, FMUInstance, base_type
 from orchestrator.run import run_system
 
 NAMES = list(FMUS3)
@@ -275,7 +275,7 @@ def test_fmi3_terminate_simulation_stops_the_run(tmp_path, fmu_dir):
 
 def test_packed_archive_with_fmi3_components_uses_ssp_types(fmu_dir, fmu3_dir, tmp_path):
     """`rendezvous pack` of a system with FMI 3.0 FMUs writes SSP types (Real, not Float64) and runs the same."""
-    from orchestrator.run import pack
+    from orchestrator.system import pack
 
     swaps = [f"{c}={p3(fmu3_dir, n)}" for c, n in CASES["hr12"][3].items()]
     ssp = pack("paper-attitude-hr12", tmp_path / "hr12-fmi3.ssp", str(fmu_dir), replaces=swaps, log=lambda m: None)

@@ -198,7 +198,7 @@ def pack(fmu_dir, out_dir) -> Path:
 @pytest.mark.slow
 def test_ecos_runs_the_standalone_ssp_without_python_like_the_default_one_with(hidden, standalone, fmu_dir, work):
     from orchestrator import interop
-    from orchestrator.ssp import PARAMETER_SET_NAME
+    from orchestrator.system.ssd import PARAMETER_SET_NAME
 
     try:
         exe = interop.ecos_executable()
@@ -253,7 +253,7 @@ def test_a_stale_standalone_fmu_is_rebuilt_standalone(standalone, fmu_dir, tmp_p
     import shutil
 
     from fmus.build import is_standalone
-    from orchestrator.run import ensure_fmus
+    from orchestrator.system import ensure_fmus
 
     d, _, _ = standalone
     shutil.copy(d / "ThrusterActuator.fmu", tmp_path / "ThrusterActuator.fmu")

@@ -5,7 +5,7 @@ in ~/.m2: offline first, then online) and run on the FMUs of the session's ``fmu
 
 * the plant alone, compared bit for bit with a plain fmpy ``FMU2Slave`` loop;
 * the closed position loop and the attitude loop with thrusters (the shipped SSP scenarios), run by the
-  Java program call for call as orchestrator/master.py does it, compared bit for bit with the master;
+  Java program call for call as orchestrator/engine/execution.py does it, compared bit for bit with the master;
 * FMI4j's fmi2SetBoolean trap (1-byte Java booleans passed as 4-byte fmi2Boolean), shown;
 * the case that crashed the JVM (SIGSEGV in OpenBLAS's cblas_dgemv): the attitude loop at a 10 s step,
   where the plant integrates a diverging attitude, ended by a System.exit while a step is running.
@@ -81,17 +81,17 @@ def assert_bitwise(header, a, names, b):
 
 
 def master_rows(ssd, fmu_dir, step, n):
-    """This project's master (orchestrator.master.Simulation with a Recorder) on the FMUs of ``fmu_dir``."""
-    from orchestrator.master import Recorder, Simulation
-    from orchestrator.ssp import read_system
-    from orchestrator.validate import validate
+    """This project's master (orchestrator.engine.Execution with a Recorder) on the FMUs of ``fmu_dir``."""
+    from orchestrator.engine import Execution, Recorder
+    from orchestrator.system import System, read_system, validate
 
     spec = read_system(ssd)
     for c in spec.components.values():
         c.source = str(Path(fmu_dir) / Path(c.source).name)
-    mds = validate(spec, {})
+    checked = validate(spec)
     rec = Recorder(None)
-    res = Simulation(spec, mds, step, spec.start_time + n * step, "gauss-seidel", {}, [rec]).run()
+    with System(spec, checked.model_descriptions, checked.values) as system:
+        res = Execution(system, step, spec.start_time + n * step, "gauss-seidel", [rec]).run()
     assert res.status == "completed", res.error
     assert res.order == ["controller", "actuator", "plant"]
     return ["time"] + rec.names, np.array(rec.rows)

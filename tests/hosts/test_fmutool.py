@@ -70,7 +70,7 @@ def container_rules(fmu_dir, auto_input: bool):
     """The rules of paper-position.ssd for fmucontainer: ``[rule, from_fmu, from_port, to_fmu, to_port]``."""
     from fmpy import read_model_description
 
-    from orchestrator.ssp import read_system
+    from orchestrator.system import read_system
 
     spec = read_system(SCENARIOS / "paper-position.ssd")
     fmu = {n: Path(c.source).name for n, c in spec.components.items()}

@@ -14,7 +14,8 @@ import numpy as np
 import pytest
 
 from orchestrator import interop
-from orchestrator.run import pack, prepare, run_system
+from orchestrator.run import run_system
+from orchestrator.system import load_system, pack
 
 
 def _missing(tool):
@@ -59,9 +60,9 @@ class Case:
     def __init__(self, name, stop, fmu_dir, root):
         self.name, self.stop = name, stop
         self.ssp = pack(name, root / f"{name}.ssp", str(fmu_dir), log=lambda m: None)
-        spec, mds, _ = prepare(self.ssp, fmu_dir=str(fmu_dir), log=lambda m: None)
-        spec.cleanup()
-        self.step = spec.step
+        with load_system(self.ssp, fmu_dir=str(fmu_dir), log=lambda m: None) as system:
+            mds = system.model_descriptions
+            self.step = system.spec.step
         self.variables = interop.real_outputs(mds)
         self.feedthrough = interop.feedthrough_outputs(mds)
         self.ours = {}

@@ -83,7 +83,7 @@ def test_gauss_seidel_and_jacobi_converge_to_the_monolithic_result(name, fmu_dir
 
 def test_multirate_controller_holds_its_command(fmu_dir, tmp_path):
     """The controller stepping every 4th macro step equals a single-rate run with a 4x longer controller step."""
-    from orchestrator.ssp import read_system, write_ssd
+    from orchestrator.system import read_system, write_ssd
     from orchestrator.scenarios import ssd_path
 
     spec = read_system(ssd_path("paper-attitude-thrusters"))

@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 
 from models.plant import PlantParams
-from orchestrator.fmu import FMUInstance
+from orchestrator.engine import FMUInstance
 from orchestrator.run import run_system
 from tests.models.test_relative_truth import inertial_truth, table1
 

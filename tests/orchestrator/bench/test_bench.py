@@ -1,5 +1,5 @@
 """Smoke tests of the bench (tiny sizes, no timing assertions). (The master's loops against each other, on the
-bench's trivial FMUs: tests/orchestrator/test_master.py.)"""
+bench's trivial FMUs: tests/orchestrator/engine/test_execution.py.)"""
 
 import json
 
@@ -8,22 +8,21 @@ import pytest
 from orchestrator.bench import endtoend, growth, master_overhead, report, runner
 from orchestrator.bench.master_overhead import PEERS, fmpy_wrapper_pair, ours_pair, raw_pair
 from orchestrator.bench.trivial import build_trivial, pair_ssd
-from orchestrator.run import prepare
+from orchestrator.system import load_system
 
 
 @pytest.fixture(scope="module")
 def trivial(tmp_path_factory):
     d = tmp_path_factory.mktemp("trivial")
     fmus = build_trivial(d)
-    spec, mds, _ = prepare(pair_ssd(d / "pair.ssd", fmus))
-    yield fmus, spec, mds, d
-    spec.cleanup()
+    with load_system(pair_ssd(d / "pair.ssd", fmus)) as system:
+        yield fmus, system, d
 
 
 def test_trivial_fmus_are_valid_and_rebuilt_only_when_changed(trivial):
     from fmpy.validation import validate_fmu
 
-    fmus, _, _, d = trivial
+    fmus, _, d = trivial
     for path in fmus.values():
         assert validate_fmu(path) == []
     mtimes = {n: (d / f"{n}.fmu").stat().st_mtime_ns for n in fmus}
@@ -34,8 +33,8 @@ def test_trivial_fmus_are_valid_and_rebuilt_only_when_changed(trivial):
 @pytest.mark.parametrize("algorithm", ["gauss-seidel", "jacobi"])
 def test_raw_ctypes_floor_and_fmpy_loop_give_the_masters_numbers(trivial, algorithm):
     """The floor computes what the master computes: the same outputs, bit for bit, after 300 steps."""
-    fmus, spec, mds, _ = trivial
-    _, x, y = ours_pair(spec, mds, 300, algorithm)
+    fmus, system, _ = trivial
+    _, x, y = ours_pair(system, 300, algorithm)
     assert 0.0 < x < 1.0 and 0.0 < y < 1.0  # the pair integrates x' = 1 - x from 0
     if algorithm == "gauss-seidel":
         assert y == 1.0 - x  # consistent values at the last point
@@ -43,7 +42,7 @@ def test_raw_ctypes_floor_and_fmpy_loop_give_the_masters_numbers(trivial, algori
     assert raw_pair(fmus, 300, algorithm, argtypes=True)[1:] == (x, y)
     if algorithm == "gauss-seidel":
         assert fmpy_wrapper_pair(fmus, 300)[1:] == (x, y)
-        _, xr, yr = ours_pair(spec, mds, 300, algorithm, record=True)
+        _, xr, yr = ours_pair(system, 300, algorithm, record=True)
         assert (xr, yr) == (x, y)
 
 

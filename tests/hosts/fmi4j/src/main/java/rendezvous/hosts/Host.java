@@ -29,7 +29,7 @@ import no.ntnu.ihb.fmi4j.importer.fmi2.Fmu;
  * </pre>
  *
  * {@code plant}: one FMU alone, zero inputs, N steps of H; every output recorded at every
- * communication point. {@code system}: an SSP system run exactly as orchestrator/master.py's general
+ * communication point. {@code system}: an SSP system run exactly as orchestrator/engine/execution.py's fmpy
  * Gauss-Seidel loop does it, call for call: instantiate every component (SSD order); per component
  * fmi2SetupExperiment(start, stop) then its parameter bindings (one set call per type); every
  * fmi2EnterInitializationMode; the connected values propagated in execution order until they settle;
@@ -78,7 +78,7 @@ public final class Host {
         }
     }
 
-    /** Values passed from one source component to one destination component (as master.py's _Link). */
+    /** Values passed from one source component to one destination component (as the engine's Link). */
     static final class Link {
         final String src, dst, type;
         final List<Long> srcVr = new ArrayList<>(), dstVr = new ArrayList<>();
@@ -151,7 +151,7 @@ public final class Host {
     }
 
     static void setParameters(Instance in, List<String[]> nameValues) throws FmuCallError {
-        // one set call per type, types in the order they first appear (master.py FMUInstance.set)
+        // one set call per type, types in the order they first appear (orchestrator/engine/instance.py FMUInstance.set)
         Map<String, List<String[]>> groups = new LinkedHashMap<>();
         for (String[] nv : nameValues) {
             ModelDescription.Variable v = in.md.variable(nv[0]);
@@ -197,7 +197,7 @@ public final class Host {
         throw new IllegalArgumentException(s + " is not a Boolean");
     }
 
-    /** One read of a source's values and one write of them into the destination (master.py _transfer). */
+    /** One read of a source's values and one write of them into the destination (orchestrator/engine/execution.py _transfer). */
     static double[] transfer(Map<String, Instance> inst, Link lk) throws FmuCallError {
         guard(lk.src + " -> " + lk.dst);
         Instance a = inst.get(lk.src), b = inst.get(lk.dst);
@@ -321,7 +321,7 @@ public final class Host {
     }
 
     // ------------------------------------------------------------------------------------------------
-    // The Gauss-Seidel order (master.py execution_order)
+    // The Gauss-Seidel order (orchestrator/engine/algorithms.py execution_order)
     // ------------------------------------------------------------------------------------------------
     static List<String> executionOrder(Ssd ssd, Map<String, Instance> inst) {
         List<String> names = new ArrayList<>(ssd.components.keySet());
@@ -435,7 +435,7 @@ public final class Host {
             byDst.get(lk.dst).add(lk);
         }
 
-        // initialisation (master.py Simulation._initialize)
+        // initialisation (orchestrator/engine/execution.py Execution._initialize)
         time = t0;
         for (Ssd.Component c : ssd.components.values()) {
             Instance in = instances.get(c.name);
@@ -471,7 +471,7 @@ public final class Host {
         }
         for (Instance in : instances.values()) check(in, "fmi2ExitInitializationMode", in.slave.exitInitializationMode());
 
-        // the loop (master.py Simulation._loop_general, gauss-seidel)
+        // the loop (orchestrator/engine/execution.py Execution._loop with fmpy calls, gauss-seidel)
         Recorder rec = new Recorder(instances, new File(req(opt, "--out")));
         int k = 0;
         try {

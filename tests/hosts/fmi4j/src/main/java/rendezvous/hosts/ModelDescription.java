@@ -20,7 +20,7 @@ import org.w3c.dom.NodeList;
 /**
  * The parts of an FMI 2.0 modelDescription.xml this host needs, read straight from the .fmu (a zip):
  * every variable's name, value reference, causality and type, in document order, and each output's
- * declared dependencies (for the Gauss-Seidel order, as orchestrator/master.py's execution_order).
+ * declared dependencies (for the Gauss-Seidel order, as orchestrator/engine/algorithms.py's execution_order).
  */
 final class ModelDescription {
 

@@ -1,5 +1,5 @@
-"""The master: execution order, initialisation, recorder options, stop conditions; its compiled loops against
-its general loop on the bench's trivial FMUs, value for value."""
+"""The engine: execution order, initialisation, recorder options, stop conditions; its raw FMI calls against
+its calls through fmpy on the bench's trivial FMUs, value for value."""
 
 import numpy as np
 import pytest
@@ -9,11 +9,12 @@ from models import paper
 from models.constants import MU_EARTH
 from models.plant import PlantParams
 from models.sdre import SDREPositionController
-from orchestrator.master import Observer, Recorder, Simulation, execution_order
-from orchestrator.run import prepare, resolve_sources, run_system
+from orchestrator.engine import Execution, Observer, Recorder, execution_order
+from orchestrator.engine.algorithms import AlgebraicLoopError
+from orchestrator.run import run_system
 from orchestrator.scenarios import ssd_path
-from orchestrator.ssp import ConnectionSpec, SystemSpecError, read_system, write_ssd
-from orchestrator.validate import validate
+from orchestrator.system import (ConnectionSpec, SystemSpecError, load_system, read_system, resolve_sources,
+                                 validate, write_ssd)
 
 
 def spec_for(name, fmu_dir):
@@ -24,17 +25,17 @@ def spec_for(name, fmu_dir):
 
 def test_gauss_seidel_order_follows_the_feedthrough_graph(fmu_dir):
     spec = spec_for("paper-position", fmu_dir)
-    mds = validate(spec)
+    mds = validate(spec).model_descriptions
     # the plant's outputs depend on its state only; the controller's and the actuator's on their inputs
     assert execution_order(spec, mds) == ["controller", "actuator", "plant"]
 
 
 def test_algebraic_loop_is_reported(fmu_dir):
     spec = spec_for("paper-position", fmu_dir)
-    mds = validate(spec)
+    mds = validate(spec).model_descriptions
     # a feedthrough cycle: controller.tau -> actuator.tau_cmd and actuator.tau -> controller
     spec.connections.append(ConnectionSpec("actuator", "tau[1]", "controller", "omegadot_T"))
-    with pytest.raises(SystemSpecError, match="algebraic loop.*controller.*actuator"):
+    with pytest.raises(AlgebraicLoopError, match="algebraic loop.*controller.*actuator"):
         execution_order(spec, mds)
 
 
@@ -84,9 +85,8 @@ def test_docked_stop_condition(fmu_dir, tmp_path):
 def trivial(tmp_path_factory):
     d = tmp_path_factory.mktemp("trivial")
     fmus = build_trivial(d)
-    spec, mds, _ = prepare(pair_ssd(d / "pair.ssd", fmus))
-    yield fmus, spec, mds, d
-    spec.cleanup()
+    with load_system(pair_ssd(d / "pair.ssd", fmus)) as system:
+        yield fmus, system, d
 
 
 def _system(path, fmus, m_int, m_gain):
@@ -97,18 +97,24 @@ def _system(path, fmus, m_int, m_gain):
                   (f"gain{i}", fmus["BenchGain"], {}, m_gain)]
         conns += [(f"int{i}", "x", f"gain{i}", "u"), (f"gain{i}", "y", f"int{i}", "u")]
     write_ssd(path, "rates", comps, conns, "", 0.0, 1.0, STEP)
-    spec, mds, _ = prepare(path)
-    for c in spec.connections:
+    system = load_system(path, work_dir=str(path.parent))
+    for c in system.connections:
         if c.start_element == "gain1":
             c.factor, c.offset = 0.7, 0.1
-    return spec, mds
+    return system
 
 
-def _run(spec, mds, algorithm, compiled, observers=(), overrides=None, stop=0.06):
-    sim = Simulation(spec, mds, STEP, stop, algorithm, overrides, list(observers))
+def _run(system, algorithm, compiled, observers=(), sets=(), stop=0.06):
+    """One run, with raw FMI calls (``compiled``) or through fmpy; ``sets`` as ``--set`` texts."""
+    own = load_system(system.file, sets) if sets else None
+    sim = Execution(own or system, STEP, stop, algorithm, list(observers))
     if not compiled:
-        sim._compilable = lambda: False
-    res = sim.run()
+        sim._raw_possible = lambda: False
+    try:
+        res = sim.run()
+    finally:
+        if own:
+            own.close()
     assert sim.loop == ("compiled" if compiled else "general")
     return res.status, res.steps, res.end_time, res.error
 
@@ -132,11 +138,11 @@ def test_compiled_loop_without_observers_computes_what_the_general_loop_computes
                                                                                  rates):
     """No observer to call per step (the compiled loop's fast path) against the general loop: bit for bit."""
     fmus = trivial[0]
-    spec, mds = _system(tmp_path / "rates.ssd", fmus, *rates)
+    system = _system(tmp_path / "rates.ssd", fmus, *rates)
     out = []
     for compiled in (True, False):
         last = _Last()
-        status = _run(spec, mds, algorithm, compiled, [last], stop=0.3)
+        status = _run(system, algorithm, compiled, [last], stop=0.3)
         out.append((status, last.values))
     assert out[0][0] == ("completed", 300, pytest.approx(0.3), None)
     assert out[0] == out[1]
@@ -146,11 +152,11 @@ def test_compiled_loop_without_observers_computes_what_the_general_loop_computes
 @pytest.mark.parametrize("rates", [(1, 1), (1, 2), (3, 2)])
 def test_compiled_loop_records_what_the_general_loop_records(trivial, tmp_path, algorithm, rates):
     fmus = trivial[0]
-    spec, mds = _system(tmp_path / "rates.ssd", fmus, *rates)
+    system = _system(tmp_path / "rates.ssd", fmus, *rates)
     out = []
     for compiled in (True, False):
         rec = Recorder(str(tmp_path / f"{compiled}.csv"))
-        out.append((_run(spec, mds, algorithm, compiled, [rec]), rec.rows))
+        out.append((_run(system, algorithm, compiled, [rec]), rec.rows))
     assert out[0][0] == ("completed", 60, pytest.approx(0.06), None)
     assert out[0] == out[1]
     assert (tmp_path / "True.csv").read_bytes() == (tmp_path / "False.csv").read_bytes()
@@ -160,8 +166,8 @@ def test_compiled_loop_records_what_the_general_loop_records(trivial, tmp_path, 
 @pytest.mark.parametrize("component,parameter", [("integrator", "fail_step_at"), ("gain", "fail_step_at"),
                                                  ("integrator", "fail_get_at"), ("gain", "fail_get_at")])
 def test_compiled_loop_fails_as_the_general_loop_fails(trivial, algorithm, component, parameter):
-    _, spec, mds, _ = trivial
-    results = [_run(spec, mds, algorithm, compiled, obs, {component: {parameter: "0.005"}}, 0.01)
+    _, system, _ = trivial
+    results = [_run(system, algorithm, compiled, obs, [f"{component}.{parameter}=0.005"], 0.01)
                for compiled in (True, False) for obs in ([], [Recorder()])]
     status, _, end, error = results[0]
     assert status == "failed" and "t = 0.005" in error and end <= 0.005

@@ -4,7 +4,8 @@ import zipfile
 
 import numpy as np
 
-from orchestrator.run import pack, run_system
+from orchestrator.run import run_system
+from orchestrator.system import pack
 
 
 def test_packed_ssp_runs_like_the_scenario(fmu_dir, tmp_path):

@@ -14,12 +14,11 @@ from hypothesis import strategies as st
 
 from models.components import COMPONENTS
 from models.errors import ParameterError, RiccatiError
-from orchestrator.ssp import SystemSpecError, read_system
-from orchestrator.validate import parse_binding
+from orchestrator.system import SystemSpecError, parse_binding, read_system
 
 from pathlib import Path
 
-SCENARIOS = Path(__file__).resolve().parents[2] / "orchestrator" / "scenarios"
+SCENARIOS = Path(__file__).resolve().parents[3] / "orchestrator" / "scenarios"
 SSD = (SCENARIOS / "paper-attitude-hr12.ssd").read_text()
 
 PROPS = settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
@@ -63,7 +62,8 @@ def test_any_attribute_value_is_read_or_reported(tmp_path, attr, which, text):
 @given(st.text(max_size=30))
 def test_parse_binding_gives_three_parts_or_a_clear_error(text):
     try:
-        c, v, val = parse_binding(text)
+        s = parse_binding(text)
+        c, v, val = s.component, s.variable, s.text
     except ValueError as exc:
         assert "COMPONENT.VARIABLE=VALUE" in str(exc)
         return

@@ -119,3 +119,21 @@ def attitude_plots(t, s, outdir, prefix="", wheels=True) -> list[str]:
         _lines(ax, t, s["h_w"], ["h_x", "h_y", "h_z"], "momentum [N.m.s]", "Wheel angular momentum (chaser frame)")
         save(fig, "wheel_momentum.png")
     return files
+
+
+def run_plots(columns: dict, loops, out_dir, prefix="") -> list[str]:
+    """The plots of a recorded run (:func:`position_plots` and/or :func:`attitude_plots`, for the loops it
+    closed and whose signals were recorded); returns the files written."""
+    from .signals import closes, signals
+
+    s = signals(columns)
+    t = columns["time"]
+    files = []
+    if closes("position", loops, s) and all(s[k] is not None for k in ("r", "v", "F", "rC_eci", "rT_eci")):
+        files += position_plots(t, s, out_dir, prefix)
+    if closes("attitude", loops, s) and all(s[k] is not None for k in ("q", "w", "tau")):
+        wheels = s["h_w"] is not None and bool(np.any(s["h_w"]))
+        if s["h_w"] is None:
+            s["h_w"] = np.zeros((len(t), 3))
+        files += attitude_plots(t, s, out_dir, prefix, wheels=wheels)
+    return files

@@ -1,5 +1,6 @@
-"""Systems as data, in process: reading/writing SSP (orchestrator.ssp) and validating against the FMUs
-(orchestrator.validate), with every problem named and reported together."""
+"""Systems as data, in process: reading/writing SSP (orchestrator.system.ssd), validating against the FMUs
+(orchestrator.system.validation) and typing the values (orchestrator.system.parameters), with every problem
+named and reported together."""
 
 import os
 import shutil
@@ -10,10 +11,18 @@ from pathlib import Path
 import pytest
 
 from fmus.build import build_all
-from orchestrator.run import resolve_sources, run_system
+from orchestrator.run import run_system
 from orchestrator.scenarios import CONNECTIONS, SCENARIOS, ssd_path
-from orchestrator.ssp import Parameter, SystemSpecError, read_system, write_ssd
-from orchestrator.validate import convert, parse_binding, replace_component, validate
+from orchestrator.system import (Parameter, Setting, SystemSpecError, convert, parse_binding, read_system,
+                                 replace_component, resolve_sources, write_ssd)
+from orchestrator.system import validate as validate_system
+
+
+def validate(spec, overrides=None):
+    """The model descriptions :func:`orchestrator.system.validate` finds; ``overrides``:
+    ``{component: {variable: text}}`` given as ``--set`` values."""
+    sets = [Setting(c, v, t) for c, vals in (overrides or {}).items() for v, t in vals.items()]
+    return validate_system(spec, sets).model_descriptions
 
 NS_SSD = "http://ssp-standard.org/SSP1/SystemStructureDescription"
 OURS = ("RelativeMotionPlant", "SDREController", "ThrusterActuator")
@@ -813,7 +822,7 @@ def test_replace_by_an_unreadable_fmu(thrusters, tmp_path, kind):
     ("controller.wheels=true", ("controller", "wheels", "true")),
 ])
 def test_parse_binding_good(text, expected):
-    assert parse_binding(text) == expected
+    assert parse_binding(text) == Setting(*expected)
 
 
 @pytest.mark.parametrize("text", ["noequals", "plant=1", "=1", ".x=1", "plant.=1", "plant.x=", "plant.x=   ",

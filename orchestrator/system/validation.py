@@ -1,71 +1,29 @@
 """Validating a system against its FMUs' model descriptions, before any step.
 
-Every problem is collected and reported together (:class:`~orchestrator.ssp.SystemSpecError`),
+Every problem is collected and reported together (:class:`~orchestrator.system.spec.SystemSpecError`),
 one line each, naming the file, the component, the variable and the value.
 
 FMI 2.0 and FMI 3.0 co-simulation FMUs are accepted. Types are compared as
-FMI 2.0 / SSP types (:func:`orchestrator.fmu.base_type`): an FMI 3.0
+FMI 2.0 / SSP types (:func:`orchestrator.engine.instance.base_type`): an FMI 3.0
 ``Float64`` is a ``Real``, an ``Int32`` an ``Integer``, so FMI 2.0 and 3.0
 FMUs connect to each other and take the same SSP parameter bindings.
 """
 
 from __future__ import annotations
 
-import math
 import zipfile
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from fmpy import read_model_description
 
-from .fmu import base_type
-from .ssp import ComponentSpec, Parameter, SystemSpec, SystemSpecError
-
-#: Bits of the FMI 3.0 integer types (negative: unsigned), whose values are range-checked.
-_INT_RANGE = {"Int8": 8, "Int16": 16, "Int32": 32, "Int64": 64, "UInt8": -8, "UInt16": -16,
-              "UInt32": -32, "UInt64": -64}
+from ..engine.instance import base_type
+from .parameters import ParameterValue, Setting, convert
+from .spec import ComponentSpec, SystemSpec, SystemSpecError
 #: The types the master exchanges over connections (as FMI 2.0 / SSP types).
 _CONNECTABLE = ("Real", "Integer", "Enumeration", "Boolean", "String")
-
-
-def convert(var, text, where):
-    """Convert a binding's or a ``--set`` value (text) to the FMU variable's type; raise ValueError.
-
-    FMI 3.0 types convert as their FMI 2.0 counterparts (``Float64`` as ``Real``, ``Int32`` as
-    ``Integer``); integers are checked against the range of their FMI type.
-    """
-    t = base_type(var.type)
-    s = str(text).strip()
-    if t == "Real":
-        try:
-            v = float(s)
-        except ValueError:
-            raise ValueError(f"{where}: {s!r} is not a number (Real expected)") from None
-        if not math.isfinite(v):
-            raise ValueError(f"{where}: {s!r} is not a finite number")
-        return v
-    if t in ("Integer", "Enumeration"):
-        try:
-            f = float(s)
-        except ValueError:
-            raise ValueError(f"{where}: {s!r} is not an integer") from None
-        if not f.is_integer():
-            raise ValueError(f"{where}: {s!r} is not an integer")
-        bits = _INT_RANGE.get(var.type)
-        if bits is not None:
-            lo, hi = (-(2 ** (bits - 1)), 2 ** (bits - 1) - 1) if bits > 0 else (0, 2 ** -bits - 1)
-            if not lo <= int(f) <= hi:
-                raise ValueError(f"{where}: {s!r} is out of the range of {var.type} ({lo} to {hi})")
-        return int(f)
-    if t == "Boolean":
-        low = s.lower()
-        if low in ("true", "1"):
-            return True
-        if low in ("false", "0"):
-            return False
-        raise ValueError(f"{where}: {s!r} is not a Boolean (true/false)")
-    return s
 
 
 def load_model_descriptions(spec: SystemSpec, problems: list) -> dict:
@@ -95,13 +53,30 @@ def load_model_descriptions(spec: SystemSpec, problems: list) -> dict:
     return mds
 
 
-def validate(spec: SystemSpec, overrides: dict | None = None) -> dict:
-    """Check the system against its FMUs; return ``{component: ModelDescription}``.
+@dataclass
+class Validation:
+    """What :func:`validate` found valid.
+
+    Attributes
+    ----------
+    model_descriptions : dict
+        ``{component: fmpy ModelDescription}``.
+    values : dict
+        ``{component: {variable: ParameterValue}}``: the SSP bindings, then the ``--set`` values (which
+        replace a binding of the same variable), each converted once to its variable's type.
+    """
+
+    model_descriptions: dict
+    values: dict
+
+
+def validate(spec: SystemSpec, settings=()) -> Validation:
+    """Check the system against its FMUs, and convert every binding and ``--set`` value to its type.
 
     Parameters
     ----------
-    overrides : dict, optional
-        ``{component: {variable: text}}`` from ``--set``.
+    settings : sequence of Setting, optional
+        The ``--set`` values (:func:`~orchestrator.system.parameters.parse_binding`).
 
     Raises
     ------
@@ -111,6 +86,7 @@ def validate(spec: SystemSpec, overrides: dict | None = None) -> dict:
     problems = []
     mds = load_model_descriptions(spec, problems)
     vars_ = {n: {v.name: v for v in md.modelVariables} for n, md in mds.items()}
+    values = {n: {} for n in spec.components}
     f = spec.file
     for name, comp in spec.components.items():
         if name not in vars_:
@@ -131,28 +107,31 @@ def validate(spec: SystemSpec, overrides: dict | None = None) -> dict:
             if par.unit and v.unit and par.unit != v.unit:
                 problems.append(f"{where}: unit {par.unit!r} does not match the FMU's {v.unit!r}")
             try:
-                convert(v, par.value, where)
+                values[name][pname] = ParameterValue(name, pname, convert(v, par.value, where), par.type,
+                                                     par.origin or f)
             except ValueError as exc:
                 problems.append(str(exc))
-    for cname, vals in (overrides or {}).items():
+    set_names = set()
+    for s in settings:
+        cname, vname = s.component, s.variable
         if cname not in spec.components:
             problems.append(f"--set: no component {cname!r} (components: {', '.join(spec.components)})")
             continue
         if cname not in vars_:
             continue
-        for vname, text in vals.items():
-            where = f"--set {cname}.{vname}={text}"
-            v = vars_[cname].get(vname)
-            if v is None:
-                problems.append(f"{where}: component {cname!r} has no variable {vname!r}")
-                continue
-            if v.causality not in ("parameter", "input"):
-                problems.append(f"{where}: {vname!r} is an {v.causality}; only parameters and inputs can be set")
-                continue
-            try:
-                convert(v, text, where)
-            except ValueError as exc:
-                problems.append(str(exc))
+        v = vars_[cname].get(vname)
+        if v is None:
+            problems.append(f"{s.where}: component {cname!r} has no variable {vname!r}")
+            continue
+        if v.causality not in ("parameter", "input"):
+            problems.append(f"{s.where}: {vname!r} is an {v.causality}; only parameters and inputs can be set")
+            continue
+        try:
+            values[cname][vname] = ParameterValue(cname, vname, convert(v, s.text, s.where), base_type(v.type),
+                                                  "--set")
+            set_names.add((cname, vname))
+        except ValueError as exc:
+            problems.append(str(exc))
     fed = {}
     for c in spec.connections:
         where = f"{f}: connection {c}"
@@ -189,11 +168,11 @@ def validate(spec: SystemSpec, overrides: dict | None = None) -> dict:
     for name, vs in vars_.items():
         for v in vs.values():
             if v.causality == "input" and (name, v.name) not in fed and v.start is None and \
-                    v.name not in (overrides or {}).get(name, {}):
+                    (name, v.name) not in set_names:
                 problems.append(f"{f}: component {name!r}: input {v.name!r} is not connected and has no start value")
     if problems:
         raise SystemSpecError(problems)
-    return mds
+    return Validation(mds, values)
 
 
 def replace_component(spec: SystemSpec, name: str, source: str, warn, label=None) -> list[str]:
@@ -230,39 +209,37 @@ def replace_component(spec: SystemSpec, name: str, source: str, warn, label=None
     return problems
 
 
-def check_parameters(spec: SystemSpec, mds: dict, overrides: dict | None = None) -> list[str]:
+def check_parameters(spec: SystemSpec, mds: dict, values: dict) -> list[str]:
     """This project's own parameter checks, in this process, before any FMU is instantiated.
 
     For every component whose FMU is one of this project's (its model name is
     in :data:`models.components.COMPONENTS` and it declares exactly that
     component's variables), the component is built here with the system's
-    bindings and ``--set`` values, as the FMU would build it on leaving
-    initialisation mode. Returns one problem per component that rejects its
-    parameters (naming the parameter and the value), so that all of them are
-    reported together and nothing is run. Other FMUs check their own
-    parameters when they are initialised.
+    typed values (``{component: {variable: ParameterValue}}``, bindings and
+    ``--set``), as the FMU would build it on leaving initialisation mode.
+    Returns one problem per component that rejects its parameters (naming the
+    parameter and the value), so that all of them are reported together and
+    nothing is run. Other FMUs check their own parameters when they are
+    initialised.
     """
     from models.components import COMPONENTS
     from models.errors import ParameterError
 
     problems = []
-    overrides = overrides or {}
-    for name, comp in spec.components.items():
+    for name in spec.components:
         md = mds.get(name)
         cls = COMPONENTS.get(getattr(md, "modelName", None))
         if cls is None:
             continue
         elements = {e: (v, i) for v in cls.VARIABLES for i, e in enumerate(v.element_names())}
-        vs = {v.name: v for v in md.modelVariables}
-        if set(vs) - {"time"} != set(elements):
+        vs = {v.name for v in md.modelVariables}
+        if vs - {"time"} != set(elements):
             continue  # same name, other variables: not our build of it
         c = cls()
-        values = {k: p.value for k, p in comp.parameters.items()}
-        values.update(overrides.get(name, {}))
         try:
-            for elem, text in values.items():
+            for elem, pv in values.get(name, {}).items():
                 var, i = elements[elem]
-                x = convert(vs[elem], text, f"{name}.{elem}")
+                x = pv.value
                 if var.shape:
                     a = np.array(c.values[var.name], dtype=float if var.type == "Real" else object)
                     a.reshape(-1)[i] = x
@@ -277,17 +254,4 @@ def check_parameters(spec: SystemSpec, mds: dict, overrides: dict | None = None)
     return problems
 
 
-def parse_binding(text: str) -> tuple[str, str, str]:
-    """``"comp.var[1]=value"`` -> ``(comp, var[1], value)``; raise ValueError naming the problem."""
-    if "=" not in text:
-        raise ValueError(f"--set {text!r}: expected COMPONENT.VARIABLE=VALUE")
-    lhs, value = text.split("=", 1)
-    if "." not in lhs:
-        raise ValueError(f"--set {text!r}: expected COMPONENT.VARIABLE=VALUE (no '.' in {lhs!r})")
-    comp, var = lhs.split(".", 1)
-    if not comp or not var or not value.strip():
-        raise ValueError(f"--set {text!r}: expected COMPONENT.VARIABLE=VALUE")
-    return comp.strip(), var.strip(), value.strip()
-
-
-__all__ = ["validate", "convert", "replace_component", "parse_binding", "Parameter"]
+__all__ = ["Validation", "check_parameters", "load_model_descriptions", "replace_component", "validate"]

@@ -1,0 +1,433 @@
+"""The execution of a co-simulation: instantiate, initialise, step on an integer counter, terminate, free.
+
+Structure (after libcosim): the *system* (:class:`orchestrator.system.System`,
+validated before any step), the *algorithm* (:mod:`.algorithms`: which FMI
+calls make a macro step, as events), the *execution* (:class:`Execution`:
+initialise, the step loop, terminate and free in ``finally``), *observers*
+that only observe (:mod:`.observers`) and *stop conditions* (:mod:`.stop`).
+
+FMI 2.0 and FMI 3.0 co-simulation FMUs can be mixed: every FMI call goes
+through the version-neutral methods of :class:`.instance.FMUInstance` (FMI 3.0
+``Float64`` values are FMI 2.0 ``Real`` ones). An FMI 3.0 FMU that sets
+``terminateSimulation`` in a step ends the run (status ``stopped``).
+
+How the events become calls. Before the first step, each macro step's
+events are turned into a flat list of calls, ``() -> status``:
+
+``raw`` (FMI 2.0 systems whose connections are Real, Integer, Enumeration
+or Boolean)
+    raw FMI calls bound to preallocated ctypes arrays
+    (:meth:`.instance.FMUInstance.raw_get` and friends): value-reference
+    arrays and value buffers are made once, a value read from a component is
+    written to its destinations from the same buffer (no copy, no Python
+    list), and reads of one source and type are merged into one call while
+    its outputs cannot change (no input set, no step in between);
+``fmpy`` (any other system: FMI 3.0, String connections, ...)
+    the same events through fmpy's bindings, one call each.
+
+Both give the same state at every step, the same exchanged and recorded
+values, and the same errors for a failing call (a test runs both and
+compares them bit for bit). ``Execution.loop`` says which ran.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import math
+import time as _time
+from dataclasses import dataclass, field
+
+from fmpy.fmi1 import FMICallException
+
+from ..system.spec import SystemSpecError
+from .algorithms import ALGORITHMS, AlgebraicLoopError, execution_order
+from .instance import RAW_CTYPES, FMUCallError, FMUInstance
+from .links import Affine, Read, ReadGroup, Step, Transfer, Write, make_links
+from .observers import observes
+
+
+@dataclass
+class RunResult:
+    status: str  # "completed", "stopped", "failed", "interrupted"
+    steps: int
+    end_time: float
+    wall_time_s: float
+    error: str | None = None
+    order: list = field(default_factory=list)
+
+
+@dataclass(frozen=True)
+class _CallInfo:
+    """What a call of the plan is, for the error its failure gives."""
+
+    kind: str  # "read", "write" or "step"
+    name: str  # the FMI function, or the component for a step
+    link: object
+    transfer: bool  # a Transfer's read or write (a transfer failure), else a Jacobi read or write
+    offset: int
+
+
+class Execution:
+    """One co-simulation run of a loaded system.
+
+    Parameters
+    ----------
+    system : orchestrator.system.System
+        The loaded, validated system (its FMUs, its typed parameter values).
+    step, stop_time : float, optional
+        Communication step and stop time [s]; default the system's.
+    algorithm : {"gauss-seidel", "jacobi"}, optional
+        Default the system's, else Gauss-Seidel.
+    observers : list of Observer
+    stop_conditions : list of StopCondition
+    logging_on : bool
+        FMU debug logging (their log lines go into error messages).
+
+    Raises
+    ------
+    SystemSpecError
+        No step or stop time, a stop time not after the start, a step that does
+        not divide the run, a rate multiple that does not divide the macro
+        steps, an unknown algorithm, an algebraic loop for Gauss-Seidel.
+
+    Attributes
+    ----------
+    loop : str
+        After :meth:`run`: how the events were called, ``"compiled"`` (raw FMI
+        calls) or ``"general"`` (fmpy's bindings).
+    """
+
+    #: Largest least common multiple of the rate multiples for which every macro step's calls are made before
+    #: the first step (one list per residue); above it, per pattern of due components, when first needed.
+    MAX_PERIOD = 4096
+
+    def __init__(self, system, step=None, stop_time=None, algorithm=None, observers=(), stop_conditions=(),
+                 logging_on=False):
+        from ..timegrid import number_of_steps
+
+        spec = system.spec
+        self.system, self.spec, self.mds = system, spec, system.model_descriptions
+        H = step if step is not None else spec.step
+        T = stop_time if stop_time is not None else spec.stop_time
+        if H is None:
+            raise SystemSpecError([f"{spec.file}: no communication step: give --step"])
+        if T is None:
+            raise SystemSpecError([f"{spec.file}: no stop time: give --stop-time"])
+        self.t0 = float(spec.start_time or 0.0)
+        if not T > self.t0:
+            what = f"--stop-time {T!r}" if stop_time is not None else f"stop time {T!r}"
+            raise SystemSpecError([f"{spec.file}: {what} s is not after the start time {self.t0!r} s"])
+        name = algorithm or spec.algorithm or "gauss-seidel"
+        if name not in ALGORITHMS:
+            raise SystemSpecError([f"algorithm {name!r}: use one of {', '.join(ALGORITHMS)}"])
+        self.step_size = float(H)
+        self.stop_time = float(T)
+        try:
+            self.n_steps = number_of_steps(self.stop_time - self.t0, self.step_size)
+        except Exception as exc:
+            raise SystemSpecError([f"{spec.file}: {exc}"]) from None
+        self.multiples = {n: c.step_multiple for n, c in spec.components.items()}
+        for n, m in self.multiples.items():
+            if self.n_steps % m:
+                raise SystemSpecError([f"{spec.file}: component {n!r}: rate multiple {m} does not "
+                                       f"divide the {self.n_steps} macro steps"])
+        try:
+            order = execution_order(spec, self.mds) if name == "gauss-seidel" else list(spec.components)
+        except AlgebraicLoopError as exc:
+            raise SystemSpecError([f"{spec.file}: {exc}: Gauss-Seidel needs an order; use --algorithm jacobi"]) \
+                from None
+        self.links = make_links(spec, self.mds)
+        self.algorithm = ALGORITHMS[name](order, self.multiples, self.links)
+        self.order = self.algorithm.order
+        self.observers = list(observers)
+        self.stop_conditions = list(stop_conditions)
+        self.logging_on = logging_on
+        self.instances: dict[str, FMUInstance] = {}
+        self.last_step = False
+        self.time = self.t0
+        self.terminated_by = None  # the first component that asked to end the run (FMI 3.0 terminateSimulation)
+        self.loop = None
+
+    # -- set-up ------------------------------------------------------------------
+    def _initialize(self):
+        for name, comp in self.spec.components.items():
+            self.instances[name] = FMUInstance(comp.source, name, logging_on=self.logging_on,
+                                               unzipdir=self.system.unzipdir(name))
+        for name, inst in self.instances.items():
+            inst.setup_experiment(self.t0, self.stop_time)
+            values = self.system.values.get(name)
+            if values:
+                inst.set({k: pv.value for k, pv in values.items()})
+        for inst in self.instances.values():
+            inst.enter_initialization_mode()
+        # propagate connected values until they settle (outputs are computed in initialisation mode)
+        links = [lk for n in self.order for lk in self.links[n]]
+        last = {}
+        for _ in range(len(self.instances) + 2):
+            changed = False
+            for lk in links:
+                self._transfer(lk)
+                src = self.instances[lk.src]
+                vals = tuple(src.get_values(lk.typ, lk.src_vr)) if lk.real else None
+                if vals is not None and last.get(id(lk)) != vals:
+                    last[id(lk)] = vals
+                    changed = True
+            if not changed:
+                break
+        for inst in self.instances.values():
+            inst.exit_initialization_mode()
+
+    def _transfer(self, lk):
+        try:
+            vals = self.instances[lk.src].get_values(lk.typ, lk.src_vr)
+            self.instances[lk.dst].set_values(lk.dst_typ, lk.dst_vr, lk.transform(vals))
+        except FMICallException as exc:
+            src, dst = self.instances[lk.src], self.instances[lk.dst]
+            raise FMUCallError(f"{lk.src} -> {lk.dst}", f"{src.fmi}GetXXX/{dst.fmi}SetXXX", f"status {exc.status}",
+                               self.time, src.log[-3:] + dst.log[-3:]) from None
+
+    # -- the run ------------------------------------------------------------------
+    def run(self) -> RunResult:
+        """Initialise, step to the stop time (or a stop condition), terminate and free every FMU."""
+        wall0 = _time.perf_counter()
+        status, error = "failed", None
+        self._k = 0  # the macro step reached (RunResult.steps)
+        started = []
+        try:
+            self._initialize()
+            for ob in self.observers:
+                ob.start(self)
+                started.append(ob)
+            for sc in self.stop_conditions:
+                sc.start(self)
+            raw = self._raw_possible()
+            self.loop = "compiled" if raw else "general"
+            status, error = self._loop(raw)
+        except FMUCallError as exc:
+            status, error = "failed", str(exc)
+        except KeyboardInterrupt:
+            status, error = "interrupted", f"interrupted at t = {self.time!r}"
+        except SystemSpecError:
+            raise
+        except Exception as exc:  # noqa: BLE001 - any FMU-side failure must still free everything
+            status, error = "failed", f"at t = {self.time!r}: {type(exc).__name__}: {exc}"
+        finally:
+            for ob in started:
+                try:
+                    ob.finish(self, status)
+                except Exception:
+                    pass
+            for inst in self.instances.values():
+                inst.free()
+        return RunResult(status, self._k, self.time, _time.perf_counter() - wall0, error, list(self.order))
+
+    def _raw_possible(self) -> bool:
+        """FMI 2.0 FMUs only, raw calls possible, every connection between values of one C type."""
+        if not all(inst.raw_supported() for inst in self.instances.values()):
+            return False
+        for links in self.links.values():
+            for lk in links:
+                src, dst = self.instances[lk.src], self.instances[lk.dst]
+                if not (src.raw_supported(lk.typ) and dst.raw_supported(lk.dst_typ)
+                        and RAW_CTYPES[lk.typ] is RAW_CTYPES[lk.dst_typ]):
+                    return False
+        return True
+
+    def _loop(self, raw):
+        """The step loop: the calls of each macro step, then the observers and the stop conditions."""
+        self._tb = ctypes.c_double(self.t0)  # the time argument of every fmi2DoStep (set before each macro step)
+        self._info = {}
+        calls = self._raw_calls if raw else self._fmpy_calls
+        algo = self.algorithm
+        t0, H, n, tb = self.t0, self.step_size, self.n_steps, self._tb
+        insts = [(self.instances[c], self.multiples[c]) for c in self.order]
+        observers = [ob for ob in self.observers if observes(ob)]
+        conditions = self.stop_conditions
+        period = math.lcm(*self.multiples.values())
+        patterns = {}
+
+        def cycle_of(k):
+            key = (tuple(algo.due(k).values()), tuple(algo.due(k + 1).values()))
+            if key not in patterns:
+                patterns[key] = calls(algo.cycle(k))
+            return patterns[key]
+
+        cycles = [cycle_of(r) for r in range(period)] if period <= self.MAX_PERIOD else None
+        self._failed = False
+        self.time, self.last_step = t0, n == 0
+        self._run_calls(calls(algo.first()), 0)
+        for ob in observers:
+            ob.observe(self, 0, t0)
+        if any([sc.reached(self, 0, t0) for sc in conditions]):
+            return "stopped", None
+        for k in range(n):
+            self._k = k
+            self.time = t = t0 + k * H
+            tb.value = t
+            self._run_calls(cycles[k % period] if cycles is not None else cycle_of(k), k)
+            for inst, m in insts:
+                if k % m == 0:
+                    inst.time = t + m * H
+            self._k = k1 = k + 1
+            self.time = t = t0 + k1 * H
+            self.last_step = k1 == n
+            for ob in observers:
+                ob.observe(self, k1, t)
+            if conditions and any([sc.reached(self, k1, t) for sc in conditions]):
+                return "stopped", None
+            if self.terminated_by is not None:  # after the values at the end of that step are observed
+                return "stopped", (f"component {self.terminated_by!r} asked to end the simulation "
+                                   f"(terminateSimulation) in its step to t = {t!r}")
+        return "completed", None
+
+    def _run_calls(self, ops, k):
+        for op in ops:
+            if (st := op()):
+                self._op_failed(op, st, k)
+
+    # -- events as calls through fmpy ---------------------------------------------------------------------
+    def _fmpy_calls(self, events):
+        """Each event as one call through fmpy's bindings: ``() -> 0``; a failure raises as it happens."""
+        ops, pending, advanced = [], {}, False
+        H = self.step_size
+        for ev in events:
+            if ev.offset and not advanced:
+                ops.append(self._advance)  # what follows belongs to the values at t_k+1: fail there
+                advanced = True
+            if isinstance(ev, Step):
+                c = ev.component
+                ops.append(self._fmpy_step(c, self.multiples[c] * H))
+            elif isinstance(ev, Transfer):
+                ops.append(self._fmpy_transfer(ev.link))
+            elif isinstance(ev, Read):
+                box = pending[id(ev.link)] = []
+                ops.append(self._fmpy_read(ev.link, box))
+            else:
+                ops.append(self._fmpy_write(ev.link, pending.pop(id(ev.link))))
+        return ops
+
+    def _advance(self):
+        self._k += 1
+        self.time = self.t0 + self._k * self.step_size
+        return 0
+
+    def _fmpy_step(self, c, h):
+        inst, tb = self.instances[c], self._tb
+
+        def step():
+            if inst.do_step(tb.value, h) and self.terminated_by is None:
+                self.terminated_by = c
+            return 0
+        return step
+
+    def _fmpy_transfer(self, lk):
+        def transfer():
+            self._transfer(lk)
+            return 0
+        return transfer
+
+    def _fmpy_read(self, lk, box):
+        src = self.instances[lk.src]
+
+        def read():
+            box[:] = [src.get_values(lk.typ, lk.src_vr)]
+            return 0
+        return read
+
+    def _fmpy_write(self, lk, box):
+        dst = self.instances[lk.dst]
+
+        def write():
+            dst.set_values(lk.dst_typ, lk.dst_vr, lk.transform(box[0]))
+            return 0
+        return write
+
+    # -- events as raw FMI 2.0 calls ----------------------------------------------------------------------
+    def _raw_calls(self, events):
+        """Events as raw calls: ``[callable() -> status]``, their error data in ``self._info``.
+
+        Reads of one source (and type) are merged into one call, placed at the
+        first of them, while nothing can change that source's outputs (no input
+        of it set, no step of it); each write takes its values from a view into
+        the read's buffer.
+        """
+        H = self.step_size
+        items, open_reads, pending = [], {}, {}
+
+        def invalidate(comp):
+            for key in [key for key in open_reads if key[0] == comp]:
+                del open_reads[key]
+
+        for ev in events:
+            if isinstance(ev, Step):
+                items.append(ev)
+                invalidate(ev.component)
+                continue
+            lk = ev.link
+            if isinstance(ev, Write):
+                items.append((ev, pending.pop(id(lk))))
+                invalidate(lk.dst)
+                continue
+            key = (lk.src, RAW_CTYPES[lk.typ], self.instances[lk.src].accessor(lk.typ))
+            g = open_reads.get(key)
+            if g is None:
+                g = open_reads[key] = ReadGroup(lk.src, lk.typ, lk, isinstance(ev, Transfer), ev.offset)
+                items.append(g)
+            slot = g.add(lk)
+            if isinstance(ev, Read):
+                pending[id(lk)] = slot
+            else:
+                items.append((ev, slot))
+                invalidate(lk.dst)
+        ops = []
+        for it in items:
+            if isinstance(it, ReadGroup):
+                inst = self.instances[it.source]
+                it.buffer = inst.raw_buffer(it.typ, len(it.vrs))
+                op = inst.raw_get(it.typ, it.vrs, it.buffer)
+                self._info[id(op)] = _CallInfo("read", f"fmi2Get{inst.accessor(it.typ)}", it.first, it.transfer,
+                                               it.offset)
+                ops.append(op)
+            elif isinstance(it, Step):
+                inst = self.instances[it.component]
+                ops.append(inst.call_log.clear)  # so that a failing step reports its own log lines
+                op = inst.raw_do_step(self._tb, self.multiples[it.component] * H)
+                self._info[id(op)] = _CallInfo("step", it.component, None, False, it.offset)
+                ops.append(op)
+            else:
+                ev, slot = it
+                lk = ev.link
+                ct = RAW_CTYPES[lk.typ]
+                vals = (ct * slot.size).from_buffer(slot.group.buffer, slot.start * ctypes.sizeof(ct))
+                if lk.real and not lk.identity:
+                    out = (ct * slot.size)()
+                    ops.append(Affine(vals, out, lk.factor, lk.offset))
+                    vals = out
+                dst = self.instances[lk.dst]
+                op = dst.raw_set(lk.dst_typ, lk.dst_vr, vals)
+                self._info[id(op)] = _CallInfo("write", f"fmi2Set{dst.accessor(lk.dst_typ)}", lk,
+                                               isinstance(ev, Transfer), ev.offset)
+                ops.append(op)
+        return ops
+
+    def _op_failed(self, op, status, k):
+        """A raw call returned ``status`` (non-zero) in the calls of macro step ``k``: raise its error.
+
+        A warning (1) is not a failure: fmpy's bindings do not raise on it either.
+        The errors are those of the fmpy calls: :class:`FMUCallError` for a
+        step or a transfer, fmpy's ``FMICallException`` for a Jacobi read or write.
+        """
+        if status == 1:
+            return
+        info = self._info[id(op)]
+        self._k = k + info.offset
+        self.time = t = self.t0 + self._k * self.step_size
+        self._failed = True
+        if info.kind == "step":
+            raise self.instances[info.name].step_failed(status, t)
+        if info.transfer:
+            lk = info.link
+            src, dst = self.instances[lk.src], self.instances[lk.dst]
+            raise FMUCallError(f"{lk.src} -> {lk.dst}", f"{src.fmi}GetXXX/{dst.fmi}SetXXX", f"status {status}", t,
+                               src.log[-3:] + dst.log[-3:])
+        raise FMICallException(function=info.name, status=status)

@@ -1,0 +1,221 @@
+"""Loading a system: from a scenario name or a file to one :class:`System` that owns its resources.
+
+:func:`load_system` reads the SSD or SSP, applies ``--replace`` and
+``--set``, builds this project's FMUs when missing, validates everything
+against the FMUs' model descriptions (every problem reported together) and
+converts every parameter value once. The :class:`System` it returns owns the
+unpacked archive and the folders its FMUs are extracted into; use it as a
+context manager (or call :meth:`System.close`), so that no path, error or
+interrupt, leaves them behind.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import sys
+import tempfile
+from pathlib import Path
+
+from .parameters import convert, parse_settings
+from .spec import SystemSpec, SystemSpecError
+from .ssd import read_system
+from .validation import check_parameters, replace_component, validate
+
+DEFAULT_FMU_DIR = "build/fmus"
+
+
+class System:
+    """A loaded, validated system.
+
+    Parameters
+    ----------
+    spec : SystemSpec
+        The system as read (sources resolved, ``--replace`` applied).
+    model_descriptions : dict
+        ``{component: fmpy ModelDescription}``.
+    values : dict
+        ``{component: {variable: ParameterValue}}``: bindings, then ``--set`` values, each typed once.
+    work_dir : str, optional
+        Where this system's temporary folder is made (default: the system's temporary folder).
+
+    Notes
+    -----
+    The FMUs are extracted when an execution first needs them
+    (:meth:`unzipdir`), one folder per component under this object's own
+    temporary folder, and reused by every execution of the system; they and
+    an ``.ssp``'s unpacked contents are removed by :meth:`close`. Close a
+    system only once its FMU instances are freed (an
+    :class:`~orchestrator.engine.Execution` frees them when its run ends).
+    """
+
+    def __init__(self, spec: SystemSpec, model_descriptions: dict, values: dict, work_dir=None):
+        self.spec = spec
+        self.model_descriptions = model_descriptions
+        self.values = values
+        self.work_dir = work_dir
+        self._tmp = None
+        self._unzipped = {}
+
+    # the system's own data, by name
+    name = property(lambda self: self.spec.name)
+    file = property(lambda self: self.spec.file)
+    description = property(lambda self: self.spec.description)
+    components = property(lambda self: self.spec.components)
+    connections = property(lambda self: self.spec.connections)
+
+    def value(self, component: str, variable: str, default=None):
+        """The value ``component.variable`` starts with: its ``--set`` value or binding, else its FMU's
+        start value (converted to its type), else ``default`` (no such component or variable, no start)."""
+        pv = self.values.get(component, {}).get(variable)
+        if pv is not None:
+            return pv.value
+        md = self.model_descriptions.get(component)
+        if md is None:
+            return default
+        for v in md.modelVariables:
+            if v.name == variable:
+                if v.start is None:
+                    return default
+                try:
+                    return convert(v, v.start, f"{component}.{variable}")
+                except ValueError:
+                    return default
+        return default
+
+    def unzipdir(self, component: str) -> str:
+        """The folder ``component``'s FMU is extracted into (extracted on the first call)."""
+        d = self._unzipped.get(component)
+        if d is None:
+            from fmpy import extract
+
+            if self._tmp is None:
+                self._tmp = tempfile.mkdtemp(prefix="rdv_system_", dir=self.work_dir)
+            d = os.path.join(self._tmp, f"{len(self._unzipped)}")
+            extract(self.spec.components[component].source, d)
+            self._unzipped[component] = d
+        return d
+
+    def close(self):
+        """Remove the extracted FMUs and the unpacked archive (idempotent)."""
+        if self._tmp:
+            shutil.rmtree(self._tmp, ignore_errors=True)
+            self._tmp = None
+            self._unzipped.clear()
+        self.spec.cleanup()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+def read_spec(system: str) -> SystemSpec:
+    """A shipped scenario by name, or an ``.ssd``/``.ssp`` path, as read (nothing resolved or validated)."""
+    from ..scenarios import SCENARIOS, ssd_path
+
+    if system in SCENARIOS:
+        return read_system(ssd_path(system))
+    p = Path(system)
+    if not p.exists():
+        raise SystemSpecError([f"{system}: neither a scenario ({', '.join(SCENARIOS)}) nor an existing file"])
+    return read_system(p)
+
+
+def ensure_fmus(names, fmu_dir=DEFAULT_FMU_DIR, log=None) -> dict:
+    """Build this project's FMUs ``names`` into ``fmu_dir`` when missing or older than their sources.
+
+    An FMU is rebuilt as the kind it was: a standalone FMU (``rendezvous build --standalone``) stays
+    standalone.
+    """
+    from fmus.build import build, is_standalone, sources_mtime
+
+    newest = sources_mtime()
+    out = {}
+    for n in names:
+        p = Path(fmu_dir) / f"{n}.fmu"
+        if not p.exists() or p.stat().st_mtime < newest:
+            standalone = p.exists() and is_standalone(p)
+            if log:
+                log(f"building {p}" + (" (standalone)" if standalone else ""))
+            build(n, fmu_dir, standalone=standalone)
+        out[n] = str(p)
+    return out
+
+
+def resolve_sources(spec: SystemSpec, fmu_dir=DEFAULT_FMU_DIR, log=None):
+    """Point every component at an existing FMU: its own source, or this project's FMU of that name."""
+    from fmus.build import FMUS
+
+    ours = {}
+    for c in spec.components.values():
+        p = Path(c.source)
+        if not p.exists() and p.suffix == ".fmu" and p.stem in FMUS:
+            ours[c.name] = p.stem
+    if ours:
+        paths = ensure_fmus(sorted(set(ours.values())), fmu_dir, log)
+        for cname, fmu in ours.items():
+            spec.components[cname].source = paths[fmu]
+
+
+def resolve_fmu_argument(text: str, fmu_dir=DEFAULT_FMU_DIR, log=None) -> str:
+    """``--replace`` target: a path to an ``.fmu``, or the name of one of this project's FMUs."""
+    from fmus.build import FMUS
+
+    if text in FMUS:
+        return ensure_fmus([text], fmu_dir, log)[text]
+    if not Path(text).exists():
+        raise SystemSpecError([f"--replace: {text!r} is neither an FMU file nor one of {', '.join(FMUS)}"])
+    return text
+
+
+def load_system(system, sets=(), replaces=(), fmu_dir=DEFAULT_FMU_DIR, log=None, work_dir=None) -> System:
+    """Load a system, apply ``--replace`` and ``--set``, find its FMUs, validate it and type its values.
+
+    Parameters
+    ----------
+    system : str
+        A shipped scenario's name, or an ``.ssd``/``.ssp`` path.
+    sets : sequence of str
+        ``COMPONENT.VARIABLE=VALUE`` texts (``--set``).
+    replaces : sequence of str
+        ``COMPONENT=FMU`` texts (``--replace``): an FMU path or one of this project's FMUs.
+    work_dir : str, optional
+        The folder the system's own temporary folder is made in (:class:`System`).
+
+    Raises
+    ------
+    SystemSpecError
+        With every problem found, from all the steps together; nothing is left behind.
+    """
+    log = log or (lambda m: print(m, file=sys.stderr))
+    spec = read_spec(system)
+    try:
+        problems = []
+        settings = parse_settings(sets, problems)
+        resolve_sources(spec, fmu_dir, log)
+        for r in replaces:
+            if "=" not in r:
+                problems.append(f"--replace {r!r}: expected COMPONENT=FMU")
+                continue
+            cname, fmu = (x.strip() for x in r.split("=", 1))
+            try:
+                path = resolve_fmu_argument(fmu, fmu_dir, log)
+            except SystemSpecError as exc:
+                problems += exc.problems
+                continue
+            problems += replace_component(spec, cname, path, lambda m: log(f"warning: {m}"), label=fmu)
+        checked = None
+        try:
+            checked = validate(spec, settings)
+        except SystemSpecError as exc:
+            problems += exc.problems
+        else:
+            problems += check_parameters(spec, checked.model_descriptions, checked.values)
+        if problems:
+            raise SystemSpecError(problems)
+    except BaseException:
+        spec.cleanup()
+        raise
+    return System(spec, checked.model_descriptions, checked.values, work_dir)

@@ -1,0 +1,60 @@
+"""``rendezvous pack``: a loaded system as a standard, self-contained SSP archive."""
+
+from __future__ import annotations
+
+import os
+import tempfile
+import zipfile
+
+from ..engine.instance import base_type
+from .loading import DEFAULT_FMU_DIR, load_system
+from .ssd import write_ssd
+
+
+def write_ssp(system, out_file) -> str:
+    """Write ``system`` (a loaded :class:`~.loading.System`) as an SSP archive: ``SystemStructure.ssd``
+    plus the FMUs under ``resources/``.
+
+    The parameter values (bindings and ``--set`` parameters, typed) are written inline; the FMU sources
+    become ``resources/<file>.fmu``; the connectors are declared with their kind and type from the FMUs'
+    model descriptions. The archive is written beside ``out_file`` and moved into place when complete.
+    """
+    spec, mds = system.spec, system.model_descriptions
+    comps, kinds, files = [], {}, {}
+    for name, c in spec.components.items():
+        fname = os.path.basename(c.source)
+        if fname in files and files[fname] != c.source:
+            fname = f"{name}_{fname}"
+        files[fname] = c.source
+        vs = {v.name: v for v in mds[name].modelVariables}
+        params = {k: (pv.type, pv.value) for k, pv in system.values.get(name, {}).items()
+                  if vs[k].causality == "parameter"}
+        comps.append((name, f"resources/{fname}", params, c.step_multiple))
+    for cn in spec.connections:
+        for elem, conn, kind in ((cn.start_element, cn.start_connector, "output"),
+                                 (cn.end_element, cn.end_connector, "input")):
+            v = {x.name: x for x in mds[elem].modelVariables}[conn]
+            kinds[(elem, conn)] = (kind, base_type(v.type))  # SSP types: FMI 3.0 Float64 is Real
+    conns = [(c.start_element, c.start_connector, c.end_element, c.end_connector) for c in spec.connections]
+    with tempfile.TemporaryDirectory(prefix="rdv_pack_") as d:
+        ssd = os.path.join(d, "SystemStructure.ssd")
+        write_ssd(ssd, spec.name, comps, conns, spec.description, spec.start_time, spec.stop_time, spec.step,
+                  spec.algorithm, kinds)
+        out_file = str(out_file)
+        os.makedirs(os.path.dirname(os.path.abspath(out_file)), exist_ok=True)
+        tmp = out_file + ".tmp"
+        with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as z:
+            for arc, src in [("SystemStructure.ssd", ssd)] + sorted((f"resources/{f}", p) for f, p in files.items()):
+                info = zipfile.ZipInfo(arc, date_time=(1980, 1, 1, 0, 0, 0))
+                info.compress_type = zipfile.ZIP_DEFLATED
+                info.external_attr = 0o644 << 16
+                with open(src, "rb") as fh:
+                    z.writestr(info, fh.read())
+        os.replace(tmp, out_file)
+    return out_file
+
+
+def pack(system, out_file, fmu_dir=DEFAULT_FMU_DIR, sets=(), replaces=(), log=None) -> str:
+    """Load ``system`` (a scenario name or a file) with ``--set``/``--replace`` and write it as an SSP archive."""
+    with load_system(system, sets, replaces, fmu_dir, log) as loaded:
+        return write_ssp(loaded, out_file)

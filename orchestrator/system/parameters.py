@@ -1,0 +1,123 @@
+"""Parameter values: a ``--set`` or an SSP binding is parsed and checked once, into a typed value.
+
+The path of a value, from the user to the physics:
+
+1. ``--set plant.chaser_mass=1100`` is split by :func:`parse_binding` into a
+   :class:`Setting` (component, variable, text); an SSP binding is read by
+   :mod:`.ssd` as a :class:`~.spec.Parameter` (type, text, unit, origin).
+2. :func:`orchestrator.system.validation.validate` checks each against its FMU
+   variable and converts it, once, with :func:`convert`, into a
+   :class:`ParameterValue` (a Python ``float``, ``int``, ``bool`` or ``str``).
+3. The loaded system carries them (:attr:`orchestrator.system.System.values`);
+   the engine sets them into the FMUs, the metrics and the campaign read them,
+   and ``pack`` writes them, without parsing any text again.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from ..engine.instance import base_type
+
+#: Bits of the FMI 3.0 integer types (negative: unsigned), whose values are range-checked.
+_INT_RANGE = {"Int8": 8, "Int16": 16, "Int32": 32, "Int64": 64, "UInt8": -8, "UInt16": -16,
+              "UInt32": -32, "UInt64": -64}
+
+
+@dataclass(frozen=True)
+class Setting:
+    """A ``--set COMPONENT.VARIABLE=VALUE`` as the user gave it, not yet checked against the FMU."""
+
+    component: str
+    variable: str
+    text: str
+
+    @property
+    def where(self) -> str:
+        return f"--set {self.component}.{self.variable}={self.text}"
+
+
+@dataclass(frozen=True)
+class ParameterValue:
+    """A value checked against its FMU variable and converted to its type.
+
+    Attributes
+    ----------
+    value : float, int, bool or str
+        The value, as the FMI setter of :attr:`type` takes it.
+    type : str
+        The SSP type: a binding's own, or the variable's FMI 2.0 / SSP type
+        (:func:`~orchestrator.engine.instance.base_type`) for a ``--set``.
+    origin : str
+        ``"--set"``, or the file that holds the binding.
+    """
+
+    component: str
+    variable: str
+    value: object
+    type: str
+    origin: str = ""
+
+
+def convert(var, text, where):
+    """Convert a binding's or a ``--set`` value (text) to the FMU variable's type; raise ValueError.
+
+    FMI 3.0 types convert as their FMI 2.0 counterparts (``Float64`` as ``Real``, ``Int32`` as
+    ``Integer``); integers are checked against the range of their FMI type.
+    """
+    t = base_type(var.type)
+    s = str(text).strip()
+    if t == "Real":
+        try:
+            v = float(s)
+        except ValueError:
+            raise ValueError(f"{where}: {s!r} is not a number (Real expected)") from None
+        if not math.isfinite(v):
+            raise ValueError(f"{where}: {s!r} is not a finite number")
+        return v
+    if t in ("Integer", "Enumeration"):
+        try:
+            f = float(s)
+        except ValueError:
+            raise ValueError(f"{where}: {s!r} is not an integer") from None
+        if not f.is_integer():
+            raise ValueError(f"{where}: {s!r} is not an integer")
+        bits = _INT_RANGE.get(var.type)
+        if bits is not None:
+            lo, hi = (-(2 ** (bits - 1)), 2 ** (bits - 1) - 1) if bits > 0 else (0, 2 ** -bits - 1)
+            if not lo <= int(f) <= hi:
+                raise ValueError(f"{where}: {s!r} is out of the range of {var.type} ({lo} to {hi})")
+        return int(f)
+    if t == "Boolean":
+        low = s.lower()
+        if low in ("true", "1"):
+            return True
+        if low in ("false", "0"):
+            return False
+        raise ValueError(f"{where}: {s!r} is not a Boolean (true/false)")
+    return s
+
+
+def parse_binding(text: str) -> Setting:
+    """``"comp.var[1]=value"`` -> ``Setting(comp, var[1], value)``; raise ValueError naming the problem."""
+    if "=" not in text:
+        raise ValueError(f"--set {text!r}: expected COMPONENT.VARIABLE=VALUE")
+    lhs, value = text.split("=", 1)
+    if "." not in lhs:
+        raise ValueError(f"--set {text!r}: expected COMPONENT.VARIABLE=VALUE (no '.' in {lhs!r})")
+    comp, var = lhs.split(".", 1)
+    if not comp or not var or not value.strip():
+        raise ValueError(f"--set {text!r}: expected COMPONENT.VARIABLE=VALUE")
+    return Setting(comp.strip(), var.strip(), value.strip())
+
+
+def parse_settings(texts, problems: list) -> list:
+    """Every ``--set`` text as a :class:`Setting`; the malformed ones are added to ``problems``."""
+    out = []
+    for text in texts:
+        try:
+            out.append(parse_binding(text))
+        except ValueError as exc:
+            problems.append(str(exc))
+    return out

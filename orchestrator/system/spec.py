@@ -1,0 +1,75 @@
+"""The system as data: components, connections, parameter bindings and the master's settings, as read
+from SSP (:mod:`.ssd`), and the error that lists every problem found in it."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+
+class SystemSpecError(Exception):
+    """The system description is invalid; ``problems`` lists every problem found (one line each)."""
+
+    def __init__(self, problems):
+        self.problems = list(problems)
+        super().__init__("\n".join(self.problems))
+
+
+@dataclass
+class Parameter:
+    """A parameter value from a binding: FMI type name, value (as text) and optional unit."""
+
+    type: str
+    value: str
+    unit: str | None = None
+    origin: str = ""
+
+
+@dataclass
+class ComponentSpec:
+    """One component: its name, its FMU, its parameter values and its rate."""
+
+    name: str
+    source: str
+    parameters: dict = field(default_factory=dict)  # variable name -> Parameter
+    step_multiple: int = 1
+    source_text: str = ""  # the source attribute as written
+
+
+@dataclass
+class ConnectionSpec:
+    """A connection from ``start_element.start_connector`` to ``end_element.end_connector``."""
+
+    start_element: str
+    start_connector: str
+    end_element: str
+    end_connector: str
+    factor: float = 1.0
+    offset: float = 0.0
+
+    def __str__(self):
+        return f"{self.start_element}.{self.start_connector} -> {self.end_element}.{self.end_connector}"
+
+
+@dataclass
+class SystemSpec:
+    """A system read from SSP."""
+
+    name: str
+    file: str
+    description: str = ""
+    components: dict = field(default_factory=dict)  # name -> ComponentSpec
+    connections: list = field(default_factory=list)
+    start_time: float = 0.0
+    stop_time: float | None = None
+    step: float | None = None
+    algorithm: str | None = None
+    base_dir: str = ""
+    extracted: str | None = None  # temporary folder of an .ssp's contents
+
+    def cleanup(self):
+        """Remove the temporary folder an ``.ssp`` was unpacked into (its FMUs must be freed first)."""
+        if self.extracted:
+            import shutil
+
+            shutil.rmtree(self.extracted, ignore_errors=True)
+            self.extracted = None
