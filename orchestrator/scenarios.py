@@ -17,8 +17,6 @@ from pathlib import Path
 
 from models import paper
 
-from .system.ssd import write_ssd
-
 DIR = Path(__file__).resolve().parent / "scenarios"
 
 #: plant -> controller, controller -> actuator/plant, actuator -> plant/controller.
@@ -90,6 +88,8 @@ def ssd_path(name: str) -> Path:
 
 def write(name: str, directory: Path = DIR) -> Path:
     """Write scenario ``name`` as ``directory/name.ssd``."""
+    from .system.ssd import write_ssd
+
     s = SCENARIOS[name]
     comps = [("plant", "resources/RelativeMotionPlant.fmu", s.plant, s.rates.get("plant", 1)),
              ("controller", f"resources/{s.controller_fmu}.fmu", s.controller, s.rates.get("controller", 1)),

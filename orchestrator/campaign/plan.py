@@ -73,7 +73,7 @@ def _nominals(disp, loops, system, problems):
     """Nominal value of every dispersed name (binding, ``--set`` or start value), checking each name."""
     import difflib
 
-    from ..engine.instance import base_type
+    from ..system.spec import base_type
 
     spec, mds = system.spec, system.model_descriptions
     connected = {(c.end_element, c.end_connector): f"{c.start_element}.{c.start_connector}"

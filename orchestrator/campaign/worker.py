@@ -69,6 +69,7 @@ def run_one(task: dict, system) -> dict:
         ``run``, ``status``, ``error``, ``metrics``, ``riccati_fallback_steps``, ``end_time_s``,
         ``wall_time_s``. ``status`` is ``interrupted`` when the run was interrupted (not a result).
     """
+    from ..results.signals import riccati_fallback_steps
     from ..run import run_system
 
     with _LOCK:
@@ -83,9 +84,7 @@ def run_one(task: dict, system) -> dict:
                            log=lambda m: None)
             out.update(status=r.result.status, metrics=dict(r.metrics), end_time_s=r.result.end_time,
                        error=None if r.result.error is None else _clean(r.result.error, path, d))
-            ok = r.columns.get("controller.riccati_ok")
-            if ok is not None and len(ok):
-                out["riccati_fallback_steps"] = int((ok == 0).sum())
+            out["riccati_fallback_steps"] = riccati_fallback_steps(r.columns)
         except SystemSpecError as exc:  # a dispersed value the system rejects before running (NaN, wrong type)
             out["error"] = _clean("invalid input: " + "; ".join(exc.problems), path, d)
         except KeyboardInterrupt:

@@ -16,10 +16,10 @@
 
 from .algorithms import ALGORITHMS, GaussSeidel, Jacobi, execution_order
 from .execution import Execution, RunResult
-from .instance import FMUCallError, FMUInstance, base_type
+from .instance import FMUCallError, FMUInstance
 from .observers import Observer, ProgressObserver, Recorder
 from .stop import Docked, StopCondition
 
 __all__ = ["ALGORITHMS", "Docked", "Execution", "FMUCallError", "FMUInstance", "GaussSeidel", "Jacobi", "Observer",
-           "ProgressObserver", "Recorder", "RunResult", "StopCondition", "base_type",
+           "ProgressObserver", "Recorder", "RunResult", "StopCondition",
            "execution_order"]

@@ -14,7 +14,7 @@ fmpy wrapper, no per-call allocation or argument conversion) and return the
 FMI status. The master's compiled loop is made of them.
 
 FMI 3.0, as mapped here: ``Float64`` is FMI 2.0's ``Real`` and ``Int32`` its
-``Integer`` (:func:`base_type` gives the FMI 2.0/SSP type of any FMI type);
+``Integer`` (:func:`orchestrator.system.base_type` gives the FMI 2.0/SSP type of any FMI type);
 there is no ``fmi3SetupExperiment``: :meth:`FMUInstance.setup_experiment` keeps
 the start time, stop time and tolerance for ``fmi3EnterInitializationMode``.
 """
@@ -31,12 +31,9 @@ from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFr
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi3 import FMU3Slave
 
-STATUS = {0: "ok", 1: "warning", 2: "discard", 3: "error", 4: "fatal", 5: "pending"}
+from ..system.spec import FMI3_BASE_TYPES, base_type
 
-#: FMI 3.0 types -> the FMI 2.0 (and SSP) type their values are exchanged as.
-FMI3_BASE_TYPES = {"Float64": "Real", "Float32": "Real", "Int8": "Integer", "UInt8": "Integer", "Int16": "Integer",
-                   "UInt16": "Integer", "Int32": "Integer", "UInt32": "Integer", "Int64": "Integer",
-                   "UInt64": "Integer"}
+STATUS = {0: "ok", 1: "warning", 2: "discard", 3: "error", 4: "fatal", 5: "pending"}
 
 #: Model-description type -> the fmpy accessor suffix (``get<X>``/``set<X>``), per FMI major version.
 _ACCESSORS = {
@@ -46,15 +43,6 @@ _ACCESSORS = {
 _PYTHON = {"Real": float, "Integer": int, "Enumeration": int, "Boolean": bool, "String": str}
 #: FMI 2.0 model-description type -> the C type of its values (fmi2Real, fmi2Integer, fmi2Boolean) for raw calls.
 RAW_CTYPES = {"Real": ctypes.c_double, "Integer": ctypes.c_int, "Enumeration": ctypes.c_int, "Boolean": ctypes.c_int}
-
-
-def base_type(typ: str) -> str:
-    """The FMI 2.0 / SSP type of a model-description type: ``Float64`` -> ``Real``, ``Int32`` -> ``Integer``, ...
-
-    FMI 2.0 types, ``Enumeration`` and types without an FMI 2.0 counterpart
-    (``Binary``, ``Clock``) are returned unchanged.
-    """
-    return FMI3_BASE_TYPES.get(typ, typ)
 
 
 class FMUCallError(RuntimeError):

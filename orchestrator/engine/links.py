@@ -27,7 +27,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .instance import base_type
+from ..system.spec import base_type
 
 
 @dataclass(eq=False)

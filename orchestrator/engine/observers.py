@@ -13,8 +13,7 @@ import csv
 import numpy as np
 from fmpy.fmi1 import FMICallException
 
-from ..system.spec import SystemSpecError
-from .instance import base_type
+from ..system.spec import SystemSpecError, base_type
 
 
 class Observer:

@@ -34,6 +34,19 @@ SIGNALS = {
 }
 
 
+#: The controller's flag: a stabilising Riccati solution was found at that communication point.
+RICCATI_OK = f"{CONTROLLER}.riccati_ok"
+
+
+def riccati_fallback_steps(columns: dict):
+    """Communication points at which the controller had no stabilising Riccati solution (it held its last
+    gain), or None when the flag was not recorded."""
+    ok = columns.get(RICCATI_OK)
+    if ok is None or not len(ok):
+        return None
+    return int((ok == 0).sum())
+
+
 def vector(columns: dict, prefix: str, n: int):
     """The recorded vector ``prefix[1..n]`` as an (N, n) array, or None when not recorded."""
     keys = [f"{prefix}[{i}]" for i in range(1, n + 1)]

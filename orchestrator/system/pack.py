@@ -6,7 +6,7 @@ import os
 import tempfile
 import zipfile
 
-from ..engine.instance import base_type
+from .spec import base_type
 from .loading import DEFAULT_FMU_DIR, load_system
 from .ssd import write_ssd
 

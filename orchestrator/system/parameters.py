@@ -18,7 +18,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from ..engine.instance import base_type
+from .spec import base_type
 
 #: Bits of the FMI 3.0 integer types (negative: unsigned), whose values are range-checked.
 _INT_RANGE = {"Int8": 8, "Int16": 16, "Int32": 32, "Int64": 64, "UInt8": -8, "UInt16": -16,
@@ -48,7 +48,7 @@ class ParameterValue:
         The value, as the FMI setter of :attr:`type` takes it.
     type : str
         The SSP type: a binding's own, or the variable's FMI 2.0 / SSP type
-        (:func:`~orchestrator.engine.instance.base_type`) for a ``--set``.
+        (:func:`~orchestrator.system.spec.base_type`) for a ``--set``.
     origin : str
         ``"--set"``, or the file that holds the binding.
     """

@@ -1,9 +1,24 @@
 """The system as data: components, connections, parameter bindings and the master's settings, as read
-from SSP (:mod:`.ssd`), and the error that lists every problem found in it."""
+from SSP (:mod:`.ssd`), the SSP type of every FMI type (:func:`base_type`), and the error that lists
+every problem found in it."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+
+#: FMI 3.0 types -> the FMI 2.0 (and SSP) type their values are exchanged as.
+FMI3_BASE_TYPES = {"Float64": "Real", "Float32": "Real", "Int8": "Integer", "UInt8": "Integer", "Int16": "Integer",
+                   "UInt16": "Integer", "Int32": "Integer", "UInt32": "Integer", "Int64": "Integer",
+                   "UInt64": "Integer"}
+
+
+def base_type(typ: str) -> str:
+    """The FMI 2.0 / SSP type of a model-description type: ``Float64`` -> ``Real``, ``Int32`` -> ``Integer``, ...
+
+    FMI 2.0 types, ``Enumeration`` and types without an FMI 2.0 counterpart
+    (``Binary``, ``Clock``) are returned unchanged.
+    """
+    return FMI3_BASE_TYPES.get(typ, typ)
 
 
 class SystemSpecError(Exception):

@@ -4,7 +4,7 @@ Every problem is collected and reported together (:class:`~orchestrator.system.s
 one line each, naming the file, the component, the variable and the value.
 
 FMI 2.0 and FMI 3.0 co-simulation FMUs are accepted. Types are compared as
-FMI 2.0 / SSP types (:func:`orchestrator.engine.instance.base_type`): an FMI 3.0
+FMI 2.0 / SSP types (:func:`orchestrator.system.spec.base_type`): an FMI 3.0
 ``Float64`` is a ``Real``, an ``Int32`` an ``Integer``, so FMI 2.0 and 3.0
 FMUs connect to each other and take the same SSP parameter bindings.
 """
@@ -19,7 +19,7 @@ import numpy as np
 
 from fmpy import read_model_description
 
-from ..engine.instance import base_type
+from .spec import base_type
 from .parameters import ParameterValue, Setting, convert
 from .spec import ComponentSpec, SystemSpec, SystemSpecError
 #: The types the master exchanges over connections (as FMI 2.0 / SSP types).

@@ -15,7 +15,8 @@ from fmpy import read_model_description, simulate_fmu
 from fmpy.validation import validate_fmu
 
 from fmus.build3 import FMUS3, build3, build3_all
-from orchestrator.engine import FMUCallError, FMUInstance, base_type
+from orchestrator.engine import FMUCallError, FMUInstance
+from orchestrator.system import base_type
 from orchestrator.run import run_system
 
 NAMES = list(FMUS3)
