@@ -360,6 +360,9 @@ class ComponentSlave(ComponentMixin, Fmi2Slave):
             if name.startswith(("get_", "set_")):
                 return 0, getattr(self, name)(*args)
             raise NotImplementedError(f"FMI call {name!r}")
+        except KeyboardInterrupt:  # the host's user interrupted this call: fail it quietly, no traceback
+            self.log(f"{self.instance_name} ({self.modelName}), {name}: interrupted", Fmi2Status.error)
+            return 3, None
         except Exception as exc:  # the FMU's error handling: log it, return fmi2Error
             if self._failed is None or name != "exit_initialization_mode":
                 self.log(f"{self.instance_name} ({self.modelName}), {name}: {type(exc).__name__}: {exc}",

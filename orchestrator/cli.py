@@ -186,8 +186,12 @@ def _cmd_run(args) -> int:
             print(f"rendezvous: results up to t = {res.end_time:g} s are in {out.files[0]}", file=sys.stderr)
         return 1
     if res.status == "interrupted":
-        print(f"rendezvous: {res.error}; results so far are in {out.files[0]}", file=sys.stderr)
-        return 130
+        from . import interrupts
+
+        rows = os.path.exists(out.files[0]) and len(out.columns["time"]) > 0
+        print(f"rendezvous: {res.error}; " + (f"results so far in {out.out_dir}" if rows else "nothing recorded yet"),
+              file=sys.stderr)
+        return interrupts.exit_status()
     return 0
 
 
@@ -373,6 +377,17 @@ def _cmd_bench(args) -> int:
 
 
 def main(argv=None) -> int:
+    from . import interrupts
+
+    with interrupts.Interrupts():  # from the start: SIGINT and SIGTERM end every command cleanly
+        try:
+            return _main(argv)
+        except KeyboardInterrupt:
+            print("rendezvous: interrupted", file=sys.stderr)
+            return interrupts.exit_status()
+
+
+def _main(argv) -> int:
     parser = _parser()
     args = parser.parse_args(argv)
     handlers = {"scenarios": _cmd_scenarios, "run": _cmd_run, "validate": _cmd_validate, "build": _cmd_build,
@@ -381,14 +396,14 @@ def main(argv=None) -> int:
     try:
         return handlers[args.command](args)
     except KeyboardInterrupt:
-        print("rendezvous: interrupted", file=sys.stderr)
-        return 130
+        raise
     except Exception as exc:  # noqa: BLE001 - the CLI's last line of defence: one line per problem
         if args.debug:
             raise
         from models.errors import ParameterError
 
         from .system import SystemSpecError
+        from .system.parameters import shorten
 
         if isinstance(exc, UsageError):
             print(f"rendezvous: error: {exc}", file=sys.stderr)
@@ -399,8 +414,12 @@ def main(argv=None) -> int:
             for p in exc.problems:
                 print(f"  {p}", file=sys.stderr)
             return 2
+        if isinstance(exc, OSError) and exc.filename:  # a path the user gave: which, and why
+            where = f"{exc.filename} -> {exc.filename2}" if exc.filename2 else str(exc.filename)
+            print(f"rendezvous: error: {shorten(where)}: {exc.strerror or exc}", file=sys.stderr)
+            return 2
         code = 2 if isinstance(exc, ParameterError) else 1
-        print(f"rendezvous: error: {type(exc).__name__}: {exc}", file=sys.stderr)
+        print(f"rendezvous: error: {type(exc).__name__}: {shorten(str(exc), 2000)}", file=sys.stderr)
         return code
 
 

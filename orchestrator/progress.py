@@ -23,6 +23,7 @@ class ProgressBar:
         self.drawn = False
         self.tty = bool(getattr(self.stream, "isatty", lambda: False)())
         self.next_pct = 10
+        self.open = False  # a terminal line drawn without its newline yet
 
     def __call__(self, k: int, n: int):
         now = time.perf_counter()
@@ -43,5 +44,13 @@ class ProgressBar:
         self.stream.write(f"{lead}{self.label} [{bar}] {100 * frac:5.1f}%  {el:6.1f} s elapsed, {eta:6.1f} s left")
         if done or not self.tty:
             self.stream.write("\n")
+        self.open = self.tty and not done
         self.stream.flush()
         self.drawn = True
+
+    def close(self):
+        """End the bar's line (a run that stops early, is interrupted or fails leaves it open)."""
+        if self.open:
+            self.stream.write("\n")
+            self.stream.flush()
+            self.open = False

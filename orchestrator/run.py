@@ -70,15 +70,31 @@ def execute(system, out_dir=None, stop_time=None, step=None, algorithm=None, pro
         ex.observers.append(ProgressObserver(spec.name))
     res = ex.run()
     cols = rec.columns()
-    closed = loops(system)
-    metrics = compute_metrics(cols, closed) if len(cols["time"]) > 1 else {}
-    doc = {"system": spec.name, "file": spec.file, "status": res.status, "error": res.error,
-           "algorithm": ex.algorithm.name, "step_s": ex.step_size, "stop_time_s": ex.stop_time,
-           "end_time_s": res.end_time, "macro_steps": res.steps, "order": res.order, "wall_time_s": res.wall_time_s,
-           "docked_at_s": docked.time if docked else None, "metrics": metrics, "definitions": METRIC_DOCS}
-    with open(metrics_path, "w") as fh:
-        json.dump(doc, fh, indent=2)
-    files = [csv_path, metrics_path]
-    if plots and len(cols["time"]) > 1:
-        files += run_plots(cols, closed, out_dir)
+    files, metrics = [csv_path], {}
+    try:  # an interrupt from here on keeps what is written: results.csv, then metrics.json, then the plots
+        closed = loops(system)
+        metrics = compute_metrics(cols, closed) if len(cols["time"]) > 1 else {}
+        doc = {"system": spec.name, "file": spec.file, "status": res.status, "error": res.error,
+               "algorithm": ex.algorithm.name, "step_s": ex.step_size, "stop_time_s": ex.stop_time,
+               "end_time_s": res.end_time, "macro_steps": res.steps, "order": res.order,
+               "wall_time_s": res.wall_time_s, "docked_at_s": docked.time if docked else None, "metrics": metrics,
+               "definitions": METRIC_DOCS}
+        _write_json(metrics_path, doc)
+        files.append(metrics_path)
+        if plots and len(cols["time"]) > 1 and res.status != "interrupted":
+            files += run_plots(cols, closed, out_dir)
+    except KeyboardInterrupt:
+        res.status, res.error = "interrupted", f"interrupted at t = {res.end_time!r} s, while writing the results"
     return RunOutput(spec, res, metrics, files, out_dir, cols)
+
+
+def _write_json(path, doc):
+    """Write ``doc`` to ``path`` whole or not at all (beside it, then moved into place)."""
+    tmp = path + ".tmp"
+    try:
+        with open(tmp, "w") as fh:
+            json.dump(doc, fh, indent=2)
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.remove(tmp)

@@ -94,6 +94,8 @@ static struct {
     PyObject *(*PyErr_Occurred)(void);
     void (*PyErr_Print)(void);
     void (*PyErr_Clear)(void);
+    int (*PyErr_ExceptionMatches)(PyObject *);
+    PyObject **PyExc_KeyboardInterrupt; /* a data symbol: the address of the exception type */
     void (*Py_IncRef)(PyObject *);
     void (*Py_DecRef)(PyObject *);
 } py;
@@ -146,8 +148,23 @@ static int load_symbols(plat_lib handle, char *err, size_t errlen)
     SYM(PyFloat_AsDouble); SYM(PyBool_FromLong); SYM(PyObject_IsTrue); SYM(PyUnicode_FromString);
     SYM(PyUnicode_AsUTF8); SYM(PyBytes_FromStringAndSize); SYM(PyBytes_AsString); SYM(PyBytes_Size);
     SYM(PySys_GetObject); SYM(PySys_SetObject); SYM(PyErr_Occurred); SYM(PyErr_Print); SYM(PyErr_Clear);
-    SYM(Py_IncRef); SYM(Py_DecRef);
+    SYM(Py_IncRef); SYM(Py_DecRef); SYM(PyErr_ExceptionMatches); SYM(PyExc_KeyboardInterrupt);
     return 1;
+}
+
+/*
+ * A Python error that reached this binary: printed on stderr, except the host user's interrupt
+ * (KeyboardInterrupt, which only a Python host's signal handler raises): cleared without a traceback,
+ * the call fails and the host handles its interrupt. Returns 1 for an interrupt. GIL held.
+ */
+static int print_python_error(void)
+{
+    if (py.PyErr_ExceptionMatches(*py.PyExc_KeyboardInterrupt)) {
+        py.PyErr_Clear();
+        return 1;
+    }
+    py.PyErr_Print();
+    return 0;
 }
 
 /* The value of "key=value" in text (lines), the n-th such line (0 first), as a malloc'ed string or NULL. */
@@ -528,9 +545,10 @@ static fmi2Status call(Instance *in, const char *name, PyObject *args, PyObject 
     py.Py_DecRef(args);
     fmi2Status st = fmi2Error;
     if (!res) {
-        py.PyErr_Print();
+        int interrupted = print_python_error();
         char msg[256];
-        snprintf(msg, sizeof msg, "%s: Python raised outside the slave's error handling", name);
+        snprintf(msg, sizeof msg, interrupted ? "%s: interrupted" : "%s: Python raised outside the slave's error handling",
+                 name);
         host_log(in, fmi2Error, "logStatusError", msg);
     } else {
         st = (fmi2Status)py.PyLong_AsLong(py.PyTuple_GetItem(res, 0));
@@ -692,10 +710,10 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
         if (!in->queue) py.PyErr_Clear();
     }
     if (!in->slave) {
-        py.PyErr_Print();
+        int interrupted = print_python_error();
         char msg[2048];
-        snprintf(msg, sizeof msg, "could not create %s.%s from %s (the Python error is on stderr)", module, cls,
-                 resources);
+        snprintf(msg, sizeof msg, "could not create %s.%s from %s (%s)", module, cls, resources,
+                 interrupted ? "interrupted" : "the Python error is on stderr");
         host_log(in, fmi2Error, "logStatusError", msg);
         py.PyGILState_Release(gil);
         free(in->name); free(in); free(resources); free(module); free(cls);

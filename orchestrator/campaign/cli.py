@@ -99,7 +99,9 @@ def main_montecarlo(args) -> int:
           f"results in {res.out_dir}/ ({RUNS_FILE}, {SUMMARY_MD}, {SUMMARY_JSON}"
           + (f", {len(summary['figures'])} plots" if summary.get("figures") else "") + ")")
     if res.interrupted:
-        return 130
+        from .. import interrupts
+
+        return interrupts.exit_status()
     return 0 if res.complete else 1
 
 
@@ -108,11 +110,14 @@ def _cli_main(argv=None) -> int:
                                               description="Monte Carlo dispersion campaign on dask.distributed"))
     p.add_argument("--debug", action="store_true", help="show Python tracebacks on errors")
     args = p.parse_args(argv)
+    from .. import interrupts
+
     try:
-        return main_montecarlo(args)
+        with interrupts.Interrupts():
+            return main_montecarlo(args)
     except KeyboardInterrupt:
         print("montecarlo: interrupted", file=sys.stderr)
-        return 130
+        return interrupts.exit_status()
     except Exception as exc:  # noqa: BLE001 - as the rendezvous CLI: one line per problem
         if args.debug:
             raise

@@ -12,6 +12,7 @@ import threading
 import time
 from dataclasses import dataclass, field
 
+from ..interrupts import Interrupts
 from .common import BLAS_ENV, CAMPAIGN_FILE, RUNS_FILE, CampaignError, metric_names
 from .plan import plan_campaign
 from .summary import summarize, write_outputs
@@ -157,27 +158,6 @@ class _Lock:
             self.fh.close()
 
 
-class _TermAsInterrupt:
-    """SIGTERM ends the campaign as Ctrl-C does (rows on disk, partial summary)."""
-
-    def __enter__(self):
-        import signal
-
-        self.old = None
-        if threading.current_thread() is threading.main_thread():
-            def handler(signum, frame):
-                raise KeyboardInterrupt
-
-            self.old = signal.signal(signal.SIGTERM, handler)
-        return self
-
-    def __exit__(self, *a):
-        import signal
-
-        if self.old is not None:
-            signal.signal(signal.SIGTERM, self.old)
-
-
 @dataclass
 class CampaignResult:
     summary: dict
@@ -251,7 +231,7 @@ def run_campaign(system, runs, seed, dispersion=None, out_dir=None, workers=None
                 raise KeyboardInterrupt
 
         try:
-            with _TermAsInterrupt():
+            with Interrupts():
                 skip = set(done)  # the done runs' indices (an int each), not their rows
 
                 def pull():  # lazy: each run is planned when the executor pulls it

@@ -39,6 +39,7 @@ from dataclasses import dataclass, field
 
 from fmpy.fmi1 import FMICallException
 
+from .. import interrupts
 from ..system.spec import SystemSpecError
 from .algorithms import ALGORITHMS, AlgebraicLoopError, execution_order
 from .instance import RAW_CTYPES, FMUCallError, FMUInstance
@@ -203,14 +204,17 @@ class Execution:
             raw = self._raw_possible()
             self.loop = "compiled" if raw else "general"
             status, error = self._loop(raw)
-        except FMUCallError as exc:
-            status, error = "failed", str(exc)
         except KeyboardInterrupt:
-            status, error = "interrupted", f"interrupted at t = {self.time!r}"
+            status, error = "interrupted", f"interrupted at t = {self.time!r} s"
         except SystemSpecError:
             raise
         except Exception as exc:  # noqa: BLE001 - any FMU-side failure must still free everything
-            status, error = "failed", f"at t = {self.time!r}: {type(exc).__name__}: {exc}"
+            if interrupts.requested() is not None:  # an FMU turned the user's interrupt into an FMI error
+                status, error = "interrupted", f"interrupted at t = {self.time!r} s"
+            elif isinstance(exc, FMUCallError):
+                status, error = "failed", str(exc)
+            else:
+                status, error = "failed", f"at t = {self.time!r}: {type(exc).__name__}: {exc}"
         finally:
             for ob in started:
                 try:

@@ -195,3 +195,6 @@ class ProgressObserver(Observer):
 
     def observe(self, execution, k, t):
         self.bar(k, execution.n_steps)
+
+    def finish(self, execution, status):
+        self.bar.close()

@@ -25,6 +25,18 @@ _INT_RANGE = {"Int8": 8, "Int16": 16, "Int32": 32, "Int64": 64, "UInt8": -8, "UI
               "UInt32": -32, "UInt64": -64}
 
 
+#: The most characters of a user's value that a message quotes.
+QUOTE_LIMIT = 200
+
+
+def shorten(text, limit: int = QUOTE_LIMIT) -> str:
+    """``text`` as a message quotes it: at most ``limit`` characters, the cut said with its full length."""
+    text = str(text)
+    if len(text) <= limit:
+        return text
+    return f"{text[:limit]}... ({len(text)} characters)"
+
+
 @dataclass(frozen=True)
 class Setting:
     """A ``--set COMPONENT.VARIABLE=VALUE`` as the user gave it, not yet checked against the FMU."""
@@ -35,7 +47,7 @@ class Setting:
 
     @property
     def where(self) -> str:
-        return f"--set {self.component}.{self.variable}={self.text}"
+        return f"--set {shorten(self.component)}.{shorten(self.variable)}={shorten(self.text)}"
 
 
 @dataclass(frozen=True)
@@ -68,26 +80,27 @@ def convert(var, text, where):
     """
     t = base_type(var.type)
     s = str(text).strip()
+    q = repr(s) if len(s) <= QUOTE_LIMIT else shorten(repr(s))  # the value as the message quotes it
     if t == "Real":
         try:
             v = float(s)
         except ValueError:
-            raise ValueError(f"{where}: {s!r} is not a number (Real expected)") from None
+            raise ValueError(f"{where}: {q} is not a number (Real expected)") from None
         if not math.isfinite(v):
-            raise ValueError(f"{where}: {s!r} is not a finite number")
+            raise ValueError(f"{where}: {q} is not a finite number")
         return v
     if t in ("Integer", "Enumeration"):
         try:
             f = float(s)
-        except ValueError:
-            raise ValueError(f"{where}: {s!r} is not an integer") from None
+        except (ValueError, OverflowError):
+            raise ValueError(f"{where}: {q} is not an integer") from None
         if not f.is_integer():
-            raise ValueError(f"{where}: {s!r} is not an integer")
+            raise ValueError(f"{where}: {q} is not an integer")
         bits = _INT_RANGE.get(var.type)
         if bits is not None:
             lo, hi = (-(2 ** (bits - 1)), 2 ** (bits - 1) - 1) if bits > 0 else (0, 2 ** -bits - 1)
             if not lo <= int(f) <= hi:
-                raise ValueError(f"{where}: {s!r} is out of the range of {var.type} ({lo} to {hi})")
+                raise ValueError(f"{where}: {q} is out of the range of {var.type} ({lo} to {hi})")
         return int(f)
     if t == "Boolean":
         low = s.lower()
@@ -95,20 +108,21 @@ def convert(var, text, where):
             return True
         if low in ("false", "0"):
             return False
-        raise ValueError(f"{where}: {s!r} is not a Boolean (true/false)")
+        raise ValueError(f"{where}: {q} is not a Boolean (true/false)")
     return s
 
 
 def parse_binding(text: str) -> Setting:
     """``"comp.var[1]=value"`` -> ``Setting(comp, var[1], value)``; raise ValueError naming the problem."""
+    q = shorten(repr(text))
     if "=" not in text:
-        raise ValueError(f"--set {text!r}: expected COMPONENT.VARIABLE=VALUE")
+        raise ValueError(f"--set {q}: expected COMPONENT.VARIABLE=VALUE")
     lhs, value = text.split("=", 1)
     if "." not in lhs:
-        raise ValueError(f"--set {text!r}: expected COMPONENT.VARIABLE=VALUE (no '.' in {lhs!r})")
+        raise ValueError(f"--set {q}: expected COMPONENT.VARIABLE=VALUE (no '.' in {shorten(repr(lhs))})")
     comp, var = lhs.split(".", 1)
     if not comp or not var or not value.strip():
-        raise ValueError(f"--set {text!r}: expected COMPONENT.VARIABLE=VALUE")
+        raise ValueError(f"--set {q}: expected COMPONENT.VARIABLE=VALUE")
     return Setting(comp.strip(), var.strip(), value.strip())
 
 

@@ -24,8 +24,12 @@ def base_type(typ: str) -> str:
 class SystemSpecError(Exception):
     """The system description is invalid; ``problems`` lists every problem found (one line each)."""
 
+    #: The longest problem line kept (a line that quotes a huge user value is cut, its length said).
+    MAX_LINE = 600
+
     def __init__(self, problems):
-        self.problems = list(problems)
+        self.problems = [p if len(p) <= self.MAX_LINE else f"{p[:self.MAX_LINE]}... ({len(p)} characters)"
+                         for p in map(str, problems)]
         super().__init__("\n".join(self.problems))
 
 

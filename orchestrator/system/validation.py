@@ -20,7 +20,7 @@ import numpy as np
 from fmpy import read_model_description
 
 from .spec import base_type
-from .parameters import ParameterValue, Setting, convert
+from .parameters import ParameterValue, Setting, convert, shorten
 from .spec import ComponentSpec, SystemSpec, SystemSpecError
 #: The types the master exchanges over connections (as FMI 2.0 / SSP types).
 _CONNECTABLE = ("Real", "Integer", "Enumeration", "Boolean", "String")
@@ -92,7 +92,8 @@ def validate(spec: SystemSpec, settings=()) -> Validation:
         if name not in vars_:
             continue
         for pname, par in comp.parameters.items():
-            where = f"{par.origin or f}: component {name!r}: parameter binding {pname} = {par.value!r}"
+            where = (f"{par.origin or f}: component {name!r}: parameter binding {shorten(pname)} = "
+                     f"{shorten(repr(par.value))}")
             v = vars_[name].get(pname)
             if v is None:
                 problems.append(f"{where}: the FMU has no variable {pname!r}")
@@ -115,13 +116,13 @@ def validate(spec: SystemSpec, settings=()) -> Validation:
     for s in settings:
         cname, vname = s.component, s.variable
         if cname not in spec.components:
-            problems.append(f"--set: no component {cname!r} (components: {', '.join(spec.components)})")
+            problems.append(f"--set: no component {shorten(repr(cname))} (components: {', '.join(spec.components)})")
             continue
         if cname not in vars_:
             continue
         v = vars_[cname].get(vname)
         if v is None:
-            problems.append(f"{s.where}: component {cname!r} has no variable {vname!r}")
+            problems.append(f"{s.where}: component {cname!r} has no variable {shorten(repr(vname))}")
             continue
         if v.causality not in ("parameter", "input"):
             problems.append(f"{s.where}: {vname!r} is an {v.causality}; only parameters and inputs can be set")

@@ -260,6 +260,8 @@ X int PySys_SetObject(const char *n, void *o) { (void)n; (void)o; return 0; }
 X void *PyErr_Occurred(void) { return NULL; }
 X void PyErr_Print(void) { printf("FAKEPY PyErr_Print\n"); }
 X void PyErr_Clear(void) {}
+X int PyErr_ExceptionMatches(void *e) { (void)e; return 0; }
+X void *PyExc_KeyboardInterrupt = 0;
 X void Py_IncRef(void *o) { (void)o; }
 X void Py_DecRef(void *o) { (void)o; }
 """

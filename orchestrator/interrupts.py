@@ -1,0 +1,58 @@
+"""The user's interrupts: SIGINT (Ctrl-C) and SIGTERM end a command cleanly, wherever they arrive.
+
+:class:`Interrupts` (installed by the CLI for every command) turns both
+signals into a ``KeyboardInterrupt`` in the main thread and remembers which
+signal came, so that
+
+* the command ends as an interrupt (exit status 130 for SIGINT, 143 for
+  SIGTERM, ``128 + signal``) and not as a failure, with the results so far
+  kept and every temporary folder removed by the code that owns it (``with``
+  blocks, ``finally``);
+* an interrupt that arrives while an FMU's Python code runs, which the FMU
+  turns into an FMI error, is still the user's interrupt and not an FMU
+  failure: :func:`requested` says so to whoever sees the error.
+"""
+
+from __future__ import annotations
+
+import signal
+import threading
+
+#: The signal that interrupted this process (None: none yet).
+_received = None
+
+
+def requested():
+    """The signal number of the interrupt received (``SIGINT`` or ``SIGTERM``), or None."""
+    return _received
+
+
+def exit_status(default: int = 130) -> int:
+    """The conventional exit status of the interrupt received: ``128 + signal`` (130 SIGINT, 143 SIGTERM)."""
+    return 128 + _received if _received is not None else default
+
+
+def _handler(signum, frame):
+    global _received
+    if _received is None:
+        _received = signum
+    raise KeyboardInterrupt
+
+
+class Interrupts:
+    """Install the handlers for SIGINT and SIGTERM (main thread only) and restore the old ones on exit."""
+
+    SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+    def __enter__(self):
+        global _received
+        _received = None
+        self.old = {}
+        if threading.current_thread() is threading.main_thread():
+            for s in self.SIGNALS:
+                self.old[s] = signal.signal(s, _handler)
+        return self
+
+    def __exit__(self, *exc):
+        for s, h in self.old.items():
+            signal.signal(s, h)

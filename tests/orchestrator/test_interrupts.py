@@ -1,0 +1,98 @@
+"""Real SIGINT and SIGTERM sent to a real ``rendezvous run``: during the FMUs' initialisation, mid-run, and
+while the results are written. Each ends the command cleanly: exit 130 or 143, one line that says where the
+run stopped and where the results are, no traceback, the results so far kept, the temporary folder empty."""
+
+import os
+import re
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+STATUS = {signal.SIGINT: 130, signal.SIGTERM: 143}
+
+
+def start(args, tmp, out):
+    env = dict(os.environ, TMPDIR=str(tmp), MPLBACKEND="Agg", PYTHONUNBUFFERED="1")
+    return subprocess.Popen([sys.executable, "-m", "orchestrator.cli", "run", *args, "--out", str(out)], cwd=ROOT,
+                            env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def wait_for(proc, cond, timeout=120.0):
+    t0 = time.monotonic()
+    while not cond():
+        if proc.poll() is not None:
+            out, err = proc.communicate()
+            pytest.fail(f"the run ended (status {proc.returncode}) before the moment to interrupt it:\n{err}")
+        if time.monotonic() - t0 > timeout:
+            proc.kill()
+            pytest.fail("the moment to interrupt never came")
+        time.sleep(0.005)
+
+
+def interrupted(proc, sig):
+    proc.send_signal(sig)
+    out, err = proc.communicate(timeout=120)
+    assert proc.returncode == STATUS[sig], (proc.returncode, err)
+    assert "Traceback" not in err and "Traceback" not in out, err
+    return err
+
+
+def rows(out):
+    return (out / "results.csv").read_text().splitlines()[1:]
+
+
+@pytest.fixture
+def dirs(tmp_path):
+    tmp = tmp_path / "tmp"
+    tmp.mkdir()
+    return tmp, tmp_path / "out"
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_an_interrupt_while_the_fmus_start_frees_them_and_leaves_nothing(fmu_dir, dirs, sig):
+    tmp, out = dirs
+    proc = start(["docking-6dof", "--fmu-dir", str(fmu_dir), "--quiet"], tmp, out)
+    wait_for(proc, lambda: any(p.name.startswith("rdv_system_") for p in tmp.iterdir()))  # FMUs being extracted
+    err = interrupted(proc, sig)
+    m = re.search(r"rendezvous: interrupted at t = ([0-9.e+-]+) s; (results so far in (\S+)|nothing recorded yet)",
+                  err)
+    assert m, err
+    assert float(m.group(1)) <= 0.04  # before or at the first step
+    assert list(tmp.iterdir()) == []
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_an_interrupt_mid_run_keeps_the_results_so_far(fmu_dir, dirs, sig):
+    tmp, out = dirs
+    proc = start(["docking-6dof", "--fmu-dir", str(fmu_dir), "--quiet"], tmp, out)
+    csv = out / "results.csv"
+    wait_for(proc, lambda: csv.exists() and csv.stat().st_size > 20000)  # some blocks of rows flushed
+    err = interrupted(proc, sig)
+    m = re.search(r"rendezvous: interrupted at t = ([0-9.e+-]+) s; results so far in (\S+)", err)
+    assert m and Path(m.group(2)) == out, err
+    t_end = float(m.group(1))
+    assert 0.0 < t_end < 600.0
+    last = rows(out)[-1].split(",")
+    assert float(last[0]) == pytest.approx(t_end)  # every row up to the interrupt is in the file
+    import json
+
+    doc = json.loads((out / "metrics.json").read_text())
+    assert doc["status"] == "interrupted" and doc["end_time_s"] == pytest.approx(t_end)
+    assert list(tmp.iterdir()) == []
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_an_interrupt_while_the_results_are_written_keeps_the_run(fmu_dir, dirs, sig):
+    tmp, out = dirs
+    proc = start(["paper-attitude-thrusters", "--fmu-dir", str(fmu_dir), "--quiet"], tmp, out)
+    wait_for(proc, lambda: (out / "metrics.json").exists())  # the run is over; the plots are being drawn
+    err = interrupted(proc, sig)
+    assert re.search(r"rendezvous: interrupted( at t = 150\.0 s, while writing the results; results so far in "
+                     + re.escape(str(out)) + r")?\n", err), err
+    assert float(rows(out)[-1].split(",")[0]) == 150.0  # the whole run is kept
+    assert list(tmp.iterdir()) == []
