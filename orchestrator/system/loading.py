@@ -111,16 +111,18 @@ class System:
         self.close()
 
 
-def read_spec(system: str) -> SystemSpec:
-    """A shipped scenario by name, or an ``.ssd``/``.ssp`` path, as read (nothing resolved or validated)."""
+def read_spec(system: str, strict=True) -> SystemSpec:
+    """A shipped scenario by name, or an ``.ssd``/``.ssp`` path, as read (nothing resolved or validated).
+
+    ``strict``: as :func:`~.ssd.read_system`."""
     from ..scenarios import SCENARIOS, ssd_path
 
     if system in SCENARIOS:
-        return read_system(ssd_path(system))
+        return read_system(ssd_path(system), strict)
     p = Path(system)
     if not p.exists():
         raise SystemSpecError([f"{system}: neither a scenario ({', '.join(SCENARIOS)}) nor an existing file"])
-    return read_system(p)
+    return read_system(p, strict)
 
 
 def ensure_fmus(names, fmu_dir=DEFAULT_FMU_DIR, log=None) -> dict:
@@ -190,9 +192,9 @@ def load_system(system, sets=(), replaces=(), fmu_dir=DEFAULT_FMU_DIR, log=None,
         With every problem found, from all the steps together; nothing is left behind.
     """
     log = log or (lambda m: print(m, file=sys.stderr))
-    spec = read_spec(system)
+    spec = read_spec(system, strict=False)
     try:
-        problems = []
+        problems = list(spec.problems)  # the description's own, reported with the FMUs' (all together)
         settings = parse_settings(sets, problems)
         resolve_sources(spec, fmu_dir, log)
         for r in replaces:

@@ -8,6 +8,7 @@ import zipfile
 
 from .spec import base_type
 from .loading import DEFAULT_FMU_DIR, load_system
+from .spec import SystemSpecError
 from .ssd import write_ssd
 
 
@@ -19,6 +20,13 @@ def write_ssp(system, out_file) -> str:
     become ``resources/<file>.fmu``; the connectors are declared with their kind and type from the FMUs'
     model descriptions. The archive is written beside ``out_file`` and moved into place when complete.
     """
+    out_file = str(out_file)
+    parent = os.path.dirname(os.path.abspath(out_file))
+    if os.path.isdir(out_file):
+        raise SystemSpecError([f"--out {out_file}: is a folder; give the archive's file name (NAME.ssp)"])
+    for d in _parents(parent):
+        if os.path.exists(d) and not os.path.isdir(d):
+            raise SystemSpecError([f"--out {out_file}: {d} exists and is not a folder"])
     spec, mds = system.spec, system.model_descriptions
     comps, kinds, files = [], {}, {}
     for name, c in spec.components.items():
@@ -40,18 +48,35 @@ def write_ssp(system, out_file) -> str:
         ssd = os.path.join(d, "SystemStructure.ssd")
         write_ssd(ssd, spec.name, comps, conns, spec.description, spec.start_time, spec.stop_time, spec.step,
                   spec.algorithm, kinds)
-        out_file = str(out_file)
-        os.makedirs(os.path.dirname(os.path.abspath(out_file)), exist_ok=True)
-        tmp = out_file + ".tmp"
-        with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as z:
-            for arc, src in [("SystemStructure.ssd", ssd)] + sorted((f"resources/{f}", p) for f, p in files.items()):
-                info = zipfile.ZipInfo(arc, date_time=(1980, 1, 1, 0, 0, 0))
-                info.compress_type = zipfile.ZIP_DEFLATED
-                info.external_attr = 0o644 << 16
-                with open(src, "rb") as fh:
-                    z.writestr(info, fh.read())
-        os.replace(tmp, out_file)
+        os.makedirs(parent, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=os.path.basename(out_file) + ".", suffix=".tmp", dir=parent)
+        os.close(fd)
+        try:
+            with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as z:
+                for arc, src in [("SystemStructure.ssd", ssd)] + sorted((f"resources/{f}", p)
+                                                                        for f, p in files.items()):
+                    info = zipfile.ZipInfo(arc, date_time=(1980, 1, 1, 0, 0, 0))
+                    info.compress_type = zipfile.ZIP_DEFLATED
+                    info.external_attr = 0o644 << 16
+                    with open(src, "rb") as fh:
+                        z.writestr(info, fh.read())
+            os.chmod(tmp, 0o644)
+            os.replace(tmp, out_file)
+        finally:
+            if os.path.exists(tmp):
+                os.remove(tmp)
     return out_file
+
+
+def _parents(path):
+    """``path`` and every folder above it."""
+    out = []
+    while True:
+        out.append(path)
+        up = os.path.dirname(path)
+        if up == path:
+            return out
+        path = up
 
 
 def pack(system, out_file, fmu_dir=DEFAULT_FMU_DIR, sets=(), replaces=(), log=None) -> str:

@@ -84,6 +84,7 @@ class SystemSpec:
     algorithm: str | None = None
     base_dir: str = ""
     extracted: str | None = None  # temporary folder of an .ssp's contents
+    problems: list = field(default_factory=list)  # what read_system(strict=False) found
 
     def cleanup(self):
         """Remove the temporary folder an ``.ssp`` was unpacked into (its FMUs must be freed first)."""

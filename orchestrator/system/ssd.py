@@ -87,8 +87,12 @@ def _parameter_set(ps, origin):
     return out
 
 
-def read_system(path) -> SystemSpec:
+def read_system(path, strict=True) -> SystemSpec:
     """Read an ``.ssd`` file or an ``.ssp`` archive.
+
+    With ``strict=False``, the problems found in a description that could be read (a missing or invalid
+    ``.ssv``, a bad number, an unknown component in a rate, ...) do not raise: they are kept in
+    ``spec.problems``, for the caller to report together with the problems it finds next (the FMUs').
 
     Raises
     ------
@@ -217,9 +221,10 @@ def read_system(path) -> SystemSpec:
                 spec.components[cname].step_multiple = k
             except (TypeError, ValueError):
                 problems.append(f"{display}: master rate of {cname!r}: multiple = {mult!r} is not an integer >= 1")
-    if problems:
+    if problems and strict:
         spec.cleanup()
         raise SystemSpecError(problems)
+    spec.problems = problems
     return spec
 
 
