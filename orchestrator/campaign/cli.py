@@ -6,7 +6,7 @@ import argparse
 import sys
 
 from ..system.spec import SystemSpecError
-from .common import KEY_METRICS, RUNS_FILE, SUMMARY_JSON, SUMMARY_MD
+from .common import DEFAULT_RUN_TIMEOUT, KEY_METRICS, RUNS_FILE, SUMMARY_JSON, SUMMARY_MD
 from .execute import run_campaign
 from .summary import _g
 
@@ -60,6 +60,9 @@ def add_arguments(p: argparse.ArgumentParser):
                    help="replace a component's FMU (repeatable)")
     p.add_argument("--fmu-dir", default="build/fmus", help="where this project's FMUs are built")
     p.add_argument("--retry-failed", action="store_true", help="when resuming, run the failed runs again")
+    p.add_argument("--run-timeout", type=_positive("--run-timeout"), default=DEFAULT_RUN_TIMEOUT, metavar="SECONDS",
+                   help=f"a run still going after this many seconds of wall time is stopped and recorded as "
+                        f"'timed out' (default {DEFAULT_RUN_TIMEOUT:g} s)")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     return p
@@ -79,12 +82,14 @@ def main_montecarlo(args) -> int:
     130 when interrupted, 1 when runs are missing; bad input raises (exit status 2 in the CLI)."""
     res = run_campaign(args.system, args.runs, args.seed, args.dispersion, args.out, args.workers, args.scheduler,
                        args.serial, args.stop_time, args.step, args.algorithm, args.set, args.replace, args.fmu_dir,
-                       progress=not args.quiet, plots=not args.no_plots, retry_failed=args.retry_failed)
+                       progress=not args.quiet, plots=not args.no_plots, retry_failed=args.retry_failed,
+                       run_timeout=args.run_timeout)
     summary = res.summary
     rate = "-" if summary["success_rate"] is None else f"{100 * summary['success_rate']:.1f} %"
     ci = summary["success_rate_ci95"]
     print(f"{summary['system']}: {summary['finished']} of {summary['runs']} runs (seed {summary['seed']}): "
-          f"{summary['completed']} completed, {summary['failed']} failed; "
+          f"{summary['completed']} completed, {summary['failed']} failed"
+          + (f" ({summary['timed_out']} timed out)" if summary.get("timed_out") else "") + "; "
           f"success {summary['successes']}/{summary['finished']} = {rate}"
           + (f" (95 % interval {100 * ci[0]:.1f}-{100 * ci[1]:.1f} %)" if ci else ""))
     for m in KEY_METRICS:

@@ -27,6 +27,9 @@ EXECUTION_COLUMNS = ("wall_time_s", "cpu_time_s", "worker")
 KEY_METRICS = ("time_to_1m_s", "force_effort_kNs", "max_force_N", "settling_time_s", "torque_effort_Nms",
                "max_torque_Nm")
 PERCENTILES = (5, 25, 50, 75, 95)
+#: ``--run-timeout`` [s]: a run still going after this wall time is stopped and recorded as ``timed out``
+#: (the shipped scenarios' runs take 3 to 60 s on one core).
+DEFAULT_RUN_TIMEOUT = 3600.0
 
 
 class CampaignError(SystemSpecError):

@@ -13,11 +13,11 @@ import time
 from dataclasses import dataclass, field
 
 from ..interrupts import Interrupts
-from .common import BLAS_ENV, CAMPAIGN_FILE, RUNS_FILE, CampaignError, metric_names
+from .common import BLAS_ENV, CAMPAIGN_FILE, DEFAULT_RUN_TIMEOUT, RUNS_FILE, CampaignError, metric_names
 from .plan import plan_campaign
 from .summary import summarize, write_outputs
 from .table import RunTable
-from .worker import _clean, _forget, _probe, _remove_leftovers, run_one
+from .worker import _clean, _forget, _probe, _remove_dead_leftovers, _remove_leftovers, run_one
 
 
 @dataclass
@@ -67,8 +67,12 @@ def _run_dask(plan, jobs, on_row, execution, workers, scheduler, log):
         main = threading.current_thread() is threading.main_thread()
         old = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
         try:
-            cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None,
-                                   silence_logs=logging.ERROR, env=dict(BLAS_ENV))
+            import dask
+
+            # a run whose worker died (killed by its watchdog, a crash in native code) is a result, not retried
+            with dask.config.set({"distributed.scheduler.allowed-failures": 0}):
+                cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                       dashboard_address=None, silence_logs=logging.ERROR, env=dict(BLAS_ENV))
         finally:
             if main:
                 signal.signal(signal.SIGINT, old)
@@ -100,21 +104,26 @@ def _run_dask(plan, jobs, on_row, execution, workers, scheduler, log):
         def submit(row, task):
             f = client.submit(run_one, task, data, key=f"rdv-montecarlo-{plan.sha256[:8]}-{token}-run-{task['run']}",
                               pure=False, priority=-task["run"])
-            futures[f] = row
+            futures[f] = (row, task, time.monotonic())
             return f
 
         jobs = iter(jobs)
         pending = as_completed([submit(row, task) for row, task in itertools.islice(jobs, limit)])
         for f in pending:
-            row = futures.pop(f)
+            row, task, submitted = futures.pop(f)
             for nxt in itertools.islice(jobs, 1):  # keep the window full: one in for one out
                 pending.add(submit(*nxt))
             if f.status == "finished":
                 res = f.result()
-            else:  # the worker died (a crash in an FMU's native code, killed, out of memory) or a bug
+            else:  # the worker died (its watchdog killed a run stuck in native code, a crash, out of memory)
                 exc = f.exception()
                 res = {"run": row["run"], "status": "failed", "metrics": {}, "end_time_s": None, "wall_time_s": None,
                        "error": _clean(f"dask: {type(exc).__name__}: {exc}")}
+                limit = task.get("timeout")
+                if type(exc).__name__ == "KilledWorker" and limit and time.monotonic() - submitted >= limit:
+                    res.update(status="timed out", error=f"timed out: still running after {limit:g} s "
+                                                         "(--run-timeout), stuck in native code: its worker "
+                                                         "process was ended")
             f.release()
             if res["status"] == "interrupted":  # a worker got the terminal's SIGINT: not a result
                 continue
@@ -170,12 +179,15 @@ class CampaignResult:
 
 def run_campaign(system, runs, seed, dispersion=None, out_dir=None, workers=None, scheduler=None, serial=False,
                  stop_time=None, step=None, algorithm=None, sets=(), replaces=(), fmu_dir="build/fmus",
-                 progress=True, plots=True, retry_failed=False, log=None, _stop_after=None) -> CampaignResult:
+                 progress=True, plots=True, retry_failed=False, log=None, run_timeout=DEFAULT_RUN_TIMEOUT,
+                 _stop_after=None) -> CampaignResult:
     """Run (or resume) a campaign; see the module docstring.
 
     ``workers``: LocalCluster worker processes (default: one per core); ``scheduler``: the address of
     an existing dask scheduler; ``serial``: in this process, no dask. ``retry_failed`` runs again the
-    runs recorded as failed. ``_stop_after`` (tests): raise KeyboardInterrupt after that many new rows.
+    runs recorded as failed. ``run_timeout`` [s]: a run still going after that wall time is stopped and
+    recorded as ``timed out`` (None: no limit). ``_stop_after`` (tests): raise KeyboardInterrupt after that
+    many new rows.
     """
     from ..progress import ProgressBar
 
@@ -185,6 +197,9 @@ def run_campaign(system, runs, seed, dispersion=None, out_dir=None, workers=None
         raise CampaignError(["give at most one of --serial, --workers and --scheduler"])
     if workers is not None and (not isinstance(workers, int) or workers < 1):
         raise CampaignError([f"--workers {workers!r}: must be an integer >= 1"])
+    if run_timeout is not None and not (isinstance(run_timeout, (int, float)) and 0 < run_timeout < float("inf")):
+        raise CampaignError([f"--run-timeout {run_timeout!r}: must be a finite number of seconds > 0"])
+    _remove_dead_leftovers()
     wall0 = time.perf_counter()
     started = time.strftime("%Y-%m-%dT%H:%M:%S%z")
     out_dir = out_dir or os.path.join("results", "montecarlo", os.path.splitext(os.path.basename(str(system)))[0])
@@ -239,7 +254,7 @@ def run_campaign(system, runs, seed, dispersion=None, out_dir=None, workers=None
                         if task is None:  # no draw possible within the bounds: a failed run, recorded
                             on_row(dict(row, **{m: None for m in metric_names()}))
                         else:
-                            yield row, task
+                            yield row, dict(task, timeout=run_timeout)
 
                 jobs = pull()
                 first = next(jobs, None)  # none at all (every run done or its draw failed): no executor

@@ -69,7 +69,7 @@ def summarize(plan, rows, execution, wall, n_new, n_resumed, complete) -> dict:
     return {
         "system": plan.name, "system_file": SYSTEM_FILE, "system_sha256": plan.sha256, "seed": plan.seed,
         "runs": plan.runs, "finished": finished, "complete": complete, "completed": len(completed),
-        "failed": len(failed), "successes": k, "success_rate": k / finished if finished else None,
+        "failed": len(failed), "timed_out": sum(1 for r in rows if r["status"] == "timed out"), "successes": k, "success_rate": k / finished if finished else None,
         "success_rate_ci95": wilson(k, finished), "criteria": [c.text() for c in plan.criteria],
         "stop_time_s": plan.stop_time, "step_s": plan.step, "algorithm": plan.algorithm, "sets": plan.user_sets,
         "dispersion": {"source": plan.dispersion.source, "description": plan.dispersion.description,

@@ -53,6 +53,70 @@ def _clean(msg, *paths) -> str:
     return " | ".join(x.strip() for x in msg.splitlines() if x.strip())
 
 
+class RunTimeout(KeyboardInterrupt):
+    """Raised in a run's thread once the run has lasted ``--run-timeout`` seconds.
+
+    A ``KeyboardInterrupt``, so that an FMU's Python code fails its current call quietly (as for the
+    user's Ctrl-C) and the engine ends the run, freeing its FMUs.
+    """
+
+
+class Watchdog:
+    """Ends a run that passes its time limit: :class:`RunTimeout` raised in the run's thread (again every
+    second until the run ends, should an FMU swallow it), and, in a worker process (``kill=True``), the
+    process killed once ``grace`` (10) more seconds have passed (a run stuck in native code; dask restarts the
+    worker and the campaign records the run as timed out)."""
+
+    def __init__(self, seconds, kill=False, grace=10.0):
+        self.seconds, self.kill, self.grace = seconds, kill, grace
+        self.fired = False
+        self._done = threading.Event()
+        self._lock = threading.Lock()
+        self._thread = threading.get_ident()
+
+    def __enter__(self):
+        if self.seconds:
+            threading.Thread(target=self._watch, name="rdv-run-watchdog", daemon=True).start()
+        return self
+
+    def _raise_in_run(self, exc):
+        import ctypes
+
+        ctypes.pythonapi.PyThreadState_SetAsyncExc(ctypes.c_ulong(self._thread), ctypes.py_object(exc)
+                                                   if exc is not None else ctypes.c_void_p(0))
+
+    def _watch(self):
+        if self._done.wait(self.seconds):
+            return
+        t_fire = time.monotonic()
+        while True:
+            with self._lock:
+                if self._done.is_set():
+                    return
+                self.fired = True
+                self._raise_in_run(RunTimeout)
+            if self._done.wait(1.0):
+                return
+            if self.kill and time.monotonic() - t_fire > self.grace:
+                os._exit(70)  # stuck in native code: only the process can end it (dask restarts the worker)
+
+    def stop(self):
+        """End the watch; a RunTimeout not delivered yet is withdrawn, so that it cannot hit what follows."""
+        while True:
+            try:
+                self._done.set()
+                with self._lock:
+                    if self.fired:
+                        self._raise_in_run(None)
+                return
+            except RunTimeout:  # delivered just now, in here: the watch is over all the same
+                continue
+
+    def __exit__(self, *exc):
+        self.stop()
+        return False
+
+
 def run_one(task: dict, system) -> dict:
     """Run one dispersed co-simulation; never raises for a failing run (the failure is the result).
 
@@ -72,19 +136,31 @@ def run_one(task: dict, system) -> dict:
     from ..results.signals import riccati_fallback_steps
     from ..run import run_system
 
+    limit = task.get("timeout")
     with _LOCK:
         t0, c0 = time.perf_counter(), time.process_time()
         path = _system_file(system, task["sha256"])
         d = tempfile.mkdtemp(prefix=f"rdv_mc_run_{os.getpid()}_")
         out = {"run": task["run"], "status": "failed", "error": None, "metrics": {},
                "riccati_fallback_steps": None, "end_time_s": None}
+        dog = Watchdog(limit, kill=_in_worker())
         try:
-            r = run_system(path, out_dir=d, stop_time=task["stop_time"], step=task["step"],
-                           algorithm=task["algorithm"], sets=task["sets"], fmu_dir=d, progress=False, plots=False,
-                           log=lambda m: None)
-            out.update(status=r.result.status, metrics=dict(r.metrics), end_time_s=r.result.end_time,
-                       error=None if r.result.error is None else _clean(r.result.error, path, d))
-            out["riccati_fallback_steps"] = riccati_fallback_steps(r.columns)
+            try:
+                with dog:
+                    r = run_system(path, out_dir=d, stop_time=task["stop_time"], step=task["step"],
+                                   algorithm=task["algorithm"], sets=task["sets"], fmu_dir=d, progress=False,
+                                   plots=False, log=lambda m: None)
+            except RunTimeout:
+                r = None
+            if dog.fired:  # whatever the run reported after the watchdog fired, it did not finish in time
+                end = r.result.end_time if r is not None else None
+                out.update(status="timed out", end_time_s=end,
+                           error=f"timed out: still running after {limit:g} s (--run-timeout)"
+                                 + (f", at t = {end!r} s" if end is not None else ""))
+            else:
+                out.update(status=r.result.status, metrics=dict(r.metrics), end_time_s=r.result.end_time,
+                           error=None if r.result.error is None else _clean(r.result.error, path, d))
+                out["riccati_fallback_steps"] = riccati_fallback_steps(r.columns)
         except SystemSpecError as exc:  # a dispersed value the system rejects before running (NaN, wrong type)
             out["error"] = _clean("invalid input: " + "; ".join(exc.problems), path, d)
         except KeyboardInterrupt:
@@ -92,11 +168,23 @@ def run_one(task: dict, system) -> dict:
         except Exception as exc:  # noqa: BLE001 - a failed run is a result, not the end of the campaign
             out["error"] = _clean(f"{type(exc).__name__}: {exc}", path, d)
         finally:
+            dog.stop()
             shutil.rmtree(d, ignore_errors=True)
         out["wall_time_s"] = time.perf_counter() - t0
         out["cpu_time_s"] = time.process_time() - c0
         out["worker"] = f"{_HOST}:{os.getpid()}"
         return out
+
+
+def _in_worker() -> bool:
+    """Whether this process is a dask worker (then a run stuck in native code may end it)."""
+    try:
+        from distributed import get_worker
+
+        get_worker()
+        return True
+    except Exception:  # noqa: BLE001 - not in a worker (ValueError), or distributed missing
+        return False
 
 
 def _remove_leftovers(sha256, pid):
@@ -107,6 +195,38 @@ def _remove_leftovers(sha256, pid):
         if os.path.isdir(p):
             shutil.rmtree(p, ignore_errors=True)
         elif os.path.exists(p):
+            try:
+                os.remove(p)
+            except OSError:
+                pass
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except OSError:  # another user's process: alive
+        return True
+    return True
+
+
+def _remove_dead_leftovers():
+    """Remove what campaign worker processes that no longer exist (killed, crashed) left in the temporary
+    folder: their run folders and system copies (names carry the process id). Called when a campaign starts."""
+    import glob
+
+    tmp = tempfile.gettempdir()
+    for p in glob.glob(os.path.join(tmp, "rdv_mc_run_*_*")) + glob.glob(os.path.join(tmp, "rdv-montecarlo-*-*.ssp")):
+        m = re.search(r"(?:rdv_mc_run_(\d+)_|-(\d+)\.ssp$)", os.path.basename(p))
+        if not m:
+            continue
+        pid = int(m.group(1) or m.group(2))
+        if pid == os.getpid() or _alive(pid):
+            continue
+        if os.path.isdir(p):
+            shutil.rmtree(p, ignore_errors=True)
+        else:
             try:
                 os.remove(p)
             except OSError:
