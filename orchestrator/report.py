@@ -4,9 +4,12 @@ Writes ``OUT/README.md`` (tables, assumptions, errata with evidence,
 sensitivity, convergence, robustness), ``OUT/summary.json`` (every number in
 the tables; the tests pin the headline metrics against it) and the figures
 (PNG). The headline runs, the step-halving check and the robustness runs are
-co-simulations of the FMUs under the master; the sensitivity sweeps use the
-monolithic loop of ``models/``, which the system tests show gives the same
-numbers. Everything is seeded: regenerating changes nothing but the date.
+co-simulations of the FMUs under the master; the robustness runs are Monte
+Carlo campaigns of :mod:`orchestrator.campaign` (``rendezvous montecarlo``)
+with its default dispersion, ``orchestrator/scenarios/dispersion-paper.toml``,
+and its success criteria. The sensitivity sweeps use the monolithic loop of
+``models/``, which the system tests show gives the same numbers. Everything is
+seeded: regenerating changes nothing but the date.
 """
 
 from __future__ import annotations
@@ -37,20 +40,30 @@ HEADLINE = {
 SEED = 20261213
 
 
-def _run(args):
-    """One co-simulation in a worker: ``(name, sets, step, stop) -> metrics`` (or the error)."""
+def _cosim(name, fmu_dir, step=None, figures=None):
+    """One co-simulation of a shipped case (in a temporary folder, removed afterwards): ``{step_s,
+    stop_time_s, status, metrics, error, figures}``; ``figures``: ``(folder, prefix)`` to draw its plots."""
     from orchestrator.run import run_system
 
-    name, sets, step, stop, fmu_dir = args
     d = tempfile.mkdtemp(prefix="rdv_report_")
     try:
-        out = run_system(name, out_dir=d, step=step, stop_time=stop, sets=sets, fmu_dir=fmu_dir,
-                         progress=False, plots=False, record=None)
-        return {"status": out.result.status, "metrics": out.metrics, "error": out.result.error}
-    except Exception as exc:  # a failed run is a result, not the end of the report
-        return {"status": "failed", "metrics": {}, "error": f"{type(exc).__name__}: {exc}"}
+        out = run_system(name, out_dir=d, step=step, fmu_dir=fmu_dir, progress=False, plots=False)
+        files = _figures(out, *figures) if figures else []
+        return {"step_s": out.spec.step, "stop_time_s": out.spec.stop_time, "status": out.result.status,
+                "metrics": out.metrics, "error": out.result.error,
+                "figures": [os.path.basename(f) for f in files]}
     finally:
         shutil.rmtree(d, ignore_errors=True)
+
+
+def _halved(args):
+    """A step-halving run in a worker: ``(name, step, fmu_dir) -> metrics`` ({} when the run fails: a failed
+    run is a result, not the end of the report)."""
+    name, step, fmu_dir = args
+    try:
+        return _cosim(name, fmu_dir, step)["metrics"]
+    except Exception:  # noqa: BLE001
+        return {}
 
 
 def _pool_map(fn, items, workers):
@@ -68,46 +81,49 @@ def _mono(args):
 
 
 # ----------------------------------------------------------------------------
-# Robustness: 10 % state and parameter uncertainty and 1e-4 disturbances
+# Robustness: a Monte Carlo campaign (orchestrator.campaign) with its default dispersion
 # ----------------------------------------------------------------------------
-def dispersion(name, rng):
-    """``--set`` overrides of one dispersed run: plant perturbed, controller nominal."""
-    u = lambda: 1.0 + float(rng.uniform(-paper.UNCERTAINTY, paper.UNCERTAINTY))  # noqa: E731
-    unit = rng.normal(size=3)
-    unit = [float(x) for x in unit / np.linalg.norm(unit)]
-    sets = [f"plant.chaser_mass={paper.CHASER_MASS * u()!r}"]
-    if name == "paper-position":
-        sets += [f"plant.r0[{i + 1}]={x * u()!r}" for i, x in enumerate(paper.TABLE1_R0)]
-        sets += [f"plant.v0[{i + 1}]={x * u()!r}" for i, x in enumerate(paper.TABLE1_V0) if x]
-        sets += [f"plant.F_dist[{i + 1}]={paper.DISTURBANCE_FORCE * unit[i]!r}" for i in range(3)]
-    else:
-        sets += [f"plant.I_C[{i},{i}]={520.0 * u()!r}" for i in (1, 2, 3)]
-        sets += [f"plant.w0[{i + 1}]={x * u()!r}" for i, x in enumerate(paper.TABLE2_W0)]
-        sets += [f"plant.tau_dist[{i + 1}]={paper.DISTURBANCE_TORQUE * unit[i]!r}" for i in range(3)]
-    return sets
+def robustness(name, runs, fmu_dir, workers, log=None):
+    """The robustness runs of case ``name``: ``rendezvous montecarlo NAME --runs RUNS --seed SEED``.
+
+    The campaign's default dispersion (:data:`orchestrator.campaign.dispersion.DEFAULT`, read from
+    ``orchestrator/scenarios/dispersion-paper.toml``: the paper's 10 % state and parameter uncertainty and
+    1e-4 disturbances, plant dispersed, controller nominal) and its success criteria. One seed for every
+    case, so each case's runs are exactly those of that command (run ``i`` of two cases shares its
+    generator, ``SeedSequence(SEED, spawn_key=(i,))``; the cases are summarised separately). Serial for
+    ``workers`` 1, else a dask LocalCluster of ``workers`` processes (the same rows either way). The
+    campaign's folder is temporary. The spread is over the successful runs (sample std, as the campaign's).
+    """
+    from orchestrator.campaign import run_campaign
+
+    d = tempfile.mkdtemp(prefix="rdv_report_mc_")
+    try:
+        mode = {"serial": True} if workers <= 1 else {"workers": workers}
+        res = run_campaign(name, runs, SEED, out_dir=d, fmu_dir=fmu_dir, progress=False, plots=False,
+                           log=log or (lambda m: None), **mode)
+    finally:
+        shutil.rmtree(d, ignore_errors=True)
+    if res.interrupted:
+        raise KeyboardInterrupt
+    if not res.complete:
+        raise RuntimeError(f"robustness campaign of {name}: {len(res.rows)} of {runs} runs finished")
+    return robustness_entry(res.summary, res.rows, HEADLINE[name])
 
 
-def robustness(name, runs, fmu_dir, workers):
-    rng = np.random.default_rng([SEED, CASES.index(name)])
-    items = [(name, dispersion(name, rng), None, None, fmu_dir) for _ in range(runs)]
-    results = _pool_map(_run, items, workers)
-    keys = HEADLINE[name]
-    ok = []
-    for r in results:
-        m = r["metrics"]
-        if name == "paper-position":
-            good = r["status"] == "completed" and m.get("time_to_1m_s") is not None and m["final_range_m"] < 1.0
-        else:
-            good = r["status"] == "completed" and m.get("settling_time_s") is not None
-        ok.append(good)
+def robustness_entry(summary, rows, keys) -> dict:
+    """The report's ``robustness`` entry of one case from its campaign's summary and rows."""
     spread = {}
     for k in keys:
-        vals = np.array([r["metrics"][k] for r, g in zip(results, ok) if g and r["metrics"].get(k) is not None])
+        vals = np.array([float(r[k]) for r in rows if r["success"] and r.get(k) is not None], float)
         if vals.size:
-            spread[k] = {"mean": float(vals.mean()), "std": float(vals.std()), "min": float(vals.min()),
-                         "max": float(vals.max())}
-    errors = [r["error"] for r in results if r["error"]]
-    return {"runs": runs, "successes": int(sum(ok)), "spread": spread, "errors": errors[:3]}
+            spread[k] = {"mean": float(vals.mean()), "std": float(vals.std(ddof=1)) if vals.size > 1 else 0.0,
+                         "min": float(vals.min()), "max": float(vals.max())}
+    return {"runs": summary["runs"], "successes": summary["successes"], "failed": summary["failed"],
+            "success_rate_ci95": summary["success_rate_ci95"], "spread": spread,
+            "errors": [f["error"] for f in summary["failures"] if f["error"]][:3],
+            "seed": summary["seed"], "criteria": summary["criteria"],
+            "dispersion": {"source": summary["dispersion"]["source"],
+                           "description": summary["dispersion"]["description"]}}
 
 
 # ----------------------------------------------------------------------------
@@ -215,7 +231,6 @@ def rewrite_markdown(out_dir="docs/results"):
 
 def generate(out_dir="docs/results", fmu_dir="build/fmus", runs=50, workers=2, quick=False, log=print):
     """Run everything and write the report; return the summary dict."""
-    from orchestrator.run import run_system
     from orchestrator.system import ensure_fmus
     from fmus.build import FMUS
 
@@ -225,22 +240,15 @@ def generate(out_dir="docs/results", fmu_dir="build/fmus", runs=50, workers=2, q
     # 1. the headline co-simulations, with figures
     for name in CASES:
         log(f"report: {name}")
-        d = tempfile.mkdtemp(prefix="rdv_report_")
-        try:
-            out = run_system(name, out_dir=d, fmu_dir=fmu_dir, progress=False, plots=False)
-            files = _figures(out, os.path.join(out_dir), PREFIX[name])
-            summary["cases"][name] = {"step_s": out.spec.step, "stop_time_s": out.spec.stop_time,
-                                      "status": out.result.status, "metrics": out.metrics,
-                                      "figures": [os.path.basename(f) for f in files]}
-        finally:
-            shutil.rmtree(d, ignore_errors=True)
+        r = _cosim(name, fmu_dir, figures=(out_dir, PREFIX[name]))
+        summary["cases"][name] = {k: r[k] for k in ("step_s", "stop_time_s", "status", "metrics", "figures")}
     # 2. convergence: the same runs at half the step
-    items = [(n, [], summary["cases"][n]["step_s"] / 2, None, fmu_dir) for n in CASES]
+    items = [(n, summary["cases"][n]["step_s"] / 2, fmu_dir) for n in CASES]
     log("report: step-halving runs")
-    for n, r in zip(CASES, _pool_map(_run, items, workers)):
+    for n, half in zip(CASES, _pool_map(_halved, items, workers)):
         rows = {}
         for k in HEADLINE[n]:
-            a, b = summary["cases"][n]["metrics"].get(k), r["metrics"].get(k)
+            a, b = summary["cases"][n]["metrics"].get(k), half.get(k)
             rows[k] = {"H": a, "H/2": b, "change": None if (a is None or b is None or a == 0) else (b - a) / a}
         summary["convergence"][n] = rows
     # 3. sensitivity (monolithic)
@@ -282,32 +290,57 @@ def generate(out_dir="docs/results", fmu_dir="build/fmus", runs=50, workers=2, q
     # 4. robustness (co-simulation)
     for name in ("paper-position", "paper-attitude-thrusters"):
         n = max(5, runs // 5) if quick else runs
-        log(f"report: robustness, {name}, {n} runs")
-        summary["robustness"][name] = robustness(name, n, fmu_dir, workers)
+        log(f"report: robustness, {name}, {n} runs (rendezvous montecarlo {name} --runs {n} --seed {SEED})")
+        summary["robustness"][name] = robustness(name, n, fmu_dir, workers, log)
     summary["errata"] = errata()
     with open(os.path.join(out_dir, "summary.json"), "w") as fh:
         json.dump(summary, fh, indent=2, sort_keys=True)
-    with open(os.path.join(out_dir, "README.md"), "w") as fh:
-        fh.write(markdown(summary))
+    rewrite_markdown(out_dir)  # from summary.json as written: README.md is markdown() of that file
     return summary
 
 
 def _figures(out, out_dir, prefix):
-    from orchestrator.results import attitude_plots, position_plots
-    from orchestrator.results import vector
+    """The run's plots (the same as ``rendezvous run`` draws), as ``out_dir/<prefix><name>.png``."""
+    from orchestrator.results import run_plots
 
-    c = out.columns
-    s = {k: vector(c, p, n) for k, p, n in (("r", "plant.r", 3), ("v", "plant.v", 3), ("F", "controller.F", 3),
-                                            ("rC_eci", "plant.rC_eci", 3), ("rT_eci", "plant.rT_eci", 3),
-                                            ("q", "plant.q", 4), ("w", "plant.w", 3), ("tau", "actuator.tau", 3),
-                                            ("h_w", "actuator.h_w", 3))}
-    t = c["time"]
-    files = []
-    if np.any(s["F"]):
-        files += position_plots(t, s, out_dir, prefix)
-    if np.any(s["tau"]):
-        files += attitude_plots(t, s, out_dir, prefix, wheels=bool(np.any(s["h_w"])))
-    return files
+    return run_plots(out.columns, None, out_dir, prefix)
+
+
+def _ordered(d, order=CASES):
+    """The items of ``d`` in ``order`` (then any other key): the README's tables do not depend on the order
+    of summary.json, whose keys are sorted."""
+    return [(k, d[k]) for k in order if k in d] + [(k, v) for k, v in d.items() if k not in order]
+
+
+def _robustness_markdown(R) -> list:
+    first = next((r for _, r in _ordered(R)), {})
+    disp = first.get("dispersion", {})
+    L = ["## Robustness: 10 % state and parameter uncertainty, 1e-4 disturbances", "",
+         "Each case is a Monte Carlo campaign (`orchestrator.campaign`, as `rendezvous montecarlo CASE --runs N "
+         f"--seed {first.get('seed', SEED)}`) with the campaign's default dispersion, "
+         f"`{disp.get('source', '-')}`: the plant perturbed (mass, initial state, and inertia for attitude, each "
+         "by a uniform factor in [0.9, 1.1]; a constant 1e-4 N or N.m disturbance in a random direction), the "
+         "controller nominal. Success is the dispersion's criteria (below); the spread is over the successful "
+         "runs (std: sample standard deviation); the interval is the success rate's 95 % Wilson interval.", "",
+         "| case | runs | successes | 95 % interval | quantity | mean | std | min | max |",
+         "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+    for n, r in _ordered(R):
+        ci = r.get("success_rate_ci95")
+        ci = f"{100 * ci[0]:.1f}-{100 * ci[1]:.1f} %" if ci else "-"
+        first_row = True
+        for k, s in _ordered(r["spread"], HEADLINE.get(n, ())):
+            head = (n, r["runs"], r["successes"], ci) if first_row else ("", "", "", "")
+            L.append("| " + " | ".join(map(str, head)) + f" | {k} | {_g(s['mean'], 6)} | {_g(s['std'], 3)} | "
+                     f"{_g(s['min'], 6)} | {_g(s['max'], 6)} |")
+            first_row = False
+    L.append("")
+    for n, r in _ordered(R):
+        if r.get("criteria"):
+            L.append(f"* {n}: success when the run completes and " + "; ".join(r["criteria"]) + ".")
+        if r.get("errors"):
+            L.append(f"* {n}, first errors: " + "; ".join(f"`{e}`" for e in r["errors"]))
+    L.append("")
+    return L
 
 
 def _asym_diff(S):
@@ -319,13 +352,31 @@ def _asym_diff(S):
             "N.m.s)")
 
 
+def _initial_momentum() -> str:
+    """The chaser's initial angular momentum, I |w0| (Table 2; isotropic inertia), as printed in the README."""
+    inertia = paper.INERTIA_C[0][0]
+    w0 = math.sqrt(sum(x * x for x in paper.TABLE2_W0))  # rad/s
+    return f"{inertia:g} kg.m^2 x {math.degrees(w0):.4f} deg/s = {inertia * w0:.4g} N.m.s"
+
+
+def _settling(S) -> str:
+    """``5 %: 13.87 s, 2 %: ...``: each settling threshold with its own value, largest threshold first (the
+    keys of summary.json are fractions as text, sorted as text there: not in this order)."""
+    sett = S["sensitivity"].get("settling_threshold")
+    if not sett:
+        return "- (sweep not run)"
+    pairs = sorted(((float(k), v) for k, v in sett.items()), reverse=True)
+    return ", ".join(f"{100 * f:g} %: {_g(v)} s" for f, v in pairs)
+
+
 def markdown(S) -> str:
     c = S["cases"]
     L = ["# Reproducing Navabi & Akhromadi: results", "",
          "Generated by `rendezvous report` (" + datetime.date.today().isoformat() + "); every number below is in "
          "`summary.json`. The headline runs, the step-halving runs and the robustness runs are co-simulations "
-         "of this project's FMUs under its master (Gauss-Seidel); the sensitivity sweeps use the monolithic "
-         "loop of `models/`, which gives the same numbers (`tests/system`).", ""]
+         "of this project's FMUs under its master (Gauss-Seidel), the robustness runs as Monte Carlo campaigns "
+         "of `rendezvous montecarlo`; the sensitivity sweeps use the monolithic loop of `models/`, which gives "
+         "the same numbers (`tests/system`).", ""]
     L += ["## Results against the paper", ""]
     for name, rows in PAPER_VALUES.items():
         m = c[name]["metrics"]
@@ -345,16 +396,15 @@ def markdown(S) -> str:
           f"({_g(c['paper-attitude-hr12']['metrics']['settling_time_s'])} s against "
           f"{_g(c['paper-attitude-thrusters']['metrics']['settling_time_s'])} s), and the wheels keep a constant "
           f"momentum afterwards ({_g(c['paper-attitude-hr0610']['metrics']['final_wheel_momentum_Nms'])} N.m.s, "
-          "the chaser's initial angular momentum 520 x 0.594 deg/s).", ""]
+          f"the chaser's initial angular momentum {_initial_momentum()}).", ""]
     E = S["errata"]
     L += ["## Why some values are not reproduced", "",
           f"* **Rendezvous time and target periods are inconsistent in the paper**: 20 235 s is "
           f"{20235 / E['period_s']:.3f} periods of the stated orbit ({E['period_s']:.0f} s), not 1.79; 1.79 periods "
           f"would be {1.79 * E['period_s']:.0f} s. Ours ({_g(c['paper-position']['metrics']['time_to_1m_s'], 6)} s, "
           f"{_g(c['paper-position']['metrics']['target_periods_at_1m'])} periods) lies between the two.",
-          "* **Settling time**: the paper gives no criterion. Ours with thresholds of 5, 2, 1 and 0.5 % of each "
-          "signal's peak: " + ", ".join(f"{_g(v)} s" for v in S["sensitivity"].get("settling_threshold", {}).values())
-          + ". None gives 45 s.",
+          "* **Settling time**: the paper gives no criterion. Ours, by threshold (a fraction of each signal's "
+          "peak): " + _settling(S) + ". None gives 45 s.",
           "* **HR0610 effort (7.334 against 7.417 without wheels)**: with an isotropic inertia and the Table 2 start "
           "the chaser turns about a fixed axis, h_w stays parallel to the body rate and the wheel term omega x h_w "
           "vanishes: thrusters and HR0610 give identical trajectories (ours: both "
@@ -395,8 +445,8 @@ def markdown(S) -> str:
           "ydot0 = -2 n x0 (`models.translation.cw_drift_free_ydot`, tested).", ""]
     L += ["## Convergence: each headline number at half the communication step", "",
           "| case | quantity | H | H/2 | change |", "| --- | --- | --- | --- | --- |"]
-    for n, rows in S["convergence"].items():
-        for k, r in rows.items():
+    for n, rows in _ordered(S["convergence"]):
+        for k, r in _ordered(rows, HEADLINE[n]):
             ch = r["change"]
             L.append(f"| {n} | {k} | {_g(r['H'], 7)} | {_g(r['H/2'], 7)} | "
                      f"{'-' if ch is None else f'{100 * ch:+.3f} %'} |")
@@ -417,19 +467,7 @@ def markdown(S) -> str:
             L.append(f"| {r['case']} | {r['inertia_kgm2']:g} | {_g(r['settling_time_s'])} | "
                      f"{_g(r['max_torque_Nm'])} | {_g(r['torque_effort_Nms'], 5)} |")
         L.append("")
-    L += ["## Robustness: 10 % state and parameter uncertainty, 1e-4 disturbances", "",
-          "Plant perturbed (mass, initial state, and inertia for attitude, each by a uniform factor in [0.9, 1.1]; "
-          "a constant 1e-4 N or N.m disturbance in a random direction), controller nominal. Seeded "
-          f"({SEED}). Success: range below 1 m and still there at the end (position); settled (attitude).", "",
-          "| case | runs | successes | quantity | mean | std | min | max |",
-          "| --- | --- | --- | --- | --- | --- | --- | --- |"]
-    for n, r in S["robustness"].items():
-        first = True
-        for k, s in r["spread"].items():
-            L.append(f"| {n if first else ''} | {r['runs'] if first else ''} | {r['successes'] if first else ''} | "
-                     f"{k} | {_g(s['mean'], 6)} | {_g(s['std'], 3)} | {_g(s['min'], 6)} | {_g(s['max'], 6)} |")
-            first = False
-    L.append("")
+    L += _robustness_markdown(S["robustness"])
     L += ["## Figures", "", "| paper | figure |", "| --- | --- |"]
     figs = [("Fig. 2, relative position", "position_relative_position.png"), ("range (log)", "position_range.png"),
             ("Fig. 3, control force", "position_control_force.png"),

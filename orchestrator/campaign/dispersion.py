@@ -1,7 +1,8 @@
 """Dispersion files of ``rendezvous montecarlo``: which variables vary, how, within which bounds, and what success is.
 
 A dispersion is data (TOML or JSON, or :data:`DEFAULT`, the paper's robustness
-case: 10 % state and parameter uncertainty and 1e-4 disturbances). Each
+case: 10 % state and parameter uncertainty and 1e-4 disturbances, read from the
+shipped ``orchestrator/scenarios/dispersion-paper.toml``, its only definition). Each
 ``[[variable]]`` entry names one FMU variable (``name``) or several
 (``names``), as ``component.variable`` with FMI structured names
 (``plant.r0[1]``, ``plant.I_C[2,2]``), and a distribution:
@@ -61,33 +62,27 @@ MAX_DRAWS = 1000
 EXTRA_METRICS = {"riccati_fallback_steps": "communication points at which the controller reported riccati_ok = "
                                            "false (no stabilising Riccati solution; the last valid gain was held)"}
 
-#: The paper's robustness case (section 7): plant mass, initial state and inertia each within +-10 % of
-#: nominal (uniform), a constant 1e-4 N (position) or 1e-4 N.m (attitude) disturbance in a random direction;
-#: the controller keeps its nominal model. ``orchestrator/scenarios/dispersion-paper.toml`` is the same data.
-DEFAULT = {
-    "description": "the paper's robustness case: 10 % state and parameter uncertainty (uniform), "
-                   "1e-4 N / 1e-4 N.m constant disturbances in a random direction; controller nominal",
-    "variable": [
-        {"name": "plant.chaser_mass", "distribution": "uniform", "relative": 0.1},
-        {"names": ["plant.r0[1]", "plant.r0[2]", "plant.r0[3]"], "distribution": "uniform", "relative": 0.1,
-         "loop": "position"},
-        {"names": ["plant.v0[1]", "plant.v0[2]", "plant.v0[3]"], "distribution": "uniform", "relative": 0.1,
-         "loop": "position"},
-        {"names": ["plant.F_dist[1]", "plant.F_dist[2]", "plant.F_dist[3]"], "distribution": "direction",
-         "magnitude": 1e-4, "loop": "position"},
-        {"names": ["plant.I_C[1,1]", "plant.I_C[2,2]", "plant.I_C[3,3]"], "distribution": "uniform",
-         "relative": 0.1, "loop": "attitude"},
-        {"names": ["plant.w0[1]", "plant.w0[2]", "plant.w0[3]"], "distribution": "uniform", "relative": 0.1,
-         "loop": "attitude"},
-        {"names": ["plant.tau_dist[1]", "plant.tau_dist[2]", "plant.tau_dist[3]"], "distribution": "direction",
-         "magnitude": 1e-4, "loop": "attitude"},
-    ],
-    "success": [
-        {"metric": "time_to_1m_s", "loop": "position", "description": "the range gets below 1 m"},
-        {"metric": "final_range_m", "max": 1.0, "loop": "position", "description": "and is below 1 m at the end"},
-        {"metric": "settling_time_s", "loop": "attitude", "description": "the attitude settles (2 % of peak)"},
-    ],
-}
+#: Where the paper's robustness case is defined, once: the shipped dispersion file (package data, relative to
+#: the ``orchestrator`` package; ``pyproject.toml`` ships ``scenarios/*.toml``).
+DEFAULT_FILE = "scenarios/dispersion-paper.toml"
+#: The name :func:`default` gives as the dispersion's source (the path in the repository, the same on every
+#: machine, so it can be recorded in ``summary.json`` and ``docs/results``).
+DEFAULT_SOURCE = "orchestrator/" + DEFAULT_FILE
+
+
+def _read_default() -> dict:
+    import tomllib
+    from importlib.resources import files
+
+    return tomllib.loads(files("orchestrator").joinpath(DEFAULT_FILE).read_text(encoding="utf-8"))
+
+
+#: The paper's robustness case (section 7), as read from :data:`DEFAULT_SOURCE`: plant mass, initial state
+#: and inertia each within +-10 % of nominal (uniform), a constant 1e-4 N (position) or 1e-4 N.m (attitude)
+#: disturbance in a random direction; the controller keeps its nominal model. The file is the only
+#: definition: this dict is its parsed content (``rendezvous montecarlo`` without ``--dispersion`` and
+#: ``rendezvous report`` use it).
+DEFAULT = _read_default()
 
 
 class DispersionError(SystemSpecError):
@@ -226,8 +221,8 @@ def run_rng(seed: int, run: int):
 
 
 def default() -> Dispersion:
-    """The paper's robustness case (:data:`DEFAULT`)."""
-    return from_dict(copy.deepcopy(DEFAULT), "<default: the paper's 10 % / 1e-4 case>")
+    """The paper's robustness case (:data:`DEFAULT`, read from :data:`DEFAULT_SOURCE`)."""
+    return from_dict(copy.deepcopy(DEFAULT), DEFAULT_SOURCE)
 
 
 def load(path) -> Dispersion:
@@ -412,5 +407,5 @@ def _variable(e, where, problems):
     return Variable(tuple(names), dist, p, loop, where)
 
 
-__all__ = ["DEFAULT", "Dispersion", "DispersionError", "Variable", "Criterion", "default", "load", "from_dict",
+__all__ = ["DEFAULT", "DEFAULT_FILE", "DEFAULT_SOURCE", "Dispersion", "DispersionError", "Variable", "Criterion", "default", "load", "from_dict",
            "run_rng", "EXTRA_METRICS"]

@@ -95,14 +95,39 @@ def serial(fmu_dir, disp_file, tmp_path_factory):
 # ----------------------------------------------------------------------------
 # Dispersion files
 # ----------------------------------------------------------------------------
-def test_shipped_file_is_the_default():
-    shipped = dsp.load(ROOT / "orchestrator" / "scenarios" / "dispersion-paper.toml")
-    assert shipped.data == dsp.default().data
-    assert dsp.default().columns({"position": True, "attitude": False})[:4] == [
-        "plant.chaser_mass", "plant.r0[1]", "plant.r0[2]", "plant.r0[3]"]
-    att = dsp.default().columns({"position": False, "attitude": True})
-    assert "plant.I_C[2,2]" in att and "plant.r0[1]" not in att
+def test_shipped_file_is_the_default(fmu_dir, tmp_path):
+    """The paper's dispersion is defined once, in the shipped file: DEFAULT is its content, default() names it,
+    and a campaign without --dispersion plans with it. Its numbers are the paper's (models.paper)."""
+    import tomllib
+
+    from models import paper
+
+    path = ROOT / "orchestrator" / "scenarios" / "dispersion-paper.toml"
+    with open(path, "rb") as fh:
+        assert dsp.DEFAULT == tomllib.load(fh)
+    assert dsp.default().source == dsp.DEFAULT_SOURCE == "orchestrator/scenarios/dispersion-paper.toml"
+    assert dsp.default().data == dsp.load(path).data
+    plan = plan_campaign(SYSTEM, 1, SEED, None, tmp_path / "plan", fmu_dir=str(fmu_dir), log=lambda m: None)
+    assert plan.dispersion.source == dsp.DEFAULT_SOURCE and plan.dispersion.data == dsp.load(path).data
+    # the content: the paper's section 7 (10 % uniform uncertainty, 1e-4 disturbances), plant only
+    for v in dsp.default().variables:
+        assert all(n.startswith("plant.") for n in v.names)
+        if v.distribution == "uniform":
+            assert v.params == {"relative": paper.UNCERTAINTY}, v
+        else:
+            assert v.distribution == "direction", v
+            assert v.params["magnitude"] == (paper.DISTURBANCE_FORCE if v.loop == "position"
+                                             else paper.DISTURBANCE_TORQUE), v
+    assert dsp.default().columns({"position": True, "attitude": False}) == [
+        "plant.chaser_mass", "plant.r0[1]", "plant.r0[2]", "plant.r0[3]", "plant.v0[1]", "plant.v0[2]",
+        "plant.v0[3]", "plant.F_dist[1]", "plant.F_dist[2]", "plant.F_dist[3]"]
+    assert dsp.default().columns({"position": False, "attitude": True}) == [
+        "plant.chaser_mass", "plant.I_C[1,1]", "plant.I_C[2,2]", "plant.I_C[3,3]", "plant.w0[1]", "plant.w0[2]",
+        "plant.w0[3]", "plant.tau_dist[1]", "plant.tau_dist[2]", "plant.tau_dist[3]"]
+    assert plan.dispersion.columns(plan.loops) == dsp.default().columns({"position": False, "attitude": True})
     assert [c.metric for c in dsp.default().criteria({"position": False, "attitude": True})] == ["settling_time_s"]
+    assert [(c.metric, c.max) for c in dsp.default().criteria({"position": True, "attitude": False})] == [
+        ("time_to_1m_s", None), ("final_range_m", 1.0)]
 
 
 def test_json_and_toml_read_the_same(tmp_path):

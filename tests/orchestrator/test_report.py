@@ -8,7 +8,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from orchestrator.report import CASES, dispersion, errata, markdown, verdict
+from orchestrator import report
+from orchestrator.report import CASES, SEED, errata, markdown, verdict
 
 RESULTS = Path(__file__).resolve().parents[2] / "docs" / "results"
 
@@ -110,17 +111,92 @@ def test_errata_evidence_is_recomputed():
     assert e["eq67_velocity_error_mps"] > 1000.0
 
 
-def test_dispersion_is_seeded_and_bounded():
-    a = dispersion("paper-position", np.random.default_rng(1))
-    b = dispersion("paper-position", np.random.default_rng(1))
-    assert a == b
-    vals = dict(s.split("=") for s in a)
-    m = float(vals["plant.chaser_mass"])
-    assert 900.0 <= m <= 1100.0
-    f = np.array([float(vals[f"plant.F_dist[{i}]"]) for i in (1, 2, 3)])
-    assert abs(np.linalg.norm(f) - 1e-4) < 1e-15
-    att = dict(s.split("=") for s in dispersion("paper-attitude-thrusters", np.random.default_rng(2)))
-    assert all(468.0 <= float(att[f"plant.I_C[{i},{i}]"]) <= 572.0 for i in (1, 2, 3))
+def test_committed_robustness_is_the_campaign_with_its_default_dispersion():
+    """The committed robustness runs are campaigns of orchestrator.campaign with the shipped default
+    dispersion (its source, description and success criteria recorded), seeded SEED."""
+    from orchestrator.campaign import dispersion as dsp
+
+    summary = json.loads((RESULTS / "summary.json").read_text())
+    default = dsp.default()
+    loops = {"paper-position": {"position": True, "attitude": False},
+             "paper-attitude-thrusters": {"position": False, "attitude": True}}
+    assert set(summary["robustness"]) == set(loops)
+    for name, r in summary["robustness"].items():
+        assert r["dispersion"] == {"source": "orchestrator/scenarios/dispersion-paper.toml",
+                                   "description": default.description}, name
+        assert r["criteria"] == [c.text() for c in default.criteria(loops[name])], name
+        assert r["seed"] == SEED
+        lo, hi = r["success_rate_ci95"]
+        assert lo <= r["successes"] / r["runs"] <= hi, name
+
+
+class _FakeResult:
+    def __init__(self, summary, rows):
+        self.summary, self.rows, self.complete, self.interrupted = summary, rows, True, False
+
+
+def test_robustness_runs_one_campaign_with_the_default_dispersion(monkeypatch, tmp_path):
+    """robustness() is one run_campaign call (default dispersion, seed SEED, serial or workers, a temporary
+    folder removed afterwards); success is the campaign's, the spread is over the successful rows only."""
+    import orchestrator.campaign
+
+    calls = []
+
+    def fake(system, runs, seed, dispersion=None, out_dir=None, **kw):
+        calls.append(dict(system=system, runs=runs, seed=seed, dispersion=dispersion, out_dir=out_dir, **kw))
+        assert Path(out_dir).is_dir()
+        rows = [{"run": i, "success": i != 2, "settling_time_s": 20.0 + i, "max_torque_Nm": 2.5,
+                 "torque_effort_Nms": None if i == 1 else 7.0} for i in range(4)]
+        summary = {"runs": runs, "successes": 3, "failed": 1, "success_rate_ci95": [0.3, 0.95], "seed": seed,
+                   "criteria": ["settling_time_s reached (not null) (attitude loop)"],
+                   "failures": [{"run": 2, "status": "failed", "error": "boom"}],
+                   "dispersion": {"source": "S", "description": "D"}}
+        return _FakeResult(summary, rows)
+
+    monkeypatch.setattr(orchestrator.campaign, "run_campaign", fake)
+    r = report.robustness("paper-attitude-thrusters", 4, "FMUS", 1)
+    r2 = report.robustness("paper-attitude-thrusters", 4, "FMUS", 3)
+    assert calls[0]["system"] == "paper-attitude-thrusters" and calls[0]["runs"] == 4
+    assert calls[0]["seed"] == SEED and calls[0]["dispersion"] is None and calls[0]["fmu_dir"] == "FMUS"
+    assert calls[0]["serial"] is True and "workers" not in calls[0]
+    assert calls[1]["workers"] == 3 and "serial" not in calls[1]
+    assert not any(Path(c["out_dir"]).exists() for c in calls)
+    assert r == r2
+    assert (r["runs"], r["successes"], r["failed"], r["errors"]) == (4, 3, 1, ["boom"])
+    assert r["success_rate_ci95"] == [0.3, 0.95] and r["seed"] == SEED
+    assert r["dispersion"] == {"source": "S", "description": "D"}
+    st = r["spread"]["settling_time_s"]
+    assert (st["min"], st["max"]) == (20.0, 23.0) and st["mean"] == pytest.approx(64.0 / 3)  # runs 0, 1, 3
+    assert st["std"] == pytest.approx(np.std([20.0, 21.0, 23.0], ddof=1))
+    assert r["spread"]["torque_effort_Nms"] == {"mean": 7.0, "std": 0.0, "min": 7.0, "max": 7.0}  # runs 0, 3
+
+
+def test_committed_readme_pairs_each_settling_threshold_with_its_value():
+    """Independent of markdown(): the settling thresholds printed in the README, each with its value, are the
+    summary.json sweep (keys are fractions; the text gives percentages, largest first)."""
+    summary = json.loads((RESULTS / "summary.json").read_text())
+    text = (RESULTS / "README.md").read_text()
+    line = next(x for x in text.splitlines() if x.startswith("* **Settling time**"))
+    printed = re.findall(r"(\d+(?:\.\d+)?) %: (\d+(?:\.\d+)?) s", line)
+    sweep = {100 * float(k): v for k, v in summary["sensitivity"]["settling_threshold"].items()}
+    assert [float(p) for p, _ in printed] == sorted(sweep, reverse=True) == [5.0, 2.0, 1.0, 0.5]
+    for pct, value in printed:
+        assert float(value) == pytest.approx(sweep[float(pct)], rel=5e-4), (pct, value)
+    # a looser threshold settles earlier
+    assert [float(v) for _, v in printed] == sorted(float(v) for _, v in printed)
+
+
+def test_committed_readme_initial_angular_momentum():
+    """The README's I |w0| is Table 2's (|w0| = sqrt(0.3^2 + 0.5^2 + 0.1^2) deg/s), and it is the HR0610
+    wheels' final momentum."""
+    summary = json.loads((RESULTS / "summary.json").read_text())
+    text = (RESULTS / "README.md").read_text()
+    m = re.search(r"initial angular momentum 520 kg\.m\^2 x (\d\.\d{4}) deg/s = (\d+\.\d+) N\.m\.s", text)
+    assert m, "initial angular momentum not found"
+    assert float(m.group(1)) == pytest.approx(math.sqrt(0.35), abs=5e-5)
+    assert float(m.group(2)) == pytest.approx(520.0 * math.radians(math.sqrt(0.35)), rel=5e-4)
+    h = summary["cases"]["paper-attitude-hr0610"]["metrics"]["final_wheel_momentum_Nms"]
+    assert float(m.group(2)) == pytest.approx(h, rel=1e-3)
 
 
 def test_verdicts():
