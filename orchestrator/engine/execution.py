@@ -153,7 +153,8 @@ class Execution:
     def _initialize(self):
         for name, comp in self.spec.components.items():
             self.instances[name] = FMUInstance(comp.source, name, logging_on=self.logging_on,
-                                               unzipdir=self.system.unzipdir(name))
+                                               unzipdir=self.system.unzipdir(name),
+                                               model_description=self.mds[name])
         for name, inst in self.instances.items():
             inst.setup_experiment(self.t0, self.stop_time)
             values = self.system.values.get(name)

@@ -25,12 +25,12 @@ import ctypes
 import functools
 import shutil
 
-from fmpy import extract, read_model_description
 from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
                        fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi3 import FMU3Slave
 
+from ..system import archive, xmlsafe
 from ..system.spec import FMI3_BASE_TYPES, base_type
 
 STATUS = {0: "ok", 1: "warning", 2: "discard", 3: "error", 4: "fatal", 5: "pending"}
@@ -86,10 +86,11 @@ class FMUInstance:
         :meth:`raw_do_step` clears it before the call), for error messages.
     """
 
-    def __init__(self, path, instance_name="instance", logging_on=True, unzipdir=None):
+    def __init__(self, path, instance_name="instance", logging_on=True, unzipdir=None, model_description=None):
         self.path = str(path)
         self.name = instance_name
-        self.md = read_model_description(self.path, validate=False)
+        self.md = model_description if model_description is not None else \
+            xmlsafe.read_model_description(self.path, validate=False)
         version = str(self.md.fmiVersion)
         if version != "2.0" and not version.startswith("3."):
             raise ValueError(f"{instance_name}: {self.path} is FMI {version}; FMI 2.0 or 3.0 is needed")
@@ -99,7 +100,7 @@ class FMUInstance:
         if cs is None:
             raise ValueError(f"{instance_name}: {self.path} does not support co-simulation")
         self._own_dir = unzipdir is None
-        self.unzipdir = extract(self.path) if unzipdir is None else unzipdir
+        self.unzipdir = archive.extract(self.path, what=f"FMU of {instance_name!r}") if unzipdir is None else unzipdir
         self.variables = {v.name: v for v in self.md.modelVariables}
         self.log: list[tuple[str, str, str]] = []
         self.call_log: list[tuple[str, str, str]] = []  # lines since call_log was last cleared (raw calls)

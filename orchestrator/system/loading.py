@@ -87,12 +87,15 @@ class System:
         """The folder ``component``'s FMU is extracted into (extracted on the first call)."""
         d = self._unzipped.get(component)
         if d is None:
-            from fmpy import extract
+            from . import archive
 
             if self._tmp is None:
-                self._tmp = tempfile.mkdtemp(prefix="rdv_system_", dir=self.work_dir)
+                self._tmp = tempfile.mkdtemp(prefix=f"rdv_system_{os.getpid()}_", dir=self.work_dir)
             d = os.path.join(self._tmp, f"{len(self._unzipped)}")
-            extract(self.spec.components[component].source, d)
+            try:
+                archive.extract(self.spec.components[component].source, d, what=f"FMU of component {component!r}")
+            except archive.ArchiveError as exc:
+                raise SystemSpecError([str(exc)]) from None
             self._unzipped[component] = d
         return d
 

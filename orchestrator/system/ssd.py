@@ -22,6 +22,7 @@ from pathlib import Path
 
 from lxml import etree
 
+from . import archive, xmlsafe
 from .spec import ComponentSpec, ConnectionSpec, Parameter, SystemSpec, SystemSpecError
 
 NS = {
@@ -46,13 +47,18 @@ def _schema(name):
 
 
 def _parse(path, display, problems, schema):
+    """Parse an untrusted SSD or SSV (:mod:`.xmlsafe`: no DOCTYPE, no entities, no network, size cap) and
+    check it against its SSP 1.0 schema; None (and the problem recorded) when it cannot be used."""
     try:
-        tree = etree.parse(str(path))
+        tree = xmlsafe.parse(str(path), display)
     except OSError as exc:
-        problems.append(f"{display}: cannot read: {exc}")
+        problems.append(f"{display}: cannot read: {exc.strerror or exc}")
         return None
     except etree.XMLSyntaxError as exc:
         problems.append(f"{display}: malformed XML: {exc}")
+        return None
+    except xmlsafe.UnsafeXMLError as exc:
+        problems.append(str(exc))
         return None
     if schema:
         s = _schema(schema)
@@ -109,19 +115,15 @@ def read_system(path, strict=True) -> SystemSpec:
     if path.suffix.lower() == ".ssp" or zipfile.is_zipfile(path):
         if not zipfile.is_zipfile(path):
             raise SystemSpecError([f"{path}: not an SSP archive (not a zip file)"])
-        extracted = tempfile.mkdtemp(prefix="rdv_ssp_")
         import shutil
 
+        extracted = tempfile.mkdtemp(prefix=f"rdv_ssp_{os.getpid()}_")
         try:
-            with zipfile.ZipFile(path) as z:
-                bad = [n for n in z.namelist() if n.startswith("/") or ".." in Path(n).parts]
-                if bad:
-                    raise SystemSpecError([f"{path}: unsafe member name {bad[0]!r}"])
-                z.extractall(extracted)
-        except zipfile.BadZipFile as exc:
+            archive.extract(path, extracted, what="SSP archive")  # vetted whole before anything is written
+        except archive.ArchiveError as exc:
             shutil.rmtree(extracted, ignore_errors=True)
-            raise SystemSpecError([f"{path}: corrupted SSP archive: {exc}"]) from None
-        except SystemSpecError:
+            raise SystemSpecError([str(exc)]) from None
+        except BaseException:
             shutil.rmtree(extracted, ignore_errors=True)
             raise
         ssd = Path(extracted) / "SystemStructure.ssd"

@@ -17,8 +17,6 @@ from pathlib import Path
 
 import numpy as np
 
-from fmpy import read_model_description
-
 from .spec import base_type
 from .parameters import ParameterValue, Setting, convert, shorten
 from .spec import ComponentSpec, SystemSpec, SystemSpecError
@@ -26,8 +24,57 @@ from .spec import ComponentSpec, SystemSpec, SystemSpecError
 _CONNECTABLE = ("Real", "Integer", "Enumeration", "Boolean", "String")
 
 
+def read_fmu(path, where: str):
+    """``(model description, None)`` of the FMU at ``path``, or ``(None, problem)``: the FMU read as untrusted
+    input (the archive vetted, its XML checked: :mod:`.archive`, :mod:`.xmlsafe`), FMI 2.0 or 3.0,
+    co-simulation, with a binary for this platform. ``where`` starts the problem's line."""
+    import re
+
+    from lxml import etree
+
+    from . import archive, xmlsafe
+
+    p = Path(path)
+    if not p.is_file():
+        return None, f"{where}: FMU {p} not found"
+    if not zipfile.is_zipfile(p):
+        return None, f"{where}: {p} is not an FMU (not a zip file)"
+    try:
+        md = xmlsafe.read_model_description(str(p), validate=False)
+    except (archive.ArchiveError, xmlsafe.UnsafeXMLError) as exc:
+        return None, f"{where}: {exc}"
+    except etree.XMLSyntaxError as exc:
+        return None, f"{where}: {p}: cannot read its modelDescription.xml: not well-formed XML: {exc}"
+    except Exception as exc:  # noqa: BLE001 - fmpy refuses the description: say what it declares
+        try:
+            text = archive.read_member(str(p), "modelDescription.xml", check_all=False)[:4096].decode("utf-8", "replace")
+            declared = re.search(r'fmiVersion\s*=\s*"([^"]*)"', text)
+        except Exception:  # noqa: BLE001
+            declared = None
+        what = f"a valid FMI {shorten(declared.group(1), 20)} model description" if declared else "a valid model description"
+        return None, (f"{where}: {p}: cannot read its modelDescription.xml: it is not {what} "
+                      f"({type(exc).__name__}: {shorten(str(exc))})")
+    version = str(md.fmiVersion)
+    if version != "2.0" and not version.startswith("3."):
+        return None, f"{where}: {p} is FMI {shorten(version, 20)}; FMI 2.0 or 3.0 is needed"
+    if md.coSimulation is None:
+        return None, f"{where}: {p} does not support co-simulation"
+    import fmpy
+
+    folder = fmpy.platform if version == "2.0" else fmpy.platform_tuple
+    binary = f"binaries/{folder}/{md.coSimulation.modelIdentifier}{fmpy.sharedLibraryExtension}"
+    with zipfile.ZipFile(p) as z:
+        names = z.namelist()
+    if binary not in names:
+        have = sorted({n.split("/")[1] for n in names if n.startswith("binaries/") and n.count("/") >= 2
+                       and n.split("/")[1]})
+        return None, (f"{where}: {p} has no binary for this platform ({binary}); it has "
+                      + (", ".join(shorten(h, 40) for h in have[:8]) if have else "none"))
+    return md, None
+
+
 def load_model_descriptions(spec: SystemSpec, problems: list) -> dict:
-    """``{component: ModelDescription}`` for every component whose FMU can be read."""
+    """``{component: ModelDescription}`` for every component whose FMU can be read (:func:`read_fmu`)."""
     mds = {}
     for name, comp in spec.components.items():
         p = Path(comp.source)
@@ -35,19 +82,9 @@ def load_model_descriptions(spec: SystemSpec, problems: list) -> dict:
         if not p.exists():
             problems.append(f"{where}: FMU {comp.source_text or comp.source!r} not found (looked at {p})")
             continue
-        if not zipfile.is_zipfile(p):
-            problems.append(f"{where}: {p} is not an FMU (not a zip file)")
-            continue
-        try:
-            md = read_model_description(str(p), validate=False)
-        except Exception as exc:  # a corrupted FMU: name it, go on with the others
-            problems.append(f"{where}: {p}: cannot read its modelDescription.xml: {exc}")
-            continue
-        if md.fmiVersion != "2.0" and not str(md.fmiVersion).startswith("3."):
-            problems.append(f"{where}: {p} is FMI {md.fmiVersion}; FMI 2.0 or 3.0 is needed")
-            continue
-        if md.coSimulation is None:
-            problems.append(f"{where}: {p} does not support co-simulation")
+        md, problem = read_fmu(p, where)
+        if problem:
+            problems.append(problem)
             continue
         mds[name] = md
     return mds
@@ -190,10 +227,9 @@ def replace_component(spec: SystemSpec, name: str, source: str, warn, label=None
     new = ComponentSpec(name=name, source=str(source), parameters=dict(old.parameters),
                         step_multiple=old.step_multiple, source_text=str(source))
     problems = []
-    try:
-        md = read_model_description(str(source), validate=False)
-    except Exception as exc:
-        return [f"--replace {name}={label}: cannot read the FMU {source}: {exc}"]
+    md, problem = read_fmu(source, f"--replace {name}={label}")
+    if problem:
+        return [problem]
     names = {v.name: v for v in md.modelVariables}
     dropped = [p for p in new.parameters if p not in names or names[p].causality != "parameter"]
     for p in dropped:

@@ -77,8 +77,9 @@ def test_an_interrupt_mid_run_keeps_the_results_so_far(fmu_dir, dirs, sig):
     assert m and Path(m.group(2)) == out, err
     t_end = float(m.group(1))
     assert 0.0 < t_end < 600.0
-    last = rows(out)[-1].split(",")
-    assert float(last[0]) == pytest.approx(t_end)  # every row up to the interrupt is in the file
+    last = float(rows(out)[-1].split(",")[0])
+    # every row up to the interrupt is in the file: the one at t_end too, unless it was being recorded
+    assert t_end - 0.04 - 1e-9 <= last <= t_end + 1e-9, (last, t_end)
     import json
 
     doc = json.loads((out / "metrics.json").read_text())

@@ -805,7 +805,7 @@ def test_replace_by_an_unreadable_fmu(thrusters, tmp_path, kind):
     before = spec.components["controller"].source
     pr = replace_component(spec, "controller", f, lambda m: None)
     assert len(pr) == 1
-    find(pr, "--replace controller=", str(f), "cannot read the FMU")
+    find(pr, "--replace controller=", str(f), "not found" if kind == "missing" else "not an FMU (not a zip file)")
     assert spec.components["controller"].source == before
 
 
