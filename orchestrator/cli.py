@@ -414,6 +414,11 @@ def _main(argv) -> int:
             for p in exc.problems:
                 print(f"  {p}", file=sys.stderr)
             return 2
+        from .system.archive import LimitsError
+
+        if isinstance(exc, LimitsError):  # a RENDEZVOUS_MAX_* variable with a bad value
+            print(f"rendezvous: error: {exc}", file=sys.stderr)
+            return 2
         if isinstance(exc, OSError) and exc.filename:  # a path the user gave: which, and why
             where = f"{exc.filename} -> {exc.filename2}" if exc.filename2 else str(exc.filename)
             print(f"rendezvous: error: {shorten(where)}: {exc.strerror or exc}", file=sys.stderr)

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 from .spec import base_type
 
 #: Bits of the FMI 3.0 integer types (negative: unsigned), whose values are range-checked.
-_INT_RANGE = {"Int8": 8, "Int16": 16, "Int32": 32, "Int64": 64, "UInt8": -8, "UInt16": -16,
+_INT_RANGE = {"Integer": 32, "Enumeration": 32, "Int8": 8, "Int16": 16, "Int32": 32, "Int64": 64, "UInt8": -8, "UInt16": -16,
               "UInt32": -32, "UInt64": -64}
 
 

@@ -40,17 +40,16 @@ def read_fmu(path, where: str):
     if not zipfile.is_zipfile(p):
         return None, f"{where}: {p} is not an FMU (not a zip file)"
     try:
+        head = archive.read_member(str(p), "modelDescription.xml")[:4096].decode("utf-8", "replace")
+        declared = re.search(r'fmiVersion\s*=\s*"([^"]*)"', head)
+        if declared and declared.group(1) != "2.0" and not declared.group(1).startswith("3."):
+            return None, f"{where}: {p} is FMI {shorten(declared.group(1), 20)}; FMI 2.0 or 3.0 is needed"
         md = xmlsafe.read_model_description(str(p), validate=False)
-    except (archive.ArchiveError, xmlsafe.UnsafeXMLError) as exc:
+    except (archive.ArchiveError, archive.LimitsError, xmlsafe.UnsafeXMLError) as exc:
         return None, f"{where}: {exc}"
     except etree.XMLSyntaxError as exc:
         return None, f"{where}: {p}: cannot read its modelDescription.xml: not well-formed XML: {exc}"
     except Exception as exc:  # noqa: BLE001 - fmpy refuses the description: say what it declares
-        try:
-            text = archive.read_member(str(p), "modelDescription.xml", check_all=False)[:4096].decode("utf-8", "replace")
-            declared = re.search(r'fmiVersion\s*=\s*"([^"]*)"', text)
-        except Exception:  # noqa: BLE001
-            declared = None
         what = f"a valid FMI {shorten(declared.group(1), 20)} model description" if declared else "a valid model description"
         return None, (f"{where}: {p}: cannot read its modelDescription.xml: it is not {what} "
                       f"({type(exc).__name__}: {shorten(str(exc))})")

@@ -11,6 +11,8 @@ from the messages the CLI prints; a test checks it is up to date.
 
 from __future__ import annotations
 
+import functools
+import io
 import os
 import re
 import subprocess
@@ -36,6 +38,9 @@ class Case:
     exit: int = 2
     files: dict = field(default_factory=dict)  # name -> text (str) or bytes, or a callable() giving either
     opts: bool = True  # add OPTS (a short stop time, no plots) to a run
+    max_written: int | None = None  # archives: the most bytes the command may write (all files, stderr too)
+    max_message: int = 4000  # the most characters of error output (a huge user value is quoted in part)
+    env: dict = field(default_factory=dict)  # environment variables of the command
 
 
 def thrusters_ssd(**replace) -> str:
@@ -67,6 +72,72 @@ def zip_bytes(members: dict) -> bytes:
         for k, v in members.items():
             z.writestr(k, v)
     return buf.getvalue()
+
+
+@functools.lru_cache(maxsize=None)
+def bomb_bytes() -> bytes:
+    """A 2.0 MB zip holding one member that unpacks to 2 GiB of zeros (``resources/big.bin``)."""
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED, compresslevel=9) as z:
+        with z.open("resources/big.bin", "w", force_zip64=True) as fh:
+            chunk = bytes(1 << 20)
+            for _ in range(2048):
+                fh.write(chunk)
+    return buf.getvalue()
+
+
+def with_members(base: bytes, members: dict) -> bytes:
+    """``base`` (a zip) with ``members`` added (``name: bytes``, or ``name: (bytes, unix mode)``)."""
+    buf = io.BytesIO(base)
+    with zipfile.ZipFile(buf, "a", zipfile.ZIP_DEFLATED) as z:
+        for name, data in members.items():
+            if isinstance(data, tuple):
+                data, mode = data
+                info = zipfile.ZipInfo(name)
+                info.external_attr = mode << 16
+                z.writestr(info, data)
+            else:
+                z.writestr(name, data)
+    return buf.getvalue()
+
+
+def ssp_of(ssd_text: str, **members) -> bytes:
+    """An .ssp of the thrusters scenario's SSD (its FMUs taken from the FMU folder) plus ``members``."""
+    return with_members(zip_bytes({}), {"SystemStructure.ssd": ssd_text.encode(), **members})
+
+
+MD = ('<?xml version="1.0" encoding="UTF-8"?>\n<fmiModelDescription fmiVersion="{v}" modelName="X" guid="{{x}}"'
+      ' instantiationToken="{{x}}">{cs}<ModelVariables>{vars}</ModelVariables><ModelStructure/>'
+      '</fmiModelDescription>\n')
+
+
+def md_fmu(version="2.0", cs='<CoSimulation modelIdentifier="X"/>', vars="", binaries=("win64",), prolog=""):
+    """A small FMU archive: its modelDescription.xml and dummy binaries for the named platforms."""
+    text = prolog + MD.format(v=version, cs=cs, vars=vars)
+    members = {"modelDescription.xml": text.encode()}
+    for b in binaries:
+        members[f"binaries/{b}/X{'.dll' if b.startswith('win') else '.so'}"] = b"MZ not a library"
+    return zip_bytes(members)
+
+
+LAUGHS = ('<?xml version="1.0"?>\n<!DOCTYPE lolz [<!ENTITY lol "lol">'
+          + "".join(f'<!ENTITY lol{i} "{("&lol%s;" % (i - 1 if i > 1 else "")) * 10}">' for i in range(1, 10))
+          + ']>\n')
+EXTERNAL = '<?xml version="1.0"?>\n<!DOCTYPE x [<!ENTITY ext SYSTEM "file:///etc/passwd">]>\n'
+SSV = ('<?xml version="1.0" encoding="UTF-8"?>\n<ssv:ParameterSet xmlns:ssv="http://ssp-standard.org/SSP1/'
+       'SystemStructureParameterValues" version="1.0" name="p"><ssv:Parameters><ssv:Parameter name="Q_q">'
+       '<ssv:Real value="{v}"/></ssv:Parameter></ssv:Parameters></ssv:ParameterSet>\n')
+
+
+def with_doctype(text: str, doctype: str) -> str:
+    """``text`` (an XML document with a declaration on its first line) with ``doctype`` in place of it."""
+    return doctype + text.split("\n", 1)[1]
+
+
+def ssd_with_ssv(ssv_name="p.ssv", *more) -> str:
+    """The thrusters SSD with the controller's parameters also bound from the file ``ssv_name``."""
+    return ssd_with(("<ssd:ParameterBindings>", f'<ssd:ParameterBindings><ssd:ParameterBinding source="{ssv_name}"/>'),
+                    *more)
 
 
 RUN = ["run"]
@@ -202,6 +273,157 @@ CASES = {
     "inertia not positive definite": Case("FMU parameter", "a chaser inertia that is not positive definite",
                                           [*RUN, THR, "--set", "plant.I_C[1,1]=-3"],
                                           ["plant", "I_C", "-3", "positive definite"]),
+    # -- hostile archives (.ssp, and FMUs given to --replace) --------------------------------------------
+    "ssp bomb": Case("archive", "a 2 MB .ssp declaring a 2 GiB member", [*RUN, "{tmp}/bomb.ssp"],
+                     ["bomb.ssp", "resources/big.bin", "2.0 GiB", "RENDEZVOUS_MAX_MEMBER_BYTES"],
+                     files={"bomb.ssp": lambda: with_members(bomb_bytes(), {"SystemStructure.ssd":
+                                                                            ssd_with().encode()})},
+                     max_written=1 << 20),
+    "FMU bomb": Case("archive", "a 2 MB FMU declaring a 2 GiB member, given to --replace",
+                     [*RUN, THR, "--replace", "actuator={tmp}/Bomb.fmu"],
+                     ["--replace actuator=", "Bomb.fmu", "resources/big.bin", "2.0 GiB", "RENDEZVOUS_MAX_MEMBER_BYTES"],
+                     files={"Bomb.fmu": lambda: with_members(bomb_bytes(), {"modelDescription.xml": MD.format(
+                         v="2.0", cs='<CoSimulation modelIdentifier="X"/>', vars="").encode()})},
+                     max_written=1 << 20),
+    "ratio bomb": Case("archive", "an .ssp member that compresses more than 100:1 (64 MiB of zeros)",
+                       [*RUN, "{tmp}/ratio.ssp"], ["ratio.ssp", "zeros.bin", "ratio", "RENDEZVOUS_MAX_RATIO"],
+                       files={"ratio.ssp": lambda: ssp_of(ssd_with(), **{"resources/zeros.bin": bytes(64 << 20)})},
+                       max_written=1 << 20),
+    "bad limit variable": Case("archive", "an archive limit variable that is not a size",
+                               [*RUN, "{tmp}/ok.ssp"], ["RENDEZVOUS_MAX_MEMBER_BYTES", "lots"],
+                               env={"RENDEZVOUS_MAX_MEMBER_BYTES": "lots"},
+                               files={"ok.ssp": lambda: ssp_of(ssd_with())}),
+    "too many members": Case("archive", "an .ssp with 20 001 members", [*RUN, "{tmp}/many.ssp"],
+                             ["many.ssp", "20001", "RENDEZVOUS_MAX_MEMBERS"],
+                             files={"many.ssp": lambda: ssp_of(ssd_with(), **{f"m/{i}": b"" for i in range(20000)})},
+                             max_written=1 << 20),
+    "member outside the archive": Case("archive", "an .ssp member named ../escape.txt", [*RUN, "{tmp}/up.ssp"],
+                                       ["up.ssp", "../escape.txt"],
+                                       files={"up.ssp": lambda: ssp_of(ssd_with(), **{"../escape.txt": b"x"})},
+                                       max_written=1 << 20),
+    "absolute member": Case("archive", "an .ssp member with an absolute name", [*RUN, "{tmp}/abs.ssp"],
+                            ["abs.ssp", "/tmp/rdv-absolute.txt"],
+                            files={"abs.ssp": lambda: ssp_of(ssd_with(), **{"/tmp/rdv-absolute.txt": b"x"})},
+                            max_written=1 << 20),
+    "backslash member": Case("archive", "an .ssp member with a backslash in its name", [*RUN, "{tmp}/bs.ssp"],
+                             ["bs.ssp", "backslash"],
+                             files={"bs.ssp": lambda: ssp_of(ssd_with(), **{"resources\\..\\..\\x.txt": b"x"})},
+                             max_written=1 << 20),
+    "drive letter member": Case("archive", "an .ssp member named C:/x.txt", [*RUN, "{tmp}/drive.ssp"],
+                                ["drive.ssp", "C:/x.txt"],
+                                files={"drive.ssp": lambda: ssp_of(ssd_with(), **{"C:/x.txt": b"x"})},
+                                max_written=1 << 20),
+    "symlink member": Case("archive", "an .ssp holding a symbolic link to a folder", [*RUN, "{tmp}/link.ssp"],
+                           ["link.ssp", "resources/etc", "link"],
+                           files={"link.ssp": lambda: ssp_of(ssd_with(), **{"resources/etc": (b"/etc", 0o120777)})},
+                           max_written=1 << 20),
+    "device member": Case("archive", "an .ssp holding a character device", [*RUN, "{tmp}/dev.ssp"],
+                          ["dev.ssp", "resources/null"],
+                          files={"dev.ssp": lambda: ssp_of(ssd_with(), **{"resources/null": (b"", 0o020666)})},
+                          max_written=1 << 20),
+    "FMU member outside": Case("archive", "an FMU member named ../../x, given to --replace",
+                               [*RUN, THR, "--replace", "actuator={tmp}/Up.fmu"], ["Up.fmu", "../../x"],
+                               files={"Up.fmu": lambda: with_members(md_fmu(), {"../../x": b"x"})},
+                               max_written=1 << 20),
+    # -- hostile XML ------------------------------------------------------------------------------------------
+    "entity expansion in an SSD": Case("XML", "an .ssd with a DOCTYPE of nested entities (billion laughs)",
+                                       [*RUN, "{tmp}/lol.ssd"], ["lol.ssd", "DOCTYPE"],
+                                       files={"lol.ssd": lambda: with_doctype(ssd_with(), LAUGHS)}),
+    "external entity in an SSD": Case("XML", "an .ssd with an external entity (file:///etc/passwd)",
+                                      [*RUN, "{tmp}/ext.ssd"], ["ext.ssd", "DOCTYPE"],
+                                      files={"ext.ssd": lambda: with_doctype(ssd_with(), EXTERNAL)}),
+    "XInclude in an SSD": Case("XML", "an .ssd that XIncludes /etc/passwd (not processed: an unknown element)",
+                               [*RUN, "{tmp}/xi.ssd"], ["xi.ssd", "not valid SSP 1.0", "include"],
+                               files={"xi.ssd": lambda: ssd_with(("<ssd:Elements>", '<ssd:Elements><xi:include '
+                                                                  'xmlns:xi="http://www.w3.org/2001/XInclude" '
+                                                                  'href="/etc/passwd" parse="text"/>'))}),
+    "entity in an SSV": Case("XML", "an .ssv with a DOCTYPE of nested entities", [*RUN, "{tmp}/s.ssd"],
+                             ["lol.ssv", "DOCTYPE"],
+                             files={"s.ssd": lambda: ssd_with_ssv("lol.ssv"),
+                                    "lol.ssv": lambda: with_doctype(SSV.format(v="1"), LAUGHS)}),
+    "entity in a modelDescription": Case("XML", "an FMU whose modelDescription.xml has an external entity",
+                                         [*RUN, THR, "--replace", "actuator={tmp}/Ent.fmu"],
+                                         ["Ent.fmu", "modelDescription.xml", "DOCTYPE"],
+                                         files={"Ent.fmu": lambda: md_fmu(prolog=EXTERNAL.split("\n", 1)[1])}),
+    # -- FMUs that are not what they say ----------------------------------------------------------------------
+    "no binary for this platform": Case("FMU", "an FMU with a Windows binary only, given to --replace",
+                                        [*RUN, THR, "--replace", "actuator={tmp}/WinOnly.fmu"],
+                                        ["WinOnly.fmu", "no binary for this platform", "binaries/linux64/X.so",
+                                         "win64"], files={"WinOnly.fmu": lambda: md_fmu()}),
+    "FMI 3.0 declared, FMI 2.0 body": Case("FMU", "a modelDescription.xml that says FMI 3.0 but is FMI 2.0",
+                                           [*RUN, THR, "--replace", "actuator={tmp}/V3.fmu"],
+                                           ["V3.fmu", "not a valid FMI 3.0 model description"],
+                                           files={"V3.fmu": lambda: md_fmu("3.0", vars='<ScalarVariable name="a" '
+                                                                           'valueReference="1"><Real/>'
+                                                                           '</ScalarVariable>')}),
+    "FMI 1.0": Case("FMU", "an FMI 1.0 FMU", [*RUN, THR, "--replace", "actuator={tmp}/V1.fmu"],
+                    ["V1.fmu", "FMI 1.0", "FMI 2.0 or 3.0"], files={"V1.fmu": lambda: md_fmu("1.0")}),
+    "model exchange only": Case("FMU", "an FMU without co-simulation", [*RUN, THR, "--replace", "actuator={tmp}/Me.fmu"],
+                                ["Me.fmu", "does not support co-simulation"],
+                                files={"Me.fmu": lambda: md_fmu(cs='<ModelExchange modelIdentifier="X"/>')}),
+    # -- every problem together -------------------------------------------------------------------------------
+    "missing .ssv and missing FMU": Case("SSP", "an .ssd whose .ssv and one FMU are both missing",
+                                         [*RUN, "{tmp}/two.ssd"], ["2 problems", "missing.ssv", "NoSuch.fmu"],
+                                         files={"two.ssd": lambda: ssd_with_ssv(
+                                             "missing.ssv", ("resources/ThrusterActuator.fmu", "resources/NoSuch.fmu"))}),
+    "ssp missing its .ssv": Case("SSP", "an .ssp whose SSD binds an .ssv the archive lacks", [*RUN, "{tmp}/nossv.ssp"],
+                                 ["nossv.ssp", "gone.ssv"],
+                                 files={"nossv.ssp": lambda: ssp_of(ssd_with_ssv("gone.ssv"))}),
+    "bad SSV value": Case("SSP", "an .ssv whose Real value is not a number", [*RUN, "{tmp}/v.ssd"],
+                          ["p.ssv", "'abc'", "xs:double"], files={"v.ssd": lambda: ssd_with_ssv("p.ssv"),
+                                                          "p.ssv": lambda: SSV.format(v="abc")}),
+    "duplicate component": Case("SSP", "two components of the same name", [*RUN, "{tmp}/dup.ssd"],
+                                ["dup.ssd", "'actuator' is defined twice"], max_message=30000,
+                                files={"dup.ssd": lambda: ssd_with(('<ssd:Component name="controller"',
+                                                                    '<ssd:Component name="actuator"'))}),
+    "rate for an unknown component": Case("SSP", "a master rate for a component that does not exist",
+                                          [*RUN, "{tmp}/r.ssd"], ["r.ssd", "unknown component 'nosuch'"],
+                                          files={"r.ssd": lambda: ssd_with(('algorithm="gauss-seidel"/>',
+                                                                            'algorithm="gauss-seidel"><rdv:Rate '
+                                                                            'component="nosuch" multiple="2"/>'
+                                                                            '</rdv:Master>'))}),
+    # -- output paths (OS errors) -----------------------------------------------------------------------------
+    "--out under a file": Case("output", "an output folder inside an existing file", [*RUN, THR, "--out",
+                                                                                      "{tmp}/f.txt/sub"],
+                               ["f.txt/sub", "Not a directory"], files={"f.txt": "x"}),
+    "pack --out is a folder": Case("output", "pack into an existing folder", ["pack", THR, "--out", "{tmp}/d.ssp"],
+                                   ["--out", "d.ssp", "is a folder"], files={"d.ssp/keep": "x"}),
+    "pack --out under a file": Case("output", "pack into a path under an existing file",
+                                    ["pack", THR, "--out", "{tmp}/f.txt/x.ssp"], ["f.txt", "not a folder"],
+                                    files={"f.txt": "x"}),
+    "pack --out not .ssp": Case("output", "pack into a file name without .ssp", ["pack", THR, "--out", "{tmp}/x.zip"],
+                                ["--out", "x.zip", ".ssp"]),
+    # -- values ----------------------------------------------------------------------------------------------
+    "a 100 kB value": Case("CLI", "a 100 kB parameter value (a command line takes at most 128 kB per argument)",
+                           [*RUN, THR, "--set", "plant.chaser_mass=x" + "9" * 100_000],
+                           ["plant.chaser_mass", "100001 characters"], max_message=2000),
+    "a 1 MB value in an .ssv": Case("SSP", "a 1 MB Real value in an .ssv (quoted in part)", [*RUN, "{tmp}/big.ssd"],
+                                    ["p.ssv", "characters"], max_message=2000,
+                                    files={"big.ssd": lambda: ssd_with_ssv("p.ssv"),
+                                           "p.ssv": lambda: SSV.format(v="x" + "9" * (1 << 20))}),
+    "--set without =": Case("CLI", "a --set without '='", [*RUN, THR, "--set", "plant.chaser_mass"],
+                            ["--set 'plant.chaser_mass'", "COMPONENT.VARIABLE=VALUE"]),
+    "--replace without =": Case("CLI", "a --replace without '='", [*RUN, THR, "--replace", "actuator"],
+                                ["--replace 'actuator'", "COMPONENT=FMU"]),
+    "--replace of an unknown component": Case("CLI", "a --replace of a component the system lacks",
+                                              [*RUN, THR, "--replace", "nosuch=ThrusterActuator"],
+                                              ["--replace nosuch=ThrusterActuator", "no component 'nosuch'"]),
+    "--record of an unknown output": Case("CLI", "recording an output no component has",
+                                          [*RUN, THR, "--record", "plant.nope"], ["--record", "plant.nope"]),
+    "--decimation 0": Case("CLI", "recording every 0th step", [*RUN, THR, "--decimation", "0"],
+                           ["--decimation 0", ">= 1"]),
+    "zero step": Case("CLI", "a zero communication step", [*RUN, THR, "--step", "0"], ["--step", "'0'", "> 0"]),
+    "integer out of range": Case("CLI", "an Integer value beyond its type", [*RUN, THR, "--set",
+                                                                            "controller.riccati_method=1e30"],
+                                 ["controller.riccati_method", "1e30", "out of the range of Integer"]),
+    "montecarlo --runs 0": Case("CLI", "a campaign of no runs", ["montecarlo", THR, "--runs", "0", "--seed", "1"],
+                                ["--runs", ">= 1"]),
+    "montecarlo --run-timeout 0": Case("CLI", "a run time limit of zero", ["montecarlo", THR, "--runs", "2", "--seed",
+                                                                          "1", "--run-timeout", "0"],
+                                       ["--run-timeout", "> 0"]),
+    "validate with a bad --set": Case("CLI", "validate a system with a bad value",
+                                      ["validate", THR, "--set", "plant.chaser_mass=heavy"],
+                                      ["--set plant.chaser_mass=heavy", "not a number"]),
 }
 
 
@@ -210,6 +432,7 @@ def materialise(case: Case, tmp: Path):
         if callable(content):
             content = content()
         p = tmp / name
+        p.parent.mkdir(parents=True, exist_ok=True)
         if isinstance(content, bytes):
             p.write_bytes(content)
         else:
@@ -217,26 +440,56 @@ def materialise(case: Case, tmp: Path):
     return [a.replace("{tmp}", str(tmp)) for a in case.argv]
 
 
+#: Runs the CLI and, when it ends, prints the bytes this process wrote (all files and streams; Linux
+#: /proc/self/io) as a last stderr line, which :func:`message` leaves out.
+LAUNCHER = """
+import sys
+from orchestrator.cli import main
+try:
+    code = main(sys.argv[1:])
+finally:
+    try:
+        wchar = [l for l in open("/proc/self/io") if l.startswith("wchar:")][0].split()[1]
+    except OSError:
+        wchar = "-1"
+    sys.stderr.flush()
+    print(f"RDV_BYTES_WRITTEN={wchar}", file=sys.stderr)
+sys.exit(code)
+"""
+
+
 def run_case(case: Case, tmp: Path, fmu_dir) -> subprocess.CompletedProcess:
+    """The case's command through the real CLI, with the process's temporary folder an empty
+    ``tmp/systmp`` (which the tests then expect empty again)."""
     tmp = Path(tmp)
     args = materialise(case, tmp)
-    if "--out" not in args:
+    if "--out" not in args and args[0] in ("run", "montecarlo"):
         args += ["--out", str(tmp / "out")]
     if args[0] == "montecarlo":
-        args += ["--stop-time", "0.4"]
+        args += ["--stop-time", "0.4"] + ([] if "--serial" in args else ["--serial"])
     if args[0] == "run":
         args += OPTS if case.opts else ["--quiet", "--no-plots"]
-    env = dict(os.environ, MPLBACKEND="Agg")
-    return subprocess.run([sys.executable, "-m", "orchestrator.cli", *args, "--fmu-dir", str(fmu_dir)],
+    systmp = tmp / "systmp"
+    systmp.mkdir(exist_ok=True)
+    env = dict(os.environ, MPLBACKEND="Agg", TMPDIR=str(systmp), **case.env)
+    return subprocess.run([sys.executable, "-c", LAUNCHER, *args, "--fmu-dir", str(fmu_dir)],
                           cwd=ROOT, env=env, capture_output=True, text=True, timeout=300)
+
+
+def bytes_written(p) -> int:
+    m = re.search(r"^RDV_BYTES_WRITTEN=(-?\d+)$", p.stderr, flags=re.M)
+    return int(m.group(1)) if m else -1
 
 
 def message(p, tmp, fmu_dir) -> str:
     """The error lines, with the case's folder written as {tmp} and the FMU folder as {fmus}."""
-    lines = [x.rstrip() for x in p.stderr.splitlines() if x.strip()]
+    lines = [x.rstrip() for x in p.stderr.splitlines() if x.strip() and not x.startswith("RDV_BYTES_WRITTEN=")]
     first = next((i for i, x in enumerate(lines) if "error:" in x), 0)  # argparse prints its usage first
     text = "\n".join(lines[first:])
-    return text.replace(str(tmp), "{tmp}").replace(str(fmu_dir), "{fmus}").replace(str(ROOT), "{repo}")
+    text = text.replace(str(tmp), "{tmp}").replace(str(fmu_dir), "{fmus}").replace(str(ROOT), "{repo}")
+    # a huge value, quoted in part: where the cut falls depends on the folder's name, so shown as its start
+    text = re.sub(r"(.)\1{19,}", lambda m: m.group(1) * 8, text)
+    return re.sub(r"\.\.\. \((\d+) characters\)", "... (cut; N characters)", text)
 
 
 @pytest.fixture(scope="module")
@@ -261,11 +514,24 @@ def test_bad_input_is_reported_clearly(name, outcomes):
     out = tmp / "out"
     left = sorted(x.name for x in out.iterdir()) if out.is_dir() else []
     assert not {"results.csv", "metrics.json", "runs.csv", "summary.json"} & set(left), left
+    assert [x.name for x in (tmp / "systmp").iterdir()] == []  # nothing of ours left in the temporary folder
+    inputs = {n.split("/")[0] for n in case.files} | {"out", "systmp"}
+    assert {x.name for x in tmp.iterdir()} <= inputs  # nothing written beside the inputs
+    assert len(p.stderr) <= case.max_message + 100  # the last line: the bytes written
+    if case.max_written is not None:  # nothing unpacked: the process wrote less than the limit
+        written = bytes_written(p)
+        assert 0 <= written <= case.max_written, written
 
 
-def test_the_catalogue_has_at_least_25_cases_across_areas():
+def test_nothing_escapes_an_archive():
+    """The archive cases' members named outside the extraction folder were never written anywhere."""
+    assert not Path("/tmp/rdv-absolute.txt").exists()
+
+
+def test_the_catalogue_has_at_least_60_cases_across_areas():
     areas = {c.area for c in CASES.values()}
-    assert len(CASES) >= 25 and {"CLI", "SSP", "FMU parameter", "dispersion file"} <= areas
+    assert len(CASES) >= 60
+    assert {"CLI", "SSP", "FMU parameter", "dispersion file", "archive", "XML", "FMU", "output"} <= areas
 
 
 def render(rows) -> str:
@@ -276,11 +542,42 @@ def render(rows) -> str:
            "below are the CLI's own output; `{tmp}` is the folder holding the case's files and `{repo}` the "
            "project's folder. Regenerate with "
            "`.venv/bin/python -m tests.orchestrator.test_errors_catalog`.", "",
-           "| area | case | command | exit | message |", "| --- | --- | --- | --- | --- |"]
+           "Every case also runs with the process's temporary folder (`TMPDIR`) an empty folder of its own, which "
+           "must be empty again afterwards; nothing may be written beside the case's files; and a case with a "
+           "hostile archive must write less than 1 MiB in all (counted by the kernel, `/proc/self/io`).", "",
+           "## Archive limits", "",
+           "Every `.ssp` and `.fmu` is vetted before anything is unpacked (`orchestrator/system/archive.py`): "
+           "absolute names, `..`, drive letters, backslashes, links and other special members are refused, and "
+           "these limits apply (the declared sizes are checked first; the bytes are counted again while they are "
+           "written). An archive you trust may need more: raise a limit with its environment variable, e.g. "
+           "`RENDEZVOUS_MAX_MEMBER_BYTES=4G rendezvous run big.ssp`.", "",
+           "| limit | default | environment variable |", "| --- | --- | --- |"]
+    from orchestrator.system import archive
+
+    d = archive.Limits()
+    for what, value, var in (("total unpacked size", archive.format_bytes(d.max_unpacked_bytes),
+                              archive.ENV_MAX_UNPACKED_BYTES),
+                             ("size of one member", archive.format_bytes(d.max_member_bytes),
+                              archive.ENV_MAX_MEMBER_BYTES),
+                             (f"compression ratio (members and archives over "
+                              f"{archive.format_bytes(d.ratio_min_bytes)})", f"{d.max_ratio:g}", archive.ENV_MAX_RATIO),
+                             ("number of members", f"{d.max_members}", archive.ENV_MAX_MEMBERS),
+                             ("size of an XML file (SSD, SSV, modelDescription.xml)",
+                              archive.format_bytes(d.max_xml_bytes), archive.ENV_MAX_XML_BYTES)):
+        out.append(f"| {what} | {value} | `{var}` |")
+    out += ["", "XML files are parsed without DTDs: a DOCTYPE (and so any entity) is refused "
+            "(`orchestrator/system/xmlsafe.py`).", "",
+            "An FMU run by another tool (not Python) that finds no usable Python fails `fmi2Instantiate` with one "
+            "log line listing every interpreter it tried and why each was refused, and the fix "
+            "(`RENDEZVOUS_FMU_PYTHON`, or a `--standalone` build): see [export.md](export.md).", "",
+            "## The cases", "",
+            "| area | case | command | exit | message |", "| --- | --- | --- | --- | --- |"]
     for name, case, code, msg in rows:
-        cmd = "rendezvous " + " ".join(a if re.fullmatch(r"[\w./={}\[\],:-]+", a) else repr(a) for a in case.argv)
+        env = "".join(f"{k}={v} " for k, v in case.env.items())
+        args = [a if len(a) <= 80 else f"{a[:40]}...({len(a)} characters)" for a in case.argv]
+        cmd = "rendezvous " + " ".join(a if re.fullmatch(r"[\w./={}\[\],:-]+", a) else repr(a) for a in args)
         cell = msg.replace("|", "\\|").replace("\n", "<br>")
-        out.append(f"| {case.area} | {case.what} | `{cmd}` | {code} | {cell} |")
+        out.append(f"| {case.area} | {case.what} | `{env}{cmd}` | {code} | {cell} |")
     return "\n".join(out) + "\n"
 
 
