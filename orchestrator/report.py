@@ -48,6 +48,8 @@ def _cosim(name, fmu_dir, step=None, figures=None):
     d = tempfile.mkdtemp(prefix="rdv_report_")
     try:
         out = run_system(name, out_dir=d, step=step, fmu_dir=fmu_dir, progress=False, plots=False)
+        if out.result.status == "interrupted":  # the user's interrupt ends the report, not only this run
+            raise KeyboardInterrupt
         files = _figures(out, *figures) if figures else []
         return {"step_s": out.spec.step, "stop_time_s": out.spec.stop_time, "status": out.result.status,
                 "metrics": out.metrics, "error": out.result.error,

@@ -148,6 +148,10 @@ def run_bench(quick: bool = False, out_dir="bench/results", fmu_dir="build/fmus"
         try:
             rows = RUNNERS[item](quick, fmu_dir, log)
         except Exception as exc:  # noqa: BLE001 - one item's failure is reported, the others still run
+            from orchestrator import interrupts
+
+            if interrupts.requested() is not None:  # a run of the item was interrupted: so is the bench
+                raise KeyboardInterrupt from None
             doc["errors"][item] = f"{type(exc).__name__}: {exc}"
             doc["items"][item] = []
             log(f"bench: {item} failed:\n{traceback.format_exc()}")

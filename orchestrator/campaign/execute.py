@@ -51,7 +51,7 @@ def _run_dask(plan, jobs, on_row, execution, workers, scheduler, log):
 
     from distributed import Client, LocalCluster, as_completed
 
-    cluster = None
+    cluster = scratch = None
     if scheduler:
         try:
             client = Client(scheduler, timeout="20s")
@@ -70,9 +70,14 @@ def _run_dask(plan, jobs, on_row, execution, workers, scheduler, log):
             import dask
 
             # a run whose worker died (killed by its watchdog, a crash in native code) is a result, not retried
-            with dask.config.set({"distributed.scheduler.allowed-failures": 0}):
+            import tempfile
+
+            # the workers' scratch space in a folder of this campaign's own, removed with the cluster
+            scratch = tempfile.mkdtemp(prefix=f"rdv_dask_{os.getpid()}_")
+            with dask.config.set({"distributed.scheduler.allowed-failures": 0, "temporary-directory": scratch}):
                 cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                       dashboard_address=None, silence_logs=logging.ERROR, env=dict(BLAS_ENV))
+                                       dashboard_address=None, silence_logs=logging.ERROR, env=dict(BLAS_ENV),
+                                       local_directory=scratch)
         finally:
             if main:
                 signal.signal(signal.SIGINT, old)
@@ -140,6 +145,10 @@ def _run_dask(plan, jobs, on_row, execution, workers, scheduler, log):
                 cluster.close()
                 for i in execution.worker_info.values():  # after an interrupt: what local workers left
                     _remove_leftovers(plan.sha256, i["pid"])
+            if scratch is not None:
+                import shutil
+
+                shutil.rmtree(scratch, ignore_errors=True)
 
 
 class _Lock:

@@ -212,13 +212,16 @@ def _alive(pid: int) -> bool:
 
 
 def _remove_dead_leftovers():
-    """Remove what campaign worker processes that no longer exist (killed, crashed) left in the temporary
-    folder: their run folders and system copies (names carry the process id). Called when a campaign starts."""
+    """Remove what processes of ours that no longer exist (killed workers, crashed runs) left in the temporary
+    folder: run folders, systems' extracted FMUs and unpacked archives, dask scratch folders and system
+    copies (their names carry the process id). Called when a campaign starts."""
     import glob
 
     tmp = tempfile.gettempdir()
-    for p in glob.glob(os.path.join(tmp, "rdv_mc_run_*_*")) + glob.glob(os.path.join(tmp, "rdv-montecarlo-*-*.ssp")):
-        m = re.search(r"(?:rdv_mc_run_(\d+)_|-(\d+)\.ssp$)", os.path.basename(p))
+    for p in glob.glob(os.path.join(tmp, "rdv_*_*")) + glob.glob(os.path.join(tmp, "rdv-montecarlo-*-*.ssp")):
+        # a run's folder, a system's extracted FMUs or unpacked archive, a dask scratch folder, a system copy
+        m = re.match(r"(?:rdv_(?:mc_run|system|ssp|dask)_(\d+)_|rdv-montecarlo-[0-9a-f]+-(\d+)\.ssp$)",
+                     os.path.basename(p))
         if not m:
             continue
         pid = int(m.group(1) or m.group(2))

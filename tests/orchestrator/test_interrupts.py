@@ -97,3 +97,39 @@ def test_an_interrupt_while_the_results_are_written_keeps_the_run(fmu_dir, dirs,
                      + re.escape(str(out)) + r")?\n", err), err
     assert float(rows(out)[-1].split(",")[0]) == 150.0  # the whole run is kept
     assert list(tmp.iterdir()) == []
+
+
+def start_command(args, tmp):
+    env = dict(os.environ, TMPDIR=str(tmp), MPLBACKEND="Agg", PYTHONUNBUFFERED="1")
+    return subprocess.Popen([sys.executable, "-m", "orchestrator.cli", *args], cwd=ROOT, env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def ours(tmp):
+    return [p for p in tmp.iterdir() if p.name.startswith(("rdv_", "rdv-"))]
+
+
+@pytest.mark.parametrize("mode", [["--serial"], ["--workers", "2"]])
+def test_an_interrupted_campaign_keeps_its_rows_and_leaves_nothing(fmu_dir, dirs, mode):
+    tmp, out = dirs
+    proc = start_command(["montecarlo", "paper-attitude-thrusters", "--runs", "40", "--seed", "1", "--stop-time", "30",
+                          "--out", str(out), "--fmu-dir", str(fmu_dir), "--quiet", *mode], tmp)
+    table = out / "runs.csv"
+    wait_for(proc, lambda: table.exists() and len(table.read_text().splitlines()) >= 3)  # two runs done
+    err = interrupted(proc, signal.SIGTERM)
+    m = re.search(r"montecarlo: interrupted: (\d+) of 40 runs are in (\S+); run the same command again", err)
+    assert m and Path(m.group(2)) == table, err
+    assert len(table.read_text().splitlines()) == int(m.group(1)) + 1  # the header and every finished run
+    assert list(tmp.iterdir()) == []
+
+
+@pytest.mark.parametrize("command", [["report", "--quick", "--workers", "1"],
+                                     ["bench", "--quick", "--item", "end-to-end"]])
+def test_an_interrupted_report_or_bench_leaves_nothing(fmu_dir, dirs, command):
+    tmp, out = dirs
+    proc = start_command([*command, "--out", str(out), "--fmu-dir", str(fmu_dir)], tmp)
+    wait_for(proc, lambda: any(p.name.startswith("rdv_system_") for p in ours(tmp)))  # a co-simulation runs
+    time.sleep(0.5)
+    err = interrupted(proc, signal.SIGINT)
+    assert err.rstrip().endswith("rendezvous: interrupted"), err
+    assert list(tmp.iterdir()) == []

@@ -118,11 +118,15 @@ def test_leftovers_of_dead_workers_are_removed_and_live_ones_kept(tmp_path, monk
     dead = subprocess.Popen([sys.executable, "-c", "pass"])
     dead.wait()
     mine, theirs = os.getpid(), dead.pid
+    names = ["rdv_mc_run_{}_abc", "rdv_system_{}_x1", "rdv_ssp_{}_y2", "rdv_dask_{}_z3"]
     for pid in (mine, theirs):
-        (tmp_path / f"rdv_mc_run_{pid}_abc").mkdir()
-        (tmp_path / f"rdv_mc_run_{pid}_abc" / "results.csv").write_text("x")
+        for n in names:
+            (tmp_path / n.format(pid)).mkdir()
+            (tmp_path / n.format(pid) / "results.csv").write_text("x")
         (tmp_path / f"rdv-montecarlo-0123456789abcdef0123-{pid}.ssp").write_bytes(b"PK")
     (tmp_path / "unrelated_1").mkdir()
+    (tmp_path / f"rdv_other_{theirs}_q").mkdir()  # not a name of ours that carries a process id
     _remove_dead_leftovers()
     assert sorted(p.name for p in tmp_path.iterdir()) == sorted(
-        [f"rdv_mc_run_{mine}_abc", f"rdv-montecarlo-0123456789abcdef0123-{mine}.ssp", "unrelated_1"])
+        [n.format(mine) for n in names] + [f"rdv-montecarlo-0123456789abcdef0123-{mine}.ssp", "unrelated_1",
+                                           f"rdv_other_{theirs}_q"])
