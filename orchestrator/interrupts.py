@@ -15,6 +15,7 @@ signal came, so that
 
 from __future__ import annotations
 
+import contextlib
 import signal
 import threading
 
@@ -32,11 +33,46 @@ def exit_status(default: int = 130) -> int:
     return 128 + _received if _received is not None else default
 
 
+#: Blocks that must finish (clean-up) in progress: an interrupt meanwhile waits for them (:func:`deferred`).
+_deferring = 0
+_pending = False
+
+
 def _handler(signum, frame):
-    global _received
+    global _received, _pending
     if _received is None:
         _received = signum
+    if _deferring:
+        _pending = True
+        return
     raise KeyboardInterrupt
+
+
+@contextlib.contextmanager
+def deferred():
+    """Hold an interrupt (SIGINT, SIGTERM) while the block runs, and raise it once the block is done.
+
+    For clean-up that must finish (removing a temporary folder, freeing an FMU): an interrupt that
+    arrives in the middle of it would leave half a folder behind. Only with :class:`Interrupts`
+    installed (the CLI); elsewhere the block runs as it is.
+    """
+    global _deferring, _pending
+    _deferring += 1
+    try:
+        yield
+    finally:
+        _deferring -= 1
+        if not _deferring and _pending:
+            _pending = False
+            raise KeyboardInterrupt
+
+
+def remove_tree(path):
+    """``shutil.rmtree(path, ignore_errors=True)``, whole even if the user interrupts meanwhile."""
+    import shutil
+
+    with deferred():
+        shutil.rmtree(path, ignore_errors=True)
 
 
 class Interrupts:
@@ -45,8 +81,8 @@ class Interrupts:
     SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
     def __enter__(self):
-        global _received
-        _received = None
+        global _received, _pending
+        _received, _pending = None, False
         self.old = {}
         if threading.current_thread() is threading.main_thread():
             for s in self.SIGNALS:

@@ -69,14 +69,16 @@ def _run_dask(plan, jobs, on_row, execution, workers, scheduler, log):
         try:
             import dask
 
-            # a run whose worker died (killed by its watchdog, a crash in native code) is a result, not retried
+            # a run whose worker died (killed by its watchdog, a crash in native code) is a result, not retried;
+            # the workers log nothing below CRITICAL: a heartbeat lost while the cluster closes (an interrupt) is
+            # no news, and a failing run is reported in its row
             import tempfile
 
             # the workers' scratch space in a folder of this campaign's own, removed with the cluster
             scratch = tempfile.mkdtemp(prefix=f"rdv_dask_{os.getpid()}_")
             with dask.config.set({"distributed.scheduler.allowed-failures": 0, "temporary-directory": scratch}):
                 cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                       dashboard_address=None, silence_logs=logging.ERROR, env=dict(BLAS_ENV),
+                                       dashboard_address=None, silence_logs=logging.CRITICAL, env=dict(BLAS_ENV),
                                        local_directory=scratch)
         finally:
             if main:

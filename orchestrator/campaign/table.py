@@ -96,9 +96,14 @@ class RunTable:
         os.fsync(self._fh.fileno())
 
     def append(self, row: dict):
+        """Append a run's row to the file (flushed and synced) and to :attr:`rows`: both or, if the user
+        interrupts, both all the same (the interrupt waits)."""
+        from ..interrupts import deferred
+
         texts = {c: _cell(row.get(c)) for c in self.columns}
-        self._write([texts[c] for c in self.columns])
-        self.rows[row["run"]] = texts
+        with deferred():
+            self._write([texts[c] for c in self.columns])
+            self.rows[row["run"]] = texts
 
     def close(self):
         if self._fh:

@@ -14,6 +14,7 @@ import tempfile
 import threading
 import time
 
+from ..interrupts import remove_tree
 from ..system.spec import SystemSpecError
 from .common import SYSTEM_FILE
 
@@ -139,12 +140,13 @@ def run_one(task: dict, system) -> dict:
     limit = task.get("timeout")
     with _LOCK:
         t0, c0 = time.perf_counter(), time.process_time()
-        path = _system_file(system, task["sha256"])
-        d = tempfile.mkdtemp(prefix=f"rdv_mc_run_{os.getpid()}_")
         out = {"run": task["run"], "status": "failed", "error": None, "metrics": {},
                "riccati_fallback_steps": None, "end_time_s": None}
         dog = Watchdog(limit, kill=_in_worker())
+        path = d = None
         try:
+            path = _system_file(system, task["sha256"])
+            d = tempfile.mkdtemp(prefix=f"rdv_mc_run_{os.getpid()}_")
             try:
                 with dog:
                     r = run_system(path, out_dir=d, stop_time=task["stop_time"], step=task["step"],
@@ -169,7 +171,8 @@ def run_one(task: dict, system) -> dict:
             out["error"] = _clean(f"{type(exc).__name__}: {exc}", path, d)
         finally:
             dog.stop()
-            shutil.rmtree(d, ignore_errors=True)
+            if d:
+                remove_tree(d)
         out["wall_time_s"] = time.perf_counter() - t0
         out["cpu_time_s"] = time.process_time() - c0
         out["worker"] = f"{_HOST}:{os.getpid()}"

@@ -217,13 +217,14 @@ class Execution:
             else:
                 status, error = "failed", f"at t = {self.time!r}: {type(exc).__name__}: {exc}"
         finally:
-            for ob in started:
-                try:
-                    ob.finish(self, status)
-                except Exception:
-                    pass
-            for inst in self.instances.values():
-                inst.free()
+            with interrupts.deferred():  # an interrupt now waits until every FMU is freed
+                for ob in started:
+                    try:
+                        ob.finish(self, status)
+                    except Exception:
+                        pass
+                for inst in self.instances.values():
+                    inst.free()
         return RunResult(status, self._k, self.time, _time.perf_counter() - wall0, error, list(self.order))
 
     def _raw_possible(self) -> bool:

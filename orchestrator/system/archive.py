@@ -495,6 +495,13 @@ def _create_dest(dest):
 
 
 def _cleanup(dest, created):
+    from ..interrupts import deferred
+
+    with deferred():  # whole, even if the user interrupts meanwhile
+        _remove_written(dest, created)
+
+
+def _remove_written(dest, created):
     if created:
         shutil.rmtree(created[0], ignore_errors=True)
         for d in created[1:]:

@@ -17,6 +17,7 @@ import sys
 import tempfile
 from pathlib import Path
 
+from ..interrupts import deferred, remove_tree
 from .parameters import convert, parse_settings
 from .spec import SystemSpec, SystemSpecError
 from .ssd import read_system
@@ -101,11 +102,12 @@ class System:
 
     def close(self):
         """Remove the extracted FMUs and the unpacked archive (idempotent)."""
-        if self._tmp:
-            shutil.rmtree(self._tmp, ignore_errors=True)
-            self._tmp = None
-            self._unzipped.clear()
-        self.spec.cleanup()
+        with deferred():  # all of it, even if the user interrupts meanwhile
+            if self._tmp:
+                remove_tree(self._tmp)
+                self._tmp = None
+                self._unzipped.clear()
+            self.spec.cleanup()
 
     def __enter__(self):
         return self

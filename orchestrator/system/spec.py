@@ -89,7 +89,7 @@ class SystemSpec:
     def cleanup(self):
         """Remove the temporary folder an ``.ssp`` was unpacked into (its FMUs must be freed first)."""
         if self.extracted:
-            import shutil
+            from ..interrupts import remove_tree
 
-            shutil.rmtree(self.extracted, ignore_errors=True)
+            remove_tree(self.extracted)
             self.extracted = None

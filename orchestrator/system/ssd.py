@@ -115,31 +115,39 @@ def read_system(path, strict=True) -> SystemSpec:
     if path.suffix.lower() == ".ssp" or zipfile.is_zipfile(path):
         if not zipfile.is_zipfile(path):
             raise SystemSpecError([f"{path}: not an SSP archive (not a zip file)"])
-        import shutil
+        from ..interrupts import remove_tree
 
-        extracted = tempfile.mkdtemp(prefix=f"rdv_ssp_{os.getpid()}_")
         try:
+            extracted = tempfile.mkdtemp(prefix=f"rdv_ssp_{os.getpid()}_")
             archive.extract(path, extracted, what="SSP archive")  # vetted whole before anything is written
         except archive.ArchiveError as exc:
-            shutil.rmtree(extracted, ignore_errors=True)
+            remove_tree(extracted)
             raise SystemSpecError([str(exc)]) from None
         except BaseException:
-            shutil.rmtree(extracted, ignore_errors=True)
+            if extracted:
+                remove_tree(extracted)
             raise
         ssd = Path(extracted) / "SystemStructure.ssd"
         if not ssd.exists():
-            shutil.rmtree(extracted, ignore_errors=True)
+            remove_tree(extracted)
             raise SystemSpecError([f"{path}: the archive has no SystemStructure.ssd"])
         base, display = Path(extracted), f"{path}!SystemStructure.ssd"
     else:
         ssd, base, display = path, path.parent, str(path)
+    try:
+        return _read(path, ssd, base, display, extracted, problems, strict)
+    except BaseException:  # an interrupt or a bug while reading: the unpacked archive goes too
+        if extracted:
+            from ..interrupts import remove_tree
+
+            remove_tree(extracted)
+        raise
+
+
+def _read(path, ssd, base, display, extracted, problems, strict) -> SystemSpec:
     root = _parse(ssd, display, problems, "SystemStructureDescription.xsd")
     if root is None:
-        if extracted:
-            import shutil
-
-            shutil.rmtree(extracted, ignore_errors=True)
-        raise SystemSpecError(problems)
+        raise SystemSpecError(problems)  # read_system removes the unpacked archive
     system = root.find("ssd:System", NS)
     spec = SystemSpec(name=root.get("name") or system.get("name"), file=str(path),
                       description=system.get("description") or "", base_dir=str(base), extracted=extracted)

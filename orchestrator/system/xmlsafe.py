@@ -145,7 +145,7 @@ def _read(path, display, cap, var):
         size = os.fstat(fh.fileno()).st_size
         if size > cap:
             raise _too_large(display, size, cap, var)
-        data = fh.read(cap + 1)
+        data = fh.read(min(cap, size) + 1)  # not cap + 1: read(n) allocates n bytes first
     if len(data) > cap:
         raise _too_large(display, len(data), cap, var)
     return data
