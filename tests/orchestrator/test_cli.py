@@ -164,3 +164,32 @@ def test_build_bad_input_is_exit_2_with_the_path_and_the_reason(args, message):
     p = run_cli("build", *args)
     assert p.returncode == 2, p.stdout + p.stderr
     assert message in p.stderr and "Traceback" not in p.stderr
+
+
+def test_an_output_folder_that_cannot_be_written_is_exit_2_with_the_path_and_the_reason(fmu_dir, tmp_path,
+                                                                                          monkeypatch, capsys):
+    """An immutable output folder (root ignores file modes, so the refusal is simulated where the run makes
+    its folder): exit status 2, the path and the OS's reason, no traceback, nothing left in TMPDIR."""
+    import errno
+    import tempfile
+
+    from orchestrator import cli, run
+
+    target = tmp_path / "immutable" / "out"
+    real = os.makedirs
+
+    def makedirs(path, *a, **kw):
+        if Path(path) == target:
+            raise PermissionError(errno.EACCES, os.strerror(errno.EACCES), str(path))
+        return real(path, *a, **kw)
+
+    systmp = tmp_path / "tmp"
+    systmp.mkdir()
+    monkeypatch.setattr(tempfile, "tempdir", str(systmp))
+    monkeypatch.setattr(run.os, "makedirs", makedirs)
+    code = cli.main(["run", "paper-attitude-thrusters", "--out", str(target), "--stop-time", "0.4", "--quiet",
+                     "--no-plots", "--fmu-dir", str(fmu_dir)])
+    err = capsys.readouterr().err
+    assert code == 2
+    assert f"rendezvous: error: {target}: Permission denied" in err and "Traceback" not in err
+    assert list(systmp.iterdir()) == []

@@ -22,7 +22,7 @@ from orchestrator.campaign import dispersion as dsp
 from orchestrator.campaign import (RUNS_FILE, EXECUTION_COLUMNS, CampaignError, add_parser, main_montecarlo,
                                    plan_campaign, read_table, run_campaign)
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[3]
 SYSTEM = "paper-attitude-thrusters"
 STOP = "4"
 RUNS = 10
