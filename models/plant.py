@@ -43,6 +43,12 @@ from .translation import cw_rhs, nonlinear_rhs
 
 NONLINEAR, CLOHESSY_WILTSHIRE = 0, 1
 
+#: The relative tolerances the plant's integrator can honour: 1e-13 is about 500 times double precision's
+#: epsilon (2.2e-16); below it the error estimate is round-off, and the step shrinks until the substep budget
+#: runs out. Every shipped scenario runs at both ends (checked: 1e-13 and 1e-3; the default is 1e-11).
+#: Above 1e-3 the result is too coarse to mean anything for a rendezvous.
+RTOL_RANGE = (1e-13, 1e-3)
+
 #: Substeps (accepted and rejected) the integrator may take per state in one communication step.
 #: Measured maxima per communication step: the shipped scenarios need at most 10 (paper-position's
 #: free-tumbling attitude, 0.01 rad/s over 10 s steps; its nonlinear translation 3; the attitude
@@ -96,7 +102,7 @@ class PlantParams:
         0 = exact nonlinear (eq. 3), 1 = Clohessy-Wiltshire (eq. 4, at the
         target's mean motion).
     rtol : float
-        Integrator relative tolerance.
+        Integrator relative tolerance, in :data:`RTOL_RANGE`.
     """
 
     mu: float = MU_EARTH
@@ -124,8 +130,10 @@ class PlantParams:
                 raise ParameterError(f, v, "must be a finite number")
         if self.chaser_mass <= 0:
             raise ParameterError("chaser_mass", self.chaser_mass, "must be > 0")
-        if not (0 < self.rtol < 1e-3):
-            raise ParameterError("rtol", self.rtol, "must be in (0, 1e-3)")
+        if not (RTOL_RANGE[0] <= self.rtol <= RTOL_RANGE[1]):
+            raise ParameterError("rtol", self.rtol, f"must be in [{RTOL_RANGE[0]:g}, {RTOL_RANGE[1]:g}]: below, "
+                                 "double precision (epsilon 2.2e-16) cannot honour it; above, the "
+                                 "integrator's error control no longer resolves the dynamics")
         for name, n in (("r0", 3), ("v0", 3), ("q0", 4), ("w0", 3), ("wT0", 3)):
             a = np.asarray(getattr(self, name), dtype=float).ravel()
             if a.shape != (n,) or not np.all(np.isfinite(a)):

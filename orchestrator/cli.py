@@ -66,6 +66,21 @@ def _positive(name):
     return conv
 
 
+FMU_DIR_HELP = "where this project's FMUs are built, and rebuilt when older than their sources (default build/fmus)"
+SET_HELP = ("set a parameter or an input's start value (repeatable); a vector at once as "
+            "COMPONENT.VECTOR=[x,y,z]; values are checked against the FMU before anything runs")
+REPLACE_HELP = "replace a component's FMU: a path to an .fmu, or one of this project's FMU names (repeatable)"
+SYSTEM_HELP = "scenario name (see 'rendezvous scenarios') or path to an .ssd or .ssp"
+
+
+def _system_options(p, system_help=SYSTEM_HELP):
+    """The arguments every command that loads a system takes: the system, --set, --replace, --fmu-dir."""
+    p.add_argument("system", help=system_help)
+    p.add_argument("--set", action="append", default=[], metavar="COMPONENT.VARIABLE=VALUE", help=SET_HELP)
+    p.add_argument("--replace", action="append", default=[], metavar="COMPONENT=FMU", help=REPLACE_HELP)
+    p.add_argument("--fmu-dir", default="build/fmus", help=FMU_DIR_HELP)
+
+
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="rendezvous",
@@ -73,35 +88,31 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--debug", action="store_true", help="show Python tracebacks on errors")
     sub = p.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
-    sub.add_parser("scenarios", help="list the shipped scenarios")
-    r = sub.add_parser("run", help="co-simulate a system (scenario name or .ssd/.ssp file)")
-    r.add_argument("system", help="scenario name (see 'rendezvous scenarios') or path to an .ssd or .ssp")
+    sub.add_parser("scenarios", help="list the shipped scenarios, with their description",
+                   description="List the shipped scenarios (SSD systems in orchestrator/scenarios/).")
+    r = sub.add_parser("run", help="co-simulate a system (scenario name or .ssd/.ssp file)",
+                       description="Co-simulate a system with this project's master and write results.csv, "
+                                   "metrics.json and plots.")
+    _system_options(r)
     r.add_argument("--out", default=None, help="output folder (default results/SYSTEM)")
     r.add_argument("--stop-time", type=_positive("--stop-time"), default=None, help="stop time [s]")
     r.add_argument("--step", type=_positive("--step"), default=None, help="communication step [s]")
     r.add_argument("--algorithm", choices=["gauss-seidel", "jacobi"], default=None,
                    help="master algorithm (default: the system's, else gauss-seidel)")
-    r.add_argument("--set", action="append", default=[], metavar="COMPONENT.VARIABLE=VALUE",
-                   help="set a parameter or input start value (repeatable)")
-    r.add_argument("--replace", action="append", default=[], metavar="COMPONENT=FMU",
-                   help="replace a component's FMU (a path, or one of this project's FMU names)")
-    r.add_argument("--fmu-dir", default="build/fmus", help="where this project's FMUs are built")
     r.add_argument("--stop-when-docked", action="store_true",
                    help="stop once range < 0.05 m and relative speed < 1 mm/s")
     r.add_argument("--decimation", type=int, default=1, help="record every N-th macro step")
     r.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
-    v = sub.add_parser("validate", help="validate a system against its FMUs, without running it")
-    v.add_argument("system")
-    v.add_argument("--set", action="append", default=[], metavar="COMPONENT.VARIABLE=VALUE")
-    v.add_argument("--replace", action="append", default=[], metavar="COMPONENT=FMU")
-    v.add_argument("--fmu-dir", default="build/fmus")
-    pk = sub.add_parser("pack", help="write a system as a standard .ssp archive (SSD + FMUs in resources/)")
-    pk.add_argument("system", help="scenario name or .ssd/.ssp path")
+    v = sub.add_parser("validate", help="validate a system against its FMUs, without running it",
+                       description="Check a system against its FMUs' model descriptions (every problem "
+                                   "reported together), without running it.")
+    _system_options(v, SYSTEM_HELP + ", to check")
+    pk = sub.add_parser("pack", help="write a system as a standard .ssp archive (SSD + FMUs in resources/)",
+                        description="Write a system as a self-contained SSP archive that libcosim, Ecos and "
+                                    "fmpy run: SystemStructure.ssd, the FMUs under resources/.")
+    _system_options(pk)
     pk.add_argument("--out", required=True, help="the .ssp file to write")
-    pk.add_argument("--set", action="append", default=[], metavar="COMPONENT.VARIABLE=VALUE")
-    pk.add_argument("--replace", action="append", default=[], metavar="COMPONENT=FMU")
-    pk.add_argument("--fmu-dir", default="build/fmus")
     x = sub.add_parser("crosscheck", help="run a system in other FMI tools (libcosim, Ecos, fmpy) and compare "
                                           "with this master")
     x.add_argument("system", help="scenario name or .ssd/.ssp path")
@@ -111,13 +122,18 @@ def _parser() -> argparse.ArgumentParser:
     x.add_argument("--stop-time", type=_positive("--stop-time"), default=None, help="stop time [s]")
     x.add_argument("--step", type=_positive("--step"), default=None, help="communication step [s]")
     x.add_argument("--out", default=None, help="keep the archive and crosscheck.json in this folder")
-    x.add_argument("--fmu-dir", default="build/fmus")
-    rp = sub.add_parser("report", help="reproduce the paper: run its cases and write docs/results")
-    rp.add_argument("--out", default="docs/results", help="output folder (default docs/results)")
+    x.add_argument("--fmu-dir", default="build/fmus", help=FMU_DIR_HELP)
+    rp = sub.add_parser("report", help="reproduce the paper: run its cases and write the report",
+                        description="Reproduce the paper: its four cases and the 6-DOF docking, convergence, "
+                                    "sensitivity and robustness; write README.md, summary.json and figures. "
+                                    "The committed report is regenerated with --out docs/results.")
+    rp.add_argument("--out", default=os.path.join("results", "report"),
+                    help="output folder (default results/report; --out docs/results regenerates the committed "
+                         "report)")
     rp.add_argument("--runs", type=int, default=50, help="robustness runs per case (default 50)")
     rp.add_argument("--workers", type=int, default=2, help="worker processes (default 2)")
     rp.add_argument("--quick", action="store_true", help="fewer robustness runs, no sensitivity sweeps")
-    rp.add_argument("--fmu-dir", default="build/fmus")
+    rp.add_argument("--fmu-dir", default="build/fmus", help=FMU_DIR_HELP)
     b = sub.add_parser("build", help="build the FMUs (FMI 2.0 co-simulation; --fmi-version 3 for FMI 3.0)",
                        description="Build the FMUs: " + ", ".join(FMU_NAMES) + ". See docs/export.md for "
                        "which build to hand to a colleague.")
@@ -145,7 +161,7 @@ def _parser() -> argparse.ArgumentParser:
     bn.add_argument("--item", action="append", default=None,
                     choices=["sdre", "master-overhead", "end-to-end", "growth"],
                     help="run only this item (repeatable; default: all)")
-    bn.add_argument("--fmu-dir", default="build/fmus")
+    bn.add_argument("--fmu-dir", default="build/fmus", help=FMU_DIR_HELP)
     from .campaign import add_parser as _montecarlo_parser
 
     _montecarlo_parser(sub)

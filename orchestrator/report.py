@@ -231,7 +231,7 @@ def rewrite_markdown(out_dir="docs/results"):
         fh.write(markdown(summary))
 
 
-def generate(out_dir="docs/results", fmu_dir="build/fmus", runs=50, workers=2, quick=False, log=print):
+def generate(out_dir="results/report", fmu_dir="build/fmus", runs=50, workers=2, quick=False, log=print):
     """Run everything and write the report; return the summary dict."""
     from orchestrator.system import ensure_fmus
     from fmus.build import FMUS

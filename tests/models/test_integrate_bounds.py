@@ -237,3 +237,28 @@ def test_plant_fmu_fails_the_step_and_logs_why(tmp_path):
     g.terminate()
     g.freeInstance()
     assert wall < 5.0  # symptom check; the work is bounded by the substep count
+
+
+@pytest.mark.parametrize("rtol", [0.0, 1e-20, 9.9e-14, 1.1e-3, 0.5])
+def test_a_tolerance_the_integrator_cannot_honour_is_refused_with_the_range(rtol):
+    from models.errors import ParameterError
+    from models.plant import RTOL_RANGE, PlantParams
+
+    with pytest.raises(ParameterError, match=r"rtol.*must be in \[1e-13, 0.001\].*double precision"):
+        PlantParams(rtol=rtol)
+    assert RTOL_RANGE == (1e-13, 1e-3)
+
+
+@pytest.mark.parametrize("rtol", [1e-13, 1e-3])
+def test_both_ends_of_the_tolerance_range_run(rtol):
+    """The range's ends are honoured: a tumbling attitude and the orbit integrate without running out of
+    substeps, and the tighter end agrees with the default to far better than the looser end."""
+    from models.closedloop import scenarios, simulate
+    from models.plant import PlantParams
+
+    sc = scenarios()["paper-attitude-thrusters"].with_(stop_time=2.0)
+    ref = simulate(sc).series["w"][-1]
+    import dataclasses
+
+    got = simulate(sc.with_(plant=dataclasses.replace(sc.plant, rtol=rtol))).series["w"][-1]
+    assert np.max(np.abs(got - ref)) < (1e-12 if rtol == 1e-13 else 1e-4)

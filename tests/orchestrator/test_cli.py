@@ -193,3 +193,31 @@ def test_an_output_folder_that_cannot_be_written_is_exit_2_with_the_path_and_the
     assert code == 2
     assert f"rendezvous: error: {target}: Permission denied" in err and "Traceback" not in err
     assert list(systmp.iterdir()) == []
+
+
+def test_every_command_option_and_argument_has_a_help_text():
+    import argparse
+
+    from orchestrator.cli import _parser
+
+    missing = []
+
+    def walk(parser, path):
+        for a in parser._actions:
+            if isinstance(a, argparse._SubParsersAction):
+                helps = {c.dest: c.help for c in a._choices_actions}
+                missing.extend(" ".join(path + [n]) for n in a.choices if not helps.get(n))
+                for name, sub in a.choices.items():
+                    walk(sub, path + [name])
+            elif not isinstance(a, argparse._HelpAction) and not a.help:
+                missing.append(" ".join(path + [a.option_strings[0] if a.option_strings else a.dest]))
+
+    walk(_parser(), ["rendezvous"])
+    assert missing == []
+
+
+def test_report_writes_to_a_results_folder_unless_told_to_regenerate_the_docs():
+    from orchestrator.cli import _parser
+
+    assert _parser().parse_args(["report"]).out == os.path.join("results", "report")
+    assert _parser().parse_args(["report", "--out", "docs/results"]).out == "docs/results"
