@@ -5,7 +5,8 @@ case: 10 % state and parameter uncertainty and 1e-4 disturbances, read from the
 shipped ``orchestrator/scenarios/dispersion-paper.toml``, its only definition). Each
 ``[[variable]]`` entry names one FMU variable (``name``) or several
 (``names``), as ``component.variable`` with FMI structured names
-(``plant.r0[1]``, ``plant.I_C[2,2]``), and a distribution:
+(``plant.r0[1]``, ``plant.I_C[2,2]``; a vector's name, ``plant.r0``, stands for all its
+elements), and a distribution:
 
 ``uniform``
     ``relative = r``: nominal * (1 + U(-r, r)); or ``low``, ``high``: U(low, high).
@@ -152,6 +153,20 @@ class Dispersion:
 
     def criteria(self, loops=None) -> list:
         return [c for c in self.success if _applies(c.loop, loops)]
+
+    def with_vectors(self, elements) -> "Dispersion":
+        """This dispersion with every vector's name (``plant.r0``) replaced by its elements' names
+        (``plant.r0[1]``, ``[2]``, ``[3]``), as ``elements(name)`` gives them (``[]``: not a vector); each
+        element is then dispersed as the entry says (a ``direction`` entry spans all of them)."""
+        import dataclasses
+
+        variables = []
+        for v in self.variables:
+            names = []
+            for n in v.names:
+                names += elements(n) or [n]
+            variables.append(dataclasses.replace(v, names=tuple(names)))
+        return dataclasses.replace(self, variables=tuple(variables))
 
     def columns(self, loops=None) -> list:
         """The dispersed variable names, in the order of the file."""
@@ -397,8 +412,9 @@ def _variable(e, where, problems):
             problems.append(f"{where}: a direction distribution needs 'magnitude'")
         elif "magnitude" in p and p["magnitude"] < 0:
             problems.append(f"{where}: magnitude = {p['magnitude']!r}: must be >= 0")
-        if len(names) < 2:
-            problems.append(f"{where}: a direction distribution needs at least 2 names (the vector's components)")
+        if len(names) < 2 and not (names and "[" not in names[0]):  # one name: a whole vector (plant.F_dist)
+            problems.append(f"{where}: a direction distribution needs at least 2 names (the vector's components), "
+                            "or one vector's name")
     if dist == "fixed" and "value" not in e:
         problems.append(f"{where}: a fixed distribution needs 'value'")
     loop = _loop(e, where, problems)

@@ -69,6 +69,20 @@ class Plan:
                     cpu_time_s=result.get("cpu_time_s"), worker=result.get("worker"))
 
 
+def _vector_elements(system):
+    """``name -> [element names]`` for the loaded system: ``"plant.r0"`` -> ``["plant.r0[1]", ...]``, or ``[]``."""
+    from ..system.parameters import vector_elements
+
+    def elements(name):
+        comp, _, var = name.partition(".")
+        md = system.model_descriptions.get(comp)
+        if md is None or any(v.name == var for v in md.modelVariables):
+            return []
+        return [f"{comp}.{e}" for e in vector_elements([v.name for v in md.modelVariables], var)]
+
+    return elements
+
+
 def _nominals(disp, loops, system, problems):
     """Nominal value of every dispersed name (binding, ``--set`` or start value), checking each name."""
     import difflib
@@ -152,6 +166,9 @@ def plan_campaign(system, runs, seed, dispersion=None, out_dir=None, stop_time=N
             sha = hashlib.sha256(fh.read()).hexdigest()
         with load_system(tmp, sets, (), fmu_dir, log) as loaded:
             spec = loaded.spec
+            disp = disp.with_vectors(_vector_elements(loaded))  # plant.r0 -> plant.r0[1..3]
+            problems += [f"{v.where}: {v.names[0]!r}: a direction distribution needs a vector (or 2 names or more)"
+                         for v in disp.variables if v.distribution == "direction" and len(v.names) < 2]
             loops = closed_loops(loaded)
             loops = {k: loops.get(k) for k in dsp.LOOPS}
             nominal = _nominals(disp, loops, loaded, problems)

@@ -126,6 +126,33 @@ def parse_binding(text: str) -> Setting:
     return Setting(comp.strip(), var.strip(), value.strip())
 
 
+def vector_elements(variables, base: str) -> list:
+    """The names of the elements of the vector (or matrix) ``base`` among ``variables`` (names), in index
+    order, row by row: ``r0`` -> ``["r0[1]", "r0[2]", "r0[3]"]``; ``[]`` when there is no such vector."""
+    import re
+
+    found = []
+    for name in variables:
+        m = re.fullmatch(re.escape(base) + r"\[(\d+(?:,\d+)*)\]", name)
+        if m:
+            found.append((tuple(int(i) for i in m.group(1).split(",")), name))
+    return [name for _, name in sorted(found)]
+
+
+def parse_vector(text: str) -> list:
+    """``"[1, 2, 3]"`` (or nested, row by row: ``"[[1,0],[0,1]]"``) -> the element texts ``["1", "2", "3"]``;
+    raise ValueError naming the problem."""
+    import re
+
+    t = text.strip()
+    if not (t.startswith("[") and t.endswith("]")) or t.count("[") != t.count("]"):
+        raise ValueError(f"{shorten(repr(t))} is not a vector: expected [x, y, z]")
+    items = [x for x in re.split(r"[\[\],\s]+", t) if x]
+    if not items:
+        raise ValueError("an empty vector")
+    return items
+
+
 def parse_settings(texts, problems: list) -> list:
     """Every ``--set`` text as a :class:`Setting`; the malformed ones are added to ``problems``."""
     out = []

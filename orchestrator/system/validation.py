@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from .spec import base_type
-from .parameters import ParameterValue, Setting, convert, shorten
+from .parameters import ParameterValue, Setting, convert, parse_vector, shorten, vector_elements
 from .spec import ComponentSpec, SystemSpec, SystemSpecError
 #: The types the master exchanges over connections (as FMI 2.0 / SSP types).
 _CONNECTABLE = ("Real", "Integer", "Enumeration", "Boolean", "String")
@@ -149,7 +149,7 @@ def validate(spec: SystemSpec, settings=()) -> Validation:
             except ValueError as exc:
                 problems.append(str(exc))
     set_names = set()
-    for s in settings:
+    for s in _expand_vectors(settings, vars_, problems):
         cname, vname = s.component, s.variable
         if cname not in spec.components:
             problems.append(f"--set: no component {shorten(repr(cname))} (components: {', '.join(spec.components)})")
@@ -210,6 +210,38 @@ def validate(spec: SystemSpec, settings=()) -> Validation:
     if problems:
         raise SystemSpecError(problems)
     return Validation(mds, values)
+
+
+def _expand_vectors(settings, vars_, problems) -> list:
+    """``--set comp.r0=[1,2,3]`` as the settings of ``r0[1]``, ``r0[2]``, ``r0[3]``; a vector's name set to
+    one value is a problem that says how to set it."""
+    out = []
+    for s in settings:
+        names = vars_.get(s.component)
+        if names is None or s.variable in names:
+            out.append(s)
+            continue
+        elements = vector_elements(names, s.variable)
+        if not elements:
+            out.append(s)  # validate reports the unknown variable
+            continue
+        span = f"{s.variable}[{elements[0][len(s.variable) + 1:-1]}..{elements[-1][len(s.variable) + 1:-1]}]"
+        if not s.text.strip().startswith("["):
+            problems.append(f"{s.where}: {s.variable!r} is the vector {span} of component {s.component!r} "
+                            f"({len(elements)} values): set it whole as {s.component}.{s.variable}=[...] or "
+                            f"element by element as {s.component}.{elements[0]}=...")
+            continue
+        try:
+            values = parse_vector(s.text)
+        except ValueError as exc:
+            problems.append(f"{s.where}: {exc}")
+            continue
+        if len(values) != len(elements):
+            problems.append(f"{s.where}: {len(values)} value{'s' if len(values) != 1 else ''} for the "
+                            f"{len(elements)} elements of {span}")
+            continue
+        out += [Setting(s.component, e, v) for e, v in zip(elements, values)]
+    return out
 
 
 def replace_component(spec: SystemSpec, name: str, source: str, warn, label=None) -> list[str]:

@@ -417,3 +417,22 @@ def test_dask_keeps_a_bounded_window_of_runs_in_flight(fmu_dir, disp_file, tmp_p
     limit = max(execute.MIN_IN_FLIGHT, execute.IN_FLIGHT_PER_WORKER * execution.workers)
     assert sorted(r["run"] for r in rows) == list(range(12)) and all(r["status"] == "completed" for r in rows)
     assert max(in_flight) <= limit < 12, (in_flight, limit)
+
+
+def test_a_vector_named_whole_in_a_dispersion_file_is_its_elements(fmu_dir, tmp_path):
+    """``name = "plant.w0"`` disperses w0[1..3], exactly as the three names written out do."""
+    whole = tmp_path / "whole.toml"
+    whole.write_text('[[variable]]\nname = "plant.w0"\ndistribution = "uniform"\nrelative = 0.1\n'
+                     '[[variable]]\nnames = ["plant.tau_dist"]\ndistribution = "direction"\nmagnitude = 1e-4\n')
+    spelt = tmp_path / "spelt.toml"
+    spelt.write_text('[[variable]]\nnames = ["plant.w0[1]", "plant.w0[2]", "plant.w0[3]"]\ndistribution = "uniform"\n'
+                     'relative = 0.1\n[[variable]]\nnames = ["plant.tau_dist[1]", "plant.tau_dist[2]", '
+                     '"plant.tau_dist[3]"]\ndistribution = "direction"\nmagnitude = 1e-4\n')
+    plans = [plan_campaign("paper-attitude-thrusters", 3, 7, str(f), tmp_path / f.stem, stop_time=1.0,
+                           fmu_dir=fmu_dir, log=lambda m: None) for f in (whole, spelt)]
+    names = [f"plant.w0[{i}]" for i in (1, 2, 3)] + [f"plant.tau_dist[{i}]" for i in (1, 2, 3)]
+    assert [c for c in plans[0].columns if c.startswith("plant.")] == names
+    for run in range(3):
+        assert plans[0].task(run)[0] == plans[1].task(run)[0]
+    d = plans[0].task(0)[0]
+    assert abs(math.hypot(*(d[f"plant.tau_dist[{i}]"] for i in (1, 2, 3))) - 1e-4) < 1e-18

@@ -84,3 +84,13 @@ def test_no_folder_is_left_when_loading_fails_or_the_block_raises(fmu_dir, tmp_p
             system.unzipdir("plant")
             raise RuntimeError("in the block")
     assert os.listdir(tmp_root) == []
+
+
+def test_a_vector_is_set_whole_and_each_element_typed(fmu_dir):
+    with load_system("paper-attitude-thrusters", ["plant.w0=[0.01, -0.02, 3e-3]",
+                                                  "plant.I_C=[[500,0,0],[0,520,0],[0,0,540]]"],
+                     fmu_dir=str(fmu_dir)) as system:
+        v = system.values["plant"]
+        assert [v[f"w0[{i}]"].value for i in (1, 2, 3)] == [0.01, -0.02, 3e-3]
+        assert [v[f"I_C[{i},{j}]"].value for i in (1, 2, 3) for j in (1, 2, 3)] == [500, 0, 0, 0, 520, 0, 0, 0, 540]
+        assert all(v[f"w0[{i}]"].origin == "--set" for i in (1, 2, 3))
