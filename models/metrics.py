@@ -15,18 +15,20 @@ import numpy as np
 
 #: Every metric key with its definition and unit.
 METRIC_DOCS = {
-    "time_to_1km_s": "first time the range |r| drops below 1 km [s] (null if never)",
-    "time_to_10m_s": "first time the range drops below 10 m [s] (null if never)",
-    "time_to_1m_s": "first time the range drops below 1 m [s] (null if never); the rendezvous time",
+    "time_to_1km_s": ("first time the range |r| drops below 1 km [s], interpolated linearly between samples; "
+                      "the start time when the run starts inside 1 km (initial_range_m says so); null if never"),
+    "time_to_10m_s": "first time the range drops below 10 m [s], as time_to_1km_s (null if never)",
+    "time_to_1m_s": "first time the range drops below 1 m [s], as time_to_1km_s (null if never); the rendezvous time",
     "target_periods_at_1m": "time_to_1m_s divided by the target's orbital period [-]",
+    "initial_range_m": "range |r| at the start of the run [m]",
     "final_range_m": "range |r| at the end of the run [m]",
     "final_speed_mps": "relative speed |v| at the end of the run [m/s]",
     "max_force_N": "maximum over time of the control force magnitude ||F|| [N]",
     "max_force_axis_N": "maximum over time and axes of |F_i| [N]",
     "force_effort_kNs": "control effort, integral of ||F|| dt / 1000 [kN.s]",
     "delta_v_mps": "integral of ||F|| / m dt [m/s]",
-    "settling_time_s": ("last time any of q1..q3, w1..w3 is outside 2 % of its own peak magnitude [s] "
-                        "(null if still outside at the end of the run)"),
+    "settling_time_s": ("last time any of q1..q3, w1..w3 is outside 2 % of its own peak magnitude [s], "
+                        "interpolated linearly between samples (null if still outside at the end of the run)"),
     "max_torque_Nm": "maximum over time of the control torque magnitude ||tau|| [N.m]",
     "max_torque_axis_Nm": "maximum over time and axes of |tau_i| [N.m]",
     "torque_effort_Nms": "control effort, integral of ||tau|| dt [N.m.s]",
@@ -99,6 +101,7 @@ def compute_metrics(t, r=None, v=None, F=None, q=None, w=None, tau=None, h_w=Non
         m["time_to_1m_s"] = first_crossing_below(t, rng, 1.0)
         if m["time_to_1m_s"] is not None and target_period:
             m["target_periods_at_1m"] = m["time_to_1m_s"] / target_period
+        m["initial_range_m"] = float(rng[0])
         m["final_range_m"] = float(rng[-1])
     if v is not None:
         m["final_speed_mps"] = float(np.linalg.norm(np.asarray(v, float)[-1]))

@@ -177,9 +177,10 @@ def _cmd_scenarios(args) -> int:
 
 
 def _print_metrics(metrics):
-    for k, v in metrics.items():
-        if v is not None:
-            print(f"  {k:28s} {_fmt(v)}")
+    from .results.metrics import metric_lines
+
+    for k, text in metric_lines(metrics):
+        print(f"  {k:28s} {text}")
 
 
 def _cmd_run(args) -> int:
@@ -195,6 +196,11 @@ def _cmd_run(args) -> int:
     print(f"{res.status}: {res.steps} macro steps to t = {res.end_time:g} s in {res.wall_time_s:.2f} s wall time "
           f"({'order ' + ' -> '.join(res.order)})")
     _print_metrics(out.metrics)
+    if out.docked_at_s is not None:
+        print(f"docked at t = {out.docked_at_s:g} s (range < 0.05 m and relative speed < 1 mm/s)"
+              + ("; the run stopped there" if args.stop_when_docked else ""))
+    elif args.stop_when_docked:
+        print("not docked by the end of the run (range < 0.05 m and relative speed < 1 mm/s never held)")
     print("results: " + ", ".join(out.files[:2]) + (f", {len(out.files) - 2} plots" if len(out.files) > 2 else ""))
     if res.status == "failed":
         print(f"rendezvous: error: the run failed: {res.error}", file=sys.stderr)

@@ -26,6 +26,7 @@ class RunOutput:
     files: list
     out_dir: str
     columns: dict
+    docked_at_s: float | None = None
 
 
 def run_system(system, out_dir=None, stop_time=None, step=None, algorithm=None, sets=(), replaces=(),
@@ -51,10 +52,13 @@ def execute(system, out_dir=None, stop_time=None, step=None, algorithm=None, pro
 
     from .engine import Execution, ProgressObserver, Recorder
     from .results import compute_metrics, docked_condition, loops, run_plots
+    from .results.docking import monitor_for
 
     spec = system.spec
     docked = docked_condition() if stop_when_docked else None
-    ex = Execution(system, step, stop_time, algorithm, [], [docked] if docked else [], logging_on)
+    monitor = None if docked else monitor_for(system)  # docking measured in every run that can dock
+    ex = Execution(system, step, stop_time, algorithm, [monitor] if monitor else [], [docked] if docked else [],
+                   logging_on)
     out_dir = out_dir or os.path.join("results", spec.name)
     if os.path.exists(out_dir) and not os.path.isdir(out_dir):
         raise SystemSpecError([f"--out {out_dir}: exists and is not a folder"])
@@ -77,7 +81,8 @@ def execute(system, out_dir=None, stop_time=None, step=None, algorithm=None, pro
         doc = {"system": spec.name, "file": spec.file, "status": res.status, "error": res.error,
                "algorithm": ex.algorithm.name, "step_s": ex.step_size, "stop_time_s": ex.stop_time,
                "end_time_s": res.end_time, "macro_steps": res.steps, "order": res.order,
-               "wall_time_s": res.wall_time_s, "docked_at_s": docked.time if docked else None, "metrics": metrics,
+               "wall_time_s": res.wall_time_s, "docked_at_s": (docked or monitor).time if (docked or monitor) else None,
+               "docked_when": "range < 0.05 m and relative speed < 0.001 m/s", "metrics": metrics,
                "definitions": METRIC_DOCS}
         _write_json(metrics_path, doc)
         files.append(metrics_path)
@@ -85,7 +90,7 @@ def execute(system, out_dir=None, stop_time=None, step=None, algorithm=None, pro
             files += run_plots(cols, closed, out_dir)
     except KeyboardInterrupt:
         res.status, res.error = "interrupted", f"interrupted at t = {res.end_time!r} s, while writing the results"
-    return RunOutput(spec, res, metrics, files, out_dir, cols)
+    return RunOutput(spec, res, metrics, files, out_dir, cols, (docked or monitor).time if (docked or monitor) else None)
 
 
 def _write_json(path, doc):

@@ -12,7 +12,7 @@ from models.metrics import METRIC_DOCS, compute_metrics, first_crossing_below, l
 SETTINGS = settings(max_examples=50, deadline=None)
 
 EXPECTED_KEYS = {
-    "time_to_1km_s", "time_to_10m_s", "time_to_1m_s", "target_periods_at_1m", "final_range_m",
+    "time_to_1km_s", "time_to_10m_s", "time_to_1m_s", "target_periods_at_1m", "initial_range_m", "final_range_m",
     "final_speed_mps", "max_force_N", "max_force_axis_N", "force_effort_kNs", "delta_v_mps",
     "settling_time_s", "max_torque_Nm", "max_torque_axis_Nm", "torque_effort_Nms", "final_wheel_momentum_Nms",
 }

@@ -5,6 +5,8 @@ repository's build/ folder is never touched.
 """
 
 import csv
+import math
+import re
 import json
 import os
 import subprocess
@@ -536,3 +538,31 @@ def test_unitless_third_party_fmu_can_replace_the_actuator(fmu_dir, unitless_boo
     p = cli("validate", "paper-attitude-thrusters", "--replace", f"actuator={unitless_boom}", fmu_dir=fmu_dir)
     assert p.returncode == 0, p.stderr
     assert "valid" in p.stdout
+
+
+def test_docking_is_measured_in_every_run_and_said(fmu_dir, tmp_path):
+    """Without --stop-when-docked, metrics.json's docked_at_s is the first recorded time at which the range is
+    below 0.05 m and the speed below 1 mm/s (recomputed here from results.csv), and the console says it."""
+    import json
+
+    p = cli("run", "docking-6dof", "--out", str(tmp_path), "--quiet", "--no-plots", fmu_dir=fmu_dir)
+    assert p.returncode == 0, p.stderr
+    doc = json.loads((tmp_path / "metrics.json").read_text())
+    with open(tmp_path / "results.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    first = next(float(r["time"]) for r in rows
+                 if math.hypot(*[float(r[f"plant.r[{i}]"]) for i in (1, 2, 3)]) < 0.05
+                 and math.hypot(*[float(r[f"plant.v[{i}]"]) for i in (1, 2, 3)]) < 1e-3)
+    assert doc["docked_at_s"] == first and doc["status"] == "completed"
+    assert f"docked at t = {first:g} s" in p.stdout
+    # a start inside 1 km says so
+    assert "time_to_1km_s                0 (the run started inside 1 km: initial range 59.16 m)" in p.stdout
+
+
+def test_thresholds_never_reached_are_printed_as_not_reached(fmu_dir, tmp_path):
+    p = cli("run", "paper-position", "--stop-time", "100", "--out", str(tmp_path), "--quiet", "--no-plots",
+            fmu_dir=fmu_dir)
+    assert p.returncode == 0, p.stderr
+    for k in ("time_to_1km_s", "time_to_10m_s", "time_to_1m_s", "target_periods_at_1m"):
+        assert re.search(rf"^  {k} +not reached$", p.stdout, flags=re.M), (k, p.stdout)
+    assert "settling_time_s" not in p.stdout  # no attitude control: does not apply
