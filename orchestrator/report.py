@@ -37,7 +37,7 @@ HEADLINE = {
     "paper-attitude-hr12": ("settling_time_s", "max_torque_Nm", "torque_effort_Nms"),
     "docking-6dof": ("time_to_1m_s", "force_effort_kNs", "settling_time_s", "torque_effort_Nms"),
 }
-SEED = 20261213
+from orchestrator.campaign.common import DEFAULT_SEED as SEED  # noqa: E402 - one definition of the seed
 
 
 def _cosim(name, fmu_dir, step=None, figures=None):

@@ -6,7 +6,7 @@ import argparse
 import sys
 
 from ..system.spec import SystemSpecError
-from .common import DEFAULT_RUN_TIMEOUT, KEY_METRICS, RUNS_FILE, SUMMARY_JSON, SUMMARY_MD
+from .common import DEFAULT_RUN_TIMEOUT, DEFAULT_SEED, KEY_METRICS, RUNS_FILE, SUMMARY_JSON, SUMMARY_MD
 from .execute import run_campaign
 from .summary import _g
 
@@ -40,8 +40,9 @@ def _int(name, low):
 def add_arguments(p: argparse.ArgumentParser):
     p.add_argument("system", help="scenario name (see 'rendezvous scenarios') or path to an .ssd or .ssp")
     p.add_argument("--runs", type=_int("--runs", 1), required=True, help="number of runs")
-    p.add_argument("--seed", type=_int("--seed", 0), required=True,
-                   help="campaign seed: run i draws from SeedSequence(seed, spawn_key=(i,))")
+    p.add_argument("--seed", type=_int("--seed", 0), default=DEFAULT_SEED,
+                   help=f"campaign seed: run i draws from SeedSequence(seed, spawn_key=(i,)) (default {DEFAULT_SEED}, "
+                        "the seed of the report's robustness campaigns); printed and stored in campaign.json")
     p.add_argument("--dispersion", default=None, metavar="FILE",
                    help="dispersion file (.toml or .json; default: the paper's 10 %% / 1e-4 case)")
     g = p.add_mutually_exclusive_group()
@@ -99,6 +100,10 @@ def main_montecarlo(args) -> int:
     for kind, c in list(summary["failure_kinds"].items())[:5]:
         print(f"  failed x{c}: {kind}")
     execution = summary["execution"]
+    if execution["mode"] == "none":
+        print(f"nothing to run: all {summary['runs']} runs were already done; results in {res.out_dir}/ "
+              f"({RUNS_FILE}, {SUMMARY_MD}, {SUMMARY_JSON})")
+        return 0
     print(f"{execution['runs_this_session']} runs in {execution['wall_time_s']:.1f} s wall time "
           f"({execution['mode']}, {execution['workers']} worker(s)); "
           f"results in {res.out_dir}/ ({RUNS_FILE}, {SUMMARY_MD}, {SUMMARY_JSON}"

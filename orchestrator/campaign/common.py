@@ -30,6 +30,9 @@ PERCENTILES = (5, 25, 50, 75, 95)
 #: ``--run-timeout`` [s]: a run still going after this wall time is stopped and recorded as ``timed out``
 #: (the shipped scenarios' runs take 3 to 60 s on one core).
 DEFAULT_RUN_TIMEOUT = 3600.0
+#: ``--seed`` when none is given: the seed of ``rendezvous report``'s robustness campaigns, so that
+#: ``rendezvous montecarlo CASE --runs 50`` is the report's campaign of CASE.
+DEFAULT_SEED = 20261213
 
 
 class CampaignError(SystemSpecError):

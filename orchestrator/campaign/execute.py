@@ -165,17 +165,30 @@ class _Lock:
             import fcntl
         except ImportError:  # not POSIX: no lock
             return self
-        self.fh = open(self.path, "w")
-        try:
-            fcntl.flock(self.fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
+        while True:
+            self.fh = open(self.path, "w")
+            try:
+                fcntl.flock(self.fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError:
+                self.fh.close()
+                self.fh = None
+                raise CampaignError([f"{os.path.dirname(self.path)}: another campaign is running in this "
+                                     "folder"]) from None
+            try:  # the file we locked is still the lock (not one the previous holder removed meanwhile)
+                if os.fstat(self.fh.fileno()).st_ino == os.stat(self.path).st_ino:
+                    return self
+            except FileNotFoundError:
+                pass
             self.fh.close()
-            raise CampaignError([f"{os.path.dirname(self.path)}: another campaign is running in this folder"]) from None
-        return self
 
     def __exit__(self, *a):
         if self.fh:
+            try:  # removed while still held: no .lock is left behind
+                os.remove(self.path)
+            except OSError:
+                pass
             self.fh.close()
+            self.fh = None
 
 
 @dataclass
@@ -241,8 +254,13 @@ def run_campaign(system, runs, seed, dispersion=None, out_dir=None, workers=None
             workers = min(workers or _cores(), max(1, n_todo))
         how = {"serial": "in this process", "scheduler": f"on the dask cluster at {scheduler}",
                "local-cluster": f"on a dask LocalCluster of {workers} worker process{'es' if workers != 1 else ''}"}
-        log(f"montecarlo: {plan.name}: {runs} runs, seed {seed}, dispersion {plan.dispersion.source}; "
-            + (f"{n_resumed} already done, " if n_resumed else "") + f"{n_todo} to run {how[execution.mode]}")
+        if n_todo:
+            log(f"montecarlo: {plan.name}: {runs} runs, seed {seed}, dispersion {plan.dispersion.source}; "
+                + (f"{n_resumed} already done, " if n_resumed else "") + f"{n_todo} to run {how[execution.mode]}")
+        else:
+            execution.mode, execution.workers = "none", 0
+            log(f"montecarlo: {plan.name}: all {runs} runs (seed {seed}) are already in {table.path}: nothing to "
+                "run; the summary is written again")
         bar = ProgressBar(f"{plan.name} montecarlo") if progress else None
         interrupted = False
         n_new = [0]

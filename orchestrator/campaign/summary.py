@@ -163,7 +163,12 @@ def plot_campaign(plan, rows, out_dir) -> list:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     import numpy as np
+    from matplotlib.ticker import MaxNLocator
+    from models.metrics import METRIC_DOCS
 
+    from .dispersion import EXTRA_METRICS
+
+    docs = {**METRIC_DOCS, **EXTRA_METRICS}  # "... [unit]": the histograms' x unit
     files = []
     done = [r for r in rows if r["status"] == "completed"]
     ok = [r for r in done if r["success"]]
@@ -184,14 +189,22 @@ def plot_campaign(plan, rows, out_dir) -> list:
             ax.hist([a, b], bins=bins, stacked=True, label=["success", "completed, criteria not met"],
                     color=["tab:blue", "tab:orange"])
             ax.set_title(m, fontsize=9)
+            unit = re.findall(r"\[([^\]]+)\]", docs.get(m, ""))
+            ax.set_xlabel(f"value [{unit[-1]}]" if unit else "value", fontsize=8)
+            ax.set_ylabel("runs", fontsize=8)
+            ax.yaxis.set_major_locator(MaxNLocator(integer=True))  # counts: no 0.25 of a run
             ax.ticklabel_format(axis="x", style="sci", scilimits=(-3, 4), useOffset=False)
             ax.tick_params(labelsize=7)
             ax.grid(True, alpha=0.3)
         for ax in list(axes.flat)[len(varying):]:
             ax.axis("off")
-        axes.flat[0].legend(fontsize=7)
-        fig.suptitle(f"{plan.name}: {len(rows)} runs, {len(ok)} successes, {len(failed)} failed")
-        fig.tight_layout()
+        fig.suptitle(f"{plan.name}: {len(rows)} runs, {len(ok)} successes, {len(failed)} failed (no metrics)"
+                     if failed else f"{plan.name}: {len(rows)} runs, {len(ok)} successes, none failed")
+        height = fig.get_figheight()
+        fig.tight_layout(rect=(0, 0, 1, 1 - 0.3 / height))  # room for the legend under the title
+        handles, labels = axes.flat[0].get_legend_handles_labels()  # one legend, above the panels: hides no bar
+        fig.legend(handles, labels, loc="upper center", bbox_to_anchor=(0.5, 1 - 0.38 / height), ncol=2,
+                   fontsize=8)
         p = os.path.join(out_dir, "histograms.png")
         fig.savefig(p, dpi=100)
         plt.close(fig)
@@ -221,9 +234,16 @@ def plot_campaign(plan, rows, out_dir) -> list:
             ax.grid(True, alpha=0.3)
         for ax in list(axes.flat)[len(names):]:
             ax.axis("off")
-        axes.flat[0].legend(fontsize=7)
         fig.suptitle(f"{plan.name}: {m} against the dispersed values")
-        fig.tight_layout()
+        height = fig.get_figheight()
+        fig.tight_layout(rect=(0, 0, 1, 1 - 0.3 / height))  # room for the legend under the title
+        seen = {}  # one legend above the panels (it hides no point), each kind of run once
+        for ax in axes.flat:
+            for h, lab in zip(*ax.get_legend_handles_labels()):
+                seen.setdefault(lab, h)
+        if seen:
+            fig.legend(list(seen.values()), list(seen), loc="upper center", bbox_to_anchor=(0.5, 1 - 0.38 / height),
+                       ncol=len(seen), fontsize=8)
         p = os.path.join(out_dir, f"scatter_{m}.png")
         fig.savefig(p, dpi=100)
         plt.close(fig)

@@ -436,3 +436,28 @@ def test_a_vector_named_whole_in_a_dispersion_file_is_its_elements(fmu_dir, tmp_
         assert plans[0].task(run)[0] == plans[1].task(run)[0]
     d = plans[0].task(0)[0]
     assert abs(math.hypot(*(d[f"plant.tau_dist[{i}]"] for i in (1, 2, 3))) - 1e-4) < 1e-18
+
+
+def test_a_resume_with_nothing_to_do_says_so_and_no_lock_is_left(fmu_dir, disp_file, tmp_path):
+    out = tmp_path / "mc"
+    argv = _argv(out, fmu_dir, disp_file, "--serial")
+    first = subprocess.run([sys.executable, "-m", "orchestrator.campaign", *argv], cwd=ROOT, capture_output=True,
+                           text=True, timeout=300)
+    assert first.returncode == 0, first.stderr
+    assert not (out / ".lock").exists()
+    again = subprocess.run([sys.executable, "-m", "orchestrator.campaign", *argv], cwd=ROOT, capture_output=True,
+                           text=True, timeout=300)
+    assert again.returncode == 0, again.stderr
+    assert "nothing to run" in again.stdout and "nothing to run" in again.stderr
+    assert "worker(s)" not in again.stdout
+    assert not (out / ".lock").exists()
+
+
+def test_the_seed_has_a_default_and_is_printed_and_stored(fmu_dir, tmp_path):
+    from orchestrator.campaign.common import DEFAULT_SEED
+
+    assert _parse(["paper-attitude-thrusters", "--runs", "2"]).seed == DEFAULT_SEED == 20261213
+    res = run_campaign("paper-attitude-thrusters", 1, DEFAULT_SEED, out_dir=tmp_path / "s", serial=True,
+                       stop_time=0.4, fmu_dir=fmu_dir, progress=False, plots=False, log=print)
+    stored = json.loads((tmp_path / "s" / "campaign.json").read_text())
+    assert stored["identity"]["seed"] == DEFAULT_SEED and res.summary["seed"] == DEFAULT_SEED
