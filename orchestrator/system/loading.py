@@ -19,7 +19,7 @@ from pathlib import Path
 
 from ..interrupts import deferred, remove_tree
 from .parameters import convert, parse_settings
-from .spec import SystemSpec, SystemSpecError
+from .spec import SystemSpec, SystemSpecError, group_indexed
 from .ssd import read_system
 from .validation import check_parameters, replace_component, validate
 
@@ -214,14 +214,15 @@ def load_system(system, sets=(), replaces=(), fmu_dir=DEFAULT_FMU_DIR, log=None,
                 continue
             problems += replace_component(spec, cname, path, lambda m: log(f"warning: {m}"), label=fmu)
         checked = None
+        replaced = {r.split("=", 1)[0].strip() for r in replaces if "=" in r}
         try:
-            checked = validate(spec, settings)
+            checked = validate(spec, settings, replaced)
         except SystemSpecError as exc:
             problems += exc.problems
         else:
             problems += check_parameters(spec, checked.model_descriptions, checked.values)
         if problems:
-            raise SystemSpecError(problems)
+            raise SystemSpecError(group_indexed(problems))  # a vector's elements reported once, as a range
     except BaseException:
         spec.cleanup()
         raise

@@ -21,6 +21,34 @@ def base_type(typ: str) -> str:
     return FMI3_BASE_TYPES.get(typ, typ)
 
 
+def group_indexed(lines) -> list:
+    """``lines`` with the lines that differ only in one element index merged, the indices as a range:
+    ``... 'r[1]' ...``, ``... 'r[2]' ...``, ``... 'r[3]' ...`` -> ``... 'r[1..3]' ...``; identical lines once."""
+    import re
+
+    groups, order = {}, []
+    for line in lines:
+        idx = set(re.findall(r"\[(\d+)\]", line))
+        key = re.sub(r"\[\d+\]", "[#]", line) if len(idx) == 1 else line
+        if key not in groups:
+            groups[key] = []
+            order.append(key)
+        if len(idx) == 1:
+            groups[key].append(int(idx.pop()))
+    out = []
+    for key in order:
+        found = sorted(set(groups[key]))
+        if not found:
+            out.append(key)
+            continue
+        if len(found) > 2 and found == list(range(found[0], found[-1] + 1)):
+            span = f"{found[0]}..{found[-1]}"
+        else:
+            span = ",".join(map(str, found))
+        out.append(key.replace("[#]", f"[{span}]"))
+    return out
+
+
 class SystemSpecError(Exception):
     """The system description is invalid; ``problems`` lists every problem found (one line each)."""
 

@@ -106,13 +106,16 @@ class Validation:
     values: dict
 
 
-def validate(spec: SystemSpec, settings=()) -> Validation:
+def validate(spec: SystemSpec, settings=(), replaced=()) -> Validation:
     """Check the system against its FMUs, and convert every binding and ``--set`` value to its type.
 
     Parameters
     ----------
     settings : sequence of Setting, optional
         The ``--set`` values (:func:`~orchestrator.system.parameters.parse_binding`).
+    replaced : collection of str, optional
+        Components given another FMU by ``--replace``, whose connected ports that the new FMU lacks
+        :func:`replace_component` has reported already (not reported again).
 
     Raises
     ------
@@ -179,7 +182,8 @@ def validate(spec: SystemSpec, settings=()) -> Validation:
                 problems.append(f"{where}: no component {elem!r}")
                 ok = False
             elif elem in vars_ and conn not in vars_[elem]:
-                problems.append(f"{where}: component {elem!r} has no variable {conn!r}")
+                if elem not in replaced:
+                    problems.append(f"{where}: component {elem!r} has no variable {conn!r}")
                 ok = False
         if not ok or c.start_element not in vars_ or c.end_element not in vars_:
             continue

@@ -173,7 +173,7 @@ CASES = {
                                   ["--replace", "'nosuch.fmu'", "neither an FMU file"]),
     "--replace lacking a port": Case("CLI", "a replacement FMU without a port the system connects",
                                      [*RUN, THR, "--replace", "actuator=RelativeMotionPlant"],
-                                     ["--replace actuator=RelativeMotionPlant", "no port 'tau_cmd[1]'"]),
+                                     ["--replace actuator=RelativeMotionPlant", "no port 'tau_cmd[1..3]'"]),
     "--out is a file": Case("CLI", "an output folder that is an existing file", [*RUN, THR, "--out", "{tmp}/f.txt"],
                             ["--out", "f.txt", "not a folder"], files={"f.txt": "x"}),
     # -- SSP files --------------------------------------------------------------------------------
