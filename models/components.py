@@ -22,7 +22,7 @@ the same declarations (``CONTROLLER_PORTS``, ``ACTUATOR_PORTS``).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -415,16 +415,28 @@ class SDREControllerComponent(_ControllerBase):
                 c.set_state(tuple(s[key]))
 
 
+#: The LQR's own descriptions of shared declarations it uses differently (nothing else of them differs).
+_LQR_DESCRIPTIONS = {
+    "wheels": "no effect on the LQR (accepted for drop-in compatibility): its attitude model is linearised "
+              "at zero wheel momentum, h_w is not used",
+    "h_w": "wheel momentum, chaser frame (not used by the LQR)",
+    "riccati_ok": "always true: the gains are constant, one Riccati solution each (attitude: when the "
+                  "component is built, on leaving initialisation mode or at the first output read; position: "
+                  "at the first output evaluation); no stabilising solution is an FMU error then, never false",
+}
+
+
 class LQRControllerComponent(_ControllerBase):
     """Constant-gain LQR (CW position model, linearised attitude): a drop-in for the SDRE controller."""
 
     NAME = "LQRController"
     DESCRIPTION = ("Constant-gain LQR on the Clohessy-Wiltshire model (position) and on the attitude model "
                    "linearised at the goal, same weights and ports as SDREController.")
-    VARIABLES = _CONTROLLER_PARAMS + (
+    VARIABLES = tuple(replace(v, description=_LQR_DESCRIPTIONS.get(v.name, v.description))
+                      for v in _CONTROLLER_PARAMS + (
         P("orbit_rate", (), "rad/s", 0.0, "orbit rate of the CW model (0: the omega_T input at the first "
           "evaluation)"),
-    ) + CONTROLLER_PORTS
+    ) + CONTROLLER_PORTS)
 
     def initialize(self, t0=0.0):
         self.common()

@@ -102,8 +102,16 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--stop-when-docked", action="store_true",
                    help="stop once range < 0.05 m and relative speed < 1 mm/s")
     r.add_argument("--decimation", type=int, default=1, help="record every N-th macro step")
-    r.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    r.add_argument("--no-plots", action="store_true", help="skip the PNG plots (draw them later: rendezvous plot)")
+    r.add_argument("--format", default="csv", metavar="FORMATS",
+                   help="result files, comma-separated: csv (results.csv, always), mat (also results.mat for "
+                        "MATLAB, with the FMI names); e.g. --format csv,mat")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
+    pl = sub.add_parser("plot", help="draw a run's plots again from its results (e.g. after --no-plots)",
+                        description="Draw the plots of a run from its results.csv (and metrics.json), as "
+                                    "rendezvous run draws them.")
+    pl.add_argument("results", help="a run's folder, or its results.csv")
+    pl.add_argument("--out", default=None, help="where to write the PNG files (default: the results' folder)")
     v = sub.add_parser("validate", help="validate a system against its FMUs, without running it",
                        description="Check a system against its FMUs' model descriptions (every problem "
                                    "reported together), without running it.")
@@ -188,10 +196,20 @@ def _cmd_run(args) -> int:
 
     if args.decimation < 1:
         raise UsageError(f"--decimation {args.decimation}: must be an integer >= 1")
+    formats = [f.strip() for f in args.format.split(",") if f.strip()]
+    unknown = sorted(set(formats) - {"csv", "mat"})
+    if unknown or not formats:
+        raise UsageError(f"--format {args.format!r}: use csv, mat or csv,mat")
     out = run_system(args.system, args.out, args.stop_time, args.step, args.algorithm, args.set, args.replace,
                      args.fmu_dir, progress=not args.quiet, plots=not args.no_plots,
                      stop_when_docked=args.stop_when_docked, decimation=args.decimation, logging_on=args.debug)
     res = out.result
+    if "mat" in formats and len(out.columns["time"]):
+        from .results.matfile import write_mat
+
+        mat = os.path.join(out.out_dir, "results.mat")
+        write_mat(out.columns, mat)
+        out.files.insert(2, mat)
     print(f"{out.spec.name}: {out.spec.description}")
     print(f"{res.status}: {res.steps} macro steps to t = {res.end_time:g} s in {res.wall_time_s:.2f} s wall time "
           f"({'order ' + ' -> '.join(res.order)})")
@@ -201,7 +219,8 @@ def _cmd_run(args) -> int:
               + ("; the run stopped there" if args.stop_when_docked else ""))
     elif args.stop_when_docked:
         print("not docked by the end of the run (range < 0.05 m and relative speed < 1 mm/s never held)")
-    print("results: " + ", ".join(out.files[:2]) + (f", {len(out.files) - 2} plots" if len(out.files) > 2 else ""))
+    pngs = [f for f in out.files if f.endswith(".png")]
+    print("results: " + ", ".join(f for f in out.files if f not in pngs) + (f", {len(pngs)} plots" if pngs else ""))
     if res.status == "failed":
         print(f"rendezvous: error: the run failed: {res.error}", file=sys.stderr)
         if os.path.exists(out.files[0]):
@@ -214,6 +233,17 @@ def _cmd_run(args) -> int:
         print(f"rendezvous: {res.error}; " + (f"results so far in {out.out_dir}" if rows else "nothing recorded yet"),
               file=sys.stderr)
         return interrupts.exit_status()
+    return 0
+
+
+def _cmd_plot(args) -> int:
+    from .results.replot import ResultsFileError, plot_results
+
+    try:
+        files = plot_results(args.results, args.out)
+    except ResultsFileError as exc:
+        raise UsageError(str(exc)) from None
+    print(f"wrote {len(files)} plots: " + ", ".join(files))
     return 0
 
 
@@ -414,7 +444,8 @@ def _main(argv) -> int:
     args = parser.parse_args(argv)
     handlers = {"scenarios": _cmd_scenarios, "run": _cmd_run, "validate": _cmd_validate, "build": _cmd_build,
                 "monolithic": _cmd_monolithic, "report": _cmd_report, "pack": _cmd_pack,
-                "crosscheck": _cmd_crosscheck, "montecarlo": _cmd_montecarlo, "bench": _cmd_bench}
+                "crosscheck": _cmd_crosscheck, "montecarlo": _cmd_montecarlo, "bench": _cmd_bench,
+                "plot": _cmd_plot}
     try:
         return handlers[args.command](args)
     except KeyboardInterrupt:

@@ -577,3 +577,31 @@ def test_a_replacement_lacking_ports_reports_each_once_with_vectors_grouped(fmu_
     assert ("--replace controller=ThrusterActuator: the new FMU has no port 'q[1..4]', which the system connects "
             "(plant.q[1..4] -> controller.q[1..4])") in lines
     assert not any("has no variable" in x for x in lines)  # not a second time, from the connections' check
+
+
+def test_plots_drawn_later_and_results_for_matlab(fmu_dir, tmp_path):
+    """run --no-plots --format csv,mat, then rendezvous plot: the plots a run draws, and results.mat holding
+    results.csv's data under MATLAB names with the FMI names beside them."""
+    import scipy.io
+
+    out, again = tmp_path / "run", tmp_path / "drawn"
+    p = cli("run", "paper-attitude-hr12", "--stop-time", "4", "--no-plots", "--format", "csv,mat", "--out", out,
+            "--quiet", fmu_dir=fmu_dir)
+    assert p.returncode == 0, p.stderr
+    assert not list(out.glob("*.png")) and f"results: {out}/results.csv, {out}/metrics.json, {out}/results.mat\n" \
+        in p.stdout
+    header, cols = read_csv(out / "results.csv")
+    mat = scipy.io.loadmat(out / "results.mat", squeeze_me=True)
+    names = {str(k): str(v) for k, v in zip(mat["fmi_names"].dtype.names, mat["fmi_names"].item())}
+    for matlab, fmi in names.items():
+        if fmi in cols:
+            assert np.array_equal(np.ravel(mat[matlab]), cols[fmi]), fmi
+    assert set(header) <= set(names.values())
+    q = cli("plot", out / "results.csv", "--out", again)
+    assert q.returncode == 0, q.stderr
+    ref = tmp_path / "ref"
+    r = cli("run", "paper-attitude-hr12", "--stop-time", "4", "--out", ref, "--quiet", fmu_dir=fmu_dir)
+    assert r.returncode == 0
+    assert sorted(x.name for x in again.glob("*.png")) == sorted(x.name for x in ref.glob("*.png")) != []
+    bad = cli("plot", tmp_path / "nothing-here")
+    assert bad.returncode == 2 and "nothing-here" in bad.stderr and "Traceback" not in bad.stderr
