@@ -221,3 +221,19 @@ def test_report_writes_to_a_results_folder_unless_told_to_regenerate_the_docs():
 
     assert _parser().parse_args(["report"]).out == os.path.join("results", "report")
     assert _parser().parse_args(["report", "--out", "docs/results"]).out == "docs/results"
+
+
+def test_the_quick_start_says_exactly_which_fmus_its_first_command_builds():
+    """The README names the FMUs `rendezvous run paper-position` builds: those its SSD's components use."""
+    import re
+
+    from orchestrator.scenarios import ssd_path
+    from orchestrator.system import read_system
+
+    text = (ROOT / "README.md").read_text()
+    said = re.search(r"builds the three FMUs this case uses \((.*?), into `build/fmus/`", text, flags=re.S)
+    assert said, "the Quick start no longer says which FMUs it builds"
+    named = set(re.findall(r"`(\w+)`", said.group(1)))
+    spec = read_system(ssd_path("paper-position"))
+    assert named == {Path(c.source_text).stem for c in spec.components.values()}
+    assert "libtbb12" in text.split("## Layout")[0]  # the set-up's one system package is said
