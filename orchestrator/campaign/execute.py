@@ -17,7 +17,7 @@ from .common import BLAS_ENV, CAMPAIGN_FILE, DEFAULT_RUN_TIMEOUT, RUNS_FILE, Cam
 from .plan import plan_campaign
 from .summary import summarize, write_outputs
 from .table import RunTable
-from .worker import _clean, _forget, _probe, _remove_dead_leftovers, _remove_leftovers, run_one
+from .worker import _clean, _probe, _remove_dead_leftovers, _remove_leftovers, run_one
 
 
 @dataclass
@@ -26,39 +26,196 @@ class Execution:
     workers: int = 0
     address: str | None = None
     worker_info: dict = field(default_factory=dict)
+    #: ``time.perf_counter()`` at ``start`` (the call), ``planned`` (system packed and checked) and ``ready``
+    #: (the executor can take runs: cluster started or connected, workers probed, the system sent to them)
+    times: dict = field(default_factory=dict)
+    #: called with each run's result (``run_one``'s dict) as it arrives, before its row is written (the bench)
+    on_result: object = None
 
 
-IN_FLIGHT_PER_WORKER = 2  # dask: at most this many submitted runs per worker (at least MIN_IN_FLIGHT)
+#: ``--scheduler``: at most this many runs submitted and unfinished per worker thread (at least MIN_IN_FLIGHT), so
+#: that each worker has its next run at hand, over the network, when one ends. A LocalCluster: one per worker,
+#: so that a worker process that dies was running the one run it held (that run is the result, not a run queued
+#: behind it); the wait for the next run is a loopback round trip (about 5 ms, measured).
+IN_FLIGHT_PER_WORKER = 2
 MIN_IN_FLIGHT = 4
 
 
 def _run_serial(plan, jobs, on_row, execution):
     """``jobs``: an iterator of ``(row, task)``, pulled one at a time."""
     execution.workers = 1
+    execution.times["ready"] = time.perf_counter()
     for row, task in jobs:
         res = run_one(task, plan.ssp_path)
         if res["status"] == "interrupted":
             raise KeyboardInterrupt
+        if execution.on_result:
+            execution.on_result(res)
         on_row(plan.finish_row(row, res))
 
 
+#: seconds: the scheduler of ``--scheduler`` must accept the connection and answer within this
+CONNECT_TIMEOUT = 20.0
+
+
+class ClusterError(RuntimeError):
+    """The dask cluster cannot run the campaign: its scheduler is unreachable, a worker lacks this project (or has
+    another version of it), the connection was lost. The runs already in the table stay; the CLI says it in one
+    line, with exit status 1."""
+
+
+def _scheduler_address(scheduler) -> str:
+    """``--scheduler`` as a dask address (``host:port`` and ``tcp://host`` get ``tcp://`` and port 8786), checked:
+    a TCP address must accept a connection (fast failure, naming the problem, instead of dask's retries)."""
+    import socket
+
+    from distributed.comm import parse_address
+    from distributed.comm.addressing import parse_host_port, unparse_host_port
+    from distributed.comm.registry import backends
+
+    text = str(scheduler).strip()
+    bad = f"--scheduler {scheduler!r}: not a dask scheduler address (e.g. tcp://head-node:8786)"
+    try:
+        proto, loc = parse_address(text, strict=False)
+    except ValueError as exc:
+        raise CampaignError([f"{bad}: {exc}"]) from None
+    if proto not in backends:
+        raise CampaignError([f"{bad}: unknown protocol {proto!r} (known: {', '.join(sorted(backends))})"])
+    if proto not in ("tcp", "tls"):
+        return text
+    try:
+        host, port = parse_host_port(loc, default_port=8786)
+    except ValueError:
+        raise CampaignError([f"{bad}: the port must be a number"]) from None
+    if not host or not (0 < int(port) < 65536):
+        raise CampaignError([f"{bad}: " + ("no host" if not host else f"port {port} out of range")])
+    address = f"{proto}://{unparse_host_port(host, port)}"
+    where = f"cannot connect to the dask scheduler at {address}"
+    try:
+        socket.create_connection((host, port), timeout=CONNECT_TIMEOUT).close()
+    except socket.gaierror as exc:
+        raise ClusterError(f"{where}: unknown host {host!r} ({exc.strerror})") from None
+    except ConnectionRefusedError:
+        raise ClusterError(f"{where}: connection refused: no scheduler listens on port {port} of {host} "
+                           f"(start one there with 'dask scheduler --port {port}')") from None
+    except (TimeoutError, socket.timeout):
+        raise ClusterError(f"{where}: no answer within {CONNECT_TIMEOUT:g} s (the wrong host, or a firewall)") \
+            from None
+    except OSError as exc:
+        raise ClusterError(f"{where}: {exc.strerror or exc}") from None
+    return address
+
+
+def _check_workers(info, log, what="dask worker(s)"):
+    """Refuse workers (or the scheduler) that cannot run the campaign: without this project, or with another
+    version of its code. Warn about those that would give other last bits (numpy, scipy, Python, another
+    machine type than the FMU binaries') or that run BLAS threads. ``info``: ``{name: _probe() or exception}``."""
+    from .worker import _probe
+
+    mine = _probe()
+    n = f"{{}} of {len(info)} {what}" if len(info) > 1 or what.endswith("(s)") else what
+    install = (f"install this client's rendezvous-fmu {mine['version']} (pip install of the same wheel, or of a "
+               f"checkout of the same commit: see docs/montecarlo.md) in the Python {mine['python']} of every worker "
+               "and of the scheduler")
+    label = (lambda w: f"worker {w}") if what == "dask worker(s)" else (lambda w: w)
+    missing = {w: i for w, i in info.items() if isinstance(i, BaseException)}
+    if missing:
+        w, exc = next(iter(missing.items()))
+        raise ClusterError(f"{n.format(len(missing))} cannot import this project's orchestrator.campaign "
+                           f"({label(w)}: {type(exc).__name__}: {_clean(exc)}); {install}")
+    other = {w: i for w, i in info.items() if i.get("code") != mine["code"]}
+    if other:
+        w, i = next(iter(other.items()))
+        raise ClusterError(f"{n.format(len(other))} run other code than this client ({label(w)}: rendezvous-fmu "
+                           f"{i.get('version')} code {str(i.get('code'))[:12]}, here {mine['version']} code "
+                           f"{mine['code'][:12]}): {install}, so that every run is computed the same way")
+    if what != "dask worker(s)":
+        return
+    for key in ("python", "numpy", "scipy", "machine"):
+        odd = sorted({str(i.get(key)) for i in info.values() if i.get(key) != mine[key]})
+        if odd:
+            log(f"montecarlo: warning: worker(s) with {key} {', '.join(odd)} (here {mine[key]}): their runs may "
+                "differ from this machine's in the last bits" + (", and the FMU binaries are built for "
+                                                                  f"{mine['machine']}" if key == "machine" else ""))
+    threads = [w for w, i in info.items() if i["OPENBLAS_NUM_THREADS"] != "1"]
+    if threads:
+        log(f"montecarlo: warning: {len(threads)} worker(s) without OPENBLAS_NUM_THREADS=1: start them with it "
+            "(BLAS threads only contend on these small matrices)")
+
+
+class _QuietDistributed:
+    """``distributed``'s loggers in this process (those with a level of their own too) at CRITICAL while
+    entered; restored on exit."""
+
+    def __init__(self):
+        self.old = None
+
+    def __enter__(self):
+        import logging
+
+        names = ["distributed"] + [n for n in logging.root.manager.loggerDict if n.startswith("distributed.")]
+        self.old = {n: logging.getLogger(n).level for n in names}
+        for n in names:
+            logging.getLogger(n).setLevel(logging.CRITICAL)
+        return self
+
+    def __exit__(self, *a):
+        if self.old is not None:
+            import logging
+
+            for n, level in self.old.items():
+                logging.getLogger(n).setLevel(level)
+            self.old = None
+
+
+def _result(f, row, task, submitted, execution) -> dict:
+    """A finished dask future as a run's result; a worker that died in the run (as many times as the scheduler
+    allows) is a result too. Raises :class:`ClusterError` when the cluster, not the run, failed."""
+    if f.status == "finished":
+        return f.result()
+    if f.status == "cancelled":  # the client lost its scheduler
+        raise ClusterError(f"lost the dask scheduler at {execution.address} (run {row['run']} cancelled): "
+                           "the finished runs are in the table; run the same command again to resume")
+    exc = f.exception()
+    if type(exc).__name__ != "KilledWorker":  # not the run's doing: a worker that cannot run it
+        raise ClusterError(f"dask could not run run {row['run']}: {type(exc).__name__}: {_clean(exc)}")
+    # its watchdog killed a run stuck in native code, a crash, out of memory
+    res = {"run": row["run"], "status": "failed", "metrics": {}, "end_time_s": None, "wall_time_s": None,
+           "error": _clean(f"dask: {type(exc).__name__}: {exc}")}
+    limit = task.get("timeout")
+    if limit and time.monotonic() - submitted >= limit:
+        res.update(status="timed out", error=f"timed out: still running after {limit:g} s (--run-timeout), stuck "
+                                             "in native code: its worker process was ended")
+    return res
+
+
 def _run_dask(plan, jobs, on_row, execution, workers, scheduler, log):
-    """``jobs``: an iterator of ``(row, task)``, pulled in bounded batches: at most
-    ``max(MIN_IN_FLIGHT, IN_FLIGHT_PER_WORKER * workers)`` runs are submitted and not yet finished, one more
-    submitted as each finishes (so neither this client nor the scheduler holds every run of a long campaign)."""
+    """``jobs``: an iterator of ``(row, task)``, pulled in bounded batches: on a LocalCluster one run per worker,
+    on an existing cluster at most ``max(MIN_IN_FLIGHT, IN_FLIGHT_PER_WORKER * threads)`` (``threads``: the
+    cluster's worker threads at that moment, so workers that join later get runs) submitted and not yet finished,
+    more submitted as runs finish (so neither this client nor the scheduler holds every run of a long campaign).
+
+    The system reaches the workers through a worker plugin (:mod:`.upload`) that the scheduler keeps for the
+    session and hands to every worker, present and future; each task carries only the system's hash."""
     import logging
     import uuid
 
-    from distributed import Client, LocalCluster, as_completed
+    from distributed import Client, LocalCluster, wait
+
+    from .upload import SystemUpload
 
     cluster = scratch = None
+    quiet = _QuietDistributed()  # dask's tracebacks on a lost connection: the campaign says it in one line
     if scheduler:
+        address = _scheduler_address(scheduler)
+        quiet.__enter__()
         try:
-            client = Client(scheduler, timeout="20s")
-        except Exception as exc:
-            raise RuntimeError(f"cannot connect to the dask scheduler at {scheduler}: {type(exc).__name__}: "
+            client = Client(address, timeout=f"{CONNECT_TIMEOUT:g}s")
+        except Exception as exc:  # noqa: BLE001 - something answers there, but not a dask scheduler
+            quiet.__exit__()
+            raise ClusterError(f"cannot connect to the dask scheduler at {address}: {type(exc).__name__}: "
                                f"{exc}") from None
-        execution.address = scheduler
+        execution.address = address
     else:
         # the worker processes inherit an ignored SIGINT: Ctrl-C interrupts this client, which closes the
         # cluster, instead of printing a traceback from every worker
@@ -69,14 +226,16 @@ def _run_dask(plan, jobs, on_row, execution, workers, scheduler, log):
         try:
             import dask
 
-            # a run whose worker died (killed by its watchdog, a crash in native code) is a result, not retried;
-            # the workers log nothing below CRITICAL: a heartbeat lost while the cluster closes (an interrupt) is
-            # no news, and a failing run is reported in its row
+            # a run whose worker died (killed by its watchdog, a crash in native code) is a result, not retried
+            # (each worker holds only the run it runs: see IN_FLIGHT_PER_WORKER); the workers log nothing below
+            # CRITICAL: a heartbeat lost while the cluster closes (an interrupt) is no news, and a failing run is
+            # reported in its row
             import tempfile
 
             # the workers' scratch space in a folder of this campaign's own, removed with the cluster
             scratch = tempfile.mkdtemp(prefix=f"rdv_dask_{os.getpid()}_")
-            with dask.config.set({"distributed.scheduler.allowed-failures": 0, "temporary-directory": scratch}):
+            with dask.config.set({"distributed.scheduler.allowed-failures": 0,
+                                  "temporary-directory": scratch}):
                 cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                                        dashboard_address=None, silence_logs=logging.CRITICAL, env=dict(BLAS_ENV),
                                        local_directory=scratch)
@@ -85,12 +244,20 @@ def _run_dask(plan, jobs, on_row, execution, workers, scheduler, log):
                 signal.signal(signal.SIGINT, old)
         client = Client(cluster)
         execution.address = cluster.scheduler_address
+    plugin = None
     try:
+        if scheduler:  # the scheduler unpickles the tasks: it needs this project too (a LocalCluster's is here)
+            try:
+                sched = client.run_on_scheduler(_probe)
+            except Exception as exc:  # noqa: BLE001 - it cannot import orchestrator.campaign, or refuses pickles
+                sched = exc
+            _check_workers({f"scheduler {execution.address}": sched}, log, "the dask scheduler")
         try:
-            info = client.run(_probe)
-        except Exception as exc:
-            raise RuntimeError(f"the dask workers cannot run orchestrator.campaign ({type(exc).__name__}: {exc}); "
-                               "install this project (pip install -e .) in every worker's environment") from None
+            info = client.run(_probe, on_error="return")
+        except Exception as exc:  # noqa: BLE001 - a worker lost while answering, ...
+            raise ClusterError(f"the dask workers at {execution.address} did not answer the probe "
+                               f"({type(exc).__name__}: {_clean(exc)})") from None
+        _check_workers(info, log)
         execution.worker_info = info
         execution.workers = len(info)
         pys = sorted({i["python"] for i in info.values()})
@@ -98,49 +265,74 @@ def _run_dask(plan, jobs, on_row, execution, workers, scheduler, log):
             f"(Python {', '.join(pys)})")
         if not info:
             log("montecarlo: warning: the cluster has no workers yet: the runs wait for some")
-        threads = [w for w, i in info.items() if i["OPENBLAS_NUM_THREADS"] != "1"]
-        if threads:
-            log(f"montecarlo: warning: {len(threads)} worker(s) without OPENBLAS_NUM_THREADS=1: start them with it "
-                "(BLAS threads only contend on these small matrices)")
-        with open(plan.ssp_path, "rb") as fh:
-            data = client.scatter(fh.read(), broadcast=bool(info), hash=False)
         token = uuid.uuid4().hex[:8]
-        limit = max(MIN_IN_FLIGHT, IN_FLIGHT_PER_WORKER * execution.workers)
+        with open(plan.ssp_path, "rb") as fh:
+            plugin = SystemUpload(f"rdv-montecarlo-{plan.sha256[:12]}-{token}", plan.sha256, fh.read())
+        answers = client.register_plugin(plugin, name=plugin.name) or {}
+        failed = {w: a for w, a in answers.items() if isinstance(a, dict) and a.get("status") != "OK"}
+        if failed:
+            w, a = next(iter(failed.items()))
+            raise ClusterError(f"could not send the system to {len(failed)} dask worker(s) (worker {w}: "
+                               f"{a.get('exception_text') or a.get('text') or a})")
+        execution.times["ready"] = time.perf_counter()
         futures = {}
 
+        def window():
+            threads = None
+            if client.status == "running":  # not while it reconnects: the futures say what became of it
+                try:  # the cluster's worker threads now: workers that join later get runs too
+                    threads = client.scheduler_info(n_workers=0).get("total_threads")
+                except Exception:  # noqa: BLE001 - the scheduler just went away
+                    pass
+            threads = execution.workers if threads is None else threads
+            if cluster is not None:  # a LocalCluster: one run per live worker process
+                return max(1, threads)
+            return max(MIN_IN_FLIGHT, IN_FLIGHT_PER_WORKER * threads)
+
         def submit(row, task):
-            f = client.submit(run_one, task, data, key=f"rdv-montecarlo-{plan.sha256[:8]}-{token}-run-{task['run']}",
+            f = client.submit(run_one, task, None, key=f"rdv-montecarlo-{plan.sha256[:8]}-{token}-run-{task['run']}",
                               pure=False, priority=-task["run"])
             futures[f] = (row, task, time.monotonic())
-            return f
+
+        from distributed.client import FuturesCancelledError
+        from distributed.comm import CommClosedError
 
         jobs = iter(jobs)
-        pending = as_completed([submit(row, task) for row, task in itertools.islice(jobs, limit)])
-        for f in pending:
-            row, task, submitted = futures.pop(f)
-            for nxt in itertools.islice(jobs, 1):  # keep the window full: one in for one out
-                pending.add(submit(*nxt))
-            if f.status == "finished":
-                res = f.result()
-            else:  # the worker died (its watchdog killed a run stuck in native code, a crash, out of memory)
-                exc = f.exception()
-                res = {"run": row["run"], "status": "failed", "metrics": {}, "end_time_s": None, "wall_time_s": None,
-                       "error": _clean(f"dask: {type(exc).__name__}: {exc}")}
-                limit = task.get("timeout")
-                if type(exc).__name__ == "KilledWorker" and limit and time.monotonic() - submitted >= limit:
-                    res.update(status="timed out", error=f"timed out: still running after {limit:g} s "
-                                                         "(--run-timeout), stuck in native code: its worker "
-                                                         "process was ended")
-            f.release()
-            if res["status"] == "interrupted":  # a worker got the terminal's SIGINT: not a result
-                continue
-            on_row(plan.finish_row(row, res))
+        more = True
         try:
-            client.run(_forget, plan.sha256, on_error="ignore")  # the workers' cached copies of the system
-        except Exception:  # noqa: BLE001 - best effort: a worker may be gone
-            pass
+            while True:
+                if more:  # keep the window full
+                    n = max(0, window() - len(futures))
+                    for job in itertools.islice(jobs, n):
+                        submit(*job)
+                        n -= 1
+                    more = n == 0
+                if not futures:
+                    break
+                try:  # the window is looked at again at least every second (a worker back after a restart)
+                    done = wait(list(futures), timeout=1.0, return_when="FIRST_COMPLETED").done
+                except TimeoutError:
+                    continue
+                for f in sorted(done, key=lambda f: futures[f][1]["run"]):
+                    row, task, submitted = futures.pop(f)
+                    res = _result(f, row, task, submitted, execution)
+                    f.release()
+                    if res["status"] == "interrupted":  # a worker got the terminal's SIGINT: not a result
+                        continue
+                    if execution.on_result:
+                        execution.on_result(res)
+                    on_row(plan.finish_row(row, res))
+        except (CommClosedError, FuturesCancelledError) as exc:  # the scheduler went away (while this client talked
+            # to it, or cancelling the runs in flight)
+            raise ClusterError(f"lost the dask scheduler at {execution.address} ({_clean(exc)}): the finished runs "
+                               "are in the table; run the same command again to resume") from None
     finally:
         try:
+            if plugin is not None and client.status == "running":
+                try:  # the workers remove their copies of the system (teardown)
+                    client.unregister_worker_plugin(plugin.name)
+                except Exception:  # noqa: BLE001 - best effort: a worker or the scheduler may be gone
+                    pass
             client.close()
         finally:
             if cluster is not None:
@@ -151,6 +343,7 @@ def _run_dask(plan, jobs, on_row, execution, workers, scheduler, log):
                 import shutil
 
                 shutil.rmtree(scratch, ignore_errors=True)
+            quiet.__exit__()
 
 
 class _Lock:
@@ -204,14 +397,14 @@ class CampaignResult:
 def run_campaign(system, runs, seed, dispersion=None, out_dir=None, workers=None, scheduler=None, serial=False,
                  stop_time=None, step=None, algorithm=None, sets=(), replaces=(), fmu_dir="build/fmus",
                  progress=True, plots=True, retry_failed=False, log=None, run_timeout=DEFAULT_RUN_TIMEOUT,
-                 _stop_after=None) -> CampaignResult:
+                 _stop_after=None, _on_result=None) -> CampaignResult:
     """Run (or resume) a campaign; see the module docstring.
 
     ``workers``: LocalCluster worker processes (default: one per core); ``scheduler``: the address of
     an existing dask scheduler; ``serial``: in this process, no dask. ``retry_failed`` runs again the
     runs recorded as failed. ``run_timeout`` [s]: a run still going after that wall time is stopped and
     recorded as ``timed out`` (None: no limit). ``_stop_after`` (tests): raise KeyboardInterrupt after that
-    many new rows.
+    many new rows. ``_on_result`` (the bench): called with each run's result as it arrives.
     """
     from ..progress import ProgressBar
 
@@ -233,6 +426,7 @@ def run_campaign(system, runs, seed, dispersion=None, out_dir=None, workers=None
     with _Lock(out_dir):
         plan = plan_campaign(system, runs, seed, dispersion, out_dir, stop_time, step, algorithm, sets, replaces,
                              fmu_dir, log)
+        t_planned = time.perf_counter()
         table = RunTable(os.path.join(out_dir, RUNS_FILE), plan.columns, log)
         done = table.load()
         beyond = [r for r in done if r >= runs]
@@ -249,7 +443,8 @@ def run_campaign(system, runs, seed, dispersion=None, out_dir=None, workers=None
         _write_campaign(plan)
         n_resumed = len(done)  # every done run is < runs (checked above)
         n_todo = runs - n_resumed
-        execution = Execution("serial" if serial else ("scheduler" if scheduler else "local-cluster"))
+        execution = Execution("serial" if serial else ("scheduler" if scheduler else "local-cluster"),
+                              times={"start": wall0, "planned": t_planned}, on_result=_on_result)
         if not serial and not scheduler:
             workers = min(workers or _cores(), max(1, n_todo))
         how = {"serial": "in this process", "scheduler": f"on the dask cluster at {scheduler}",
@@ -263,6 +458,7 @@ def run_campaign(system, runs, seed, dispersion=None, out_dir=None, workers=None
                 "run; the summary is written again")
         bar = ProgressBar(f"{plan.name} montecarlo") if progress else None
         interrupted = False
+        lost = None
         n_new = [0]
         table.open()
 
@@ -295,6 +491,8 @@ def run_campaign(system, runs, seed, dispersion=None, out_dir=None, workers=None
                         _run_dask(plan, jobs, on_row, execution, workers, scheduler, log)
         except KeyboardInterrupt:
             interrupted = True
+        except ClusterError as exc:  # the table and the summary are written first, then it is the error
+            lost = exc
         finally:
             table.close()
         complete = len(table.rows) >= runs
@@ -309,6 +507,8 @@ def run_campaign(system, runs, seed, dispersion=None, out_dir=None, workers=None
         summary = summarize(plan, rows, execution, wall, n_new[0], n_resumed, complete)
         summary["sessions"] = sessions
         files = write_outputs(plan, rows, summary, plots)
+        if lost is not None:
+            raise lost
         if interrupted:
             log(f"montecarlo: interrupted: {len(table.rows)} of {runs} runs are in {table.path}; run the same "
                 "command again to resume")

@@ -81,10 +81,20 @@ def summarize(plan, rows, execution, wall, n_new, n_resumed, complete) -> dict:
         "failures": [{"run": r["run"], "status": r["status"], "error": r["error"]} for r in failed[:20]],
         "execution": {"mode": execution.mode, "workers": execution.workers, "address": execution.address,
                       "runs_this_session": n_new, "runs_resumed": n_resumed, "wall_time_s": wall,
+                      "startup_s": _startup(execution),
                       "run_wall_time_s": _stats(walls) if walls else None,
                       "run_cpu_time_s": _stats(cpus) if cpus else None,
                       "runs_per_minute": 60.0 * n_new / wall if n_new and wall > 0 else None},
     }
+
+
+def _startup(execution):
+    """``{"planning_s", "executor_s"}``: packing and checking the system; starting or connecting to the
+    cluster, probing the workers and sending them the system (None when no executor ran)."""
+    t = getattr(execution, "times", {}) or {}
+    if "ready" not in t:
+        return None
+    return {"planning_s": t["planned"] - t["start"], "executor_s": t["ready"] - t["planned"]}
 
 
 def _g(x, nd=5):

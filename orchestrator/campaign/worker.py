@@ -20,8 +20,13 @@ from .common import SYSTEM_FILE
 
 
 _CACHE = {}  # sha256 -> path of the system archive in this process
+_USERS = {}  # sha256 -> names of the campaign sessions (upload plugins) that use it
 _LOCK = threading.Lock()  # one run at a time per process (pythonfmu FMUs share the interpreter)
 _HOST = platform.node()
+
+
+class SystemMissing(RuntimeError):
+    """A dask worker without the campaign's system (its upload plugin did not reach the worker)."""
 
 
 def _cached_path(sha256, pid) -> str:
@@ -29,18 +34,24 @@ def _cached_path(sha256, pid) -> str:
     return os.path.join(tempfile.gettempdir(), f"rdv-montecarlo-{sha256[:20]}-{pid}.ssp")
 
 
-def _system_file(system, sha256) -> str:
-    """A path to the system archive: ``system`` itself, or its bytes cached once per process."""
+def _system_file(system, sha256, user=None) -> str:
+    """A path to the system archive: ``system`` itself (a path), its bytes cached once per process, or (``None``)
+    the copy an upload plugin (:mod:`.upload`) wrote into this process earlier. ``user``: the campaign session
+    that keeps the copy (removed by :func:`_forget` when the last one ends)."""
     if isinstance(system, str):
         return system
     p = _CACHE.get(sha256)
-    if p and os.path.exists(p):
-        return p
-    p = _cached_path(sha256, os.getpid())
-    with open(p + ".tmp", "wb") as fh:
-        fh.write(system)
-    os.replace(p + ".tmp", p)
-    _CACHE[sha256] = p
+    if not (p and os.path.exists(p)):
+        if system is None:
+            raise SystemMissing(f"the system (sha256 {sha256[:12]}) was not uploaded to this dask worker "
+                                f"({_HOST}:{os.getpid()}): its upload plugin did not run here")
+        p = _cached_path(sha256, os.getpid())
+        with open(p + ".tmp", "wb") as fh:
+            fh.write(system)
+        os.replace(p + ".tmp", p)
+        _CACHE[sha256] = p
+    if user is not None:
+        _USERS.setdefault(sha256, set()).add(user)
     return p
 
 
@@ -125,14 +136,17 @@ def run_one(task: dict, system) -> dict:
     ----------
     task : dict
         ``run``, ``sets`` (``--set`` texts), ``stop_time``, ``step``, ``algorithm``, ``sha256``.
-    system : str or bytes
-        The packed system (``.ssp``): a path, or its bytes (sent once to each dask worker).
+    system : str, bytes or None
+        The packed system (``.ssp``): a path, its bytes, or ``None``: the copy that the campaign's upload plugin
+        (:mod:`.upload`) wrote into this worker process.
 
     Returns
     -------
     dict
         ``run``, ``status``, ``error``, ``metrics``, ``riccati_fallback_steps``, ``end_time_s``,
-        ``wall_time_s``. ``status`` is ``interrupted`` when the run was interrupted (not a result).
+        ``wall_time_s``, ``cpu_time_s``, ``worker`` and ``loop_wall_s`` (the stepping loop alone: the rest of
+        ``wall_time_s`` is the run's fixed cost, loading and instantiating the FMUs, the metrics, the clean-up;
+        None when the run did not get that far). ``status`` is ``interrupted`` when the run was interrupted (not a result).
     """
     from ..results.signals import riccati_fallback_steps
     from ..run import run_system
@@ -141,7 +155,7 @@ def run_one(task: dict, system) -> dict:
     with _LOCK:
         t0, c0 = time.perf_counter(), time.process_time()
         out = {"run": task["run"], "status": "failed", "error": None, "metrics": {},
-               "riccati_fallback_steps": None, "end_time_s": None}
+               "riccati_fallback_steps": None, "end_time_s": None, "loop_wall_s": None}
         dog = Watchdog(limit, kill=_in_worker())
         path = d = None
         try:
@@ -163,6 +177,7 @@ def run_one(task: dict, system) -> dict:
                 out.update(status=r.result.status, metrics=dict(r.metrics), end_time_s=r.result.end_time,
                            error=None if r.result.error is None else _clean(r.result.error, path, d))
                 out["riccati_fallback_steps"] = riccati_fallback_steps(r.columns)
+                out["loop_wall_s"] = r.result.wall_time_s
         except SystemSpecError as exc:  # a dispersed value the system rejects before running (NaN, wrong type)
             out["error"] = _clean("invalid input: " + "; ".join(exc.problems), path, d)
         except KeyboardInterrupt:
@@ -239,8 +254,14 @@ def _remove_dead_leftovers():
                 pass
 
 
-def _forget(sha256) -> int:
-    """Remove this process's cached copy of a system archive (end of a campaign on a cluster)."""
+def _forget(sha256, user=None) -> int:
+    """Remove this process's cached copy of a system archive (the end of a campaign session on a cluster);
+    with ``user``, only once no other session that uses it is left."""
+    users = _USERS.get(sha256, set())
+    users.discard(user)
+    if users:
+        return 0
+    _USERS.pop(sha256, None)
     p = _CACHE.pop(sha256, None)
     if p and os.path.exists(p):
         os.remove(p)
@@ -248,9 +269,43 @@ def _forget(sha256) -> int:
     return 0
 
 
-def _probe() -> dict:
-    """What a worker runs with (checked before a campaign on an existing cluster)."""
-    import numpy
+_CODE = []
 
-    return {"python": platform.python_version(), "numpy": numpy.__version__, "host": platform.node(),
-            "pid": os.getpid(), "OPENBLAS_NUM_THREADS": os.environ.get("OPENBLAS_NUM_THREADS")}
+
+def _code_fingerprint() -> str:
+    """SHA-256 of this installation's Python sources (``orchestrator``, ``models``, ``fmus``): the master and
+    the metrics that a worker runs, compared with the client's before a campaign on a cluster."""
+    if not _CODE:
+        import hashlib
+
+        root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))  # .../orchestrator
+        top = os.path.dirname(root)
+        h = hashlib.sha256()
+        for pkg in ("orchestrator", "models", "fmus"):
+            for d, dirs, files in sorted(os.walk(os.path.join(top, pkg))):
+                dirs[:] = sorted(x for x in dirs if x != "__pycache__")
+                for f in sorted(files):
+                    if f.endswith(".py"):
+                        p = os.path.join(d, f)
+                        h.update(os.path.relpath(p, top).replace(os.sep, "/").encode() + b"\0")
+                        with open(p, "rb") as fh:
+                            h.update(hashlib.sha256(fh.read()).digest())
+        _CODE.append(h.hexdigest())
+    return _CODE[0]
+
+
+def _probe() -> dict:
+    """What a worker runs with (checked before a campaign on a cluster, against the client's own)."""
+    import importlib.metadata
+
+    import numpy
+    import scipy
+
+    try:
+        version = importlib.metadata.version("rendezvous-fmu")
+    except importlib.metadata.PackageNotFoundError:
+        version = None
+    return {"python": platform.python_version(), "numpy": numpy.__version__, "scipy": scipy.__version__,
+            "version": version, "code": _code_fingerprint(), "machine": f"{platform.system()}-{platform.machine()}",
+            "host": platform.node(), "pid": os.getpid(),
+            "OPENBLAS_NUM_THREADS": os.environ.get("OPENBLAS_NUM_THREADS")}

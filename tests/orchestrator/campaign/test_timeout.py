@@ -75,12 +75,12 @@ high = 2.0
 '''
 
 
-def campaign(tmp_path, fmu_dir, hanging_fmu, native, **kw):
+def campaign(tmp_path, fmu_dir, hanging_fmu, native, runs=4, seed=3, **kw):
     disp = tmp_path / "hang.toml"
     disp.write_text(DISPERSION)
     sets = ["actuator.native=true"] if native else []
     t0 = time.monotonic()
-    res = run_campaign("paper-attitude-thrusters", 4, 3, str(disp), str(tmp_path / "mc"), stop_time=1.0, sets=sets,
+    res = run_campaign("paper-attitude-thrusters", runs, seed, str(disp), str(tmp_path / "mc"), stop_time=1.0, sets=sets,
                        replaces=[f"actuator={hanging_fmu}"], fmu_dir=str(fmu_dir), progress=False, plots=False,
                        log=lambda m: None, run_timeout=2.0, algorithm="jacobi", **kw)
     return res, time.monotonic() - t0
@@ -91,7 +91,7 @@ def check(res, wall, limit):
     assert 0 < sum(hang.values()) < len(hang), hang  # seed 3: some runs hang, some do not
     for r in res.rows:
         if hang[r["run"]]:
-            assert r["status"] == "timed out" and "--run-timeout" in r["error"], r
+            assert r["status"] == "timed out" and "--run-timeout" in r["error"], (r["status"], r["error"])
             assert not r["success"]
         else:
             assert r["status"] == "completed", r
@@ -109,6 +109,15 @@ def test_a_hanging_run_in_python_code_times_out_in_this_process(tmp_path, fmu_di
 def test_a_run_stuck_in_native_code_ends_its_worker_and_the_campaign_goes_on(tmp_path, fmu_dir, hanging_fmu):
     res, wall = campaign(tmp_path, fmu_dir, hanging_fmu, native=True, workers=2)
     check(res, wall, 4 * (2.0 + 10.0) + 60)
+
+
+@pytest.mark.slow
+def test_the_run_queued_behind_a_stuck_one_on_its_worker_is_not_a_victim(tmp_path, fmu_dir, hanging_fmu):
+    """One worker: run 0 sticks in native code and its worker is killed with run 1 already sent to it; run 1 is
+    done again on the new worker process and completes (seed 20: only run 0 hangs)."""
+    res, wall = campaign(tmp_path, fmu_dir, hanging_fmu, native=True, runs=3, seed=20, workers=1)
+    assert [r["status"] for r in res.rows] == ["timed out", "completed", "completed"], [r["error"] for r in res.rows]
+    check(res, wall, 3 * (2.0 + 10.0) + 60)
 
 
 def test_leftovers_of_dead_workers_are_removed_and_live_ones_kept(tmp_path, monkeypatch):
