@@ -10,6 +10,8 @@ Items, in order (each module's docstring says what it measures and how):
     :func:`orchestrator.bench.endtoend.bench_endtoend`.
 ``growth``
     :func:`orchestrator.bench.growth.bench_growth`.
+``campaign``
+    :func:`orchestrator.bench.campaign.bench_campaign`.
 
 Every ratio in the report compares figures measured in this run, on this
 machine; none is a pass/fail test. The goals are evaluated from the rows and
@@ -30,7 +32,7 @@ import traceback
 
 from . import report
 
-ITEMS = ("sdre", "master-overhead", "end-to-end", "growth")
+ITEMS = ("sdre", "master-overhead", "end-to-end", "growth", "campaign")
 
 
 def _cpu() -> str:
@@ -86,16 +88,23 @@ def _growth(quick, fmu_dir, log):
     return bench_growth(quick, fmu_dir, log=log)
 
 
-RUNNERS = {"sdre": _sdre, "master-overhead": _master_overhead, "end-to-end": _endtoend, "growth": _growth}
+def _campaign(quick, fmu_dir, log):
+    from .campaign import bench_campaign
+
+    return bench_campaign(quick, fmu_dir, log=log)
+
+
+RUNNERS = {"sdre": _sdre, "master-overhead": _master_overhead, "end-to-end": _endtoend, "growth": _growth,
+           "campaign": _campaign}
 
 
 def goals(items: dict) -> dict:
     """``{item: {goal: {"value", "goal", "met"}}}`` from the measured rows."""
-    from . import endtoend, growth, master_overhead, sdre
+    from . import campaign, endtoend, growth, master_overhead, sdre
 
     out = {}
     for item, mod in (("sdre", sdre), ("master-overhead", master_overhead), ("end-to-end", endtoend),
-                      ("growth", growth)):
+                      ("growth", growth), ("campaign", campaign)):
         if items.get(item):
             out[item] = mod.goals(items[item])
     return out

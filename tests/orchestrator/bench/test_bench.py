@@ -5,7 +5,7 @@ import json
 
 import pytest
 
-from orchestrator.bench import endtoend, growth, master_overhead, report, runner
+from orchestrator.bench import campaign, endtoend, growth, master_overhead, report, runner
 from orchestrator.bench.master_overhead import PEERS, fmpy_wrapper_pair, ours_pair, raw_pair
 from orchestrator.bench.trivial import build_trivial, pair_ssd
 from orchestrator.system import load_system
@@ -53,6 +53,8 @@ def test_runner_writes_every_item_and_peer(fmu_dir, tmp_path, monkeypatch):
     monkeypatch.setitem(growth.SIZES, "quick", {"duration_s": 40.0, "pair_steps": 400, "chasers_s": 10.0,
                                                 "pairs_steps": (100, 400),
                                                 "repeat": 1, "repeat_trivial": 1})
+    monkeypatch.setitem(campaign.SIZES, "quick", {"runs": 3, "repeat": 1, "stop_time": {
+        "paper-attitude-thrusters": 0.4, "paper-position": 30.0}})
     import orchestrator.bench.sdre
 
     monkeypatch.setattr(orchestrator.bench.sdre, "bench_sdre", lambda quick=False: [
