@@ -17,8 +17,10 @@ Execution
   contend.
 * ``--scheduler ADDRESS``: an existing dask cluster, same code. The system is
   packed once into a self-contained SSP archive (``DIR/system.ssp``: SSD and
-  FMUs), broadcast to the workers and cached there, so the workers need this
-  project installed but no shared file system and no FMU build.
+  FMUs) and registered with the scheduler as a worker plugin (:mod:`.upload`),
+  which every worker, present or joining later, writes into its temporary
+  folder; so the workers (and the scheduler) need this project installed, the
+  same version (checked), but no shared file system and no FMU build.
 * ``--serial``: every run in this process, no dask (debugging; the reference
   the tests compare the clusters with).
 
@@ -48,8 +50,8 @@ Modules
 -------
 ``common`` (file names, columns, :class:`CampaignError`), ``worker`` (one run, on a dask worker),
 ``table`` (``runs.csv``), ``plan`` (the system, its nominal values, the campaign's identity),
-``execute`` (serial or dask, lock, signals, :func:`run_campaign`), ``summary`` (statistics, Markdown,
-plots), ``dispersion`` (dispersion files), ``cli`` (``rendezvous montecarlo``).
+``execute`` (serial or dask, lock, signals, :func:`run_campaign`), ``upload`` (the system to dask workers),
+``summary`` (statistics, Markdown, plots), ``dispersion`` (dispersion files), ``cli`` (``rendezvous montecarlo``).
 """
 
 from __future__ import annotations
