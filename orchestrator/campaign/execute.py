@@ -112,7 +112,7 @@ def _check_workers(info, log, what="dask worker(s)"):
     machine type than the FMU binaries') or that run BLAS threads. ``info``: ``{name: _probe() or exception}``."""
     from .worker import _probe
 
-    mine = _probe()
+    mine = _probe(fresh=True)
     n = f"{{}} of {len(info)} {what}" if len(info) > 1 or what.endswith("(s)") else what
     install = (f"install this client's rendezvous-fmu {mine['version']} (pip install of the same wheel, or of a "
                f"checkout of the same commit: see docs/montecarlo.md) in the Python {mine['python']} of every worker "

@@ -272,9 +272,13 @@ def _forget(sha256, user=None) -> int:
 _CODE = []
 
 
-def _code_fingerprint() -> str:
+def _code_fingerprint(fresh=False) -> str:
     """SHA-256 of this installation's Python sources (``orchestrator``, ``models``, ``fmus``): the master and
-    the metrics that a worker runs, compared with the client's before a campaign on a cluster."""
+    the metrics that a worker runs, compared with the client's before a campaign on a cluster. Computed once
+    per process (a worker's: about when it imported them), or again with ``fresh`` (the client's, at each
+    campaign: its sources may have changed since an earlier campaign in the same process)."""
+    if fresh:
+        _CODE.clear()
     if not _CODE:
         import hashlib
 
@@ -294,8 +298,8 @@ def _code_fingerprint() -> str:
     return _CODE[0]
 
 
-def _probe() -> dict:
-    """What a worker runs with (checked before a campaign on a cluster, against the client's own)."""
+def _probe(fresh=False) -> dict:
+    """What a worker runs with (checked before a campaign on a cluster, against the client's own: ``fresh``)."""
     import importlib.metadata
 
     import numpy
@@ -306,6 +310,6 @@ def _probe() -> dict:
     except importlib.metadata.PackageNotFoundError:
         version = None
     return {"python": platform.python_version(), "numpy": numpy.__version__, "scipy": scipy.__version__,
-            "version": version, "code": _code_fingerprint(), "machine": f"{platform.system()}-{platform.machine()}",
+            "version": version, "code": _code_fingerprint(fresh), "machine": f"{platform.system()}-{platform.machine()}",
             "host": platform.node(), "pid": os.getpid(),
             "OPENBLAS_NUM_THREADS": os.environ.get("OPENBLAS_NUM_THREADS")}
