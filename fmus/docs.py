@@ -182,9 +182,45 @@ def scenario_fmus(spec) -> dict:
 
 
 def scenario_bindings(spec) -> dict:
-    """``{component: {parameter: Python value}}`` of a scenario's bindings (the example's ``BINDINGS``)."""
-    return {c: {n: _py_value(p.type, p.value) for n, p in cs.parameters.items()}
-            for c, cs in spec.components.items() if cs.parameters}
+    """``{component: {parameter: Python value}}`` of a scenario's bindings (the example's ``BINDINGS``):
+    each component's own, then the values of the system parameters connected to it."""
+    out = {c: {n: _py_value(p.type, p.value) for n, p in cs.parameters.items()} for c, cs in spec.components.items()}
+    for pc in spec.parameter_connections:
+        sp = spec.parameters[pc.parameter]
+        if sp.value is not None:
+            x = _py_value(sp.type, sp.value)
+            out[pc.component][pc.variable] = pc.factor * x + pc.offset if (pc.factor, pc.offset) != (1.0, 0.0) else x
+    return {c: b for c, b in out.items() if b}
+
+
+def system_parameters(spec) -> list:
+    """The system's own parameters, the elements of a vector or matrix as one row: ``[(name, unit,
+    [value text, ...], [target, ...], description)]``, a target as ``component.variable`` (``I_C[1,1..3,3]``)."""
+    def parts(name):
+        base, br, idx = name.partition("[")
+        return base, (idx[:-1] if br else None)
+
+    groups = []
+    for name, sp in spec.parameters.items():
+        base, idx = parts(name)
+        targets = [(pc.component, *parts(pc.variable)) for pc in spec.parameter_connections if pc.parameter == name]
+        value = "" if sp.value is None else sp.value
+        if groups and idx is not None and groups[-1]["base"] == base:
+            g = groups[-1]
+            g["last"], g["values"] = idx, g["values"] + [value]
+            g["targets_last"] = targets
+            continue
+        groups.append({"base": base, "first": idx, "last": idx, "unit": sp.unit, "values": [value],
+                       "targets": targets, "targets_last": targets, "description": sp.description})
+
+    def span(base, a, b):
+        return base if a is None else (f"{base}[{a}]" if a == b else f"{base}[{a}..{b}]")
+
+    rows = []
+    for g in groups:
+        tg = [f"{c}.{span(b, i, j)}" for (c, b, i), (_c, _b, j) in zip(g["targets"], g["targets_last"])]
+        rows.append((span(g["base"], g["first"], g["last"]), g["unit"], g["values"], tg, g["description"]))
+    return rows
 
 
 def _md(text):
@@ -263,11 +299,37 @@ def scenarios_section(systems) -> str:
                           for c, fmu, ins in key)
         L.append(f"* {who}: {items}")
 
+    # the system parameters
+    L += ["", "### System parameters", "",
+          "Each scenario declares the system's own parameters (SSP connectors of kind `parameter` of the "
+          "system, with the system's parameter bindings) and connects each to every component variable that "
+          "must hold the same value. `--set NAME=VALUE` changes a system parameter and so all its partners "
+          "(`rendezvous run paper-position --set chaser_mass=1100` changes the plant's mass and the "
+          "controller's model of it); `--set COMPONENT.VARIABLE=VALUE` changes one component's copy only, "
+          "which is a warning unless `--allow-mismatch` says that the difference is meant (a model-error "
+          "study, such as the Monte Carlo dispersion of the plant alone). Precedence, lowest first: a "
+          "component's own binding, the connected system parameter, `--set NAME=`, `--set COMPONENT.VARIABLE=`. "
+          "`rendezvous pack` keeps them; as libcosim and Ecos cannot load an SSD with connections from the "
+          "system's connectors, the archive holds those connections in this project's master annotation, and "
+          "the values in each component's bindings too, so every tool runs the same values.", ""]
+    psets = {}
+    for sname, s in systems.items():
+        psets.setdefault(tuple((n, u, tuple(v), tuple(t), d) for n, u, v, t, d in system_parameters(s)), []).append(sname)
+    for rows, snames in psets.items():
+        if not rows:
+            continue
+        who = "Every scenario" if len(snames) == len(systems) else ", ".join(_code(x) for x in snames)
+        L += [f"{who}:", "", "| system parameter | unit | value | connected to | description |",
+              "| --- | --- | --- | --- | --- |"]
+        for n, u, v, t, d in rows:
+            L.append(f"| `{n}` | {u or ''} | {_md(', '.join(v))} | {', '.join(_code(x) for x in t)} | {_md(d)} |")
+        L.append("")
+
     # the parameter bindings
-    L += ["", "### Parameter bindings", "",
-          "The parameter values each scenario sets (SSP parameter bindings, as written in the SSD: Booleans as "
-          "`true`/`false`); every other parameter keeps its start value. `r0[1..3] = a, b, c` sets `r0[1] = a`, "
-          "`r0[2] = b`, `r0[3] = c`.", ""]
+    L += ["### Parameter bindings", "",
+          "The parameter values each scenario sets on its components (SSP parameter bindings, as written in the "
+          "SSD: Booleans as `true`/`false`), besides the system parameters above; every other parameter keeps "
+          "its start value. `r0[1..3] = a, b, c` sets `r0[1] = a`, `r0[2] = b`, `r0[3] = c`.", ""]
     head = ["scenario", *names]
     L += ["| " + " | ".join(head) + " |", "|" + " --- |" * len(head)]
     for sname, s in systems.items():

@@ -67,8 +67,12 @@ def _positive(name):
 
 
 FMU_DIR_HELP = "where this project's FMUs are built, and rebuilt when older than their sources (default build/fmus)"
-SET_HELP = ("set a parameter or an input's start value (repeatable); a vector at once as "
-            "COMPONENT.VECTOR=[x,y,z]; values are checked against the FMU before anything runs")
+SET_HELP = ("set a parameter or an input's start value (repeatable): NAME=VALUE sets a system parameter and "
+            "every component variable connected to it (e.g. chaser_mass=1100: the plant's and the controller's), "
+            "COMPONENT.VARIABLE=VALUE one component's only; a vector at once as NAME=[x,y,z]; values are "
+            "checked against the FMUs before anything runs")
+MISMATCH_HELP = ("say nothing when a --set gives one component's copy of a system parameter another value than "
+                 "its partners' (a model-error study); by default that is a warning")
 REPLACE_HELP = "replace a component's FMU: a path to an .fmu, or one of this project's FMU names (repeatable)"
 SYSTEM_HELP = "scenario name (see 'rendezvous scenarios') or path to an .ssd or .ssp"
 
@@ -76,7 +80,8 @@ SYSTEM_HELP = "scenario name (see 'rendezvous scenarios') or path to an .ssd or 
 def _system_options(p, system_help=SYSTEM_HELP):
     """The arguments every command that loads a system takes: the system, --set, --replace, --fmu-dir."""
     p.add_argument("system", help=system_help)
-    p.add_argument("--set", action="append", default=[], metavar="COMPONENT.VARIABLE=VALUE", help=SET_HELP)
+    p.add_argument("--set", action="append", default=[], metavar="[COMPONENT.]NAME=VALUE", help=SET_HELP)
+    p.add_argument("--allow-mismatch", action="store_true", help=MISMATCH_HELP)
     p.add_argument("--replace", action="append", default=[], metavar="COMPONENT=FMU", help=REPLACE_HELP)
     p.add_argument("--fmu-dir", default="build/fmus", help=FMU_DIR_HELP)
 
@@ -201,7 +206,7 @@ def _cmd_run(args) -> int:
     if unknown or not formats:
         raise UsageError(f"--format {args.format!r}: use csv, mat or csv,mat")
     out = run_system(args.system, args.out, args.stop_time, args.step, args.algorithm, args.set, args.replace,
-                     args.fmu_dir, progress=not args.quiet, plots=not args.no_plots,
+                     args.fmu_dir, progress=not args.quiet, plots=not args.no_plots, allow_mismatch=args.allow_mismatch,
                      stop_when_docked=args.stop_when_docked, decimation=args.decimation, logging_on=args.debug)
     res = out.result
     if "mat" in formats and len(out.columns["time"]):
@@ -249,9 +254,15 @@ def _cmd_plot(args) -> int:
 
 def _cmd_validate(args) -> int:
     from .system import load_system
+    from .system.spec import summarise_names
 
-    with load_system(args.system, args.set, args.replace, args.fmu_dir) as system:
-        print(f"{system.file}: valid ({len(system.components)} components, {len(system.connections)} connections)")
+    with load_system(args.system, args.set, args.replace, args.fmu_dir,
+                     allow_mismatch=args.allow_mismatch) as system:
+        spec = system.spec
+        params = (f", {len(summarise_names(spec.parameters))} system parameters connected {len(spec.parameter_connections)} "
+                  "times" if spec.parameters else "")
+        print(f"{system.file}: valid ({len(system.components)} components, {len(system.connections)} connections"
+              f"{params})")
     return 0
 
 
@@ -260,7 +271,7 @@ def _cmd_pack(args) -> int:
 
     if not args.out.endswith(".ssp"):
         raise UsageError(f"--out {args.out!r}: the file name must end in .ssp")
-    print(f"wrote {pack(args.system, args.out, args.fmu_dir, args.set, args.replace)}")
+    print(f"wrote {pack(args.system, args.out, args.fmu_dir, args.set, args.replace, allow_mismatch=args.allow_mismatch)}")
     return 0
 
 

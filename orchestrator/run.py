@@ -31,7 +31,7 @@ class RunOutput:
 
 def run_system(system, out_dir=None, stop_time=None, step=None, algorithm=None, sets=(), replaces=(),
                fmu_dir=DEFAULT_FMU_DIR, progress=True, plots=True, stop_when_docked=False, decimation=1,
-               record=None, logging_on=False, log=None) -> RunOutput:
+               record=None, logging_on=False, log=None, allow_mismatch=False) -> RunOutput:
     """Run a system end to end and write ``results.csv``, ``metrics.json`` and plots into ``out_dir``.
 
     Raises
@@ -40,7 +40,7 @@ def run_system(system, out_dir=None, stop_time=None, step=None, algorithm=None, 
         On bad input (every problem listed), before any FMU is stepped.
     """
     log = log or (lambda m: print(m, file=sys.stderr))
-    with load_system(system, sets, replaces, fmu_dir, log) as loaded:
+    with load_system(system, sets, replaces, fmu_dir, log, allow_mismatch=allow_mismatch) as loaded:
         return execute(loaded, out_dir, stop_time, step, algorithm, progress, plots, stop_when_docked, decimation,
                        record, logging_on)
 

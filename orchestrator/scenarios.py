@@ -16,8 +16,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from models import paper
+from models.constants import MU_EARTH
 
 DIR = Path(__file__).resolve().parent / "scenarios"
+
+R, B, I_ = "Real", "Boolean", "Integer"
+
 
 #: plant -> controller, controller -> actuator/plant, actuator -> plant/controller.
 CONNECTIONS = (
@@ -31,6 +35,21 @@ CONNECTIONS = (
     + [("actuator", f"tau[{i}]", "plant", f"tau[{i}]") for i in (1, 2, 3)]
     + [("actuator", f"h_w[{i}]", "plant", f"h_w[{i}]") for i in (1, 2, 3)]
     + [("actuator", f"h_w[{i}]", "controller", f"h_w[{i}]") for i in (1, 2, 3)]
+)
+
+
+#: The system's own parameters (SSP ``Connector kind="parameter"`` of the system), each connected to
+#: every component variable that must hold the same value: name, type, value, unit, description, targets.
+#: ``rendezvous run SYSTEM --set chaser_mass=1100`` changes the plant's and the controller's together.
+SYSTEM_PARAMETERS = (
+    [("chaser_mass", R, paper.CHASER_MASS, "kg", "chaser mass (the plant's, and the controller's model of it)",
+      (("plant", "chaser_mass"), ("controller", "mass")))]
+    + [(f"chaser_inertia[{i},{j}]", R, float(paper.INERTIA_C[i - 1][j - 1]), "kg.m2",
+        "chaser inertia, chaser body frame (the plant's, and the controller's model of it)",
+        (("plant", f"I_C[{i},{j}]"), ("controller", f"I_C[{i},{j}]")))
+       for i in (1, 2, 3) for j in (1, 2, 3)]
+    + [("mu", R, float(MU_EARTH), "m3/s2", "gravitational parameter of the Earth (the plant's, and the controller's "
+        "model of it)", (("plant", "mu"), ("controller", "mu")))]
 )
 
 
@@ -48,7 +67,6 @@ class ScenarioDef:
     rates: dict = field(default_factory=dict)
 
 
-R, B, I_ = "Real", "Boolean", "Integer"
 _ATT_ONLY = {"control_position": (B, False), "control_attitude": (B, True)}
 
 SCENARIOS = {s.name: s for s in (
@@ -99,8 +117,13 @@ def write(name: str, directory: Path = DIR) -> Path:
         kinds[(a, b)] = ("output", "Real")
         kinds[(c, d)] = ("input", "Real")
     directory.mkdir(parents=True, exist_ok=True)
+    params = [(n, t, v, u, d) for n, t, v, u, d, _ in SYSTEM_PARAMETERS]
+    pconns = [(n, c, var) for n, *_, targets in SYSTEM_PARAMETERS for c, var in targets]
+    for n, _t, _v, _u, _d, targets in SYSTEM_PARAMETERS:
+        for c, var in targets:
+            kinds[(c, var)] = ("parameter", "Real")
     return write_ssd(directory / f"{name}.ssd", name, comps, CONNECTIONS, s.description, 0.0, s.stop_time,
-                     s.step, "gauss-seidel", kinds)
+                     s.step, "gauss-seidel", kinds, params, pconns)
 
 
 def main(argv=None) -> int:

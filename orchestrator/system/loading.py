@@ -36,9 +36,12 @@ class System:
     model_descriptions : dict
         ``{component: fmpy ModelDescription}``.
     values : dict
-        ``{component: {variable: ParameterValue}}``: bindings, then ``--set`` values, each typed once.
+        ``{component: {variable: ParameterValue}}``: bindings, then the connected system parameters'
+        values, then ``--set`` values, each typed once.
     work_dir : str, optional
         Where this system's temporary folder is made (default: the system's temporary folder).
+    system_values : dict, optional
+        ``{name: ParameterValue}`` of the system's own parameters that have a value.
 
     Notes
     -----
@@ -50,10 +53,12 @@ class System:
     :class:`~orchestrator.engine.Execution` frees them when its run ends).
     """
 
-    def __init__(self, spec: SystemSpec, model_descriptions: dict, values: dict, work_dir=None):
+    def __init__(self, spec: SystemSpec, model_descriptions: dict, values: dict, work_dir=None,
+                 system_values=None):
         self.spec = spec
         self.model_descriptions = model_descriptions
         self.values = values
+        self.system_values = dict(system_values or {})
         self.work_dir = work_dir
         self._tmp = None
         self._unzipped = {}
@@ -177,7 +182,8 @@ def resolve_fmu_argument(text: str, fmu_dir=DEFAULT_FMU_DIR, log=None) -> str:
     return text
 
 
-def load_system(system, sets=(), replaces=(), fmu_dir=DEFAULT_FMU_DIR, log=None, work_dir=None) -> System:
+def load_system(system, sets=(), replaces=(), fmu_dir=DEFAULT_FMU_DIR, log=None, work_dir=None,
+                allow_mismatch=False) -> System:
     """Load a system, apply ``--replace`` and ``--set``, find its FMUs, validate it and type its values.
 
     Parameters
@@ -185,11 +191,14 @@ def load_system(system, sets=(), replaces=(), fmu_dir=DEFAULT_FMU_DIR, log=None,
     system : str
         A shipped scenario's name, or an ``.ssd``/``.ssp`` path.
     sets : sequence of str
-        ``COMPONENT.VARIABLE=VALUE`` texts (``--set``).
+        ``COMPONENT.VARIABLE=VALUE`` and ``NAME=VALUE`` (a system parameter) texts (``--set``).
     replaces : sequence of str
         ``COMPONENT=FMU`` texts (``--replace``): an FMU path or one of this project's FMUs.
     work_dir : str, optional
         The folder the system's own temporary folder is made in (:class:`System`).
+    allow_mismatch : bool
+        Say nothing when the variables that a system parameter connects start with different values
+        (``--allow-mismatch``: a model-error study); by default each such parameter is a warning.
 
     Raises
     ------
@@ -226,4 +235,7 @@ def load_system(system, sets=(), replaces=(), fmu_dir=DEFAULT_FMU_DIR, log=None,
     except BaseException:
         spec.cleanup()
         raise
-    return System(spec, checked.model_descriptions, checked.values, work_dir)
+    if not allow_mismatch:
+        for m in checked.mismatches:
+            log(f"warning: {m}")
+    return System(spec, checked.model_descriptions, checked.values, work_dir, checked.system_values)

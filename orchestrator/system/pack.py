@@ -16,7 +16,10 @@ def write_ssp(system, out_file) -> str:
     """Write ``system`` (a loaded :class:`~.loading.System`) as an SSP archive: ``SystemStructure.ssd``
     plus the FMUs under ``resources/``.
 
-    The parameter values (bindings and ``--set`` parameters, typed) are written inline; the FMU sources
+    The parameter values (bindings, system parameters and ``--set`` parameters, typed) are written inline
+    into each component's bindings; the system's own parameters are kept, with their values, and their
+    connections (in this project's master annotation, which other tools ignore: libcosim and Ecos cannot
+    load the standard's form of them); the FMU sources
     become ``resources/<file>.fmu``; the connectors are declared with their kind and type from the FMUs'
     model descriptions. The archive is written beside ``out_file`` and moved into place when complete.
     """
@@ -43,11 +46,24 @@ def write_ssp(system, out_file) -> str:
                                  (cn.end_element, cn.end_connector, "input")):
             v = {x.name: x for x in mds[elem].modelVariables}[conn]
             kinds[(elem, conn)] = (kind, base_type(v.type))  # SSP types: FMI 3.0 Float64 is Real
-    conns = [(c.start_element, c.start_connector, c.end_element, c.end_connector) for c in spec.connections]
+    conns = [(c.start_element, c.start_connector, c.end_element, c.end_connector, c.factor, c.offset)
+             for c in spec.connections]
+    # the system's own parameters stay, with their values (a --set NAME=VALUE on the archive still changes
+    # all their partners); their connections go into this project's annotation, as libcosim and Ecos refuse an
+    # SSD with connections from the system's connectors; those tools take the same values from the
+    # components' bindings, which hold them
+    sysvals = getattr(system, "system_values", {})
+    params = [(n, sp.type, sysvals[n].value if n in sysvals else None, sp.unit, sp.description)
+              for n, sp in spec.parameters.items()]
+    pconns = []
+    for pc in spec.parameter_connections:
+        pconns.append((pc.parameter, pc.component, pc.variable, pc.factor, pc.offset))
+        v = {x.name: x for x in mds[pc.component].modelVariables}[pc.variable]
+        kinds[(pc.component, pc.variable)] = ("parameter", base_type(v.type))
     with tempfile.TemporaryDirectory(prefix="rdv_pack_") as d:
         ssd = os.path.join(d, "SystemStructure.ssd")
         write_ssd(ssd, spec.name, comps, conns, spec.description, spec.start_time, spec.stop_time, spec.step,
-                  spec.algorithm, kinds)
+                  spec.algorithm, kinds, params, pconns, parameter_connections_in="annotation")
         os.makedirs(parent, exist_ok=True)
         fd, tmp = tempfile.mkstemp(prefix=os.path.basename(out_file) + ".", suffix=".tmp", dir=parent)
         os.close(fd)
@@ -79,7 +95,7 @@ def _parents(path):
         path = up
 
 
-def pack(system, out_file, fmu_dir=DEFAULT_FMU_DIR, sets=(), replaces=(), log=None) -> str:
+def pack(system, out_file, fmu_dir=DEFAULT_FMU_DIR, sets=(), replaces=(), log=None, allow_mismatch=False) -> str:
     """Load ``system`` (a scenario name or a file) with ``--set``/``--replace`` and write it as an SSP archive."""
-    with load_system(system, sets, replaces, fmu_dir, log) as loaded:
+    with load_system(system, sets, replaces, fmu_dir, log, allow_mismatch=allow_mismatch) as loaded:
         return write_ssp(loaded, out_file)

@@ -3,7 +3,8 @@
 The path of a value, from the user to the physics:
 
 1. ``--set plant.chaser_mass=1100`` is split by :func:`parse_binding` into a
-   :class:`Setting` (component, variable, text); an SSP binding is read by
+   :class:`Setting` (component, variable, text), and ``--set chaser_mass=1100``
+   (no component) into the system parameter's (component ``""``); an SSP binding is read by
    :mod:`.ssd` as a :class:`~.spec.Parameter` (type, text, unit, origin).
 2. :func:`orchestrator.system.validation.validate` checks each against its FMU
    variable and converts it, once, with :func:`convert`, into a
@@ -47,6 +48,8 @@ class Setting:
 
     @property
     def where(self) -> str:
+        if not self.component:
+            return f"--set {shorten(self.variable)}={shorten(self.text)}"
         return f"--set {shorten(self.component)}.{shorten(self.variable)}={shorten(self.text)}"
 
 
@@ -113,16 +116,17 @@ def convert(var, text, where):
 
 
 def parse_binding(text: str) -> Setting:
-    """``"comp.var[1]=value"`` -> ``Setting(comp, var[1], value)``; raise ValueError naming the problem."""
+    """``"comp.var[1]=value"`` -> ``Setting(comp, var[1], value)``; ``"name=value"`` (no ``.``) -> the system
+    parameter's ``Setting("", name, value)``; raise ValueError naming the problem."""
     q = shorten(repr(text))
     if "=" not in text:
-        raise ValueError(f"--set {q}: expected COMPONENT.VARIABLE=VALUE")
+        raise ValueError(f"--set {q}: expected NAME=VALUE or COMPONENT.VARIABLE=VALUE")
     lhs, value = text.split("=", 1)
-    if "." not in lhs:
-        raise ValueError(f"--set {q}: expected COMPONENT.VARIABLE=VALUE (no '.' in {shorten(repr(lhs))})")
-    comp, var = lhs.split(".", 1)
-    if not comp or not var or not value.strip():
-        raise ValueError(f"--set {q}: expected COMPONENT.VARIABLE=VALUE")
+    comp, dot, var = lhs.strip().partition(".")
+    if not dot:  # no component: a system parameter
+        comp, var = "", comp
+    if (dot and not comp) or not var or not value.strip():
+        raise ValueError(f"--set {q}: expected NAME=VALUE or COMPONENT.VARIABLE=VALUE")
     return Setting(comp.strip(), var.strip(), value.strip())
 
 

@@ -23,30 +23,56 @@ def base_type(typ: str) -> str:
 
 def group_indexed(lines) -> list:
     """``lines`` with the lines that differ only in one element index merged, the indices as a range:
-    ``... 'r[1]' ...``, ``... 'r[2]' ...``, ``... 'r[3]' ...`` -> ``... 'r[1..3]' ...``; identical lines once."""
+    ``... 'r[1]' ...``, ``... 'r[2]' ...``, ``... 'r[3]' ...`` -> ``... 'r[1..3]' ...``; a matrix's
+    ``I_C[1,1]`` ... ``I_C[3,3]`` -> ``I_C[1,1..3,3]``; identical lines once."""
     import re
 
     groups, order = {}, []
     for line in lines:
-        idx = set(re.findall(r"\[(\d+)\]", line))
-        key = re.sub(r"\[\d+\]", "[#]", line) if len(idx) == 1 else line
+        idx = set(re.findall(r"\[(\d+(?:,\d+)*)\]", line))
+        key = re.sub(r"\[\d+(?:,\d+)*\]", "[#]", line) if len(idx) == 1 else line
         if key not in groups:
             groups[key] = []
             order.append(key)
         if len(idx) == 1:
-            groups[key].append(int(idx.pop()))
+            groups[key].append(tuple(int(i) for i in idx.pop().split(",")))
     out = []
     for key in order:
         found = sorted(set(groups[key]))
         if not found:
             out.append(key)
             continue
-        if len(found) > 2 and found == list(range(found[0], found[-1] + 1)):
-            span = f"{found[0]}..{found[-1]}"
+        text = [",".join(map(str, f)) for f in found]
+        if len(found) > 2 and len(found[0]) == 1 and [f[0] for f in found] == list(range(found[0][0], found[-1][0] + 1)):
+            span = f"{text[0]}..{text[-1]}"
+        elif len(found) > 2 and len(found[0]) > 1 and len(found) == _count(found[0], found[-1]) \
+                and all(len(f) == len(found[0]) for f in found):
+            span = f"{text[0]}..{text[-1]}"  # every element of the block, row by row
         else:
-            span = ",".join(map(str, found))
+            span = ",".join(text) if len(found[0]) == 1 else "; ".join(text)
         out.append(key.replace("[#]", f"[{span}]"))
     return out
+
+
+def _count(first, last) -> int:
+    """The number of index tuples in the block from ``first`` to ``last`` (``(1, 1)`` to ``(3, 3)``: 9)."""
+    n = 1
+    for a, b in zip(first, last):
+        n *= b - a + 1 if b >= a else 0
+    return n
+
+
+def summarise_names(names) -> list:
+    """Names with each vector's elements as one: ``I_C[1,1]``, ..., ``I_C[3,3]`` -> ``I_C[1,1..3,3]``."""
+    out = {}
+    for n in names:
+        base, br, idx = n.partition("[")
+        if br:
+            first, _ = out.get(base, (idx[:-1], None))
+            out[base] = (first, idx[:-1])
+        else:
+            out.setdefault(n, None)
+    return [b if r is None else (f"{b}[{r[0]}]" if r[0] == r[1] else f"{b}[{r[0]}..{r[1]}]") for b, r in out.items()]
 
 
 class SystemSpecError(Exception):
@@ -98,6 +124,37 @@ class ConnectionSpec:
 
 
 @dataclass
+class SystemParameter:
+    """A system-level parameter: an SSP ``Connector kind="parameter"`` of the system itself.
+
+    Its value (from the system's own ``ParameterBindings``, or a ``--set NAME=VALUE``) is given to every
+    component variable that a :class:`ParameterConnection` connects it to.
+    """
+
+    name: str
+    type: str  # SSP type: Real, Integer, Boolean, String, Enumeration
+    value: str | None = None  # as text; None: no binding (each component keeps its own value)
+    unit: str | None = None
+    origin: str = ""  # the file that holds the value
+    description: str = ""
+
+
+@dataclass
+class ParameterConnection:
+    """A connection from the system parameter ``parameter`` to ``component.variable`` (an SSP connection
+    without ``startElement``): the variable takes ``factor * value + offset`` (Real; else the value)."""
+
+    parameter: str
+    component: str
+    variable: str
+    factor: float = 1.0
+    offset: float = 0.0
+
+    def __str__(self):
+        return f"{self.parameter} -> {self.component}.{self.variable}"
+
+
+@dataclass
 class SystemSpec:
     """A system read from SSP."""
 
@@ -106,6 +163,8 @@ class SystemSpec:
     description: str = ""
     components: dict = field(default_factory=dict)  # name -> ComponentSpec
     connections: list = field(default_factory=list)
+    parameters: dict = field(default_factory=dict)  # name -> SystemParameter (the system's own)
+    parameter_connections: list = field(default_factory=list)  # ParameterConnection
     start_time: float = 0.0
     stop_time: float | None = None
     step: float | None = None

@@ -12,12 +12,13 @@ FMUs connect to each other and take the same SSP parameter bindings.
 from __future__ import annotations
 
 import zipfile
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from types import SimpleNamespace
 from pathlib import Path
 
 import numpy as np
 
-from .spec import base_type
+from .spec import base_type, group_indexed, summarise_names
 from .parameters import ParameterValue, Setting, convert, parse_vector, shorten, vector_elements
 from .spec import ComponentSpec, SystemSpec, SystemSpecError
 #: The types the master exchanges over connections (as FMI 2.0 / SSP types).
@@ -98,12 +99,22 @@ class Validation:
     model_descriptions : dict
         ``{component: fmpy ModelDescription}``.
     values : dict
-        ``{component: {variable: ParameterValue}}``: the SSP bindings, then the ``--set`` values (which
-        replace a binding of the same variable), each converted once to its variable's type.
+        ``{component: {variable: ParameterValue}}``, each converted once to its variable's type, in this
+        order (a later one replaces an earlier one): the component's SSP bindings; the values of the
+        system parameters connected to it (their SSP bindings, or ``--set NAME=VALUE``); its
+        ``--set COMPONENT.VARIABLE=VALUE`` values.
+    system_values : dict
+        ``{name: ParameterValue}`` of the system's own parameters that have a value (component ``""``).
+    mismatches : list of str
+        One line per system parameter whose connected variables start with different values (a
+        ``--set`` of one of them, or FMUs that differ when the parameter has no value), saying how to
+        set them together.
     """
 
     model_descriptions: dict
     values: dict
+    system_values: dict = field(default_factory=dict)
+    mismatches: list = field(default_factory=list)
 
 
 def validate(spec: SystemSpec, settings=(), replaced=()) -> Validation:
@@ -137,12 +148,9 @@ def validate(spec: SystemSpec, settings=(), replaced=()) -> Validation:
             if v is None:
                 problems.append(f"{where}: the FMU has no variable {pname!r}")
                 continue
-            if v.causality != "parameter":
-                problems.append(f"{where}: {pname!r} is not a parameter (causality {v.causality})")
-                continue
-            vt = base_type(v.type)
-            if par.type not in (vt, "Enumeration" if vt == "Integer" else vt):
-                problems.append(f"{where}: type {par.type} does not match the FMU's {v.type}")
+            problem = _not_a_parameter_of(v, par.type, repr(pname))
+            if problem:
+                problems.append(f"{where}: {problem}")
                 continue
             if par.unit and v.unit and par.unit != v.unit:
                 problems.append(f"{where}: unit {par.unit!r} does not match the FMU's {v.unit!r}")
@@ -151,9 +159,14 @@ def validate(spec: SystemSpec, settings=(), replaced=()) -> Validation:
                                                      par.origin or f)
             except ValueError as exc:
                 problems.append(str(exc))
+    expanded = _expand_vectors(settings, {**vars_, "": spec.parameters}, problems)
+    system_values = _system_values(spec, [s for s in expanded if not s.component], problems)
+    _connect_parameters(spec, vars_, system_values, values, replaced, problems)
     set_names = set()
-    for s in _expand_vectors(settings, vars_, problems):
+    for s in expanded:
         cname, vname = s.component, s.variable
+        if not cname:
+            continue
         if cname not in spec.components:
             problems.append(f"--set: no component {shorten(repr(cname))} (components: {', '.join(spec.components)})")
             continue
@@ -213,12 +226,135 @@ def validate(spec: SystemSpec, settings=(), replaced=()) -> Validation:
                 problems.append(f"{f}: component {name!r}: input {v.name!r} is not connected and has no start value")
     if problems:
         raise SystemSpecError(problems)
-    return Validation(mds, values)
+    return Validation(mds, values, system_values, _mismatches(spec, vars_, values, set_names))
+
+
+def _not_a_parameter_of(v, typ: str, what: str):
+    """Why the FMU variable ``v`` cannot take a parameter value of SSP type ``typ`` (None: it can)."""
+    if v.causality != "parameter":
+        return f"{what} is not a parameter (causality {v.causality})"
+    vt = base_type(v.type)
+    if typ not in (vt, "Enumeration" if vt == "Integer" else vt):
+        return f"type {typ} does not match the FMU's {v.type}"
+    return None
+
+
+def _system_values(spec: SystemSpec, settings, problems) -> dict:
+    """``{name: ParameterValue}``: each system parameter's binding, replaced by its ``--set NAME=VALUE``."""
+    out = {}
+    for name, sp in spec.parameters.items():
+        if sp.value is None:
+            continue
+        where = f"{sp.origin or spec.file}: the system's parameter binding {shorten(name)} = {shorten(repr(sp.value))}"
+        try:
+            out[name] = ParameterValue("", name, convert(SimpleNamespace(type=sp.type), sp.value, where), sp.type,
+                                       sp.origin or spec.file)
+        except ValueError as exc:
+            problems.append(str(exc))
+    for s in settings:
+        sp = spec.parameters.get(s.variable)
+        if sp is None:
+            have = summarise_names(spec.parameters)
+            problems.append(f"{s.where}: the system has no parameter {shorten(repr(s.variable))} "
+                            + (f"(its parameters: {', '.join(have)}); " if have else "(it declares none); ")
+                            + f"a component's variable is set as COMPONENT.VARIABLE=VALUE (components: "
+                            f"{', '.join(spec.components)})")
+            continue
+        try:
+            out[s.variable] = ParameterValue("", s.variable, convert(SimpleNamespace(type=sp.type), s.text, s.where),
+                                             sp.type, "--set")
+        except ValueError as exc:
+            problems.append(str(exc))
+    return out
+
+
+def _connect_parameters(spec: SystemSpec, vars_, system_values, values, replaced, problems):
+    """Check every connection from a system parameter, and give its value to the connected variable."""
+    for pc in spec.parameter_connections:
+        where = f"{spec.file}: parameter connection {pc}"
+        sp = spec.parameters[pc.parameter]
+        if pc.component not in spec.components:
+            problems.append(f"{where}: no component {pc.component!r}")
+            continue
+        if pc.component not in vars_:
+            continue  # its FMU could not be read: reported
+        v = vars_[pc.component].get(pc.variable)
+        if v is None:
+            if pc.component not in replaced:  # replace_component dropped it, with a warning
+                problems.append(f"{where}: component {pc.component!r} has no variable {pc.variable!r}")
+            continue
+        problem = _not_a_parameter_of(v, sp.type, f"{pc.component}.{pc.variable}")
+        if problem:
+            problems.append(f"{where}: {problem}")
+            continue
+        vt = base_type(v.type)
+        transformed = (pc.factor, pc.offset) != (1.0, 0.0)
+        if transformed and vt != "Real":
+            problems.append(f"{where}: a linear transformation needs Real values, not {v.type}")
+            continue
+        if sp.unit and v.unit and sp.unit != v.unit and not transformed:
+            problems.append(f"{where}: unit mismatch, {sp.unit} -> {v.unit}")
+            continue
+        pv = system_values.get(pc.parameter)
+        if pv is None:
+            continue  # no value: the component keeps its own
+        x = pc.factor * pv.value + pc.offset if transformed else pv.value
+        origin = "--set" if pv.origin == "--set" else f"{pv.origin}: system parameter {pc.parameter}"
+        values[pc.component][pc.variable] = ParameterValue(pc.component, pc.variable, x, vt, origin)
+
+
+def _start_value(spec, vars_, values, comp, var):
+    pv = values.get(comp, {}).get(var)
+    if pv is not None:
+        return pv.value
+    v = vars_[comp][var]
+    try:
+        return None if v.start is None else convert(v, v.start, f"{comp}.{var}")
+    except ValueError:
+        return None
+
+
+def _mismatches(spec: SystemSpec, vars_, values, set_names) -> list:
+    """Lines for the system parameters whose connected variables start with different values."""
+    import math
+
+    groups = {}  # (vector base, the connected variables' bases) -> [(parameter, [(comp, var, value)])]
+    for name in spec.parameters:
+        targets = [pc for pc in spec.parameter_connections if pc.parameter == name and pc.component in vars_
+                   and pc.variable in vars_[pc.component]]
+        if len(targets) < 2:
+            continue
+        seen = []
+        for pc in targets:
+            x = _start_value(spec, vars_, values, pc.component, pc.variable)
+            if isinstance(x, float) and (pc.factor, pc.offset) != (1.0, 0.0):
+                x = (x - pc.offset) / pc.factor  # as a value of the system parameter
+            seen.append((pc.component, pc.variable, x))
+        first = seen[0][2]
+        same = all((math.isclose(x, first, rel_tol=1e-12, abs_tol=0.0) if isinstance(x, float)
+                    and isinstance(first, float) else x == first) for _, _, x in seen)
+        if same:
+            continue
+        key = (name.split("[", 1)[0], tuple(f"{c}.{v.split('[', 1)[0]}" for c, v, _ in seen))
+        groups.setdefault(key, []).append((name, seen))
+    out = []
+    for (base, _), items in groups.items():
+        name, seen = items[0]
+        set_by = sorted({f"{c}.{v}" for _, s in items for c, v, _ in s if (c, v) in set_names})
+        vals = " but ".join(f"{c}.{v} = {x!r}" for c, v, x in seen)
+        more = f" (and {len(items) - 1} more of the elements of {base})" if len(items) > 1 else ""
+        why = (f"--set {', '.join(set_by)}: now {vals}{more}" if set_by else
+               f"{vals}{more} (the system parameter {name} has no value: each keeps its own)")
+        out.append(f"{why}, although the system parameter {name} connects them; set them together with "
+                   f"--set {base}=VALUE, or give --allow-mismatch when the difference is meant (a model-error "
+                   "study)")
+    return out
 
 
 def _expand_vectors(settings, vars_, problems) -> list:
     """``--set comp.r0=[1,2,3]`` as the settings of ``r0[1]``, ``r0[2]``, ``r0[3]``; a vector's name set to
-    one value is a problem that says how to set it."""
+    one value is a problem that says how to set it. ``vars_``: ``{component: variable names}``, the system's
+    own parameters under ``""``."""
     out = []
     for s in settings:
         names = vars_.get(s.component)
@@ -231,9 +367,11 @@ def _expand_vectors(settings, vars_, problems) -> list:
             continue
         span = f"{s.variable}[{elements[0][len(s.variable) + 1:-1]}..{elements[-1][len(s.variable) + 1:-1]}]"
         if not s.text.strip().startswith("["):
-            problems.append(f"{s.where}: {s.variable!r} is the vector {span} of component {s.component!r} "
-                            f"({len(elements)} values): set it whole as {s.component}.{s.variable}=[...] or "
-                            f"element by element as {s.component}.{elements[0]}=...")
+            owner, prefix = ((f"component {s.component!r}", f"{s.component}.") if s.component
+                             else ("the system's parameters", ""))
+            problems.append(f"{s.where}: {s.variable!r} is the vector {span} of {owner} "
+                            f"({len(elements)} values): set it whole as {prefix}{s.variable}=[...] or "
+                            f"element by element as {prefix}{elements[0]}=...")
             continue
         try:
             values = parse_vector(s.text)
@@ -272,6 +410,13 @@ def replace_component(spec: SystemSpec, name: str, source: str, warn, label=None
     if dropped:
         warn(f"--replace {name}: the new FMU has no parameter {', '.join(dropped)}; "
              f"{'this binding is' if len(dropped) == 1 else 'these bindings are'} dropped")
+    lost = [pc for pc in spec.parameter_connections if pc.component == name and
+            (pc.variable not in names or names[pc.variable].causality != "parameter")]
+    if lost:
+        spec.parameter_connections = [pc for pc in spec.parameter_connections if pc not in lost]
+        warn(f"--replace {name}: the new FMU has no parameter " + ", ".join(group_indexed(pc.variable for pc in lost))
+             + f" for the system parameter{'s' if len(lost) > 1 else ''} "
+             + ", ".join(dict.fromkeys(pc.parameter.split("[", 1)[0] for pc in lost)) + "; not connected")
     for c in spec.connections:
         for elem, conn in ((c.start_element, c.start_connector), (c.end_element, c.end_connector)):
             if elem == name and conn not in names:

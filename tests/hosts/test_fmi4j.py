@@ -145,6 +145,26 @@ def test_position_loop_bitwise_as_master(host, fmu_dir, tmp_path):
     assert np.any(java[:, header.index("controller.F[1]")] != 0.0)  # the position loop is closed
 
 
+def test_system_parameters_reach_the_java_host_as_the_master(host, fmu_dir, tmp_path):
+    """paper-position.ssd with the system parameter chaser_mass bound to 1100 kg: the FMI4j host gives it to
+    the plant and the controller (SSP connections from the system's connector), bit for bit as the master."""
+    ssd = tmp_path / "heavy.ssd"
+    text = (SCENARIOS / "paper-position.ssd").read_text()
+    import re
+
+    heavy, n = re.subn(r'(<ssv:Parameter name="chaser_mass">\s*<ssv:Real value=")1000.0"', r'\g<1>1100.0"', text)
+    assert n == 1  # the system's binding (the components have none of their own for it)
+    ssd.write_text(heavy)
+    p = run_host(host, "system", "--ssd", ssd, "--fmu-dir", fmu_dir, "--steps", 50, "--out", tmp_path / "j.csv")
+    assert p.returncode == 0, p.stdout + p.stderr
+    header, java = read_csv(tmp_path / "j.csv")
+    names, rows = master_rows(ssd, fmu_dir, 10.0, 50)
+    assert_bitwise(header, java, names, rows)
+    _, nominal = master_rows(SCENARIOS / "paper-position.ssd", fmu_dir, 10.0, 50)
+    col = names.index("controller.F[1]")
+    assert not np.array_equal(rows[:, col], nominal[:, col])  # the controller's mass did change
+
+
 def test_attitude_loop_bitwise_as_master(host, fmu_dir, tmp_path):
     """paper-attitude-thrusters.ssd (its 0.04 s step, Boolean parameter bindings), 100 macro steps."""
     ssd = SCENARIOS / "paper-attitude-thrusters.ssd"

@@ -136,8 +136,12 @@ def with_doctype(text: str, doctype: str) -> str:
 
 def ssd_with_ssv(ssv_name="p.ssv", *more) -> str:
     """The thrusters SSD with the controller's parameters also bound from the file ``ssv_name``."""
-    return ssd_with(("<ssd:ParameterBindings>", f'<ssd:ParameterBindings><ssd:ParameterBinding source="{ssv_name}"/>'),
-                    *more)
+    text = ssd_with(*more)
+    head, sep, tail = text.partition('<ssd:Component name="controller"')
+    assert sep, "the thrusters SSD has no controller"
+    tail = _sub(tail, "<ssd:ParameterBindings>",
+                f'<ssd:ParameterBindings><ssd:ParameterBinding source="{ssv_name}"/>')
+    return head + sep + tail
 
 
 RUN = ["run"]
@@ -414,6 +418,19 @@ CASES = {
                                          ["--set plant.w0=[0.01,0]", "2 values for the 3 elements of w0[1..3]"]),
     "--set without =": Case("CLI", "a --set without '='", [*RUN, THR, "--set", "plant.chaser_mass"],
                             ["--set 'plant.chaser_mass'", "COMPONENT.VARIABLE=VALUE"]),
+    "unknown system parameter": Case("CLI", "a --set of a system parameter the system does not have",
+                                     [*RUN, THR, "--set", "chaser_mas=1100"],
+                                     ["--set chaser_mas=1100", "no parameter 'chaser_mas'", "chaser_mass, chaser_inertia",
+                                      "COMPONENT.VARIABLE=VALUE"]),
+    "system matrix set to one value": Case("CLI", "a system parameter matrix set to a single value",
+                                           [*RUN, THR, "--set", "chaser_inertia=520"],
+                                           ["chaser_inertia[1,1..3,3]", "(9 values)", "chaser_inertia=[...]"]),
+    "parameter connection to an output": Case("SSP", "a system parameter connected to an output",
+                                              [*RUN, "{tmp}/pc.ssd"],
+                                              ["pc.ssd", "chaser_mass -> plant.range", "not a parameter (causality output)"],
+                                              files={"pc.ssd": lambda: ssd_with(
+                                                  ('endElement="plant" endConnector="chaser_mass"',
+                                                   'endElement="plant" endConnector="range"'))}),
     "--replace without =": Case("CLI", "a --replace without '='", [*RUN, THR, "--replace", "actuator"],
                                 ["--replace 'actuator'", "COMPONENT=FMU"]),
     "--replace of an unknown component": Case("CLI", "a --replace of a component the system lacks",

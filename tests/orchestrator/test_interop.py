@@ -191,3 +191,25 @@ def test_crosscheck_command(fmu_dir, tmp_path):
     doc = json.loads((tmp_path / "crosscheck.json").read_text())
     assert doc["tools"]["libcosim"]["vs_jacobi"]["max_abs"] < 1e-12
     assert doc["tools"]["ecos-cli"]["vs_jacobi"]["max_abs"] <= 5.1e-7
+
+
+@pytest.mark.parametrize("tool", [pytest.param(t, marks=needs(t)) for t in ("libcosim", "ecos")])
+def test_system_parameters_reach_libcosim_and_ecos(cases, fmu_dir, tmp_path, tool):
+    """``pack --set chaser_inertia=...`` (a system parameter): the other tools run the plant and the controller
+    with the new inertia (the components' bindings hold it), as this master does."""
+    nominal = cases["paper-attitude-hr12"]
+    heavy = "[[800,0,0],[0,700,0],[0,0,600]]"
+    ssp = pack("paper-attitude-hr12", tmp_path / "heavy.ssp", str(fmu_dir), sets=[f"chaser_inertia={heavy}"],
+               log=lambda m: None)
+    with load_system(ssp, fmu_dir=str(fmu_dir), log=lambda m: None) as system:
+        for comp in ("plant", "controller"):
+            assert [system.value(comp, f"I_C[{i},{i}]") for i in (1, 2, 3)] == [800.0, 700.0, 600.0]
+    ours = run_system(ssp, out_dir=str(tmp_path / "ours"), stop_time=nominal.stop, algorithm="jacobi",
+                      fmu_dir=str(fmu_dir), progress=False, plots=False, log=lambda m: None).columns
+    tr = interop.run_tool(tool, ssp, nominal.stop, nominal.step, nominal.variables)
+    ahead = nominal.feedthrough if tool in interop.SHOWS_FEEDTHROUGH_AHEAD else ()
+    d = interop.compare(ours, tr.columns, [v for v in nominal.variables if v in tr.columns], nominal.step, ahead)
+    assert _worst(d, FLOOR) == []
+    # and the inertia changed the run: the same saturated torque turns the heavier chaser more slowly
+    base = np.asarray(nominal.ours["jacobi"]["plant.w[1]"])
+    assert np.max(np.abs(np.asarray(ours["plant.w[1]"]) - base)) > 0.1 * np.max(np.abs(base))

@@ -89,8 +89,12 @@ def test_a_users_own_fmu_replaces_our_controller(fmu_dir, tmp_path):
     pd = run_system("paper-attitude-thrusters", out_dir=str(tmp_path / "pd"), fmu_dir=str(fmu_dir), progress=False,
                     plots=False, replaces=[f"controller={fmu}"], log=warnings.append)
     assert pd.result.status == "completed", pd.result.error
-    # the SDRE controller's bindings the user's FMU lacks are named and dropped
-    assert len(warnings) == 1 and "control_position" in warnings[0] and "control_attitude" in warnings[0]
+    # the SDRE controller's bindings the user's FMU lacks are named and dropped, and so are the connections
+    # from the system parameters to the variables it lacks (its own model of the chaser)
+    assert len(warnings) == 2, warnings
+    assert "control_position" in warnings[0] and "control_attitude" in warnings[0]
+    assert "no parameter mass, I_C[1,1..3,3], mu for the system parameters chaser_mass, chaser_inertia, mu" \
+        in warnings[1]
     sdre = run(tmp_path, "paper-attitude-thrusters", "sdre", fmu_dir=str(fmu_dir))
     w = np.column_stack([pd.columns[f"plant.w[{i}]"] for i in (1, 2, 3)])
     q = np.column_stack([pd.columns[f"plant.q[{i}]"] for i in (1, 2, 3)])

@@ -31,9 +31,12 @@ def test_set_and_binding_values_are_typed_once_where_they_are_checked(fmu_dir, m
 
     monkeypatch.setattr(validate_module, "convert", counting)
     sets = ["plant.chaser_mass=1100", "controller.wheels=TRUE", "plant.w0[1]=0.01", "plant.chaser_mass=1200"]
-    with load_system("paper-attitude-thrusters", sets, fmu_dir=str(fmu_dir)) as system:
+    with load_system("paper-attitude-thrusters", sets, fmu_dir=str(fmu_dir), allow_mismatch=True) as system:
         bindings = sum(len(c.parameters) for c in system.components.values())
-        assert len(calls) == bindings + len(sets)  # each value once, when validated
+        system_bindings = sum(p.value is not None for p in system.spec.parameters.values())
+        assert system_bindings == 11  # chaser_mass, chaser_inertia[1,1..3,3], mu
+        # each value once, when validated (a system parameter's once, however many variables it is connected to)
+        assert len(calls) == bindings + system_bindings + len(sets)
         v = system.values["plant"]["chaser_mass"]
         assert v == ParameterValue("plant", "chaser_mass", 1200.0, "Real", "--set")  # the last --set wins
         assert system.values["controller"]["wheels"].value is True
@@ -44,6 +47,11 @@ def test_set_and_binding_values_are_typed_once_where_they_are_checked(fmu_dir, m
             for name, par in comp.parameters.items():
                 pv = system.values[comp.name][name]
                 assert pv.origin.endswith((".ssd", ".ssv")) and type(pv.value) is python[par.type], (comp.name, name, pv)
+        # and the system parameters' values, given to every variable connected to them
+        for pc in system.spec.parameter_connections:
+            pv = system.values[pc.component][pc.variable]
+            if (pc.component, pc.variable) != ("plant", "chaser_mass"):
+                assert pv.origin.endswith(f"system parameter {pc.parameter}") and type(pv.value) is float, pv
         # running makes no conversion at all: the engine sets the typed values
         calls.clear()
         res = Execution(system, stop_time=0.2, observers=[Recorder()]).run()

@@ -67,7 +67,8 @@ def test_parse_binding_gives_three_parts_or_a_clear_error(text):
     except ValueError as exc:
         assert "COMPONENT.VARIABLE=VALUE" in str(exc)
         return
-    assert c and v and val and "=" in text
+    assert v and val and "=" in text
+    assert c or "." not in text.split("=", 1)[0]  # no component: a system parameter's name, which has no '.'
 
 
 def _params(cls):

@@ -820,12 +820,14 @@ def test_replace_by_an_unreadable_fmu(thrusters, tmp_path, kind):
     ("a.b.c=1", ("a", "b.c", "1")),
     ("actuator.preset=x=y", ("actuator", "preset", "x=y")),
     ("controller.wheels=true", ("controller", "wheels", "true")),
+    ("chaser_mass=1100", ("", "chaser_mass", "1100")),  # no component: a system parameter
+    ("chaser_inertia[1,1]=600", ("", "chaser_inertia[1,1]", "600")),
 ])
 def test_parse_binding_good(text, expected):
     assert parse_binding(text) == Setting(*expected)
 
 
-@pytest.mark.parametrize("text", ["noequals", "plant=1", "=1", ".x=1", "plant.=1", "plant.x=", "plant.x=   ",
+@pytest.mark.parametrize("text", ["noequals", "=1", " =1", ".x=1", "plant.=1", "plant.x=", "plant.x=   ",
                                   "plant.chaser_mass"])
 def test_parse_binding_malformed(text):
     with pytest.raises(ValueError) as ei:

@@ -15,8 +15,10 @@ import org.w3c.dom.NodeList;
 
 /**
  * The subset of an SSP 1.0 SystemStructureDescription (.ssd) that this project's scenarios use:
- * components (name, FMU file name), inline parameter bindings, connections (with an optional linear
- * transformation), the default experiment and the master annotation (step, algorithm).
+ * components (name, FMU file name), inline parameter bindings, the system's own parameters (connectors
+ * of kind parameter, the system's bindings, and their connections to components' parameters, whose
+ * values follow the components' own), connections (with an optional linear transformation), the default
+ * experiment and the master annotation (step, algorithm).
  * Anything else that would change the run (external .ssv files, rate multiples) is refused.
  */
 final class Ssd {
@@ -68,24 +70,20 @@ final class Ssd {
         Element elements = ModelDescription.child(sys, "Elements");
         for (Element c : ModelDescription.children(elements, "Component")) {
             Component comp = new Component(c.getAttribute("name"), c.getAttribute("source"));
-            Element pbs = ModelDescription.child(c, "ParameterBindings");
-            if (pbs != null) {
-                for (Element pb : ModelDescription.children(pbs, "ParameterBinding")) {
-                    if (pb.hasAttribute("source"))
-                        throw new IllegalArgumentException(comp.name + ": external parameter files are not supported");
-                    for (Element p : descendants(pb, "Parameter")) {
-                        for (Node n = p.getFirstChild(); n != null; n = n.getNextSibling()) {
-                            if (n instanceof Element) {
-                                Element v = (Element) n;
-                                comp.parameters.add(new Parameter(p.getAttribute("name"), v.getLocalName(),
-                                        v.getAttribute("value")));
-                            }
-                        }
-                    }
-                }
-            }
+            comp.parameters.addAll(bindings(c, comp.name));
             components.put(comp.name, comp);
         }
+        // the system's own parameters (connectors of kind "parameter") and their values (its bindings)
+        Map<String, Parameter> systemValues = new LinkedHashMap<>();
+        Element sysConnectors = ModelDescription.child(sys, "Connectors");
+        if (sysConnectors != null) {
+            for (Element c : ModelDescription.children(sysConnectors, "Connector")) {
+                if (!"parameter".equals(c.getAttribute("kind")))
+                    throw new IllegalArgumentException(name + ": system connector " + c.getAttribute("name")
+                            + " of kind " + c.getAttribute("kind") + " is not supported by this host");
+            }
+        }
+        for (Parameter p : bindings(sys, "the system")) systemValues.put(p.name, p);
         Element conns = ModelDescription.child(sys, "Connections");
         if (conns != null) {
             for (Element c : ModelDescription.children(conns, "Connection")) {
@@ -95,6 +93,24 @@ final class Ssd {
                     Element t = lt.get(0);
                     if (t.hasAttribute("factor")) factor = Double.parseDouble(t.getAttribute("factor"));
                     if (t.hasAttribute("offset")) offset = Double.parseDouble(t.getAttribute("offset"));
+                }
+                if (!c.hasAttribute("startElement")) {
+                    // from a system parameter: its value goes to the connected parameter, after the component's own
+                    Parameter v = systemValues.get(c.getAttribute("startConnector"));
+                    Component end = components.get(c.getAttribute("endElement"));
+                    if (end == null)
+                        throw new IllegalArgumentException(name + ": parameter connection to unknown component "
+                                + c.getAttribute("endElement"));
+                    if (v != null) {
+                        String value = v.value;
+                        if (factor != 1.0 || offset != 0.0) {
+                            if (!"Real".equals(v.type))
+                                throw new IllegalArgumentException(name + ": a linear transformation of a " + v.type);
+                            value = Double.toString(factor * Double.parseDouble(v.value) + offset);
+                        }
+                        end.parameters.add(new Parameter(c.getAttribute("endConnector"), v.type, value));
+                    }
+                    continue;
                 }
                 connections.add(new Connection(c.getAttribute("startElement"), c.getAttribute("startConnector"),
                         c.getAttribute("endElement"), c.getAttribute("endConnector"), factor, offset));
@@ -111,6 +127,26 @@ final class Ssd {
         }
         if (!descendants(root, "Rate").isEmpty())
             throw new IllegalArgumentException(name + ": rate multiples are not supported by this host");
+    }
+
+    /** The inline parameter bindings of a component or of the system, in document order. */
+    private static List<Parameter> bindings(Element element, String what) {
+        List<Parameter> out = new ArrayList<>();
+        Element pbs = ModelDescription.child(element, "ParameterBindings");
+        if (pbs == null) return out;
+        for (Element pb : ModelDescription.children(pbs, "ParameterBinding")) {
+            if (pb.hasAttribute("source"))
+                throw new IllegalArgumentException(what + ": external parameter files are not supported");
+            for (Element p : descendants(pb, "Parameter")) {
+                for (Node n = p.getFirstChild(); n != null; n = n.getNextSibling()) {
+                    if (n instanceof Element) {
+                        Element v = (Element) n;
+                        out.add(new Parameter(p.getAttribute("name"), v.getLocalName(), v.getAttribute("value")));
+                    }
+                }
+            }
+        }
+        return out;
     }
 
     static Ssd read(File f) throws IOException {
