@@ -405,8 +405,7 @@ class SDREControllerComponent(_ControllerBase):
         s = {}
         for key, c in (("pos", self.pos), ("att", self.att)):
             if c is not None:
-                K, n10, nfb = c.get_state()
-                s[key] = [_arr(K), n10, nfb]
+                s[key] = list(c.get_state())  # JSON-ready: the gain, the counters, the warm start's memory
         return s
 
     def set_state(self, s):

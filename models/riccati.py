@@ -462,3 +462,302 @@ def riccati_residual(P, A, B, Q, R) -> float:
     res = PA + PA.T - PSP + Q
     den = np.linalg.norm(PA + PA.T) + np.linalg.norm(PSP) + np.linalg.norm(Q)
     return float(np.linalg.norm(res) / den) if den > 0 else float(np.linalg.norm(res))
+
+
+# ----------------------------------------------------------------------------
+# Warm start: Newton-Kleinman from the previous solution of a sequence
+# ----------------------------------------------------------------------------
+#: Newton steps :func:`solve_care_warm` takes at most before it gives up (the cold solve then takes over).
+WARM_MAX_STEPS = 3
+
+#: The acceptance bound of a warm result's relative residual: the cold path's own (:data:`REFINE_ABOVE`).
+WARM_ACCEPT_BELOW = REFINE_ABOVE
+
+_EPS = float(np.finfo(float).eps)
+
+
+def gain_factor(B, R) -> np.ndarray:
+    """``F^T`` (m x n) with ``F F^T = B R^-1 B^T``: ``F^T = L^-1 B^T`` for the Cholesky factor ``R = L L^T``.
+
+    Raises
+    ------
+    numpy.linalg.LinAlgError
+        If R is not positive definite.
+    """
+    return np.linalg.solve(np.linalg.cholesky(np.asarray(R, float)), np.asarray(B, float).T)
+
+
+def solve_care_warm(P0, A, Ft, Q, q_norm=None, tol: float = WARM_ACCEPT_BELOW, max_steps: int = WARM_MAX_STEPS,
+                    q_min=None):
+    """Newton-Kleinman steps for eq. (42) from a warm start ``P0``; the accepted iterate or None.
+
+    ``P0`` is the stabilising solution of a nearby problem (the previous
+    controller step's). Each step solves one symmetric Lyapunov equation
+    (:func:`lyapunov_symmetric`'s ``n(n+1)/2`` system),
+    ``Ak^T X + X Ak = Res(Pk)``, ``Ak = A - S Pk``, ``P(k+1) = Pk - X``,
+    where ``Res(P) = P A + A^T P - P S P + Q`` and ``S = F F^T = B R^-1 B^T``
+    (Kleinman's iteration, which converges quadratically from a stabilising
+    start).
+
+    An iterate ``Pk`` with ``k >= 1`` is accepted when both hold:
+
+    1. its relative residual (the definition of :func:`riccati_residual`,
+       ``|Res| / (|PA + A^T P| + |PSP| + |Q|)``, Frobenius, computed from
+       the very matrices of the next step) is at most ``tol``, by default
+       :data:`REFINE_ABOVE`, the bound to which the cold :func:`solve_care`
+       refines its own result;
+    2. it is the stabilising solution, shown by Lyapunov's theorem: with
+       ``Ac = A - S Pk``, ``Ac^T Pk + Pk Ac = -M``, ``M = Q + Pk S Pk - Res(Pk)``,
+       exactly, so ``Pk > 0`` and ``M > 0`` prove ``Ac`` stable. ``Pk > 0``
+       is checked by a Cholesky factorisation of ``Pk - t I``, with a margin
+       ``t = 2 n (n + 1) eps |Pk|`` (Frobenius) that covers the
+       factorisation's round-off.
+       ``M > 0`` needs no factorisation when Q is positive definite: ``P S P``
+       is positive semi-definite, so ``lambda_min(M) >= lambda_min(Q) - |Res|``,
+       and ``lambda_min(Q) > (r + 8 n eps) d`` (``r`` the relative residual,
+       ``d`` its denominator, the margin covering the residual's own
+       round-off) proves it; otherwise a Cholesky factorisation of M with the
+       same margin, and if M is singular (a Q that is only semi-definite),
+       the eigenvalues of ``Ac`` decide. A non-stabilising solution of eq.
+       (42) fails this test (for ``Q > 0`` the stabilising solution is the
+       only positive semi-definite one).
+
+    Parameters
+    ----------
+    P0 : ndarray, (n, n)
+        Symmetric warm start.
+    A : ndarray, (n, n)
+    Ft : ndarray, (m, n)
+        ``F^T`` with ``F F^T = B R^-1 B^T`` (:func:`gain_factor`).
+    Q : ndarray, (n, n)
+        Symmetric (only its upper triangle enters the Newton steps).
+    q_norm : float, optional
+        ``|Q|`` (Frobenius), if known.
+    tol : float
+        Acceptance bound of the relative residual.
+    max_steps : int
+        Newton steps at most.
+    q_min : float, optional
+        The smallest eigenvalue of Q, if known (else the test of M always factorises it).
+
+    Returns
+    -------
+    tuple or None
+        ``(P, relative residual, steps)``, or None when no iterate up to
+        ``max_steps`` is accepted, the residual grows or is not finite, or
+        a Lyapunov operator is singular: the caller then solves cold.
+    """
+    n = A.shape[0]
+    if q_norm is None:
+        q_norm = _fro(Q)
+    F = Ft.T
+    P = P0
+    r_prev = math.inf
+    lyap = _LYAP_T.get(n) or (_lyap_t(n) if n <= 12 else None)
+    # (ndarray.dot, not @: for 6 x 6 matrices the operator's dispatch costs as much as the product)
+    for k in range(max_steps + 1):
+        G = Ft.dot(P)
+        PSP = G.T.dot(G)
+        PA = P.dot(A)
+        H = PA + PA.T
+        Res = H - PSP
+        Res += Q
+        if k:
+            den = math.sqrt(np.vdot(H, H)) + math.sqrt(np.vdot(PSP, PSP)) + q_norm
+            r = math.sqrt(np.vdot(Res, Res)) / den if den > 0 else math.inf
+            if not r < r_prev:  # growing, or not finite: no convergence from this start
+                return None
+            if r <= tol:
+                return (P, r, k) if _stabilising(P, PSP, Res, Q, A, F, G, r, den, n, q_min) else None
+            r_prev = r
+        if k == max_steps:
+            return None
+        Ak = A - F.dot(G)
+        if lyap is None:
+            try:
+                X = lyapunov_symmetric(Ak, Res)
+            except np.linalg.LinAlgError:
+                return None
+        else:
+            destT, src, m, up, full = lyap
+            KT = np.bincount(destT, weights=Ak.take(src), minlength=m * m).reshape(m, m)
+            _, _, x, info = lapack.dgesv(KT.T, Res.take(up), overwrite_a=1, overwrite_b=1)
+            if info != 0:
+                return None
+            X = x[full]
+        P = P - X
+    return None
+
+
+def _stabilising(P, PSP, Res, Q, A, F, G, r, den, n, q_min) -> bool:
+    """Lyapunov's certificate of :func:`solve_care_warm` that ``A - S P`` is stable (see there)."""
+    I = _eye(n)
+    _, info = lapack.dpotrf(P - (2.0 * n * (n + 1) * _EPS * math.sqrt(np.vdot(P, P))) * I, overwrite_a=1)
+    if info != 0:
+        return False
+    margin = 8.0 * n * _EPS * den
+    if q_min is not None and q_min > r * den + margin:
+        return True
+    M = Q + PSP
+    M -= Res
+    _, info = lapack.dpotrf(M - margin * I, overwrite_a=1)
+    if info == 0:
+        return True
+    # M not (safely) positive definite: Q is only semi-definite; the closed loop's eigenvalues decide
+    ev = np.linalg.eigvals(A - F.dot(G))
+    return bool(np.all(np.isfinite(ev)) and ev.real.max() < 0)
+
+
+_EYE: dict = {}
+
+
+def _eye(n):
+    got = _EYE.get(n)
+    if got is None:
+        got = _EYE[n] = np.eye(n)
+    return got
+
+
+_LYAP_T: dict = {}
+
+
+def _lyap_t(n):
+    """:func:`_lyap_index` arranged for the warm Newton step: the operator's transpose in C order (so
+    that its ``.T`` is the Fortran-ordered operator LAPACK takes without a copy), and the upper triangle."""
+    dest, src, m, up, _, full = _lyap_index(n)
+    destT = (dest % m) * m + dest // m
+    got = _LYAP_T[n] = (destT, src, m, up, full)
+    return got
+
+
+class WarmRiccati:
+    """The stabilising solutions of a sequence of Riccati equations (eq. 42) with fixed Q and R, warm-started.
+
+    The SDRE controller (eqs. 32-42) solves one equation per step, with
+    ``A(x)`` and ``B(x)`` changing little from one step to the next.
+    :meth:`solve` takes Newton-Kleinman steps (:func:`solve_care_warm`)
+    from a prediction of this step's solution: the quadratic extrapolation
+    ``3 P1 - 3 P2 + P3`` through the last three solutions (an error of
+    third order in the step along a smooth trajectory at a uniform step),
+    else the last solution (too little history); if that start is not
+    accepted, from the last solution; if neither is accepted, it solves cold
+    (:func:`solve_care`, ``"auto"``) and counts a fallback. The start only
+    decides how many Newton steps are needed: every solution returned is
+    either a cold one or a warm one that passed the acceptance test of
+    :func:`solve_care_warm` for this step's matrices.
+
+    Parameters
+    ----------
+    Q : ndarray, (n, n)
+        Symmetric positive semi-definite (its symmetric part is used).
+    R : ndarray, (m, m)
+        Symmetric positive definite.
+    tol, max_steps
+        As in :func:`solve_care_warm`.
+
+    Attributes
+    ----------
+    history : list of ndarray
+        The last (up to) :data:`HISTORY` solutions, oldest first: the warm start of the next :meth:`solve`.
+    n_warm : int
+        Solves accepted from a warm start.
+    n_cold : int
+        Cold solves (the first, and every fallback).
+    n_fallback : int
+        Solves whose warm starts were not accepted (each followed by a cold solve).
+    last : tuple
+        ``("warm", steps, residual)`` or ``("cold", None, None)``: how the last solve went.
+    """
+
+    #: Solutions kept for the prediction.
+    HISTORY = 3
+
+    def __init__(self, Q, R, tol: float = WARM_ACCEPT_BELOW, max_steps: int = WARM_MAX_STEPS):
+        Q = np.asarray(Q, float)
+        self.Q = 0.5 * (Q + Q.T)
+        self.R = np.asarray(R, float)
+        self.q_norm = _fro(self.Q)
+        self.q_min = float(np.linalg.eigvalsh(self.Q).min()) if np.all(np.isfinite(self.Q)) else None
+        self.L_inv = np.linalg.inv(np.linalg.cholesky(self.R))
+        self.tol = float(tol)
+        self.max_steps = int(max_steps)
+        self.history: list = []
+        self._lists: list = []  # the history as lists, made when the state is first asked for
+        self.n_warm = self.n_cold = self.n_fallback = 0
+        self.last = ("cold", None, None)
+
+    @property
+    def P(self):
+        """The last solution, or None."""
+        return self.history[-1] if self.history else None
+
+    def factor(self, B) -> np.ndarray:
+        """``F^T = L^-1 B^T`` (:func:`gain_factor`) for this R."""
+        return self.L_inv @ np.asarray(B, float).T
+
+    def solve(self, A, B, Ft=None) -> np.ndarray:
+        """The stabilising P for ``(A, B)``: warm when accepted, else cold.
+
+        Parameters
+        ----------
+        A : ndarray, (n, n)
+        B : ndarray, (n, m)
+        Ft : ndarray, (m, n), optional
+            :meth:`factor` of B, when the caller has it (a constant B).
+
+        Raises
+        ------
+        RiccatiError
+            From the cold solve: no stabilising solution (the history is kept).
+        """
+        h = self.history
+        if h:
+            if Ft is None:
+                Ft = self.L_inv.dot(B.T)
+            P1 = h[-1]
+            got = None
+            if len(h) == 3:
+                P0 = P1 - h[1]
+                P0 *= 3.0
+                P0 += h[0]
+                got = solve_care_warm(P0, A, Ft, self.Q, self.q_norm, self.tol, self.max_steps, self.q_min)
+            if got is None:
+                got = solve_care_warm(P1, A, Ft, self.Q, self.q_norm, self.tol, self.max_steps, self.q_min)
+            if got is not None:
+                P = got[0]
+                self._push(P)
+                self.n_warm += 1
+                self.last = ("warm", got[2], got[1])
+                return P
+            self.n_fallback += 1
+        P = solve_care(A, B, self.Q, self.R)
+        self.n_cold += 1
+        self._push(P)
+        self.last = ("cold", None, None)
+        return P
+
+    def _push(self, P):
+        h, lists = self.history, self._lists
+        if len(h) == self.HISTORY:
+            del h[0], lists[0]
+        h.append(P)
+        lists.append(None)
+
+    def get_state(self):
+        """The history and the counters, as JSON-serialisable data (for the FMU state):
+        ``(history as nested lists, n_warm, n_cold, n_fallback)``.
+
+        Each solution is converted once (the history's arrays are never changed in place): asking for
+        the state at every step, as an FMU's ``doStep`` does for its rollback, costs one conversion.
+        """
+        lists = self._lists
+        for i, L in enumerate(lists):
+            if L is None:
+                lists[i] = self.history[i].tolist()
+        return (list(lists), self.n_warm, self.n_cold, self.n_fallback)
+
+    def set_state(self, s):
+        """Restore :meth:`get_state`'s data (lists or arrays)."""
+        hist, self.n_warm, self.n_cold, self.n_fallback = s
+        self.history = [np.array(P, dtype=float) for P in hist]
+        self._lists = [P.tolist() for P in self.history]

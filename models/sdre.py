@@ -29,7 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import ParameterError, RiccatiError
-from .riccati import solve_care
+from .riccati import WarmRiccati, solve_care
 from .sdc import attitude_AB, position_A, position_B
 
 
@@ -65,7 +65,12 @@ def saturate(u_raw, u_max: float) -> tuple[np.ndarray, bool, bool]:
     if u_max <= 0:
         return u_raw.copy(), False, False
     a = np.abs(u_raw)
-    return np.clip(u_raw, -u_max, u_max), bool(np.any(a > u_max)), bool(np.any(a > 10.0 * u_max))
+    top = float(a.max())
+    if top <= u_max:  # within the limit (the common case): one comparison
+        return u_raw.copy(), False, False
+    if top > u_max:
+        return np.clip(u_raw, -u_max, u_max), True, top > 10.0 * u_max
+    return np.clip(u_raw, -u_max, u_max), bool(np.any(a > u_max)), bool(np.any(a > 10.0 * u_max))  # a NaN
 
 
 def check_weights(Q, R, n, m, qname="Q", rname="R"):
@@ -104,7 +109,7 @@ def check_inertia(name, I):
 
 
 class _SDREBase:
-    def __init__(self, Q, R, u_max, method, n):
+    def __init__(self, Q, R, u_max, method, n, warm=True):
         self.Q, self.R = check_weights(Q, R, n, 3)
         if not (math.isfinite(u_max) and u_max >= 0):
             raise ParameterError("u_max", u_max, "must be finite and >= 0 (0 = unlimited)")
@@ -114,13 +119,33 @@ class _SDREBase:
         self.K_last: np.ndarray | None = None
         self.n_over_10x = 0
         self.n_fallback = 0
+        #: The warm-started solver (``method="auto"`` with ``warm``), else None: every solve cold.
+        self.riccati = WarmRiccati(self.Q, self.R) if (warm and method == "auto") else None
+        self._of = self._Ft = self._RiBt = None
+        self._K_list = None
 
-    def _solve(self, A, B, x) -> ControlResult:
+    def _constants(self, B):
+        """``(F^T, R^-1 B^T)`` of a constant B (the gain factor, :meth:`models.riccati.WarmRiccati.factor`, and
+        the gain's left factor), made again whenever B is another object (B is never changed in place)."""
+        if B is not self._of:
+            self._Ft = None if self.riccati is None else self.riccati.factor(B)
+            self._RiBt = self.R_inv @ B.T
+            self._of = B
+        return self._Ft, self._RiBt
+
+    def _riccati(self, A, B, constant_B=False):
+        """The stabilising P of eq. (42) at this state: warm-started (:class:`models.riccati.WarmRiccati`) or cold."""
+        if self.riccati is None:
+            return solve_care(A, B, self.Q, self.R, self.method)
+        return self.riccati.solve(A, B, self._constants(B)[0] if constant_B else None)
+
+    def _solve(self, A, B, x, constant_B=False) -> ControlResult:
         ok = True
         try:
-            P = solve_care(A, B, self.Q, self.R, self.method)
-            K = self.R_inv @ B.T @ P
+            P = self._riccati(A, B, constant_B)
+            K = (self._constants(B)[1] if constant_B else self.R_inv @ B.T) @ P
             self.K_last = K
+            self._K_list = None
         except RiccatiError:
             if self.K_last is None:
                 raise
@@ -133,13 +158,32 @@ class _SDREBase:
             self.n_over_10x += 1
         return ControlResult(u, u_raw, ok, sat, over)
 
+    @property
+    def n_warm_fallback(self) -> int:
+        """Warm starts not accepted, each followed by a cold solve (:attr:`models.riccati.WarmRiccati.n_fallback`)."""
+        return 0 if self.riccati is None else self.riccati.n_fallback
+
     def get_state(self):
-        """Everything that determines future outputs (for FMU state)."""
-        return (None if self.K_last is None else self.K_last.copy(), self.n_over_10x, self.n_fallback)
+        """Everything that determines future outputs, as JSON-serialisable data (for the FMU state):
+        ``(K_last as nested lists or None, n_over_10x, n_fallback, warm)``, ``warm`` the warm start's memory
+        (:meth:`models.riccati.WarmRiccati.get_state`) or None. (``K_last`` is never changed in place: its
+        list is made once.)"""
+        K = self._K_list
+        if K is None and self.K_last is not None:
+            K = self._K_list = self.K_last.tolist()
+        return (K, self.n_over_10x, self.n_fallback, None if self.riccati is None else self.riccati.get_state())
 
     def set_state(self, s):
-        K, self.n_over_10x, self.n_fallback = s
+        """Restore :meth:`get_state`'s data (a state without the warm start's memory makes the next solve cold)."""
+        K, self.n_over_10x, self.n_fallback = s[:3]
         self.K_last = None if K is None else np.array(K, dtype=float)
+        self._K_list = None
+        if self.riccati is not None:
+            warm = s[3] if len(s) > 3 else None
+            if warm is None:  # a state without the warm start's memory: the next solve is cold
+                self.riccati.set_state(([], 0, 0, 0))
+            else:
+                self.riccati.set_state(warm)
 
 
 class SDREPositionController(_SDREBase):
@@ -170,7 +214,7 @@ class SDREPositionController(_SDREBase):
         """Force command [N, LVLH] for the relative state ``x = [r, v]`` and navigation data."""
         x = np.asarray(x, dtype=float)
         A = position_A(x, r_T, omega, omegadot, mu)
-        return self._solve(A, self.B, x)
+        return self._solve(A, self.B, x, constant_B=True)
 
 
 class SDREAttitudeController(_SDREBase):
