@@ -222,7 +222,7 @@ def _require_finite(**arrays):
 ACCEPT_BELOW = 1e-11
 
 
-def _gain_matrix(B, R):
+def gain_matrix(B, R):
     """``S = B R^-1 B^T`` (symmetric): a Cholesky solve when R is positive definite, as it must be."""
     B = np.asarray(B, float)
     R = np.asarray(R, float)
@@ -231,6 +231,9 @@ def _gain_matrix(B, R):
         X = np.linalg.solve(R, B.T)  # not positive definite: the general solve (and its error if singular)
     S = B @ X
     return 0.5 * (S + S.T)
+
+
+_gain_matrix = gain_matrix
 
 
 def _hamiltonian_F(A, S, Q):
@@ -476,34 +479,37 @@ WARM_ACCEPT_BELOW = REFINE_ABOVE
 _EPS = float(np.finfo(float).eps)
 
 
-def gain_factor(B, R) -> np.ndarray:
-    """``F^T`` (m x n) with ``F F^T = B R^-1 B^T``: ``F^T = L^-1 B^T`` for the Cholesky factor ``R = L L^T``.
-
-    Raises
-    ------
-    numpy.linalg.LinAlgError
-        If R is not positive definite.
-    """
-    return np.linalg.solve(np.linalg.cholesky(np.asarray(R, float)), np.asarray(B, float).T)
-
-
-def solve_care_warm(P0, A, Ft, Q, q_norm=None, tol: float = WARM_ACCEPT_BELOW, max_steps: int = WARM_MAX_STEPS,
-                    q_min=None):
+def solve_care_warm(P0, A, S, Q, q_norm=None, tol: float = WARM_ACCEPT_BELOW, max_steps: int = WARM_MAX_STEPS,
+                    q_min=None, K_inv=None):
     """Newton-Kleinman steps for eq. (42) from a warm start ``P0``; the accepted iterate or None.
 
-    ``P0`` is the stabilising solution of a nearby problem (the previous
-    controller step's). Each step solves one symmetric Lyapunov equation
-    (:func:`lyapunov_symmetric`'s ``n(n+1)/2`` system),
+    ``P0`` is (a prediction of) the stabilising solution from a nearby
+    problem (the previous controller steps'). Each step solves one symmetric
+    Lyapunov equation in its ``n(n+1)/2`` unknowns (the upper triangle, as
+    :func:`lyapunov_symmetric`),
     ``Ak^T X + X Ak = Res(Pk)``, ``Ak = A - S Pk``, ``P(k+1) = Pk - X``,
-    where ``Res(P) = P A + A^T P - P S P + Q`` and ``S = F F^T = B R^-1 B^T``
+    where ``Res(P) = P A + A^T P - P S P + Q`` and ``S = B R^-1 B^T``
     (Kleinman's iteration, which converges quadratically from a stabilising
-    start).
+    start; see also Saluzzi & Strazzullo, arXiv 2501.07439, for Newton-Kleinman
+    along a family of Riccati equations).
 
-    An iterate ``Pk`` with ``k >= 1`` is accepted when both hold:
+    The first step may be a *chord* step: with ``K_inv``, the inverse of the
+    Lyapunov operator of an earlier exact step (a nearby ``Ak``), when the
+    start's residual is small (``|Res(P0)| <= CHORD_BELOW (|P0 S P0| + |Q|)``, its upper triangle): one
+    matrix-vector product instead of forming and factorising the operator.
+    Its error is the operator's change times the (small) correction, and its
+    result passes the same acceptance test as any other; if not accepted,
+    exact steps follow. An exact step keeps its operator's inverse for the
+    next call when the sequence moves slowly (a start's residual at most
+    :data:`CHORD_KEEP_BELOW`, or a chord step that was not accepted), and
+    drops it otherwise.
+
+    An iterate ``Pk`` with ``k >= 1`` (never the start itself: at least one
+    step is taken) is accepted when both hold:
 
     1. its relative residual (the definition of :func:`riccati_residual`,
        ``|Res| / (|PA + A^T P| + |PSP| + |Q|)``, Frobenius, computed from
-       the very matrices of the next step) is at most ``tol``, by default
+       this problem's matrices with the cold path's S) is at most ``tol``, by default
        :data:`REFINE_ABOVE`, the bound to which the cold :func:`solve_care`
        refines its own result;
     2. it is the stabilising solution, shown by Lyapunov's theorem: with
@@ -527,8 +533,9 @@ def solve_care_warm(P0, A, Ft, Q, q_norm=None, tol: float = WARM_ACCEPT_BELOW, m
     P0 : ndarray, (n, n)
         Symmetric warm start.
     A : ndarray, (n, n)
-    Ft : ndarray, (m, n)
-        ``F^T`` with ``F F^T = B R^-1 B^T`` (:func:`gain_factor`).
+    S : ndarray, (n, n)
+        ``B R^-1 B^T``, formed as the cold path forms it (:func:`gain_matrix`), so that both measure
+        the residual of the same equation.
     Q : ndarray, (n, n)
         Symmetric (only its upper triangle enters the Newton steps).
     q_norm : float, optional
@@ -539,25 +546,31 @@ def solve_care_warm(P0, A, Ft, Q, q_norm=None, tol: float = WARM_ACCEPT_BELOW, m
         Newton steps at most.
     q_min : float, optional
         The smallest eigenvalue of Q, if known (else the test of M always factorises it).
+    K_inv : ndarray, (n(n+1)/2, n(n+1)/2), optional
+        An earlier exact step's Lyapunov operator inverse, for a chord first step (n <= 12 only).
 
     Returns
     -------
     tuple or None
-        ``(P, relative residual, steps)``, or None when no iterate up to
-        ``max_steps`` is accepted, the residual grows or is not finite, or
-        a Lyapunov operator is singular: the caller then solves cold.
+        ``(P, relative residual, steps, K_inv, chord)``: ``K_inv`` the
+        operator inverse to keep (the one given, the last exact step's, or None),
+        ``chord`` whether the first step was one; or None when no iterate
+        up to ``max_steps`` is accepted, the residual grows or is not finite,
+        or a Lyapunov operator is singular: the caller then solves cold.
     """
     n = A.shape[0]
     if q_norm is None:
         q_norm = _fro(Q)
-    F = Ft.T
     P = P0
     r_prev = math.inf
     lyap = _LYAP_T.get(n) or (_lyap_t(n) if n <= 12 else None)
+    if lyap is None:
+        K_inv = None
+    chord = False
     # (ndarray.dot, not @: for 6 x 6 matrices the operator's dispatch costs as much as the product)
     for k in range(max_steps + 1):
-        G = Ft.dot(P)
-        PSP = G.T.dot(G)
+        SP = S.dot(P)
+        PSP = P.dot(SP)
         PA = P.dot(A)
         H = PA + PA.T
         Res = H - PSP
@@ -568,28 +581,54 @@ def solve_care_warm(P0, A, Ft, Q, q_norm=None, tol: float = WARM_ACCEPT_BELOW, m
             if not r < r_prev:  # growing, or not finite: no convergence from this start
                 return None
             if r <= tol:
-                return (P, r, k) if _stabilising(P, PSP, Res, Q, A, F, G, r, den, n, q_min) else None
+                if _stabilising(P, PSP, Res, Q, A, SP, r, den, n, q_min):
+                    return P, r, k, K_inv, chord
+                return None
             r_prev = r
         if k == max_steps:
             return None
-        Ak = A - F.dot(G)
         if lyap is None:
             try:
-                X = lyapunov_symmetric(Ak, Res)
+                X = lyapunov_symmetric(A - SP, Res)
             except np.linalg.LinAlgError:
                 return None
         else:
-            destT, src, m, up, full = lyap
-            KT = np.bincount(destT, weights=Ak.take(src), minlength=m * m).reshape(m, m)
-            _, _, x, info = lapack.dgesv(KT.T, Res.take(up), overwrite_a=1, overwrite_b=1)
-            if info != 0:
-                return None
+            destT, src, m, up, full, rhs_I = lyap
+            rhs = Res.take(up)
+            if k == 0:
+                small = math.sqrt(np.vdot(rhs, rhs)) / (math.sqrt(np.vdot(PSP, PSP)) + q_norm)
+                slow = small <= CHORD_KEEP_BELOW  # a slowly moving sequence: chord steps will pay
+            if k == 0 and K_inv is not None and small <= CHORD_BELOW:
+                x = K_inv.dot(rhs)
+                chord = True
+            else:
+                Ak = A - SP
+                KT = np.bincount(destT, weights=Ak.take(src), minlength=m * m).reshape(m, m)
+                if slow or chord:  # the solution and the operator's inverse, for the next calls' chord steps
+                    b = rhs_I.copy()
+                    b[:, 0] = rhs
+                    _, _, xb, info = lapack.dgesv(KT.T, b, overwrite_a=1, overwrite_b=1)
+                    x, K_inv = xb[:, 0], xb[:, 1:]
+                else:
+                    _, _, x, info = lapack.dgesv(KT.T, rhs, overwrite_a=1, overwrite_b=1)
+                    K_inv = None  # a fast-moving sequence: an inverse from here would not serve the next step
+                if info != 0:
+                    return None
             X = x[full]
         P = P - X
     return None
 
 
-def _stabilising(P, PSP, Res, Q, A, F, G, r, den, n, q_min) -> bool:
+#: A chord first step (:func:`solve_care_warm`) is taken only when the start's residual is at most this times
+#: ``|P S P| + |Q|`` (a lower bound of the relative residual's denominator).
+CHORD_BELOW = 1e-11
+
+#: An exact first step keeps its operator's inverse (for the next calls' chord steps) only when the start's
+#: residual is at most this times ``|P S P| + |Q|``; otherwise it drops any it had.
+CHORD_KEEP_BELOW = 1e-8
+
+
+def _stabilising(P, PSP, Res, Q, A, SP, r, den, n, q_min) -> bool:
     """Lyapunov's certificate of :func:`solve_care_warm` that ``A - S P`` is stable (see there)."""
     I = _eye(n)
     _, info = lapack.dpotrf(P - (2.0 * n * (n + 1) * _EPS * math.sqrt(np.vdot(P, P))) * I, overwrite_a=1)
@@ -604,7 +643,7 @@ def _stabilising(P, PSP, Res, Q, A, F, G, r, den, n, q_min) -> bool:
     if info == 0:
         return True
     # M not (safely) positive definite: Q is only semi-definite; the closed loop's eigenvalues decide
-    ev = np.linalg.eigvals(A - F.dot(G))
+    ev = np.linalg.eigvals(A - SP)
     return bool(np.all(np.isfinite(ev)) and ev.real.max() < 0)
 
 
@@ -626,7 +665,9 @@ def _lyap_t(n):
     that its ``.T`` is the Fortran-ordered operator LAPACK takes without a copy), and the upper triangle."""
     dest, src, m, up, _, full = _lyap_index(n)
     destT = (dest % m) * m + dest // m
-    got = _LYAP_T[n] = (destT, src, m, up, full)
+    rhs_I = np.zeros((m, m + 1), order="F")  # [right-hand side | I]: the solution and the operator's inverse
+    rhs_I[:, 1:] = np.eye(m)
+    got = _LYAP_T[n] = (destT, src, m, up, full, rhs_I)
     return got
 
 
@@ -665,6 +706,10 @@ class WarmRiccati:
         Cold solves (the first, and every fallback).
     n_fallback : int
         Solves whose warm starts were not accepted (each followed by a cold solve).
+    n_chord : int
+        Accepted warm solves whose first step was a chord step (:func:`solve_care_warm`).
+    K_inv : ndarray or None
+        The inverse of the last exact Newton step's Lyapunov operator, for chord steps.
     last : tuple
         ``("warm", steps, residual)`` or ``("cold", None, None)``: how the last solve went.
     """
@@ -678,12 +723,13 @@ class WarmRiccati:
         self.R = np.asarray(R, float)
         self.q_norm = _fro(self.Q)
         self.q_min = float(np.linalg.eigvalsh(self.Q).min()) if np.all(np.isfinite(self.Q)) else None
-        self.L_inv = np.linalg.inv(np.linalg.cholesky(self.R))
         self.tol = float(tol)
         self.max_steps = int(max_steps)
         self.history: list = []
         self._lists: list = []  # the history as lists, made when the state is first asked for
-        self.n_warm = self.n_cold = self.n_fallback = 0
+        self.K_inv = None  # the last exact Newton step's Lyapunov operator inverse (chord steps)
+        self._K_inv_list = None
+        self.n_warm = self.n_cold = self.n_fallback = self.n_chord = 0
         self.last = ("cold", None, None)
 
     @property
@@ -691,19 +737,19 @@ class WarmRiccati:
         """The last solution, or None."""
         return self.history[-1] if self.history else None
 
-    def factor(self, B) -> np.ndarray:
-        """``F^T = L^-1 B^T`` (:func:`gain_factor`) for this R."""
-        return self.L_inv @ np.asarray(B, float).T
+    def gain(self, B) -> np.ndarray:
+        """``S = B R^-1 B^T`` for this R, as the cold path forms it (:func:`gain_matrix`)."""
+        return _gain_matrix(B, self.R)
 
-    def solve(self, A, B, Ft=None) -> np.ndarray:
+    def solve(self, A, B, S=None) -> np.ndarray:
         """The stabilising P for ``(A, B)``: warm when accepted, else cold.
 
         Parameters
         ----------
         A : ndarray, (n, n)
         B : ndarray, (n, m)
-        Ft : ndarray, (m, n), optional
-            :meth:`factor` of B, when the caller has it (a constant B).
+        S : ndarray, (n, n), optional
+            :meth:`gain` of B, when the caller has it (a constant B).
 
         Raises
         ------
@@ -712,21 +758,26 @@ class WarmRiccati:
         """
         h = self.history
         if h:
-            if Ft is None:
-                Ft = self.L_inv.dot(B.T)
+            if S is None:
+                S = _gain_matrix(B, self.R)
             P1 = h[-1]
             got = None
             if len(h) == 3:
                 P0 = P1 - h[1]
                 P0 *= 3.0
                 P0 += h[0]
-                got = solve_care_warm(P0, A, Ft, self.Q, self.q_norm, self.tol, self.max_steps, self.q_min)
+                got = solve_care_warm(P0, A, S, self.Q, self.q_norm, self.tol, self.max_steps, self.q_min,
+                                      self.K_inv)
             if got is None:
-                got = solve_care_warm(P1, A, Ft, self.Q, self.q_norm, self.tol, self.max_steps, self.q_min)
+                got = solve_care_warm(P1, A, S, self.Q, self.q_norm, self.tol, self.max_steps, self.q_min,
+                                      self.K_inv)
             if got is not None:
                 P = got[0]
                 self._push(P)
+                if got[3] is not self.K_inv:
+                    self.K_inv, self._K_inv_list = got[3], None
                 self.n_warm += 1
+                self.n_chord += got[4]
                 self.last = ("warm", got[2], got[1])
                 return P
             self.n_fallback += 1
@@ -744,8 +795,8 @@ class WarmRiccati:
         lists.append(None)
 
     def get_state(self):
-        """The history and the counters, as JSON-serialisable data (for the FMU state):
-        ``(history as nested lists, n_warm, n_cold, n_fallback)``.
+        """The warm start's memory and the counters, as JSON-serialisable data (for the FMU state):
+        ``(history as nested lists, n_warm, n_cold, n_fallback, n_chord, K_inv as nested lists or None)``.
 
         Each solution is converted once (the history's arrays are never changed in place): asking for
         the state at every step, as an FMU's ``doStep`` does for its rollback, costs one conversion.
@@ -754,10 +805,14 @@ class WarmRiccati:
         for i, L in enumerate(lists):
             if L is None:
                 lists[i] = self.history[i].tolist()
-        return (list(lists), self.n_warm, self.n_cold, self.n_fallback)
+        if self._K_inv_list is None and self.K_inv is not None:
+            self._K_inv_list = self.K_inv.tolist()
+        return (list(lists), self.n_warm, self.n_cold, self.n_fallback, self.n_chord, self._K_inv_list)
 
     def set_state(self, s):
         """Restore :meth:`get_state`'s data (lists or arrays)."""
-        hist, self.n_warm, self.n_cold, self.n_fallback = s
+        hist, self.n_warm, self.n_cold, self.n_fallback, self.n_chord, K_inv = s
         self.history = [np.array(P, dtype=float) for P in hist]
         self._lists = [P.tolist() for P in self.history]
+        self.K_inv = None if K_inv is None else np.array(K_inv, dtype=float, order="F")
+        self._K_inv_list = None if K_inv is None else self.K_inv.tolist()

@@ -121,17 +121,17 @@ class _SDREBase:
         self.n_fallback = 0
         #: The warm-started solver (``method="auto"`` with ``warm``), else None: every solve cold.
         self.riccati = WarmRiccati(self.Q, self.R) if (warm and method == "auto") else None
-        self._of = self._Ft = self._RiBt = None
+        self._of = self._S = self._RiBt = None
         self._K_list = None
 
     def _constants(self, B):
-        """``(F^T, R^-1 B^T)`` of a constant B (the gain factor, :meth:`models.riccati.WarmRiccati.factor`, and
-        the gain's left factor), made again whenever B is another object (B is never changed in place)."""
+        """``(B R^-1 B^T, R^-1 B^T)`` of a constant B (:meth:`models.riccati.WarmRiccati.gain`, and the gain's
+        left factor), made again whenever B is another object (B is never changed in place)."""
         if B is not self._of:
-            self._Ft = None if self.riccati is None else self.riccati.factor(B)
+            self._S = None if self.riccati is None else self.riccati.gain(B)
             self._RiBt = self.R_inv @ B.T
             self._of = B
-        return self._Ft, self._RiBt
+        return self._S, self._RiBt
 
     def _riccati(self, A, B, constant_B=False):
         """The stabilising P of eq. (42) at this state: warm-started (:class:`models.riccati.WarmRiccati`) or cold."""
@@ -142,8 +142,19 @@ class _SDREBase:
     def _solve(self, A, B, x, constant_B=False) -> ControlResult:
         ok = True
         try:
-            P = self._riccati(A, B, constant_B)
-            K = (self._constants(B)[1] if constant_B else self.R_inv @ B.T) @ P
+            if constant_B:
+                S, RiBt = self._constants(B)
+            else:
+                RiBt = self.R_inv.dot(B.T)
+                S = None
+                if self.riccati is not None:  # B R^-1 B^T from the gain's factor, symmetric
+                    S = B.dot(RiBt)
+                    S += S.T
+                    S *= 0.5
+            # the same solve as _riccati (ndarray.dot: for these small matrices @ costs as much as the product)
+            P = (solve_care(A, B, self.Q, self.R, self.method) if self.riccati is None
+                 else self.riccati.solve(A, B, S))
+            K = RiBt.dot(P)
             self.K_last = K
             self._K_list = None
         except RiccatiError:
@@ -152,7 +163,7 @@ class _SDREBase:
             ok = False
             self.n_fallback += 1
             K = self.K_last
-        u_raw = -(K @ x)
+        u_raw = -K.dot(x)
         u, sat, over = saturate(u_raw, self.u_max)
         if over:
             self.n_over_10x += 1
@@ -181,7 +192,7 @@ class _SDREBase:
         if self.riccati is not None:
             warm = s[3] if len(s) > 3 else None
             if warm is None:  # a state without the warm start's memory: the next solve is cold
-                self.riccati.set_state(([], 0, 0, 0))
+                self.riccati.set_state(([], 0, 0, 0, 0, None))
             else:
                 self.riccati.set_state(warm)
 

@@ -43,7 +43,8 @@ this one's) and ``scipy_over_this_paired`` (the median over the chunks of
 the same ratio within the chunk), the relative residual of every step's
 solution (median and maximum), the largest relative difference from scipy's
 P, and for ``warm`` the cold solves, the fallbacks (warm starts that were
-not accepted) and the mean number of Newton steps.
+not accepted), the mean number of Newton steps and how many accepted solves
+began with a chord step (:func:`models.riccati.solve_care_warm`).
 
 The FMU figure (``fmu-doStep+F``)
 --------------------------------
@@ -337,6 +338,7 @@ def bench_sequences(recorded: dict, quick: bool = False) -> list[dict]:
             replay._riccati(As[i], Bs[i], constant)
             if replay.riccati.last[0] == "warm":
                 n_steps.append(replay.riccati.last[1])
+        chords = replay.riccati.n_chord
         steps = float(np.mean(n_steps)) if n_steps else None
         t_scipy = sum(times["scipy"])
         for impl, Ps in out.items():
@@ -351,7 +353,8 @@ def bench_sequences(recorded: dict, quick: bool = False) -> list[dict]:
                          "diff_vs_scipy_max": diff,
                          "cold_solves": w.n_cold if impl == "warm" else None,
                          "fallbacks": w.n_fallback if impl == "warm" else None,
-                         "newton_steps_mean": steps if impl == "warm" else None})
+                         "newton_steps_mean": steps if impl == "warm" else None,
+                         "chord_first_steps": chords if impl == "warm" else None})
     return rows
 
 
