@@ -94,17 +94,30 @@ def test_report_renders_generic_rows():
         runner.run_bench(items=["nope"])
 
 
-def test_sdre_bench_gives_every_peer_and_the_floor_for_every_case():
+def test_sdre_bench_gives_every_peer_and_the_floor_for_every_case(fmu_dir, monkeypatch):
     import orchestrator.bench.sdre as sdre
 
-    rows = sdre.bench_sdre(quick=True)
-    by = {(r["case"], r["impl"]): r for r in rows}
+    monkeypatch.setattr(sdre, "SEQUENCES", {"paper-position": (200.0, 200.0), "docking-6dof": (4.0, 4.0)})
+    rows = sdre.bench_sdre(quick=True, fmu_dir=str(fmu_dir))
+    by = {(r["case"], r["impl"]): r for r in rows if r["case"] in sdre.cases()}
     assert set(by) == {(c, i) for c in sdre.cases() for i in ("ours", "scipy", "paper-eigen", sdre.FLOOR)}
+    # issue 18: the closed-loop sequences (warm, cold, scipy on the same matrices) and the FMU figure
+    seq = {(r["case"], r["impl"]): r for r in rows if r["case"].endswith("sequence")}
+    assert set(seq) == {(f"{s}: {loop} sequence", i) for s, loop in
+                        (("paper-position", "position"), ("docking-6dof", "position"), ("docking-6dof", "attitude"))
+                        for i in ("warm", "cold", "scipy")}
+    for (case, impl), r in seq.items():
+        assert r["us_per_step"] > 0 and r["diff_vs_scipy_max"] < 1e-9, (case, impl)
+        assert r["residual_max"] < (1e-10 if impl == "scipy" else 1e-14), (case, impl)
+        if impl == "warm":
+            assert r["cold_solves"] == 1 and r["fallbacks"] == 0 and r["newton_steps_mean"] >= 1
+    fmu = [r for r in rows if r["impl"] == "fmu-doStep+read"]
+    assert len(fmu) == 2 and all(r["us_per_step"] > 0 and r["scipy_over_this_paired"] > 0 for r in fmu)
     for case in sdre.cases():
         floor = by[(case, sdre.FLOOR)]
         assert floor["residual"] is None and floor["us_per_solve"] > 0 and floor["scipy_over_this"] > 0
         assert by[(case, "ours")]["diff_vs_scipy"] < 1e-9
     assert "linearly dependent" in by[("repeated-eigenvalues", "paper-eigen")]["error"]
     goals = sdre.goals(rows)
-    assert len(goals) == 2 * len(sdre.cases())
+    assert len(goals) == 2 * len(sdre.cases()) + 2 * 3 + 1
     assert all(g["met"] for name, g in goals.items() if "residual" in name)  # the issue's accuracy goal
