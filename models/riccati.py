@@ -476,6 +476,10 @@ WARM_MAX_STEPS = 3
 #: The acceptance bound of a warm result's relative residual: the cold path's own (:data:`REFINE_ABOVE`).
 WARM_ACCEPT_BELOW = REFINE_ABOVE
 
+#: Newton steps go on (within :data:`WARM_MAX_STEPS`) until the relative residual is at most this, the
+#: round-off level of the cold path's polished results (about 1e-16 on the paper's problems, 4.5 eps here).
+WARM_POLISH_BELOW = 1e-15
+
 _EPS = float(np.finfo(float).eps)
 
 
@@ -504,7 +508,11 @@ def solve_care_warm(P0, A, S, Q, q_norm=None, tol: float = WARM_ACCEPT_BELOW, ma
     :data:`CHORD_KEEP_BELOW`, or a chord step that was not accepted), and
     drops it otherwise.
 
-    An iterate ``Pk`` with ``k >= 1`` (never the start itself: at least one
+    Steps go on while the residual decreases, until it is at most
+    :data:`WARM_POLISH_BELOW` (the round-off level of the cold path's
+    polished results) or ``max_steps`` are taken; the result is the first
+    iterate at the round-off level, else the last one within ``tol``. An
+    iterate ``Pk`` with ``k >= 1`` (never the start itself: at least one
     step is taken) is accepted when both hold:
 
     1. its relative residual (the definition of :func:`riccati_residual`,
@@ -567,6 +575,8 @@ def solve_care_warm(P0, A, S, Q, q_norm=None, tol: float = WARM_ACCEPT_BELOW, ma
     if lyap is None:
         K_inv = None
     chord = False
+    best = None
+    polish = min(tol, WARM_POLISH_BELOW)
     # (ndarray.dot, not @: for 6 x 6 matrices the operator's dispatch costs as much as the product)
     for k in range(max_steps + 1):
         SP = S.dot(P)
@@ -578,15 +588,15 @@ def solve_care_warm(P0, A, S, Q, q_norm=None, tol: float = WARM_ACCEPT_BELOW, ma
         if k:
             den = math.sqrt(np.vdot(H, H)) + math.sqrt(np.vdot(PSP, PSP)) + q_norm
             r = math.sqrt(np.vdot(Res, Res)) / den if den > 0 else math.inf
-            if not r < r_prev:  # growing, or not finite: no convergence from this start
-                return None
+            if not r < r_prev:  # no progress, or not finite: the best iterate within the bound, if any
+                break
+            if r <= polish:
+                return (P, r, k, K_inv, chord) if _stabilising(P, PSP, Res, Q, A, SP, r, den, n, q_min) else None
             if r <= tol:
-                if _stabilising(P, PSP, Res, Q, A, SP, r, den, n, q_min):
-                    return P, r, k, K_inv, chord
-                return None
+                best = (P, PSP, Res, SP, r, den, k)
             r_prev = r
         if k == max_steps:
-            return None
+            break
         if lyap is None:
             try:
                 X = lyapunov_symmetric(A - SP, Res)
@@ -616,7 +626,10 @@ def solve_care_warm(P0, A, S, Q, q_norm=None, tol: float = WARM_ACCEPT_BELOW, ma
                     return None
             X = x[full]
         P = P - X
-    return None
+    if best is None:
+        return None
+    P, PSP, Res, SP, r, den, k = best
+    return (P, r, k, K_inv, chord) if _stabilising(P, PSP, Res, Q, A, SP, r, den, n, q_min) else None
 
 
 #: A chord first step (:func:`solve_care_warm`) is taken only when the start's residual is at most this times
@@ -625,7 +638,7 @@ CHORD_BELOW = 1e-11
 
 #: An exact first step keeps its operator's inverse (for the next calls' chord steps) only when the start's
 #: residual is at most this times ``|P S P| + |Q|``; otherwise it drops any it had.
-CHORD_KEEP_BELOW = 1e-8
+CHORD_KEEP_BELOW = 1e-10
 
 
 def _stabilising(P, PSP, Res, Q, A, SP, r, den, n, q_min) -> bool:
@@ -715,7 +728,7 @@ class WarmRiccati:
     """
 
     #: Solutions kept for the prediction.
-    HISTORY = 3
+    HISTORY = 4
 
     def __init__(self, Q, R, tol: float = WARM_ACCEPT_BELOW, max_steps: int = WARM_MAX_STEPS):
         Q = np.asarray(Q, float)
@@ -762,10 +775,8 @@ class WarmRiccati:
                 S = _gain_matrix(B, self.R)
             P1 = h[-1]
             got = None
-            if len(h) == 3:
-                P0 = P1 - h[1]
-                P0 *= 3.0
-                P0 += h[0]
+            if len(h) == self.HISTORY:
+                P0 = self._predict(h)
                 got = solve_care_warm(P0, A, S, self.Q, self.q_norm, self.tol, self.max_steps, self.q_min,
                                       self.K_inv)
             if got is None:
@@ -786,6 +797,16 @@ class WarmRiccati:
         self._push(P)
         self.last = ("cold", None, None)
         return P
+
+    @staticmethod
+    def _predict(h):
+        """The cubic through the last four solutions, at the next step: ``4 P1 - 6 P2 + 4 P3 - P4``."""
+        P0 = h[3] + h[1]
+        P0 *= 4.0
+        P6 = h[2] * 6.0
+        P6 += h[0]
+        P0 -= P6
+        return P0
 
     def _push(self, P):
         h, lists = self.history, self._lists

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from fmus.SDREController import SDREController
+from models.riccati import WarmRiccati
 from orchestrator.engine import FMUInstance
 
 H = 0.04
@@ -96,7 +97,7 @@ def test_the_state_holds_the_memory_and_the_memory_changes_the_bits():
     for key in ("pos", "att"):
         K, n10, nfb, warm = state["component"][key]
         history, n_warm, n_cold, n_fallback, n_chord, K_inv = warm
-        assert len(history) == 3 and n_cold == 1 and n_warm == 19 and n_fallback == 0
+        assert len(history) == WarmRiccati.HISTORY and n_cold == 1 and n_warm == 19 and n_fallback == 0
         assert np.shape(history[-1]) == (6, 6) and np.shape(K) == (3, 6)
     first = slave_run(s, vr, 20, 10)
     # the same state without the warm memory: the FMU still restores, its next solve is cold, and the
