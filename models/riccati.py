@@ -34,6 +34,34 @@ Methods
     Schur basis. More Newton steps (:func:`newton_refine`) follow whenever
     the relative residual exceeds :data:`REFINE_ABOVE`. Same P as every
     other method, at a residual no worse than scipy's on the paper's problems.
+
+Warm start along a trajectory (issue 18)
+----------------------------------------
+The SDRE controller (eqs. 32-42) solves eq. (42) at every step, and successive
+problems differ little. :class:`WarmRiccati` keeps the last solutions and
+takes Newton-Kleinman steps (:func:`solve_care_warm`: one symmetric Lyapunov
+solve each, ``Ak^T X + X Ak = Res(Pk)``, ``Ak = A - S Pk``) from the cubic
+extrapolation of the last four; on a slowly moving state the first step is a
+chord step (the Lyapunov operator inverse of an earlier exact step: one
+matrix-vector product). A warm result is accepted only when
+
+* its relative residual (:func:`riccati_residual`'s definition, computed with
+  the cold path's ``S = B R^-1 B^T``) is at most :data:`WARM_ACCEPT_BELOW`,
+  the bound :func:`solve_care` refines its own result to
+  (:data:`REFINE_ABOVE`, 1e-14); the steps go on to the round-off level
+  (:data:`WARM_POLISH_BELOW`, 1e-15) when they can;
+* it is the stabilising solution, by Lyapunov's theorem: ``Ac^T P + P Ac =
+  -(Q + P S P - Res)`` exactly, with ``Ac = A - S P``, so ``P > 0`` (a
+  Cholesky factorisation with a round-off margin) and ``Q + P S P - Res > 0``
+  (``lambda_min(Q) > |Res|`` plus a margin, else a factorisation, else the
+  eigenvalues of ``Ac``) prove ``Ac`` stable;
+
+otherwise the cold solve (``"auto"``) is taken and counted as a fallback.
+Every solution returned is thus either a cold one or one that passed this
+test for its own step's matrices (at least one Newton step is always taken:
+never the previous solution as it is). The memory (the last solutions, the
+operator inverse, the counters) is part of the controller's FMU state
+(:meth:`WarmRiccati.get_state`).
 """
 
 from __future__ import annotations

@@ -1,9 +1,17 @@
 """SDRE controllers for relative position and relative attitude (paper eqs. 30-62).
 
 At each call the controller builds the SDC pair A(x), B(x) (:mod:`models.sdc`),
-solves the algebraic Riccati equation (eq. 42) from the Hamiltonian's
-stable invariant subspace (eqs. 60-61, :mod:`models.riccati`) and returns
+solves the algebraic Riccati equation (eq. 42) and returns
 ``u = -R^-1 B^T P x``, then applies the control constraint (eq. 62).
+
+With the default ``method="auto"`` the equation is solved warm
+(:class:`models.riccati.WarmRiccati`): Newton-Kleinman steps from the previous
+steps' solutions, accepted at the cold solver's residual bound and with a
+certificate that the solution is the stabilising one, else the cold solve
+from the Hamiltonian's stable invariant subspace (eqs. 60-61,
+:func:`models.riccati.solve_care`), counted in ``n_warm_fallback``. The
+explicit methods (``"eigen"``, ``"schur"``) solve cold at every step. The
+warm-start memory is part of :meth:`_SDREBase.get_state` (the FMU state).
 
 Control constraint (eq. 62)
 ---------------------------
@@ -109,6 +117,31 @@ def check_inertia(name, I):
 
 
 class _SDREBase:
+    """What the position and attitude controllers share: the weights, the Riccati solve, the gain, eq. (62).
+
+    Parameters
+    ----------
+    Q, R : ndarray
+        Weights of eq. (30) (validated by :func:`check_weights`).
+    u_max : float
+        Per-axis limit of eq. (62); 0 = unlimited.
+    method : {"auto", "eigen", "schur"}
+        Riccati solver; ``"auto"`` is warm-started when ``warm``.
+    n : int
+        State dimension.
+    warm : bool
+        Warm-start the ``"auto"`` solves (:class:`models.riccati.WarmRiccati`).
+
+    Attributes
+    ----------
+    riccati : WarmRiccati or None
+        The warm-started solver and its counters (``n_warm``, ``n_cold``, ``n_fallback``, ``n_chord``).
+    n_fallback : int
+        Steps without a stabilising solution (the last valid gain held).
+    n_over_10x : int
+        Steps whose raw command exceeded 10 u_max (eq. 62).
+    """
+
     def __init__(self, Q, R, u_max, method, n, warm=True):
         self.Q, self.R = check_weights(Q, R, n, 3)
         if not (math.isfinite(u_max) and u_max >= 0):
