@@ -385,7 +385,7 @@ class SDREControllerComponent(_ControllerBase):
             r_T = float(v["r_T"])
             if r_T > 0:
                 x = np.concatenate((v["r"], v["v"]))
-                r = self.pos.command(x, r_T, float(v["omega_T"]), float(v["omegadot_T"]), self.mu)
+                r = self.pos.command(x, r_T, float(v["omega_T"]), float(v["omegadot_T"]), self.mu, key=t)
                 v["F"] = r.u
                 ok = r.riccati_ok
             else:  # no navigation data yet (e.g. a master reading outputs before connecting): no command
@@ -393,7 +393,7 @@ class SDREControllerComponent(_ControllerBase):
                 ok = False
         if self.att is not None:
             if np.linalg.norm(v["q"]) > 0:
-                r = self.att.command(v["q"], v["w"], v["h_w"])
+                r = self.att.command(v["q"], v["w"], v["h_w"], key=t)
                 v["tau"] = r.u
                 ok = ok and r.riccati_ok
             else:  # a zero quaternion is no attitude: no command

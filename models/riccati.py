@@ -770,6 +770,8 @@ class WarmRiccati:
         self._lists: list = []  # the history as lists, made when the state is first asked for
         self.K_inv = None  # the last exact Newton step's Lyapunov operator inverse (chord steps)
         self._K_inv_list = None
+        self._key = None  # the communication point of the last solve, and the memory from before it
+        self._snap = None
         self.n_warm = self.n_cold = self.n_fallback = self.n_chord = 0
         self.last = ("cold", None, None)
 
@@ -782,7 +784,7 @@ class WarmRiccati:
         """``S = B R^-1 B^T`` for this R, as the cold path forms it (:func:`gain_matrix`)."""
         return _gain_matrix(B, self.R)
 
-    def solve(self, A, B, S=None) -> np.ndarray:
+    def solve(self, A, B, S=None, key=None) -> np.ndarray:
         """The stabilising P for ``(A, B)``: warm when accepted, else cold.
 
         Parameters
@@ -791,12 +793,24 @@ class WarmRiccati:
         B : ndarray, (n, m)
         S : ndarray, (n, n), optional
             :meth:`gain` of B, when the caller has it (a constant B).
+        key : float, optional
+            The communication point of this solve. Solving again with the key of the last solve
+            solves from the memory as it was before that solve, and replaces it: the memory holds one
+            solution per communication point, the last one computed there, however often a master
+            evaluates the outputs at that point (so two masters that differ only in their extra
+            evaluations compute the same bits). Without a key every solve is a new point.
 
         Raises
         ------
         RiccatiError
             From the cold solve: no stabilising solution (the history is kept).
         """
+        if key is not None:
+            if key == self._key and self._snap is not None:
+                self._restore(self._snap)
+            else:
+                self._key = key
+                self._snap = self._memory()
         h = self.history
         if h:
             if S is None:
@@ -843,25 +857,53 @@ class WarmRiccati:
         h.append(P)
         lists.append(None)
 
-    def get_state(self):
-        """The warm start's memory and the counters, as JSON-serialisable data (for the FMU state):
-        ``(history as nested lists, n_warm, n_cold, n_fallback, n_chord, K_inv as nested lists or None)``.
+    def _memory(self):
+        """Everything a solve changes (the arrays are never changed in place: shallow copies suffice)."""
+        return (list(self.history), list(self._lists), self.K_inv, self._K_inv_list,
+                self.n_warm, self.n_cold, self.n_fallback, self.n_chord)
 
-        Each solution is converted once (the history's arrays are never changed in place): asking for
-        the state at every step, as an FMU's ``doStep`` does for its rollback, costs one conversion.
-        """
-        lists = self._lists
+    def _restore(self, m):
+        (h, lists, self.K_inv, self._K_inv_list,
+         self.n_warm, self.n_cold, self.n_fallback, self.n_chord) = m
+        self.history, self._lists = list(h), list(lists)
+
+    @staticmethod
+    def _json(m):
+        """A memory (:meth:`_memory`) as JSON-serialisable data, converting each matrix once."""
+        h, lists = m[0], m[1]
         for i, L in enumerate(lists):
             if L is None:
-                lists[i] = self.history[i].tolist()
-        if self._K_inv_list is None and self.K_inv is not None:
-            self._K_inv_list = self.K_inv.tolist()
-        return (list(lists), self.n_warm, self.n_cold, self.n_fallback, self.n_chord, self._K_inv_list)
+                lists[i] = h[i].tolist()
+        K_inv, K_list = m[2], m[3]
+        if K_list is None and K_inv is not None:
+            K_list = K_inv.tolist()
+        return [list(lists), K_list, *m[4:]], K_list
+
+    @staticmethod
+    def _from_json(d):
+        hist, K_inv, *counts = d
+        h = [np.array(P, dtype=float) for P in hist]
+        K = None if K_inv is None else np.array(K_inv, dtype=float, order="F")
+        return (h, [P.tolist() for P in h], K, None if K is None else K.tolist(), *counts)
+
+    def get_state(self):
+        """The warm start's memory and the counters, as JSON-serialisable data (for the FMU state):
+        ``[memory, key, memory before the solve at key]``, a memory being ``[history as nested lists,
+        K_inv as nested lists or None, n_warm, n_cold, n_fallback, n_chord]``.
+
+        Each matrix is converted once (the arrays are never changed in place): asking for the state at
+        every step, as an FMU's ``doStep`` does for its rollback, costs one conversion.
+        """
+        cur, self._K_inv_list = self._json((self.history, self._lists, self.K_inv, self._K_inv_list,
+                                            self.n_warm, self.n_cold, self.n_fallback, self.n_chord))
+        snap = None
+        if self._snap is not None:
+            snap, K_list = self._json(self._snap)
+            self._snap = self._snap[:3] + (K_list,) + self._snap[4:]
+        return [cur, self._key, snap]
 
     def set_state(self, s):
-        """Restore :meth:`get_state`'s data (lists or arrays)."""
-        hist, self.n_warm, self.n_cold, self.n_fallback, self.n_chord, K_inv = s
-        self.history = [np.array(P, dtype=float) for P in hist]
-        self._lists = [P.tolist() for P in self.history]
-        self.K_inv = None if K_inv is None else np.array(K_inv, dtype=float, order="F")
-        self._K_inv_list = None if K_inv is None else self.K_inv.tolist()
+        """Restore :meth:`get_state`'s data."""
+        cur, self._key, snap = s
+        self._restore(self._from_json(cur))
+        self._snap = None if snap is None else self._from_json(snap)

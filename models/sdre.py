@@ -172,7 +172,7 @@ class _SDREBase:
             return solve_care(A, B, self.Q, self.R, self.method)
         return self.riccati.solve(A, B, self._constants(B)[0] if constant_B else None)
 
-    def _solve(self, A, B, x, constant_B=False) -> ControlResult:
+    def _solve(self, A, B, x, constant_B=False, key=None) -> ControlResult:
         ok = True
         try:
             if constant_B:
@@ -186,7 +186,7 @@ class _SDREBase:
                     S *= 0.5
             # the same solve as _riccati (ndarray.dot: for these small matrices @ costs as much as the product)
             P = (solve_care(A, B, self.Q, self.R, self.method) if self.riccati is None
-                 else self.riccati.solve(A, B, S))
+                 else self.riccati.solve(A, B, S, key))
             K = RiBt.dot(P)
             self.K_last = K
             self._K_list = None
@@ -225,7 +225,7 @@ class _SDREBase:
         if self.riccati is not None:
             warm = s[3] if len(s) > 3 else None
             if warm is None:  # a state without the warm start's memory: the next solve is cold
-                self.riccati.set_state(([], 0, 0, 0, 0, None))
+                self.riccati.set_state([[[], None, 0, 0, 0, 0], None, None])
             else:
                 self.riccati.set_state(warm)
 
@@ -254,11 +254,14 @@ class SDREPositionController(_SDREBase):
         self.mass = float(mass)
         self.B = position_B(self.mass)
 
-    def command(self, x, r_T, omega, omegadot, mu) -> ControlResult:
-        """Force command [N, LVLH] for the relative state ``x = [r, v]`` and navigation data."""
+    def command(self, x, r_T, omega, omegadot, mu, key=None) -> ControlResult:
+        """Force command [N, LVLH] for the relative state ``x = [r, v]`` and navigation data.
+
+        ``key``: the communication point, if any (:meth:`models.riccati.WarmRiccati.solve`).
+        """
         x = np.asarray(x, dtype=float)
         A = position_A(x, r_T, omega, omegadot, mu)
-        return self._solve(A, self.B, x, constant_B=True)
+        return self._solve(A, self.B, x, True, key)
 
 
 class SDREAttitudeController(_SDREBase):
@@ -284,12 +287,15 @@ class SDREAttitudeController(_SDREBase):
         super().__init__(Q, R, tau_max, method, 6)
         self.wheels = bool(wheels)
 
-    def command(self, q, w, h_w=None) -> ControlResult:
-        """Torque command [N.m, chaser frame] for quaternion ``q`` (4) and relative rate ``w`` (3, T frame)."""
+    def command(self, q, w, h_w=None, key=None) -> ControlResult:
+        """Torque command [N.m, chaser frame] for quaternion ``q`` (4) and relative rate ``w`` (3, T frame).
+
+        ``key``: the communication point, if any (:meth:`models.riccati.WarmRiccati.solve`).
+        """
         q = np.asarray(q, dtype=float)
         q = q / np.linalg.norm(q)
         if q[3] < 0:
             q = -q
         x = np.concatenate((q[0:3], np.asarray(w, dtype=float)))
         A, B = attitude_AB(x, self.I_C, self.I_C_inv, h_w if self.wheels else None)
-        return self._solve(A, B, x)
+        return self._solve(A, B, x, False, key)

@@ -111,7 +111,7 @@ def test_a_non_stabilising_warm_start_is_refused_and_counted():
     assert not stable(A, B, R, Pa)
     w = WarmRiccati(Q, R)
     assert solve_care_warm(Pa, A, w.gain(B), w.Q, w.q_norm, q_min=w.q_min) is None
-    w.set_state(([Pa], 0, 0, 0, 0, None))
+    w.set_state([[[Pa], None, 0, 0, 0, 0], None, None])
     P = w.solve(A, B)
     assert (w.n_fallback, w.n_cold, w.n_warm) == (1, 1, 0)
     np.testing.assert_array_equal(P, solve_care(A, B, Q, R))  # the cold solve's result, exactly
@@ -155,7 +155,7 @@ def test_a_garbage_warm_start_falls_back():
     As, B, Q, R = position_sequence(2)
     for bad in (np.full((6, 6), np.nan), np.zeros((6, 6)), -np.eye(6)):
         w = WarmRiccati(Q, R)
-        w.set_state(([bad], 0, 0, 0, 0, None))
+        w.set_state([[[bad], None, 0, 0, 0, 0], None, None])
         P = w.solve(As[0], B)
         assert w.n_fallback == 1 and rel(P, sla.solve_continuous_are(As[0], B, Q, R)) < 1e-9
 
@@ -292,3 +292,23 @@ def test_closed_loop_metrics_with_warm_starts_equal_the_cold_solves_to_1e_9(name
     assert checked >= 3
     dr = np.abs(warm.series["r"] - cold.series["r"]).max()
     assert dr <= 1e-9 * np.abs(cold.series["r"]).max()
+
+
+def test_solving_again_at_the_same_point_replaces_the_solve_there():
+    """A master that evaluates the outputs twice at a point (other inputs first, then the final ones) ends
+    with the same memory, and computes the same bits afterwards, as one that evaluates once."""
+    As, B, Q, R = position_sequence(12, dt=0.04, rate=1e-6)
+    once, twice = WarmRiccati(Q, R), WarmRiccati(Q, R)
+    for k, A in enumerate(As):
+        a = once.solve(A, B, key=0.04 * k)
+        twice.solve(As[0] if k % 3 else As[-1], B, key=0.04 * k)  # an evaluation with other inputs first
+        b = twice.solve(A, B, key=0.04 * k)
+        np.testing.assert_array_equal(a, b)
+    assert (once.n_warm, once.n_cold, once.n_chord) == (twice.n_warm, twice.n_cold, twice.n_chord)
+    assert json.dumps(once.get_state()) == json.dumps(twice.get_state())
+    # without keys, the extra evaluations enter the memory (and the bits may differ): the key is what decides
+    plain = WarmRiccati(Q, R)
+    for k, A in enumerate(As):
+        plain.solve(As[0] if k % 3 else As[-1], B)
+        plain.solve(A, B)
+    assert plain.n_warm + plain.n_cold == 2 * len(As)
