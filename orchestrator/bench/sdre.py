@@ -259,13 +259,13 @@ def record_sequences(quick: bool = False) -> dict:
         d["B"].append(B.copy())
         return solve(self, A, B, x, *args, **kw)
 
-    def rec_pos(self, *args):
+    def rec_pos(self, *args, **kw):
         out.setdefault(key(self), {"A": [], "B": [], "inputs": [], "ctrl": self})["inputs"].append(args)
-        return pos_cmd(self, *args)
+        return pos_cmd(self, *args, **kw)
 
-    def rec_att(self, *args):
+    def rec_att(self, *args, **kw):
         out.setdefault(key(self), {"A": [], "B": [], "inputs": [], "ctrl": self})["inputs"].append(args)
-        return att_cmd(self, *args)
+        return att_cmd(self, *args, **kw)
 
     try:
         sdre._SDREBase._solve = rec_solve
