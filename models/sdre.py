@@ -1,9 +1,17 @@
 """SDRE controllers for relative position and relative attitude (paper eqs. 30-62).
 
 At each call the controller builds the SDC pair A(x), B(x) (:mod:`models.sdc`),
-solves the algebraic Riccati equation (eq. 42) from the Hamiltonian's
-stable invariant subspace (eqs. 60-61, :mod:`models.riccati`) and returns
+solves the algebraic Riccati equation (eq. 42) and returns
 ``u = -R^-1 B^T P x``, then applies the control constraint (eq. 62).
+
+With the default ``method="auto"`` the equation is solved warm
+(:class:`models.riccati.WarmRiccati`): Newton-Kleinman steps from the previous
+steps' solutions, accepted at the cold solver's residual bound and with a
+certificate that the solution is the stabilising one, else the cold solve
+from the Hamiltonian's stable invariant subspace (eqs. 60-61,
+:func:`models.riccati.solve_care`), counted in ``n_warm_fallback``. The
+explicit methods (``"eigen"``, ``"schur"``) solve cold at every step. The
+warm-start memory is part of :meth:`_SDREBase.get_state` (the FMU state).
 
 Control constraint (eq. 62)
 ---------------------------
@@ -29,7 +37,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import ParameterError, RiccatiError
-from .riccati import solve_care
+from .riccati import WarmRiccati, solve_care
 from .sdc import attitude_AB, position_A, position_B
 
 
@@ -65,7 +73,12 @@ def saturate(u_raw, u_max: float) -> tuple[np.ndarray, bool, bool]:
     if u_max <= 0:
         return u_raw.copy(), False, False
     a = np.abs(u_raw)
-    return np.clip(u_raw, -u_max, u_max), bool(np.any(a > u_max)), bool(np.any(a > 10.0 * u_max))
+    top = float(a.max())
+    if top <= u_max:  # within the limit (the common case): one comparison
+        return u_raw.copy(), False, False
+    if top > u_max:
+        return np.clip(u_raw, -u_max, u_max), True, top > 10.0 * u_max
+    return np.clip(u_raw, -u_max, u_max), bool(np.any(a > u_max)), bool(np.any(a > 10.0 * u_max))  # a NaN
 
 
 def check_weights(Q, R, n, m, qname="Q", rname="R"):
@@ -104,7 +117,32 @@ def check_inertia(name, I):
 
 
 class _SDREBase:
-    def __init__(self, Q, R, u_max, method, n):
+    """What the position and attitude controllers share: the weights, the Riccati solve, the gain, eq. (62).
+
+    Parameters
+    ----------
+    Q, R : ndarray
+        Weights of eq. (30) (validated by :func:`check_weights`).
+    u_max : float
+        Per-axis limit of eq. (62); 0 = unlimited.
+    method : {"auto", "eigen", "schur"}
+        Riccati solver; ``"auto"`` is warm-started when ``warm``.
+    n : int
+        State dimension.
+    warm : bool
+        Warm-start the ``"auto"`` solves (:class:`models.riccati.WarmRiccati`).
+
+    Attributes
+    ----------
+    riccati : WarmRiccati or None
+        The warm-started solver and its counters (``n_warm``, ``n_cold``, ``n_fallback``, ``n_chord``).
+    n_fallback : int
+        Steps without a stabilising solution (the last valid gain held).
+    n_over_10x : int
+        Steps whose raw command exceeded 10 u_max (eq. 62).
+    """
+
+    def __init__(self, Q, R, u_max, method, n, warm=True):
         self.Q, self.R = check_weights(Q, R, n, 3)
         if not (math.isfinite(u_max) and u_max >= 0):
             raise ParameterError("u_max", u_max, "must be finite and >= 0 (0 = unlimited)")
@@ -114,32 +152,82 @@ class _SDREBase:
         self.K_last: np.ndarray | None = None
         self.n_over_10x = 0
         self.n_fallback = 0
+        #: The warm-started solver (``method="auto"`` with ``warm``), else None: every solve cold.
+        self.riccati = WarmRiccati(self.Q, self.R) if (warm and method == "auto") else None
+        self._of = self._S = self._RiBt = None
+        self._K_list = None
 
-    def _solve(self, A, B, x) -> ControlResult:
+    def _constants(self, B):
+        """``(B R^-1 B^T, R^-1 B^T)`` of a constant B (:meth:`models.riccati.WarmRiccati.gain`, and the gain's
+        left factor), made again whenever B is another object (B is never changed in place)."""
+        if B is not self._of:
+            self._S = None if self.riccati is None else self.riccati.gain(B)
+            self._RiBt = self.R_inv @ B.T
+            self._of = B
+        return self._S, self._RiBt
+
+    def _riccati(self, A, B, constant_B=False):
+        """The stabilising P of eq. (42) at this state: warm-started (:class:`models.riccati.WarmRiccati`) or cold."""
+        if self.riccati is None:
+            return solve_care(A, B, self.Q, self.R, self.method)
+        return self.riccati.solve(A, B, self._constants(B)[0] if constant_B else None)
+
+    def _solve(self, A, B, x, constant_B=False, key=None) -> ControlResult:
         ok = True
         try:
-            P = solve_care(A, B, self.Q, self.R, self.method)
-            K = self.R_inv @ B.T @ P
+            if constant_B:
+                S, RiBt = self._constants(B)
+            else:
+                RiBt = self.R_inv.dot(B.T)
+                S = None
+                if self.riccati is not None:  # B R^-1 B^T from the gain's factor, symmetric
+                    S = B.dot(RiBt)
+                    S += S.T
+                    S *= 0.5
+            # the same solve as _riccati (ndarray.dot: for these small matrices @ costs as much as the product)
+            P = (solve_care(A, B, self.Q, self.R, self.method) if self.riccati is None
+                 else self.riccati.solve(A, B, S, key))
+            K = RiBt.dot(P)
             self.K_last = K
+            self._K_list = None
         except RiccatiError:
             if self.K_last is None:
                 raise
             ok = False
             self.n_fallback += 1
             K = self.K_last
-        u_raw = -(K @ x)
+        u_raw = -K.dot(x)
         u, sat, over = saturate(u_raw, self.u_max)
         if over:
             self.n_over_10x += 1
         return ControlResult(u, u_raw, ok, sat, over)
 
+    @property
+    def n_warm_fallback(self) -> int:
+        """Warm starts not accepted, each followed by a cold solve (:attr:`models.riccati.WarmRiccati.n_fallback`)."""
+        return 0 if self.riccati is None else self.riccati.n_fallback
+
     def get_state(self):
-        """Everything that determines future outputs (for FMU state)."""
-        return (None if self.K_last is None else self.K_last.copy(), self.n_over_10x, self.n_fallback)
+        """Everything that determines future outputs, as JSON-serialisable data (for the FMU state):
+        ``(K_last as nested lists or None, n_over_10x, n_fallback, warm)``, ``warm`` the warm start's memory
+        (:meth:`models.riccati.WarmRiccati.get_state`) or None. (``K_last`` is never changed in place: its
+        list is made once.)"""
+        K = self._K_list
+        if K is None and self.K_last is not None:
+            K = self._K_list = self.K_last.tolist()
+        return (K, self.n_over_10x, self.n_fallback, None if self.riccati is None else self.riccati.get_state())
 
     def set_state(self, s):
-        K, self.n_over_10x, self.n_fallback = s
+        """Restore :meth:`get_state`'s data (a state without the warm start's memory makes the next solve cold)."""
+        K, self.n_over_10x, self.n_fallback = s[:3]
         self.K_last = None if K is None else np.array(K, dtype=float)
+        self._K_list = None
+        if self.riccati is not None:
+            warm = s[3] if len(s) > 3 else None
+            if warm is None:  # a state without the warm start's memory: the next solve is cold
+                self.riccati.set_state([[[], None, 0, 0, 0, 0], None, None])
+            else:
+                self.riccati.set_state(warm)
 
 
 class SDREPositionController(_SDREBase):
@@ -166,11 +254,14 @@ class SDREPositionController(_SDREBase):
         self.mass = float(mass)
         self.B = position_B(self.mass)
 
-    def command(self, x, r_T, omega, omegadot, mu) -> ControlResult:
-        """Force command [N, LVLH] for the relative state ``x = [r, v]`` and navigation data."""
+    def command(self, x, r_T, omega, omegadot, mu, key=None) -> ControlResult:
+        """Force command [N, LVLH] for the relative state ``x = [r, v]`` and navigation data.
+
+        ``key``: the communication point, if any (:meth:`models.riccati.WarmRiccati.solve`).
+        """
         x = np.asarray(x, dtype=float)
         A = position_A(x, r_T, omega, omegadot, mu)
-        return self._solve(A, self.B, x)
+        return self._solve(A, self.B, x, True, key)
 
 
 class SDREAttitudeController(_SDREBase):
@@ -196,12 +287,15 @@ class SDREAttitudeController(_SDREBase):
         super().__init__(Q, R, tau_max, method, 6)
         self.wheels = bool(wheels)
 
-    def command(self, q, w, h_w=None) -> ControlResult:
-        """Torque command [N.m, chaser frame] for quaternion ``q`` (4) and relative rate ``w`` (3, T frame)."""
+    def command(self, q, w, h_w=None, key=None) -> ControlResult:
+        """Torque command [N.m, chaser frame] for quaternion ``q`` (4) and relative rate ``w`` (3, T frame).
+
+        ``key``: the communication point, if any (:meth:`models.riccati.WarmRiccati.solve`).
+        """
         q = np.asarray(q, dtype=float)
         q = q / np.linalg.norm(q)
         if q[3] < 0:
             q = -q
         x = np.concatenate((q[0:3], np.asarray(w, dtype=float)))
         A, B = attitude_AB(x, self.I_C, self.I_C_inv, h_w if self.wheels else None)
-        return self._solve(A, B, x)
+        return self._solve(A, B, x, False, key)
