@@ -63,6 +63,7 @@ TITLES = {
     "master-overhead": "2. Master overhead per macro step (two trivial C FMUs)",
     "end-to-end": "3. End to end: co-simulation against the monolithic run",
     "growth": "4. Growth with simulated duration and with the number of FMUs",
+    "profile": "5. Profile: where a shipped run spends each macro step",
 }
 
 

@@ -10,6 +10,9 @@ Items, in order (each module's docstring says what it measures and how):
     :func:`orchestrator.bench.endtoend.bench_endtoend`.
 ``growth``
     :func:`orchestrator.bench.growth.bench_growth`.
+``profile``
+    :func:`orchestrator.bench.profile.bench_profile`: the per-step breakdown of ``docking-6dof`` and
+    ``paper-position`` as ``rendezvous run --no-plots`` runs them.
 
 Every ratio in the report compares figures measured in this run, on this
 machine; none is a pass/fail test. The goals are evaluated from the rows and
@@ -30,7 +33,7 @@ import traceback
 
 from . import report
 
-ITEMS = ("sdre", "master-overhead", "end-to-end", "growth")
+ITEMS = ("sdre", "master-overhead", "end-to-end", "growth", "profile")
 
 
 def _cpu() -> str:
@@ -86,16 +89,23 @@ def _growth(quick, fmu_dir, log):
     return bench_growth(quick, fmu_dir, log=log)
 
 
-RUNNERS = {"sdre": _sdre, "master-overhead": _master_overhead, "end-to-end": _endtoend, "growth": _growth}
+def _profile(quick, fmu_dir, log):
+    from .profile import bench_profile
+
+    return bench_profile(quick, fmu_dir, log=log)
+
+
+RUNNERS = {"sdre": _sdre, "master-overhead": _master_overhead, "end-to-end": _endtoend, "growth": _growth,
+           "profile": _profile}
 
 
 def goals(items: dict) -> dict:
     """``{item: {goal: {"value", "goal", "met"}}}`` from the measured rows."""
-    from . import endtoend, growth, master_overhead, sdre
+    from . import endtoend, growth, master_overhead, profile, sdre
 
     out = {}
     for item, mod in (("sdre", sdre), ("master-overhead", master_overhead), ("end-to-end", endtoend),
-                      ("growth", growth)):
+                      ("growth", growth), ("profile", profile)):
         if items.get(item):
             out[item] = mod.goals(items[item])
     return out
