@@ -23,6 +23,8 @@ which :func:`relative_to_eci` implements (as v_T + C^T (rhodot + w x rho)).
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from .quaternion import cross
@@ -46,6 +48,26 @@ def lvlh_rate(r_T: np.ndarray, v_T: np.ndarray) -> np.ndarray:
     return np.array([0.0, 0.0, h / float(r_T @ r_T)])
 
 
+def relative_to_eci_list(r_T, v_T, rho, rhodot) -> tuple[list, list]:
+    """:func:`relative_to_eci` on and to sequences of 3 floats (scalar arithmetic, no array)."""
+    x, y, z = r_T
+    vx, vy, vz = v_T
+    nr = math.sqrt(x * x + y * y + z * z)
+    o1, o2, o3 = x / nr, y / nr, z / nr  # O_r
+    h1, h2, h3 = y * vz - z * vy, z * vx - x * vz, x * vy - y * vx  # h_T = r_T x v_T
+    nh = math.sqrt(h1 * h1 + h2 * h2 + h3 * h3)
+    n1, n2, n3 = h1 / nh, h2 / nh, h3 / nh  # O_h
+    t1, t2, t3 = n2 * o3 - n3 * o2, n3 * o1 - n1 * o3, n1 * o2 - n2 * o1  # O_theta = O_h x O_r
+    w = nh / (x * x + y * y + z * z)  # the LVLH rate about O_h
+    a, b, c = rho
+    da, db, dc = rhodot
+    # rhodot + w x rho, with w = [0, 0, w]
+    ua, ub, uc = da + (0.0 * c - w * b), db + (w * a - 0.0 * c), dc + (0.0 * b - 0.0 * a)
+    return ([x + (o1 * a + t1 * b + n1 * c), y + (o2 * a + t2 * b + n2 * c), z + (o3 * a + t3 * b + n3 * c)],
+            [vx + (o1 * ua + t1 * ub + n1 * uc), vy + (o2 * ua + t2 * ub + n2 * uc),
+             vz + (o3 * ua + t3 * ub + n3 * uc)])
+
+
 def relative_to_eci(r_T, v_T, rho, rhodot):
     """Chaser ECI position and velocity from the relative LVLH state (eqs. 65-67).
 
@@ -60,15 +82,11 @@ def relative_to_eci(r_T, v_T, rho, rhodot):
     Returns
     -------
     r_C, v_C : ndarray, shape (3,)
-        Chaser ECI position [m] and velocity [m/s].
+        Chaser ECI position [m] and velocity [m/s]: ``r_T + C^T rho`` and
+        ``v_T + C^T (rhodot + w x rho)`` (:func:`relative_to_eci_list`).
     """
-    C = lvlh_basis(r_T, v_T)
-    w = lvlh_rate(r_T, v_T)
-    rho = np.asarray(rho, dtype=float)
-    rhodot = np.asarray(rhodot, dtype=float)
-    r_C = np.asarray(r_T, dtype=float) + C.T @ rho
-    v_C = np.asarray(v_T, dtype=float) + C.T @ (rhodot + cross(w, rho))
-    return r_C, v_C
+    r, v = relative_to_eci_list(*(np.asarray(a, dtype=float).tolist() for a in (r_T, v_T, rho, rhodot)))
+    return np.array(r), np.array(v)
 
 
 def eci_to_relative(r_T, v_T, r_C, v_C):

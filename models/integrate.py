@@ -49,6 +49,41 @@ def rk4(f, t: float, y: np.ndarray, h: float) -> np.ndarray:
     return y + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
 
 
+def _sum(a) -> float:
+    """``numpy.add.reduce`` of a 1-D float64 sequence of up to 128 values, in numpy's order (its pairwise
+    summation: one accumulator below 8 values, eight above), so that the error norm is the one numpy gave."""
+    n = len(a)
+    if n < 8:
+        r = 0.0
+        for v in a:
+            r += v
+        return r
+    if n > 128:
+        return float(np.add.reduce(np.asarray(a, dtype=float)))
+    r0, r1, r2, r3, r4, r5, r6, r7 = a[0:8]
+    i = 8
+    end = n - n % 8
+    while i < end:
+        r0 += a[i]
+        r1 += a[i + 1]
+        r2 += a[i + 2]
+        r3 += a[i + 3]
+        r4 += a[i + 4]
+        r5 += a[i + 5]
+        r6 += a[i + 6]
+        r7 += a[i + 7]
+        i += 8
+    res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+    for v in a[i:]:
+        res += v
+    return res
+
+
+def _finite(a) -> bool:
+    """Whether every value of the float sequence ``a`` is finite (a finite sum first: one call)."""
+    return math.isfinite(sum(a)) or all(map(math.isfinite, a))
+
+
 class DormandPrince:
     """Adaptive RK5(4) integrator with per-component tolerances.
 
@@ -66,23 +101,40 @@ class DormandPrince:
     max_steps : int
         Budget of internal steps (accepted and rejected) per :meth:`integrate`
         call; more raise :class:`~models.errors.IntegrationLimitError`.
+    lists : bool
+        How :meth:`integrate` passes the state to ``f`` and ``check``: ``False``
+        (default) as a numpy array (``f`` returns an array), ``True`` as a list
+        of floats (``f`` returns a sequence of floats). Both compute the same
+        numbers: the stages are formed in scalar float arithmetic, element by
+        element in the same order either way; lists save the conversions when
+        ``f`` is scalar code (the plant's right-hand sides).
+
+    Notes
+    -----
+    The stages are formed one component at a time in Python floats (on 6 to
+    16 components, numpy's per-call overhead costs more than the arithmetic),
+    with no array allocated per stage; the arithmetic is that of the former
+    array form, in the same order (IEEE double operations on each element),
+    including the error norm's summation (:func:`_sum`, numpy's pairwise
+    order), so the substeps and the results are the same bit for bit.
     """
 
     def __init__(self, rtol=1e-10, atol=1e-12, max_step=math.inf, first_step=1e-2,
-                 max_steps=1_000_000):
+                 max_steps=1_000_000, lists=False):
         self.rtol = float(rtol)
         self.atol = np.asarray(atol, dtype=float)
         self.max_step = float(max_step)
         self.h = float(first_step)  # last accepted step size: part of the state
         self.max_steps = int(max_steps)
+        self.lists = bool(lists)
         self.n_eval = 0
 
-    def integrate(self, f, t0: float, y0: np.ndarray, t1: float, check=None) -> np.ndarray:
+    def integrate(self, f, t0: float, y0, t1: float, check=None) -> np.ndarray:
         """Integrate ``y' = f(t, y)`` from ``t0`` to exactly ``t1``; return ``y(t1)``.
 
         Parameters
         ----------
-        f : callable(t, y) -> ndarray
+        f : callable(t, y) -> ndarray (or sequence of floats with ``lists``)
         t0, t1 : float
         y0 : array_like
         check : callable(t, y), optional
@@ -90,6 +142,11 @@ class DormandPrince:
             (it must not modify ``y``); it raises, e.g.
             :class:`~models.errors.IntegrationLimitError`, when the state is
             beyond a divergence bound, which ends the call.
+
+        Returns
+        -------
+        ndarray
+            ``y(t1)``, of the shape of ``y0``.
 
         Raises
         ------
@@ -99,39 +156,59 @@ class DormandPrince:
             If the call needs more than ``max_steps`` substeps; its ``time``
             and ``state`` are those of the last accepted substep.
         """
-        y = np.array(y0, dtype=float)
+        y0 = np.array(y0, dtype=float)
+        shape = y0.shape
         span = t1 - t0
         if span <= 0.0:
-            return y
+            return y0
+        if not self.lists:
+            g, chk = f, check
+
+            def f(t, y):
+                return np.asarray(g(t, np.array(y).reshape(shape)), dtype=float).ravel().tolist()
+
+            if chk is not None:
+                def check(t, y):
+                    chk(t, np.array(y).reshape(shape))
+        y = y0.ravel().tolist()
+        n = len(y)
+        atol = self.atol
+        atols = [float(atol)] * n if atol.ndim == 0 else np.broadcast_to(atol, shape).ravel().tolist()
+        rtol = self.rtol
         t = t0
         h = min(self.h, self.max_step, span)
         k1 = f(t, y)
         self.n_eval += 1
-        if not np.all(np.isfinite(k1)):
+        if not _finite(k1):
             raise NonFiniteError(f"non-finite derivative at t = {t!r}")
         steps = 0
-        A, C, B, E = _A, _C, _B, _E
-        rtol, atol = self.rtol, self.atol
+        c2, c3, c4, c5 = _C[1:5]
+        (a21,), (a31, a32), (a41, a42, a43), (a51, a52, a53, a54), (a61, a62, a63, a64, a65) = _A[1:6]
+        b1, _, b3, b4, b5, b6, _ = _B
+        e1, _, e3, e4, e5, e6, e7 = _E
+        rng = range(n)
         while True:
             remaining = t1 - t
             last = h >= remaining * (1.0 - 1e-12)
             if last:
                 h = remaining
-            k = [k1]
-            for s in range(1, 6):
-                a = A[s]
-                dy = a[0] * k[0]
-                for j in range(1, s):
-                    if a[j] != 0.0:
-                        dy = dy + a[j] * k[j]
-                k.append(f(t + C[s] * h, y + h * dy))
-            b = B
-            y_new = y + h * (b[0] * k[0] + b[2] * k[2] + b[3] * k[3] + b[4] * k[4] + b[5] * k[5])
+            # the stages: y + h * (a_s1 k1 + a_s2 k2 + ...), summed left to right as the array form did
+            k2 = f(t + c2 * h, [y[i] + h * (a21 * k1[i]) for i in rng])
+            k3 = f(t + c3 * h, [y[i] + h * (a31 * k1[i] + a32 * k2[i]) for i in rng])
+            k4 = f(t + c4 * h, [y[i] + h * (a41 * k1[i] + a42 * k2[i] + a43 * k3[i]) for i in rng])
+            k5 = f(t + c5 * h, [y[i] + h * (a51 * k1[i] + a52 * k2[i] + a53 * k3[i] + a54 * k4[i]) for i in rng])
+            k6 = f(t + h, [y[i] + h * (a61 * k1[i] + a62 * k2[i] + a63 * k3[i] + a64 * k4[i] + a65 * k5[i])
+                           for i in rng])
+            y_new = [y[i] + h * (b1 * k1[i] + b3 * k3[i] + b4 * k4[i] + b5 * k5[i] + b6 * k6[i]) for i in rng]
             k7 = f(t + h, y_new)
             self.n_eval += 6
-            err = h * (E[0] * k[0] + E[2] * k[2] + E[3] * k[3] + E[4] * k[4] + E[5] * k[5] + E[6] * k7)
-            sc = atol + rtol * np.maximum(np.abs(y), np.abs(y_new))
-            en = math.sqrt(float(np.mean((err / sc) ** 2)))
+            q = []
+            for i in rng:
+                e = h * (e1 * k1[i] + e3 * k3[i] + e4 * k4[i] + e5 * k5[i] + e6 * k6[i] + e7 * k7[i])
+                a, b = abs(y[i]), abs(y_new[i])
+                e = e / (atols[i] + rtol * (a if a >= b or b != b else b))
+                q.append(e * e)
+            en = math.sqrt(_sum(q) / n)
             if not math.isfinite(en):
                 if h < 1e-12 * max(1.0, abs(t)):
                     raise NonFiniteError(f"non-finite state while integrating at t = {t!r}")
@@ -151,11 +228,11 @@ class DormandPrince:
                     # the last step was shortened to land on t1: keep the larger estimate
                     self.h = min(h_next, self.max_step)
                 if last:
-                    if not np.all(np.isfinite(y)):
+                    if not _finite(y):
                         raise NonFiniteError(f"non-finite state at t = {t!r}")
                     if check is not None:
                         check(t, y)
-                    return y
+                    return np.array(y).reshape(shape)
                 h = self.h
             else:
                 h *= max(0.2, 0.9 * en ** -0.2)
@@ -164,4 +241,4 @@ class DormandPrince:
                 raise IntegrationLimitError(
                     f"more than {self.max_steps} substeps in one call from t = {t0!r} to {t1!r} s (stopped "
                     f"at t = {t!r} s, substep {h:.3g} s): the dynamics are too fast for this step, or diverging",
-                    time=t, state=y.copy())
+                    time=t, state=np.array(y).reshape(shape))

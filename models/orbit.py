@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -228,18 +229,18 @@ class KeplerOrbit:
                                  f"gives eccentricity {e:.6g} > {E_MAX}")
         return cls(a=0.5 * (ra + rp), e=e, theta0=theta0, mu=mu, **orientation)
 
-    # -- derived constants -------------------------------------------------
-    @property
+    # -- derived constants (computed once: the orbit is frozen) ---------------
+    @cached_property
     def p(self) -> float:
         """Semi-latus rectum a (1 - e^2) [m]."""
         return self.a * (1.0 - self.e * self.e)
 
-    @property
+    @cached_property
     def n(self) -> float:
         """Mean motion sqrt(mu / a^3) [rad/s] (eq. 10)."""
         return math.sqrt(self.mu / self.a ** 3)
 
-    @property
+    @cached_property
     def h(self) -> float:
         """Specific angular momentum sqrt(mu p) [m^2/s]."""
         return math.sqrt(self.mu * self.p)
@@ -249,24 +250,36 @@ class KeplerOrbit:
         """Orbital period 2 pi / n [s]."""
         return 2.0 * math.pi / self.n
 
-    @property
+    @cached_property
     def M0(self) -> float:
         """Mean anomaly at t = 0 [rad]."""
         E0 = eccentric_from_true(self.theta0, self.e)
         return E0 - self.e * math.sin(E0)
 
+    @cached_property
+    def _speed_scale(self) -> float:
+        """sqrt(mu / p) [m/s]: the radial and transverse speed scale."""
+        return math.sqrt(self.mu / self.p)
+
     # -- state --------------------------------------------------------------
-    def state(self, t: float) -> OrbitState:
-        """Anomalies, radius, and the exact orbit rate and its derivative at ``t``."""
+    def _anomalies(self, t: float):
         e = self.e
         M = self.M0 + self.n * t
         E = solve_kepler(M, e)
         theta = true_from_eccentric(E, e)
         r = self.a * (1.0 - e * math.cos(E))
-        rdot = math.sqrt(self.mu / self.p) * e * math.sin(theta)
+        rdot = self._speed_scale * e * math.sin(theta)
         omega = self.h / (r * r)
-        omegadot = -2.0 * rdot * omega / r
-        return OrbitState(t, M, E, theta, r, rdot, omega, omegadot)
+        return M, E, theta, r, rdot, omega, -2.0 * rdot * omega / r
+
+    def state(self, t: float) -> OrbitState:
+        """Anomalies, radius, and the exact orbit rate and its derivative at ``t``."""
+        return OrbitState(t, *self._anomalies(t))
+
+    def rates(self, t: float) -> tuple[float, float, float]:
+        """``(r, omega, omegadot)`` at ``t``: what the relative dynamics need of :meth:`state`, the same values."""
+        a = self._anomalies(t)
+        return a[3], a[5], a[6]
 
     def rotation_pqw_to_eci(self) -> np.ndarray:
         """Rotation matrix from the perifocal (PQW) frame to ECI."""
@@ -279,15 +292,27 @@ class KeplerOrbit:
             [sw * si, cw * si, ci],
         ])
 
-    def eci(self, t: float, state: OrbitState | None = None) -> tuple[np.ndarray, np.ndarray]:
-        """Target position [m] and velocity [m/s] in ECI at ``t``."""
+    @cached_property
+    def _rotation(self) -> tuple:
+        """:meth:`rotation_pqw_to_eci` as a 9-tuple of floats, row by row (computed once)."""
+        return tuple(self.rotation_pqw_to_eci().reshape(9).tolist())
+
+    def eci_list(self, t: float, state: OrbitState | None = None) -> tuple[list, list]:
+        """:meth:`eci` as two lists of 3 floats."""
         s = self.state(t) if state is None else state
         ct, st = math.cos(s.theta), math.sin(s.theta)
-        vf = math.sqrt(self.mu / self.p)
-        r_pqw = np.array([s.r * ct, s.r * st, 0.0])
-        v_pqw = np.array([-vf * st, vf * (self.e + ct), 0.0])
-        R = self.rotation_pqw_to_eci()
-        return R @ r_pqw, R @ v_pqw
+        vf = self._speed_scale
+        r1, r2 = s.r * ct, s.r * st
+        v1, v2 = -vf * st, vf * (self.e + ct)
+        R00, R01, R02, R10, R11, R12, R20, R21, R22 = self._rotation
+        # R @ [r1, r2, 0] and R @ [v1, v2, 0]
+        return ([R00 * r1 + R01 * r2 + R02 * 0.0, R10 * r1 + R11 * r2 + R12 * 0.0, R20 * r1 + R21 * r2 + R22 * 0.0],
+                [R00 * v1 + R01 * v2 + R02 * 0.0, R10 * v1 + R11 * v2 + R12 * 0.0, R20 * v1 + R21 * v2 + R22 * 0.0])
+
+    def eci(self, t: float, state: OrbitState | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Target position [m] and velocity [m/s] in ECI at ``t``."""
+        r, v = self.eci_list(t, state)
+        return np.array(r), np.array(v)
 
 
 def paper_orbit_rate(r: float, mu: float = MU_EARTH) -> float:

@@ -35,11 +35,11 @@ import numpy as np
 from . import attitude, paper
 from .constants import MU_EARTH, R_EARTH
 from .errors import IntegrationLimitError, NonFiniteError, ParameterError
-from .frames import relative_to_eci
-from .integrate import DormandPrince
+from .frames import relative_to_eci_list
+from .integrate import DormandPrince, _finite
 from .orbit import KeplerOrbit
 from .sdre import check_inertia
-from .translation import cw_rhs, nonlinear_rhs
+from .translation import cw_rhs_list, nonlinear_rhs_list
 
 NONLINEAR, CLOHESSY_WILTSHIRE = 0, 1
 
@@ -180,6 +180,9 @@ class RelativeMotionPlant:
         self.I_T = np.array(self.p.I_T)
         self.I_C_inv = np.linalg.inv(self.I_C)
         self.I_T_inv = np.linalg.inv(self.I_T)
+        # the matrices as 9-tuples of floats for the scalar right-hand side (built once)
+        self._inertia = tuple(attitude.flat3x3(M) for M in (self.I_C, self.I_C_inv, self.I_T, self.I_T_inv))
+        self._rates_memo = (None, None)  # (t, orbit.rates(t)) of the last evaluation
         self.mass = self.p.chaser_mass
         self.mu = self.p.mu
         self.n_mean = self.orbit.n
@@ -192,20 +195,48 @@ class RelativeMotionPlant:
         p = self.p
         self.x_trans = np.array(p.r0 + p.v0)
         self.x_att = attitude.pack_state(p.q0, p.w0, p.wT0)
-        self.int_trans = DormandPrince(rtol=p.rtol, atol=1e-6, first_step=1.0, max_steps=MAX_SUBSTEPS)
-        self.int_att = DormandPrince(rtol=p.rtol, atol=1e-13, first_step=1e-2, max_steps=MAX_SUBSTEPS)
+        self.int_trans = DormandPrince(rtol=p.rtol, atol=1e-6, first_step=1.0, max_steps=MAX_SUBSTEPS, lists=True)
+        self.int_att = DormandPrince(rtol=p.rtol, atol=1e-13, first_step=1e-2, max_steps=MAX_SUBSTEPS, lists=True)
 
     # -- right-hand sides ---------------------------------------------------
+    def _rates(self, t):
+        """``orbit.rates(t)``, remembered for the last ``t`` (a substep's last two stages share their time)."""
+        memo = self._rates_memo
+        if memo[0] == t:
+            return memo[1]
+        r = self.orbit.rates(t)
+        self._rates_memo = (t, r)
+        return r
+
+    def translation_rhs_list(self, accel):
+        """The translation's right-hand side ``f(t, x) -> list`` for a held acceleration (3 floats, LVLH)."""
+        if self.p.translation_model == CLOHESSY_WILTSHIRE:
+            n = self.n_mean
+            return lambda t, x: cw_rhs_list(x, n, accel)
+        rates, mu = self._rates, self.mu
+
+        def f(t, x):
+            r, w, wd = rates(t)
+            return nonlinear_rhs_list(x, r, w, wd, mu, accel)
+        return f
+
+    def attitude_rhs_list(self, torque, h_w):
+        """The attitude's right-hand side ``f(t, x) -> list`` for a held torque ``tau + tau_dist`` and ``h_w``."""
+        I_C, I_C_inv, I_T, I_T_inv = self._inertia
+        rhs = attitude.rhs_list
+        return lambda t, x: rhs(x, I_C, I_C_inv, I_T, I_T_inv, torque, h_w)
+
     def translation_rhs(self, t, x, accel) -> np.ndarray:
         """d/dt of ``[rho, rhodot]`` at time ``t`` for an acceleration [m/s^2, LVLH]."""
-        if self.p.translation_model == CLOHESSY_WILTSHIRE:
-            return cw_rhs(x, self.n_mean, accel)
-        s = self.orbit.state(t)
-        return nonlinear_rhs(x, s.r, s.omega, s.omegadot, self.mu, accel)
+        f = self.translation_rhs_list(np.asarray(accel, float).tolist())
+        return np.array(f(float(t), np.asarray(x, float).tolist()))
 
     def attitude_rhs(self, t, x, tau, tau_dist=ZERO3, h_w=ZERO3) -> np.ndarray:
         """d/dt of the 10-component attitude state."""
-        return attitude.rhs(x, self.I_C, self.I_C_inv, self.I_T, self.I_T_inv, tau, tau_dist, h_w)
+        tau, tau_dist = np.asarray(tau, float).tolist(), np.asarray(tau_dist, float).tolist()
+        f = self.attitude_rhs_list([tau[0] + tau_dist[0], tau[1] + tau_dist[1], tau[2] + tau_dist[2]],
+                                   np.asarray(h_w, float).tolist())
+        return np.array(f(float(t), np.asarray(x, float).tolist()))
 
     # -- stepping -----------------------------------------------------------
     def do_step(self, t, h, F=ZERO3, tau=ZERO3, h_w=ZERO3, F_dist=ZERO3, tau_dist=ZERO3,
@@ -221,21 +252,24 @@ class RelativeMotionPlant:
             bound) or the step needs more than :data:`MAX_SUBSTEPS` substeps.
             The state is then the one before the step.
         """
-        for name, v in (("F", F), ("tau", tau), ("h_w", h_w), ("F_dist", F_dist), ("tau_dist", tau_dist)):
-            if not np.all(np.isfinite(v)):
-                raise NonFiniteError(f"input {name} = {np.asarray(v).tolist()} is not finite at t = {t!r}")
+        ins = [np.asarray(v, float).ravel().tolist() for v in (F, tau, h_w, F_dist, tau_dist)]
+        if not _finite([x for v in ins for x in v]):
+            for name, v in zip(("F", "tau", "h_w", "F_dist", "tau_dist"), ins):
+                if not _finite(v):
+                    raise NonFiniteError(f"input {name} = {v} is not finite at t = {t!r}")
+        F_, tau_, h_w_, F_dist_, tau_dist_ = ins
         x_trans, x_att = self.x_trans, self.x_att
         h_trans, h_att = self.int_trans.h, self.int_att.h
         try:
             if translation:
-                accel = (np.asarray(F, float) + np.asarray(F_dist, float)) / self.mass
-                x_trans = self._integrate("translation", self.int_trans,
-                                          lambda tt, x: self.translation_rhs(tt, x, accel), t, x_trans, h,
-                                          self._check_translation)
-            if attitude_ and not self.attitude_at_rest(tau, tau_dist):
-                x_att = self._integrate("attitude", self.int_att,
-                                        lambda tt, x: self.attitude_rhs(tt, x, tau, tau_dist, h_w), t, x_att, h,
-                                        self._check_attitude)
+                m = self.mass
+                accel = [(F_[0] + F_dist_[0]) / m, (F_[1] + F_dist_[1]) / m, (F_[2] + F_dist_[2]) / m]
+                x_trans = self._integrate("translation", self.int_trans, self.translation_rhs_list(accel), t,
+                                          x_trans, h, self._check_translation)
+            if attitude_ and (any(x_att[4:10].tolist()) or any(tau_) or any(tau_dist_)):
+                torque = [tau_[0] + tau_dist_[0], tau_[1] + tau_dist_[1], tau_[2] + tau_dist_[2]]
+                x_att = self._integrate("attitude", self.int_att, self.attitude_rhs_list(torque, h_w_), t, x_att,
+                                        h, self._check_attitude)
                 # keep |q| = 1 (the integrator drifts at the tolerance level)
                 x_att[0:4] /= np.linalg.norm(x_att[0:4])
         except Exception:
@@ -248,9 +282,8 @@ class RelativeMotionPlant:
         """``integrator.integrate`` over ``[t, t + h]``, its errors naming the state ``which``."""
         try:
             # a trial substep of a diverging state may overflow: the integrator rejects it (and shrinks the
-            # substep) or names the state, so numpy's warnings would only be noise
-            with np.errstate(over="ignore", invalid="ignore"):
-                return integrator.integrate(f, t, x, t + h, check)
+            # substep) or names the state (the right-hand sides are float arithmetic: no numpy warning)
+            return integrator.integrate(f, t, x, t + h, check)
         except IntegrationLimitError as e:
             if e.state_name is not None:  # a divergence bound: the message is complete
                 raise
@@ -281,9 +314,11 @@ class RelativeMotionPlant:
 
     def _check_translation(self, t, x):
         """Divergence bound on the relative position (called on every accepted substep)."""
-        r = x[0:3]
-        d = math.sqrt(float(r @ r))
+        r0, r1, r2 = x[0], x[1], x[2]
+        d = math.sqrt(r0 * r0 + r1 * r1 + r2 * r2)
         if d > self.range_max:
+            x = np.array(x, dtype=float)
+            r = x[0:3]
             raise IntegrationLimitError(
                 f"translation diverges at t = {t:.9g} s: relative position |r| = {d:.6g} m "
                 f"({self._largest('r', r)} m) exceeds the divergence bound {self.range_max:.6g} m "
@@ -292,11 +327,12 @@ class RelativeMotionPlant:
 
     def _check_attitude(self, t, x):
         """Divergence bounds on the angular rates (called on every accepted substep)."""
-        w, wT = x[4:7], x[7:10]
-        for name, v, bound, what in (("w", w, 2.0 * MAX_BODY_RATE, "relative angular rate"),
-                                     ("wT", wT, MAX_BODY_RATE, "target angular rate")):
-            n = math.sqrt(float(v @ v))
+        for name, (a, b, c), bound, what in (("w", x[4:7], 2.0 * MAX_BODY_RATE, "relative angular rate"),
+                                             ("wT", x[7:10], MAX_BODY_RATE, "target angular rate")):
+            n = math.sqrt(a * a + b * b + c * c)
             if n > bound:
+                x = np.array(x, dtype=float)
+                v = x[4:7] if name == "w" else x[7:10]
                 raise IntegrationLimitError(
                     f"attitude diverges at t = {t:.9g} s: {what} |{name}| = {n:.6g} rad/s "
                     f"({self._largest(name, v)} rad/s) exceeds the divergence bound {bound:g} rad/s "
@@ -318,16 +354,17 @@ class RelativeMotionPlant:
     def outputs(self, t) -> dict:
         """All plant outputs at time ``t`` (names as the FMU ports)."""
         s = self.orbit.state(t)
-        rT, vT = self.orbit.eci(t, s)
-        rho, rhodot = self.x_trans[0:3], self.x_trans[3:6]
-        rC, vC = relative_to_eci(rT, vT, rho, rhodot)
+        rT, vT = self.orbit.eci_list(t, s)
+        xt = self.x_trans.tolist()
+        rho, rhodot = xt[0:3], xt[3:6]
+        rC, vC = relative_to_eci_list(rT, vT, rho, rhodot)
         return {
-            "r": rho.copy(), "v": rhodot.copy(),
+            "r": np.array(rho), "v": np.array(rhodot),
             "q": self.x_att[0:4].copy(), "w": self.x_att[4:7].copy(),
-            "range": float(np.linalg.norm(rho)),
+            "range": float(np.linalg.norm(self.x_trans[0:3])),
             "r_T": s.r, "theta_T": s.theta % (2.0 * math.pi),
             "omega_T": s.omega, "omegadot_T": s.omegadot,
-            "rC_eci": rC, "vC_eci": vC, "rT_eci": rT, "vT_eci": vT,
+            "rC_eci": np.array(rC), "vC_eci": np.array(vC), "rT_eci": np.array(rT), "vT_eci": np.array(vT),
         }
 
     def get_state(self):

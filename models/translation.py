@@ -42,6 +42,22 @@ def gravity_difference_coefficient(r_T: float, rho: np.ndarray, mu: float) -> tu
     return k, c, r_C
 
 
+def nonlinear_rhs_list(state, r_T: float, omega: float, omegadot: float, mu: float,
+                       accel=(0.0, 0.0, 0.0)) -> list:
+    """:func:`nonlinear_rhs` on and to sequences of floats (the same arithmetic, no array)."""
+    x, y, z, vx, vy, vz = state
+    rx = r_T + x
+    r_C = math.sqrt(rx * rx + y * y + z * z)
+    k = mu / (r_C * r_C * r_C)
+    c = mu * r_T * (r_C * r_C + r_C * r_T + r_T * r_T) / (r_T ** 3 * r_C ** 3 * (r_C + r_T))
+    s = (2.0 * r_T + x) * x + y * y + z * z
+    w2 = omega * omega
+    return [vx, vy, vz,
+            2.0 * omega * vy + omegadot * y + w2 * x + c * s - k * x + accel[0],
+            -2.0 * omega * vx - omegadot * x + w2 * y - k * y + accel[1],
+            -k * z + accel[2]]
+
+
 def nonlinear_rhs(state, r_T: float, omega: float, omegadot: float, mu: float,
                   accel=(0.0, 0.0, 0.0)) -> np.ndarray:
     """Exact nonlinear relative dynamics (eq. 3).
@@ -63,16 +79,20 @@ def nonlinear_rhs(state, r_T: float, omega: float, omegadot: float, mu: float,
     Returns
     -------
     ndarray, shape (6,)
-        Time derivative of the state.
+        Time derivative of the state (:func:`nonlinear_rhs_list`; the gravity
+        difference as :func:`gravity_difference_coefficient` gives it).
     """
+    return np.array(nonlinear_rhs_list(np.asarray(state, float).tolist(), float(r_T), float(omega),
+                                       float(omegadot), float(mu), np.asarray(accel, float).tolist()))
+
+
+def cw_rhs_list(state, n: float, accel=(0.0, 0.0, 0.0)) -> list:
+    """:func:`cw_rhs` on and to sequences of floats."""
     x, y, z, vx, vy, vz = state
-    k, c, _ = gravity_difference_coefficient(r_T, state, mu)
-    s = (2.0 * r_T + x) * x + y * y + z * z
-    w2 = omega * omega
-    ax = 2.0 * omega * vy + omegadot * y + w2 * x + c * s - k * x + accel[0]
-    ay = -2.0 * omega * vx - omegadot * x + w2 * y - k * y + accel[1]
-    az = -k * z + accel[2]
-    return np.array([vx, vy, vz, ax, ay, az])
+    return [vx, vy, vz,
+            3.0 * n * n * x + 2.0 * n * vy + accel[0],
+            -2.0 * n * vx + accel[1],
+            -n * n * z + accel[2]]
 
 
 def cw_rhs(state, n: float, accel=(0.0, 0.0, 0.0)) -> np.ndarray:
@@ -81,11 +101,7 @@ def cw_rhs(state, n: float, accel=(0.0, 0.0, 0.0)) -> np.ndarray:
     ``xddot = 3 n^2 x + 2 n ydot + ax``, ``yddot = -2 n xdot + ay``,
     ``zddot = -n^2 z + az``.
     """
-    x, y, z, vx, vy, vz = state
-    return np.array([vx, vy, vz,
-                     3.0 * n * n * x + 2.0 * n * vy + accel[0],
-                     -2.0 * n * vx + accel[1],
-                     -n * n * z + accel[2]])
+    return np.array(cw_rhs_list(np.asarray(state, float).tolist(), float(n), np.asarray(accel, float).tolist()))
 
 
 def cw_matrix(n: float) -> np.ndarray:
