@@ -97,6 +97,9 @@ class ComponentMixin:
         # value it writes and clears nothing; any other way of changing an input (the base class's setters, a
         # restored FMU state, reset) sets it
         self._check_inputs = True
+        # whether a step can change the component's state (a component whose step is the base class's no-op
+        # has nothing to roll back when it fails: no snapshot before each step)
+        self._step_changes_state = bool(getattr(comp, "step_changes_state", lambda: True)())
 
     # -- registration ------------------------------------------------------------
     def _register_ports(self, var):
@@ -211,12 +214,16 @@ class ComponentMixin:
             if self._check_inputs:
                 self.c.check_inputs(current_time)  # raises NonFiniteError naming the input
                 self._check_inputs = False
-            saved = self.c.get_state()
-            try:
-                self.c.step(current_time, step_size)
-            except Exception:
-                self.c.set_state(saved)
-                raise
+            c = self.c
+            if self._step_changes_state:
+                saved = c.snapshot()
+                try:
+                    c.step(current_time, step_size)
+                except Exception:
+                    c.restore(saved)
+                    raise
+            else:
+                c.step(current_time, step_size)
         except Exception as exc:
             self._fail(f"{type(exc).__name__}: {exc}", f"doStep at t = {current_time!r}")
             return False
@@ -264,7 +271,8 @@ class ComponentSlave(ComponentMixin, Fmi2Slave):
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
         self._init_component()
-        self._real_get = {}  # value reference -> (is output, getter without the refresh): get_real's fast path
+        self._real_where = {}  # Real variable's value reference -> (name, flat index or None): get_real's fast path
+        self._get_plans = {}  # tuple of value references -> get_real's plan (_get_plan)
         self._real_set = {}  # Real input's value reference -> (name, flat index or None, feedthrough): set_real's
         self._output_vrs = set()
         for var in self.component.VARIABLES:
@@ -277,27 +285,47 @@ class ComponentSlave(ComponentMixin, Fmi2Slave):
             if var.causality == "output":
                 self._output_vrs.add(vr)
             if var.type == "Real":
-                self._real_get[vr] = self._raw_real_getter(var, i)
+                self._real_where[vr] = (var.name, i if var.shape else None)
                 if var.causality == "input":
                     self._real_set[vr] = (var.name, i if var.shape else None, var.name in self._feedthrough)
 
-    def _raw_real_getter(self, var, i):
-        values, name = self.c.values, var.name
-        if not var.shape:
-            return lambda: float(values[name])
-        return lambda: float(values[name].flat[i])
 
+    def _get_plan(self, vrs):
+        """``(reads an output, [(variable, start, stop)])`` for reading ``vrs``: runs of consecutive elements
+        of one variable (``start`` None: a scalar), made once per tuple of value references."""
+        key = tuple(vrs)
+        plan = self._get_plans.get(key)
+        if plan is None:
+            runs = []
+            for vr in key:
+                name, i = self._real_where[vr]  # KeyError: not a Real variable
+                if i is not None and runs and runs[-1][0] == name and runs[-1][2] == i:
+                    runs[-1][2] = i + 1
+                else:
+                    runs.append([name, i, None if i is None else i + 1])
+            plan = (not self._output_vrs.isdisjoint(key), [tuple(r) for r in runs])
+            if len(self._get_plans) < 1024:
+                self._get_plans[key] = plan
+        return plan
 
     def get_real(self, vrs):
-        """fmi2GetReal: outputs brought up to date once for the whole call, then read directly."""
-        fast = self._real_get
+        """fmi2GetReal: outputs brought up to date once for the whole call, then read directly, a run of
+        consecutive elements of one variable at a time."""
         try:
-            getters = [fast[vr] for vr in vrs]
+            outputs, runs = self._get_plan(vrs)
         except (KeyError, TypeError):
             return super().get_real(vrs)  # not Real, or no such variable: pythonfmu's own error
-        if not self._output_vrs.isdisjoint(vrs):
+        if outputs:
             self._refresh()
-        return [g() for g in getters]
+        values = self.c.values
+        out = []
+        for name, a, b in runs:
+            v = values[name]
+            if a is None:
+                out.append(float(v))
+            else:
+                out += v.ravel().tolist()[a:b]
+        return out
 
     def set_real(self, vrs, values):
         """fmi2SetReal: inputs written straight into the component's arrays (pythonfmu's loop for anything else)."""

@@ -197,6 +197,20 @@ class Component:
     def set_state(self, s):
         pass
 
+    @classmethod
+    def step_changes_state(cls) -> bool:
+        """False when :meth:`step` is the base class's no-op (nothing to roll back after a failed step)."""
+        return cls.step is not Component.step
+
+    def snapshot(self):
+        """Everything :meth:`restore` needs to undo a failed :meth:`step` (default: :meth:`get_state`; a
+        component may keep it in a cheaper, non-serialisable form)."""
+        return self.get_state()
+
+    def restore(self, s):
+        """Back to a :meth:`snapshot`."""
+        self.set_state(s)
+
 
 def _arr(x):
     return None if x is None else np.asarray(x, dtype=float).tolist()
@@ -284,6 +298,12 @@ class PlantComponent(Component):
     def get_state(self):
         xt, xa, ht, ha = self.plant.get_state()
         return {"x_trans": _arr(xt), "x_att": _arr(xa), "h_trans": ht, "h_att": ha}
+
+    def snapshot(self):
+        return self.plant.get_state()  # copies of the state arrays and the step sizes
+
+    def restore(self, s):
+        self.plant.set_state(s)
 
     def set_state(self, s):
         self.plant.set_state((s["x_trans"], s["x_att"], s["h_trans"], s["h_att"]))
@@ -543,14 +563,18 @@ class ReactionWheelComponent(Component):
         self.initialized = True
 
     def compute_outputs(self, t):
-        tau, h, sat = self.rw.outputs(self.x, self.values["tau_cmd"])
+        if self.rw.piecewise_linear:  # scalar arithmetic on 3-vectors (numpy's per-call cost dominates there)
+            tau, hw, sat = self.rw.outputs_list(self.x.tolist(), self.values["tau_cmd"].tolist())
+            tau, h = np.array(tau), np.array(hw)
+        else:
+            tau, h, sat = self.rw.outputs(self.x, self.values["tau_cmd"])
         self.values["tau"], self.values["h_w"], self.values["saturated"] = tau, h, bool(sat)
 
     def step(self, t, h):
-        cmd = np.array(self.values["tau_cmd"], dtype=float)
         if self.rw.piecewise_linear:  # ideal motor, no friction: the exact solution, in closed form
-            self.x = self.rw.advance(self.x, cmd, h)
+            self.x = np.array(self.rw.advance_list(self.x.tolist(), self.values["tau_cmd"].tolist(), h))
             return
+        cmd = np.array(self.values["tau_cmd"], dtype=float)
         req = self.rw.request(cmd)
         self.x = self.integrator.integrate(lambda tt, x: self.rw.rhs(x, cmd, req), t, self.x, t + h)
 

@@ -115,6 +115,15 @@ def attitude_quaternion(x) -> np.ndarray:
     return np.array([qv[0], qv[1], qv[2], q4])
 
 
+def _mm(X, Y):
+    """The product of two 3 x 3 matrices given as nested lists of floats (row-major), as a nested list."""
+    (x00, x01, x02), (x10, x11, x12), (x20, x21, x22) = X
+    (y00, y01, y02), (y10, y11, y12), (y20, y21, y22) = Y
+    return [[x00 * y00 + x01 * y10 + x02 * y20, x00 * y01 + x01 * y11 + x02 * y21, x00 * y02 + x01 * y12 + x02 * y22],
+            [x10 * y00 + x11 * y10 + x12 * y20, x10 * y01 + x11 * y11 + x12 * y21, x10 * y02 + x11 * y12 + x12 * y22],
+            [x20 * y00 + x21 * y10 + x22 * y20, x20 * y01 + x21 * y11 + x22 * y21, x20 * y02 + x21 * y12 + x22 * y22]]
+
+
 def attitude_AB(x, I_C, I_C_inv, h_w=None) -> tuple[np.ndarray, np.ndarray]:
     """Exact SDC pair (A, B) of the relative attitude (replaces eqs. 52-58).
 
@@ -126,22 +135,43 @@ def attitude_AB(x, I_C, I_C_inv, h_w=None) -> tuple[np.ndarray, np.ndarray]:
         Chaser inertia and inverse.
     h_w : array_like, shape (3,), optional
         Wheel momentum in C [N.m.s]; ``None`` or zeros without wheels.
+
+    Notes
+    -----
+    Built in scalar float arithmetic on the 3 x 3 blocks (numpy's per-call
+    cost dominates at this size) and made into arrays once at the end.
     """
-    q = attitude_quaternion(x)
-    D = dcm(q)
-    Dt = D.T
-    w = np.asarray(x[3:6], float)
-    wC = Dt @ w
-    DIi = D @ I_C_inv
-    A = np.zeros((6, 6))
-    A[0:3, 0:3] = -0.5 * skew(wC)
-    A[0:3, 3:6] = 0.5 * q[3] * Dt
-    M = -skew(wC) @ I_C
+    q1, q2, q3, w1, w2, w3 = np.asarray(x, dtype=float).tolist()
+    s = 1.0 - (q1 * q1 + q2 * q2 + q3 * q3)
+    q4 = math.sqrt(s) if s > 0.0 else 0.0
+    # D(q), eq. (14), and its transpose
+    D = [[q1 * q1 - q2 * q2 - q3 * q3 + q4 * q4, 2.0 * (q1 * q2 - q3 * q4), 2.0 * (q1 * q3 + q2 * q4)],
+         [2.0 * (q1 * q2 + q3 * q4), -q1 * q1 + q2 * q2 - q3 * q3 + q4 * q4, 2.0 * (q2 * q3 - q1 * q4)],
+         [2.0 * (q1 * q3 - q2 * q4), 2.0 * (q2 * q3 + q1 * q4), -q1 * q1 - q2 * q2 + q3 * q3 + q4 * q4]]
+    Dt = [list(c) for c in zip(*D)]
+    a, b, c = (r[0] * w1 + r[1] * w2 + r[2] * w3 for r in Dt)  # omega_C = D^T w
+    DIi = _mm(D, np.asarray(I_C_inv, dtype=float).tolist())
+    # M = -skew(omega_C) I_C (+ skew(h_w))
+    (i00, i01, i02), (i10, i11, i12), (i20, i21, i22) = np.asarray(I_C, dtype=float).tolist()
+    M = [[c * i10 - b * i20, c * i11 - b * i21, c * i12 - b * i22],
+         [a * i20 - c * i00, a * i21 - c * i01, a * i22 - c * i02],
+         [b * i00 - a * i10, b * i01 - a * i11, b * i02 - a * i12]]
     if h_w is not None:
-        M = M + skew(h_w)
-    A[3:6, 3:6] = DIi @ M @ Dt
-    B = np.zeros((6, 3))
-    B[3:6, :] = DIi
+        h1, h2, h3 = np.asarray(h_w, dtype=float).tolist()
+        M[0][1] -= h3
+        M[0][2] += h2
+        M[1][0] += h3
+        M[1][2] -= h1
+        M[2][0] -= h2
+        M[2][1] += h1
+    W = _mm(_mm(DIi, M), Dt)
+    hq = 0.5 * q4
+    z3 = [0.0, 0.0, 0.0]
+    A = np.array([[0.0, 0.5 * c, -0.5 * b, hq * Dt[0][0], hq * Dt[0][1], hq * Dt[0][2]],
+                  [-0.5 * c, 0.0, 0.5 * a, hq * Dt[1][0], hq * Dt[1][1], hq * Dt[1][2]],
+                  [0.5 * b, -0.5 * a, 0.0, hq * Dt[2][0], hq * Dt[2][1], hq * Dt[2][2]],
+                  z3 + W[0], z3 + W[1], z3 + W[2]])
+    B = np.array([z3, z3, z3, DIi[0], DIi[1], DIi[2]])
     return A, B
 
 

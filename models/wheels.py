@@ -162,18 +162,31 @@ class ReactionWheelAssembly:
         self.n = params.n_wheels
         self.has_lag = params.time_constant > 0.0
         self.n_state = 2 * self.n if self.has_lag else self.n
+        # the matrices as nested lists of floats for the scalar paths (built once)
+        self._G = self.G.tolist()
+        self._G_pinv = self.G_pinv.tolist()
 
     def initial_state(self) -> np.ndarray:
         x = np.zeros(self.n_state)
         x[: self.n] = self.p.h0
         return x
 
+    def request_list(self, tau_cmd) -> tuple[list, bool]:
+        """:meth:`request` on and to lists of floats (``tau_cmd``: 3 floats)."""
+        t1, t2, t3 = tau_cmd
+        tm = self.p.tau_max
+        u, clipped = [], False
+        for g1, g2, g3 in self._G_pinv:
+            x = -(g1 * t1 + g2 * t2 + g3 * t3)
+            if abs(x) > tm:
+                clipped = True
+            u.append(min(max(x, -tm), tm))
+        return u, clipped
+
     def request(self, tau_cmd) -> tuple[np.ndarray, bool]:
         """Per-wheel motor torque request for a desired body torque, clipped (eq. 62)."""
-        u = -(self.G_pinv @ np.asarray(tau_cmd, dtype=float))
-        tm = self.p.tau_max
-        clipped = bool(np.any(np.abs(u) > tm))
-        return np.clip(u, -tm, tm), clipped
+        u, clipped = self.request_list(np.asarray(tau_cmd, dtype=float).tolist())
+        return np.array(u), clipped
 
     def wheel_rates(self, x, tau_cmd, request=None) -> tuple[np.ndarray, np.ndarray, bool]:
         """``(dx/dt, hdot, saturated)`` for the state ``x`` and command ``tau_cmd``.
@@ -213,6 +226,45 @@ class ReactionWheelAssembly:
         changes at a constant rate until it reaches its limit, and :meth:`advance` is exact."""
         return not self.has_lag and not self.p.viscous and not self.p.coulomb
 
+    def _rates_ideal(self, h, u) -> tuple[list, bool]:
+        """``(hdot, at a limit)`` of an ideal motor without friction (:attr:`piecewise_linear`), on lists."""
+        hm = self.p.h_max
+        hdot, sat = [], False
+        for hi, ui in zip(h, u):
+            if abs(hi) >= hm and (ui > 0.0) - (ui < 0.0) == (hi > 0.0) - (hi < 0.0):
+                hdot.append(0.0)
+                sat = True
+            else:
+                hdot.append(ui)
+        return hdot, sat
+
+    def outputs_list(self, x, tau_cmd) -> tuple[list, list, bool]:
+        """:meth:`outputs` of an ideal motor without friction (:attr:`piecewise_linear`) on and to lists of floats."""
+        h = x[: self.n]
+        u, sat = self.request_list(tau_cmd)
+        hdot, lim = self._rates_ideal(h, u)
+        tau, hw = [], []
+        for row in self._G:
+            a = b = 0.0
+            for j, g in enumerate(row):
+                a += g * hdot[j]
+                b += g * h[j]
+            tau.append(-a)
+            hw.append(b)
+        return tau, hw, sat or lim
+
+    def advance_list(self, x, tau_cmd, dt) -> list:
+        """:meth:`advance` on and to lists of floats."""
+        if not self.piecewise_linear:
+            raise ValueError("advance: the closed form needs an ideal motor without friction")
+        u, _ = self.request_list(tau_cmd)
+        hm = self.p.h_max
+        out = []
+        for hi, ui in zip(x[: self.n], u):
+            end = hi + ui * dt
+            out.append(min(end, max(hi, hm)) if ui > 0 else max(end, min(hi, -hm)))
+        return out
+
     def advance(self, x, tau_cmd, dt) -> np.ndarray:
         """The wheel state ``dt`` seconds on with ``tau_cmd`` held, in closed form (needs :attr:`piecewise_linear`).
 
@@ -222,16 +274,15 @@ class ReactionWheelAssembly:
         its limit moves back only when ``u_i`` points inwards. This is the exact
         solution of :meth:`rhs` over the step, not an approximation.
         """
-        if not self.piecewise_linear:
-            raise ValueError("advance: the closed form needs an ideal motor without friction")
-        u, _ = self.request(tau_cmd)
-        h = np.asarray(x, dtype=float)[: self.n]
-        hm = self.p.h_max
-        end = h + u * dt
-        return np.where(u > 0, np.minimum(end, np.maximum(h, hm)), np.maximum(end, np.minimum(h, -hm)))
+        return np.array(self.advance_list(np.asarray(x, dtype=float).tolist(), np.asarray(tau_cmd, dtype=float).tolist(),
+                                          float(dt)))
 
     def outputs(self, x, tau_cmd) -> tuple[np.ndarray, np.ndarray, bool]:
         """``(tau, h_w, saturated)``: body torque -G hdot [N.m], momentum G h [N.m.s], flag."""
+        if self.piecewise_linear:
+            tau, hw, sat = self.outputs_list(np.asarray(x, dtype=float).tolist(),
+                                             np.asarray(tau_cmd, dtype=float).tolist())
+            return np.array(tau), np.array(hw), sat
         _, hdot, sat = self.wheel_rates(x, tau_cmd)
         return -(self.G @ hdot), self.G @ x[: self.n], sat
 
