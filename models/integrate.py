@@ -186,29 +186,30 @@ class DormandPrince:
         (a21,), (a31, a32), (a41, a42, a43), (a51, a52, a53, a54), (a61, a62, a63, a64, a65) = _A[1:6]
         b1, _, b3, b4, b5, b6, _ = _B
         e1, _, e3, e4, e5, e6, e7 = _E
-        rng = range(n)
         while True:
             remaining = t1 - t
             last = h >= remaining * (1.0 - 1e-12)
             if last:
                 h = remaining
             # the stages: y + h * (a_s1 k1 + a_s2 k2 + ...), summed left to right as the array form did
-            k2 = f(t + c2 * h, [y[i] + h * (a21 * k1[i]) for i in rng])
-            k3 = f(t + c3 * h, [y[i] + h * (a31 * k1[i] + a32 * k2[i]) for i in rng])
-            k4 = f(t + c4 * h, [y[i] + h * (a41 * k1[i] + a42 * k2[i] + a43 * k3[i]) for i in rng])
-            k5 = f(t + c5 * h, [y[i] + h * (a51 * k1[i] + a52 * k2[i] + a53 * k3[i] + a54 * k4[i]) for i in rng])
-            k6 = f(t + h, [y[i] + h * (a61 * k1[i] + a62 * k2[i] + a63 * k3[i] + a64 * k4[i] + a65 * k5[i])
-                           for i in rng])
-            y_new = [y[i] + h * (b1 * k1[i] + b3 * k3[i] + b4 * k4[i] + b5 * k5[i] + b6 * k6[i]) for i in rng]
+            k2 = f(t + c2 * h, [yi + h * (a21 * p1) for yi, p1 in zip(y, k1)])
+            k3 = f(t + c3 * h, [yi + h * (a31 * p1 + a32 * p2) for yi, p1, p2 in zip(y, k1, k2)])
+            k4 = f(t + c4 * h, [yi + h * (a41 * p1 + a42 * p2 + a43 * p3) for yi, p1, p2, p3 in zip(y, k1, k2, k3)])
+            k5 = f(t + c5 * h, [yi + h * (a51 * p1 + a52 * p2 + a53 * p3 + a54 * p4)
+                                for yi, p1, p2, p3, p4 in zip(y, k1, k2, k3, k4)])
+            k6 = f(t + h, [yi + h * (a61 * p1 + a62 * p2 + a63 * p3 + a64 * p4 + a65 * p5)
+                           for yi, p1, p2, p3, p4, p5 in zip(y, k1, k2, k3, k4, k5)])
+            y_new = [yi + h * (b1 * p1 + b3 * p3 + b4 * p4 + b5 * p5 + b6 * p6)
+                     for yi, p1, p3, p4, p5, p6 in zip(y, k1, k3, k4, k5, k6)]
             k7 = f(t + h, y_new)
             self.n_eval += 6
-            q = []
-            for i in rng:
-                e = h * (e1 * k1[i] + e3 * k3[i] + e4 * k4[i] + e5 * k5[i] + e6 * k6[i] + e7 * k7[i])
-                a, b = abs(y[i]), abs(y_new[i])
-                e = e / (atols[i] + rtol * (a if a >= b or b != b else b))
-                q.append(e * e)
-            en = math.sqrt(_sum(q) / n)
+            # the error estimate scaled by atol + rtol max(|y|, |y_new|), squared (max as numpy's: NaN wins;
+            # e * e, not e ** 2: the latter is C's pow, which differs from numpy's square in the last bit)
+            err = [h * (e1 * p1 + e3 * p3 + e4 * p4 + e5 * p5 + e6 * p6 + e7 * p7)
+                   for p1, p3, p4, p5, p6, p7 in zip(k1, k3, k4, k5, k6, k7)]
+            q = [e / (at + rtol * (a if a >= b or b != b else b))
+                 for e, at, a, b in zip(err, atols, map(abs, y), map(abs, y_new))]
+            en = math.sqrt(_sum([e * e for e in q]) / n)
             if not math.isfinite(en):
                 if h < 1e-12 * max(1.0, abs(t)):
                     raise NonFiniteError(f"non-finite state while integrating at t = {t!r}")
