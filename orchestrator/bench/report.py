@@ -64,6 +64,7 @@ TITLES = {
     "end-to-end": "3. End to end: co-simulation against the monolithic run",
     "growth": "4. Growth with simulated duration and with the number of FMUs",
     "profile": "5. Profile: where a shipped run spends each macro step",
+    "baseline": "6. Baseline: rendezvous run against commit 54d4b7d",
 }
 
 

@@ -13,6 +13,9 @@ Items, in order (each module's docstring says what it measures and how):
 ``profile``
     :func:`orchestrator.bench.profile.bench_profile`: the per-step breakdown of ``docking-6dof`` and
     ``paper-position`` as ``rendezvous run --no-plots`` runs them.
+``baseline``
+    :func:`orchestrator.bench.baseline.bench_baseline`: ``rendezvous run`` of the same two scenarios, this
+    tree against commit 54d4b7d (a ``git worktree`` of it), alternating.
 
 Every ratio in the report compares figures measured in this run, on this
 machine; none is a pass/fail test. The goals are evaluated from the rows and
@@ -33,7 +36,7 @@ import traceback
 
 from . import report
 
-ITEMS = ("sdre", "master-overhead", "end-to-end", "growth", "profile")
+ITEMS = ("sdre", "master-overhead", "end-to-end", "growth", "profile", "baseline")
 
 
 def _cpu() -> str:
@@ -95,17 +98,23 @@ def _profile(quick, fmu_dir, log):
     return bench_profile(quick, fmu_dir, log=log)
 
 
+def _baseline(quick, fmu_dir, log):
+    from .baseline import bench_baseline
+
+    return bench_baseline(quick, fmu_dir, log=log)
+
+
 RUNNERS = {"sdre": _sdre, "master-overhead": _master_overhead, "end-to-end": _endtoend, "growth": _growth,
-           "profile": _profile}
+           "profile": _profile, "baseline": _baseline}
 
 
 def goals(items: dict) -> dict:
     """``{item: {goal: {"value", "goal", "met"}}}`` from the measured rows."""
-    from . import endtoend, growth, master_overhead, profile, sdre
+    from . import baseline, endtoend, growth, master_overhead, profile, sdre
 
     out = {}
     for item, mod in (("sdre", sdre), ("master-overhead", master_overhead), ("end-to-end", endtoend),
-                      ("growth", growth), ("profile", profile)):
+                      ("growth", growth), ("profile", profile), ("baseline", baseline)):
         if items.get(item):
             out[item] = mod.goals(items[item])
     return out
