@@ -273,6 +273,8 @@ class ComponentSlave(ComponentMixin, Fmi2Slave):
         self._init_component()
         self._real_where = {}  # Real variable's value reference -> (name, flat index or None): get_real's fast path
         self._get_plans = {}  # tuple of value references -> get_real's plan (_get_plan)
+        self._set_plans = {}  # tuple of value references -> set_real's plan (_set_plan)
+        self._bool_where = {}  # Boolean variable's value reference -> name: get_boolean's fast path
         self._real_set = {}  # Real input's value reference -> (name, flat index or None, feedthrough): set_real's
         self._output_vrs = set()
         for var in self.component.VARIABLES:
@@ -284,6 +286,8 @@ class ComponentSlave(ComponentMixin, Fmi2Slave):
             vr = v.value_reference
             if var.causality == "output":
                 self._output_vrs.add(vr)
+            if var.type == "Boolean" and not var.shape:
+                self._bool_where[vr] = var.name
             if var.type == "Real":
                 self._real_where[vr] = (var.name, i if var.shape else None)
                 if var.causality == "input":
@@ -327,26 +331,64 @@ class ComponentSlave(ComponentMixin, Fmi2Slave):
                 out += v.ravel().tolist()[a:b]
         return out
 
+    def _set_plan(self, vrs):
+        """``(sets a feedthrough input, [(variable, start, stop, 1-D)])`` for setting the Real inputs ``vrs``
+        (``start`` None: a scalar), made once per tuple of value references."""
+        key = tuple(vrs)
+        plan = self._set_plans.get(key)
+        if plan is None:
+            runs, feed = [], False
+            for vr in key:
+                name, i, ft = self._real_set[vr]  # KeyError: not a Real input
+                feed = feed or ft
+                if i is not None and runs and runs[-1][0] == name and runs[-1][2] == i:
+                    runs[-1][2] = i + 1
+                else:
+                    runs.append([name, i, None if i is None else i + 1, self.c.values[name].ndim == 1])
+            plan = (feed, [tuple(r) for r in runs])
+            if len(self._set_plans) < 1024:
+                self._set_plans[key] = plan
+        return plan
+
     def set_real(self, vrs, values):
-        """fmi2SetReal: inputs written straight into the component's arrays (pythonfmu's loop for anything else)."""
-        fast = self._real_set
+        """fmi2SetReal: inputs written straight into the component's arrays, a run of consecutive elements of
+        one variable at a time (pythonfmu's loop for anything else)."""
         try:
-            targets = [fast[vr] for vr in vrs]
+            feedthrough, runs = self._set_plan(vrs)
         except (KeyError, TypeError):
             return super().set_real(vrs, values)  # parameters, outputs, unknown references: pythonfmu's path
+        if len(values) != len(vrs):
+            raise ValueError(f"set_real: {len(vrs)} value references and {len(values)} values")
+        values = [float(x) for x in values]
+        if not math.isfinite(sum(values)):
+            self._check_inputs = True  # doStep names it (Component.check_inputs)
         store = self.c.values
-        stale = False
-        for (name, i, feedthrough), x in zip(targets, values):
-            x = float(x)
-            if not math.isfinite(x):
-                self._check_inputs = True  # doStep names it (Component.check_inputs)
-            if i is None:
-                store[name] = np.array(x)
+        j = 0
+        for name, a, b, flat in runs:
+            if a is None:
+                store[name] = np.array(values[j])
+                j += 1
             else:
-                store[name].flat[i] = x
-            stale = stale or feedthrough
-        if stale:
+                k = j + b - a
+                if flat:
+                    store[name][a:b] = values[j:k]
+                else:
+                    store[name].flat[a:b] = values[j:k]
+                j = k
+        if feedthrough:
             self._stale = True
+
+    def get_boolean(self, vrs):
+        """fmi2GetBoolean: outputs brought up to date once for the whole call (pythonfmu's loop for anything else)."""
+        where = self._bool_where
+        try:
+            names = [where[vr] for vr in vrs]
+        except (KeyError, TypeError):
+            return super().get_boolean(vrs)
+        if not self._output_vrs.isdisjoint(vrs):
+            self._refresh()
+        values = self.c.values
+        return [bool(values[n]) for n in names]
 
 
     def reset(self):
@@ -369,6 +411,8 @@ class ComponentSlave(ComponentMixin, Fmi2Slave):
                 return 0, self.get_real(*args)
             if name == "set_real":
                 return 0, self.set_real(*args)
+            if name == "get_boolean":
+                return 0, self.get_boolean(*args)
             if name == "setup_experiment":
                 tol_def, tol, start, stop_def, stop = args
                 self.setup_experiment(start, stop if stop_def else None, tol if tol_def else None)

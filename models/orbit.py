@@ -274,11 +274,25 @@ class KeplerOrbit:
 
     def state(self, t: float) -> OrbitState:
         """Anomalies, radius, and the exact orbit rate and its derivative at ``t``."""
-        return OrbitState(t, *self._anomalies(t))
+        return OrbitState(t, *self.anomalies(t))
+
+    def anomalies(self, t: float) -> tuple:
+        """``(M, E, theta, r, rdot, omega, omegadot)`` at ``t``: :meth:`state`'s values as a tuple.
+
+        The last time's values are remembered: the relative dynamics ask for the
+        same time more than once (a substep's last two stages, the outputs at
+        the end of a step), and the result depends on ``t`` alone.
+        """
+        memo = self.__dict__.get("_memo")
+        if memo is not None and memo[0] == t:
+            return memo[1]
+        a = self._anomalies(t)
+        self.__dict__["_memo"] = (t, a)  # a cache, no field: the orbit stays frozen and equal to its copies
+        return a
 
     def rates(self, t: float) -> tuple[float, float, float]:
         """``(r, omega, omegadot)`` at ``t``: what the relative dynamics need of :meth:`state`, the same values."""
-        a = self._anomalies(t)
+        a = self.anomalies(t)
         return a[3], a[5], a[6]
 
     def rotation_pqw_to_eci(self) -> np.ndarray:

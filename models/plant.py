@@ -182,7 +182,6 @@ class RelativeMotionPlant:
         self.I_T_inv = np.linalg.inv(self.I_T)
         # the matrices as 9-tuples of floats for the scalar right-hand side (built once)
         self._inertia = tuple(attitude.flat3x3(M) for M in (self.I_C, self.I_C_inv, self.I_T, self.I_T_inv))
-        self._rates_memo = (None, None)  # (t, orbit.rates(t)) of the last evaluation
         self.mass = self.p.chaser_mass
         self.mu = self.p.mu
         self.n_mean = self.orbit.n
@@ -199,25 +198,16 @@ class RelativeMotionPlant:
         self.int_att = DormandPrince(rtol=p.rtol, atol=1e-13, first_step=1e-2, max_steps=MAX_SUBSTEPS, lists=True)
 
     # -- right-hand sides ---------------------------------------------------
-    def _rates(self, t):
-        """``orbit.rates(t)``, remembered for the last ``t`` (a substep's last two stages share their time)."""
-        memo = self._rates_memo
-        if memo[0] == t:
-            return memo[1]
-        r = self.orbit.rates(t)
-        self._rates_memo = (t, r)
-        return r
-
     def translation_rhs_list(self, accel):
         """The translation's right-hand side ``f(t, x) -> list`` for a held acceleration (3 floats, LVLH)."""
         if self.p.translation_model == CLOHESSY_WILTSHIRE:
             n = self.n_mean
             return lambda t, x: cw_rhs_list(x, n, accel)
-        rates, mu = self._rates, self.mu
+        anomalies, mu = self.orbit.anomalies, self.mu
 
         def f(t, x):
-            r, w, wd = rates(t)
-            return nonlinear_rhs_list(x, r, w, wd, mu, accel)
+            a = anomalies(t)  # remembered for the last time (a substep's last two stages share it)
+            return nonlinear_rhs_list(x, a[3], a[5], a[6], mu, accel)
         return f
 
     def attitude_rhs_list(self, torque, h_w):
