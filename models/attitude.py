@@ -66,8 +66,9 @@ def rhs_list(state, I_C, I_C_inv, I_T, I_T_inv, torque, h_w=(0.0, 0.0, 0.0), tau
 
     Parameters
     ----------
-    state : sequence of 10 floats
-        See the module docstring.
+    state : sequence of 10 floats, or of 7
+        See the module docstring; 7 components: a non-rotating target (``wT = 0``, no ``tau_T``), whose rate
+        stays zero (the derivative then has 7 components too).
     I_C, I_C_inv, I_T, I_T_inv : 9-tuples of floats
         The matrices row by row (:func:`flat3x3`).
     torque : sequence of 3 floats
@@ -76,10 +77,16 @@ def rhs_list(state, I_C, I_C_inv, I_T, I_T_inv, torque, h_w=(0.0, 0.0, 0.0), tau
 
     Returns
     -------
-    list of 10 floats
+    list of 10 floats (7 for 7)
         The time derivative of the state.
     """
-    q1, q2, q3, q4, w1, w2, w3, v1, v2, v3 = state
+    if len(state) == 7:
+        q1, q2, q3, q4, w1, w2, w3 = state
+        v1 = v2 = v3 = 0.0
+        if tau_T[0] or tau_T[1] or tau_T[2]:
+            raise ValueError("a 7-component attitude state is for a non-rotating target: no tau_T")
+    else:
+        q1, q2, q3, q4, w1, w2, w3, v1, v2, v3 = state
     # D(q), eq. (14)
     d00 = q1 * q1 - q2 * q2 - q3 * q3 + q4 * q4
     d01 = 2.0 * (q1 * q2 - q3 * q4)
@@ -133,9 +140,11 @@ def rhs_list(state, I_C, I_C_inv, I_T, I_T_inv, torque, h_w=(0.0, 0.0, 0.0), tau
     o1 = d00 * w1 + d10 * w2 + d20 * w3
     o2 = d01 * w1 + d11 * w2 + d21 * w3
     o3 = d02 * w1 + d12 * w2 + d22 * w3
-    return [0.5 * (q4 * o1 - q3 * o2 + q2 * o3), 0.5 * (q3 * o1 + q4 * o2 - q1 * o3),
-            0.5 * (-q2 * o1 + q1 * o2 + q4 * o3), 0.5 * (-q1 * o1 - q2 * o2 - q3 * o3),
-            u1, u2, u3, z1, z2, z3]
+    out = [0.5 * (q4 * o1 - q3 * o2 + q2 * o3), 0.5 * (q3 * o1 + q4 * o2 - q1 * o3),
+           0.5 * (-q2 * o1 + q1 * o2 + q4 * o3), 0.5 * (-q1 * o1 - q2 * o2 - q3 * o3), u1, u2, u3]
+    if len(state) != 7:
+        out += (z1, z2, z3)
+    return out
 
 
 def rhs(state, I_C, I_C_inv, I_T, I_T_inv, tau, tau_dist=(0.0, 0.0, 0.0),

@@ -101,6 +101,13 @@ class DormandPrince:
     max_steps : int
         Budget of internal steps (accepted and rejected) per :meth:`integrate`
         call; more raise :class:`~models.errors.IntegrationLimitError`.
+    pad : int
+        Phantom components (default 0): the state stands for one with ``pad``
+        more components after it that are zero and stay zero (their derivative
+        is zero). They are not integrated; the error norm counts them as the
+        exact zeros they would give (``pad`` more terms of the mean, summed in
+        numpy's order), so the substeps, the step size and the results are bit
+        for bit those of the full state. Settable between calls.
     lists : bool
         How :meth:`integrate` passes the state to ``f`` and ``check``: ``False``
         (default) as a numpy array (``f`` returns an array), ``True`` as a list
@@ -120,14 +127,16 @@ class DormandPrince:
     """
 
     def __init__(self, rtol=1e-10, atol=1e-12, max_step=math.inf, first_step=1e-2,
-                 max_steps=1_000_000, lists=False):
+                 max_steps=1_000_000, lists=False, pad=0):
         self.rtol = float(rtol)
         self.atol = np.asarray(atol, dtype=float)
         self.max_step = float(max_step)
         self.h = float(first_step)  # last accepted step size: part of the state
         self.max_steps = int(max_steps)
         self.lists = bool(lists)
+        self.pad = int(pad)
         self.n_eval = 0
+        self._atols = {}  # state shape -> atol per component (a list of floats)
 
     def integrate(self, f, t0: float, y0, t1: float, check=None) -> np.ndarray:
         """Integrate ``y' = f(t, y)`` from ``t0`` to exactly ``t1``; return ``y(t1)``.
@@ -172,8 +181,15 @@ class DormandPrince:
                     chk(t, np.array(y).reshape(shape))
         y = y0.ravel().tolist()
         n = len(y)
-        atol = self.atol
-        atols = [float(atol)] * n if atol.ndim == 0 else np.broadcast_to(atol, shape).ravel().tolist()
+        if self.pad < 0:
+            raise ValueError(f"pad = {self.pad!r}: must be >= 0")
+        zeros = [0.0] * self.pad  # the phantom components' squared errors (exact zeros)
+        nn = n + self.pad
+        atols = self._atols.get(shape)
+        if atols is None:  # the tolerances per component, as floats (once per shape)
+            atol = self.atol
+            atols = self._atols[shape] = ([float(atol)] * n if atol.ndim == 0
+                                          else np.broadcast_to(atol, shape).ravel().tolist())
         rtol = self.rtol
         t = t0
         h = min(self.h, self.max_step, span)
@@ -209,7 +225,7 @@ class DormandPrince:
                    for p1, p3, p4, p5, p6, p7 in zip(k1, k3, k4, k5, k6, k7)]
             q = [e / (at + rtol * (a if a >= b or b != b else b))
                  for e, at, a, b in zip(err, atols, map(abs, y), map(abs, y_new))]
-            en = math.sqrt(_sum([e * e for e in q]) / n)
+            en = math.sqrt(_sum([e * e for e in q] + zeros) / nn)
             if not math.isfinite(en):
                 if h < 1e-12 * max(1.0, abs(t)):
                     raise NonFiniteError(f"non-finite state while integrating at t = {t!r}")

@@ -163,6 +163,13 @@ class PlantParams:
 
 
 ZERO3 = np.zeros(3)
+_Z3 = [0.0, 0.0, 0.0]
+
+
+def _full_attitude(x):
+    """A 7-component attitude state (a non-rotating target, integrated without its rate) as the 10 components."""
+    x = np.asarray(x, dtype=float)
+    return np.concatenate((x, np.zeros(3))) if x.shape == (7,) else x
 
 
 class RelativeMotionPlant:
@@ -256,10 +263,23 @@ class RelativeMotionPlant:
                 accel = [(F_[0] + F_dist_[0]) / m, (F_[1] + F_dist_[1]) / m, (F_[2] + F_dist_[2]) / m]
                 x_trans = self._integrate("translation", self.int_trans, self.translation_rhs_list(accel), t,
                                           x_trans, h, self._check_translation)
-            if attitude_ and (any(x_att[4:10].tolist()) or any(tau_) or any(tau_dist_)):
+            xa = x_att.tolist()
+            if attitude_ and (any(xa[4:10]) or any(tau_) or any(tau_dist_)):
                 torque = [tau_[0] + tau_dist_[0], tau_[1] + tau_dist_[1], tau_[2] + tau_dist_[2]]
-                x_att = self._integrate("attitude", self.int_att, self.attitude_rhs_list(torque, h_w_), t, x_att,
-                                        h, self._check_attitude)
+                f = self.attitude_rhs_list(torque, h_w_)
+                ia = self.int_att
+                if any(xa[7:10]):  # a rotating target
+                    x_att = self._integrate("attitude", ia, f, t, xa, h, self._check_attitude)
+                else:
+                    # a non-rotating target stays so (no torque on it: its rate's derivative is exactly zero):
+                    # the first 7 components are integrated, the target's rate is the integrator's phantom
+                    # zeros (the same substeps and results, bit for bit, as the 10 components)
+                    ia.pad = 3
+                    try:
+                        x7 = self._integrate("attitude", ia, f, t, xa[0:7], h, self._check_attitude)
+                    finally:
+                        ia.pad = 0
+                    x_att = np.array(x7.tolist() + _Z3)
                 # keep |q| = 1 (the integrator drifts at the tolerance level)
                 x_att[0:4] /= np.linalg.norm(x_att[0:4])
         except Exception:
@@ -275,6 +295,8 @@ class RelativeMotionPlant:
             # substep) or names the state (the right-hand sides are float arithmetic: no numpy warning)
             return integrator.integrate(f, t, x, t + h, check)
         except IntegrationLimitError as e:
+            if which == "attitude" and e.state is not None:
+                e.state = _full_attitude(e.state)
             if e.state_name is not None:  # a divergence bound: the message is complete
                 raise
             tt = e.time
@@ -318,10 +340,10 @@ class RelativeMotionPlant:
     def _check_attitude(self, t, x):
         """Divergence bounds on the angular rates (called on every accepted substep)."""
         for name, (a, b, c), bound, what in (("w", x[4:7], 2.0 * MAX_BODY_RATE, "relative angular rate"),
-                                             ("wT", x[7:10], MAX_BODY_RATE, "target angular rate")):
+                                             ("wT", x[7:10] or _Z3, MAX_BODY_RATE, "target angular rate")):
             n = math.sqrt(a * a + b * b + c * c)
             if n > bound:
-                x = np.array(x, dtype=float)
+                x = _full_attitude(x)
                 v = x[4:7] if name == "w" else x[7:10]
                 raise IntegrationLimitError(
                     f"attitude diverges at t = {t:.9g} s: {what} |{name}| = {n:.6g} rad/s "

@@ -45,19 +45,15 @@ from .translation import gravity_difference_coefficient, nonlinear_rhs
 # --------------------------------------------------------------------------
 def position_A(x, r_T: float, omega: float, omegadot: float, mu: float) -> np.ndarray:
     """Exact SDC matrix of the elliptic relative translation (replaces eq. 44)."""
-    k, c, _ = gravity_difference_coefficient(r_T, x, mu)
+    x0, x1, x2 = float(x[0]), float(x[1]), float(x[2])
+    k, c, _ = gravity_difference_coefficient(r_T, (x0, x1, x2), mu)
     w2 = omega * omega
-    A = np.zeros((6, 6))
-    A[0, 3] = A[1, 4] = A[2, 5] = 1.0
-    A[3, 0] = w2 - k + c * (2.0 * r_T + x[0])
-    A[3, 1] = omegadot + c * x[1]
-    A[3, 2] = c * x[2]
-    A[3, 4] = 2.0 * omega
-    A[4, 0] = -omegadot
-    A[4, 1] = w2 - k
-    A[4, 3] = -2.0 * omega
-    A[5, 2] = -k
-    return A
+    return np.array([[0.0, 0.0, 0.0, 1.0, 0.0, 0.0],
+                     [0.0, 0.0, 0.0, 0.0, 1.0, 0.0],
+                     [0.0, 0.0, 0.0, 0.0, 0.0, 1.0],
+                     [w2 - k + c * (2.0 * r_T + x0), omegadot + c * x1, c * x2, 0.0, 2.0 * omega, 0.0],
+                     [-omegadot, w2 - k, 0.0, -2.0 * omega, 0.0, 0.0],
+                     [0.0, 0.0, -k, 0.0, 0.0, 0.0]])
 
 
 def position_B(mass: float) -> np.ndarray:

@@ -220,3 +220,21 @@ def test_ideal_wheel_paths_are_the_array_forms(pyramid):
         assert _rel(adv_r, rw.advance(x, cmd, 0.04)) <= tol * 10
         tl, hl, sl = rw.outputs_list(x.tolist(), cmd.tolist())
         assert (tl, hl, sl) == (tau.tolist(), hw.tolist(), sat)
+
+
+def test_non_rotating_target_integrated_on_7_components_is_the_10_component_run_bit_for_bit():
+    p = RelativeMotionPlant(PlantParams(w0=(0.02, -0.03, 0.05)))
+    tau = [0.05, 0.0, -0.02]
+    f = p.attitude_rhs_list(tau, [0.1, 0.2, 0.3])
+    x10 = p.x_att.tolist()
+    assert f(0.0, x10[0:7]) == f(0.0, x10)[0:7] and f(0.0, x10)[7:10] == [0.0, 0.0, 0.0]
+    full = DormandPrince(rtol=1e-11, atol=1e-13, first_step=1e-2, lists=True)
+    short = DormandPrince(rtol=1e-11, atol=1e-13, first_step=1e-2, lists=True, pad=3)
+    y10, y7 = np.array(x10), np.array(x10[0:7])
+    for k in range(20):
+        y10 = full.integrate(f, 10.0 * k, y10, 10.0 * k + 10.0)
+        y7 = short.integrate(f, 10.0 * k, y7, 10.0 * k + 10.0)
+        assert np.array_equal(y10[0:7], y7) and y10[7:10].tolist() == [0.0, 0.0, 0.0]
+        assert full.h == short.h and full.n_eval == short.n_eval
+    with pytest.raises(ValueError, match="non-rotating"):
+        attitude.rhs_list(x10[0:7], *p._inertia, [0.0] * 3, [0.0] * 3, [1.0, 0.0, 0.0])
