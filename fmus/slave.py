@@ -307,7 +307,10 @@ class ComponentSlave(ComponentMixin, Fmi2Slave):
                     runs[-1][2] = i + 1
                 else:
                     runs.append([name, i, None if i is None else i + 1])
-            plan = (not self._output_vrs.isdisjoint(key), [tuple(r) for r in runs])
+            # a run of every element of a 1-D variable is read with one tolist, without a slice
+            full = {v.name: len(v.element_names()) for v in self.component.VARIABLES if len(v.shape) == 1}
+            plan = (not self._output_vrs.isdisjoint(key),
+                    [(n, a, b, a == 0 and b == full.get(n)) for n, a, b in runs])
             if len(self._get_plans) < 1024:
                 self._get_plans[key] = plan
         return plan
@@ -323,10 +326,12 @@ class ComponentSlave(ComponentMixin, Fmi2Slave):
             self._refresh()
         values = self.c.values
         out = []
-        for name, a, b in runs:
+        for name, a, b, whole in runs:
             v = values[name]
             if a is None:
                 out.append(float(v))
+            elif whole:
+                out += v.tolist()
             else:
                 out += v.ravel().tolist()[a:b]
         return out
@@ -344,8 +349,12 @@ class ComponentSlave(ComponentMixin, Fmi2Slave):
                 if i is not None and runs and runs[-1][0] == name and runs[-1][2] == i:
                     runs[-1][2] = i + 1
                 else:
-                    runs.append([name, i, None if i is None else i + 1, self.c.values[name].ndim == 1])
-            plan = (feed, [tuple(r) for r in runs])
+                    runs.append([name, i, None if i is None else i + 1])
+            sizes = {v.name: v.size for v in self.component.VARIABLES}
+            one_d = {v.name for v in self.component.VARIABLES if len(v.shape) == 1}
+            # (name, start, stop, how): 0 a scalar, 1 every element of a 1-D variable, 2 a slice, 3 through .flat
+            plan = (feed, [(n, a, b, 0 if a is None else 1 if (n in one_d and a == 0 and b == sizes[n])
+                            else 2 if n in one_d else 3) for n, a, b in runs])
             if len(self._set_plans) < 1024:
                 self._set_plans[key] = plan
         return plan
@@ -359,22 +368,23 @@ class ComponentSlave(ComponentMixin, Fmi2Slave):
             return super().set_real(vrs, values)  # parameters, outputs, unknown references: pythonfmu's path
         if len(values) != len(vrs):
             raise ValueError(f"set_real: {len(vrs)} value references and {len(values)} values")
-        values = [float(x) for x in values]
         if not math.isfinite(sum(values)):
             self._check_inputs = True  # doStep names it (Component.check_inputs)
         store = self.c.values
         j = 0
-        for name, a, b, flat in runs:
-            if a is None:
-                store[name] = np.array(values[j])
+        for name, a, b, how in runs:
+            if how == 0:
+                store[name] = np.array(float(values[j]))
                 j += 1
+                continue
+            k = j + b - a
+            if how == 1:
+                store[name][...] = values[j:k]
+            elif how == 2:
+                store[name][a:b] = values[j:k]
             else:
-                k = j + b - a
-                if flat:
-                    store[name][a:b] = values[j:k]
-                else:
-                    store[name].flat[a:b] = values[j:k]
-                j = k
+                store[name].flat[a:b] = values[j:k]
+            j = k
         if feedthrough:
             self._stale = True
 
