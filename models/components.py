@@ -286,9 +286,12 @@ class PlantComponent(Component):
 
     def compute_outputs(self, t):
         # the orbit is parametrised by the time since the start
-        o = self.plant.outputs(t - self.t0)
-        for k, val in o.items():
-            self.values[k] = np.asarray(val, dtype=float)
+        values = self.values
+        for k, val in self.plant.output_values(t - self.t0).items():
+            if isinstance(val, list):
+                values[k][...] = val  # the output's own array, in place
+            else:
+                values[k] = np.array(val)
 
     def step(self, t, h):
         v = self.values

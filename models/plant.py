@@ -363,21 +363,25 @@ class RelativeMotionPlant:
         return not (x[4:10].any() or np.any(tau) or np.any(tau_dist))
 
     # -- outputs ------------------------------------------------------------
-    def outputs(self, t) -> dict:
-        """All plant outputs at time ``t`` (names as the FMU ports)."""
+    def output_values(self, t) -> dict:
+        """:meth:`outputs` as lists of floats and floats (no array made)."""
         s = self.orbit.state(t)
         rT, vT = self.orbit.eci_list(t, s)
         xt = self.x_trans.tolist()
+        xa = self.x_att.tolist()
         rho, rhodot = xt[0:3], xt[3:6]
         rC, vC = relative_to_eci_list(rT, vT, rho, rhodot)
         return {
-            "r": np.array(rho), "v": np.array(rhodot),
-            "q": self.x_att[0:4].copy(), "w": self.x_att[4:7].copy(),
+            "r": rho, "v": rhodot, "q": xa[0:4], "w": xa[4:7],
             "range": float(np.linalg.norm(self.x_trans[0:3])),
             "r_T": s.r, "theta_T": s.theta % (2.0 * math.pi),
             "omega_T": s.omega, "omegadot_T": s.omegadot,
-            "rC_eci": np.array(rC), "vC_eci": np.array(vC), "rT_eci": np.array(rT), "vT_eci": np.array(vT),
+            "rC_eci": rC, "vC_eci": vC, "rT_eci": rT, "vT_eci": vT,
         }
+
+    def outputs(self, t) -> dict:
+        """All plant outputs at time ``t`` (names as the FMU ports)."""
+        return {k: (np.array(v) if isinstance(v, list) else v) for k, v in self.output_values(t).items()}
 
     def get_state(self):
         """Everything that determines the future (for FMU state)."""
