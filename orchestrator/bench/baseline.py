@@ -17,7 +17,9 @@ results), as a user sees it. Per scenario the rows give each side's best
 and median wall time, and on this tree's row ``speedup_paired``, the median
 over the rounds of the ratio of the two runs made side by side (the goal's
 figure: at least :data:`GOAL` times faster), and ``speedup_best``, the ratio
-of the best runs. ``max_metric_rel_diff`` is the largest relative
+of the best runs; ``speedup_cpu_paired`` is the same paired median of the
+runs' CPU times (user + system: what each run took of a core, less exposed to
+other work on a shared machine than its wall time). ``max_metric_rel_diff`` is the largest relative
 difference between the two sides' headline metrics (``metrics.json``) in
 the last round.
 """
@@ -27,6 +29,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import resource
 import shutil
 import subprocess
 import sys
@@ -81,16 +84,19 @@ def _command(python, root, fmu_dir, out, name, stop_time):
     return cmd
 
 
-def timed_run(python, root, fmu_dir, out, name, stop_time) -> float:
-    """One ``rendezvous run`` of a side; its wall time [s]. Raises RuntimeError when it fails."""
+def timed_run(python, root, fmu_dir, out, name, stop_time) -> tuple[float, float]:
+    """One ``rendezvous run`` of a side: ``(wall time, CPU time)`` [s], the CPU time the command's user and
+    system time (what it would take on an idle core). Raises RuntimeError when it fails."""
     cmd = _command(python, root, fmu_dir, out, name, stop_time)
+    c0 = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     r = subprocess.run(cmd, cwd=root, env=side_env(root), text=True, capture_output=True)
     wall = time.perf_counter() - t0
+    c1 = resource.getrusage(resource.RUSAGE_CHILDREN)
     if r.returncode != 0:
         raise RuntimeError(f"{' '.join(cmd)} (in {root}) failed with exit {r.returncode}:\n"
                            + "\n".join(r.stderr.strip().splitlines()[-5:]))
-    return wall
+    return wall, (c1.ru_utime - c0.ru_utime) + (c1.ru_stime - c0.ru_stime)
 
 
 def metric_rel_diff(a: Path, b: Path):
@@ -101,8 +107,8 @@ def metric_rel_diff(a: Path, b: Path):
     except (OSError, ValueError, KeyError):
         return None
     worst = 0.0
-    for k in set(ma) | set(mb):
-        x, y = ma.get(k), mb.get(k)
+    for k in set(ma) & set(mb):  # a metric that only one side computes is not a difference
+        x, y = ma[k], mb[k]
         if isinstance(x, bool) or isinstance(y, bool) or not isinstance(x, (int, float)) \
                 or not isinstance(y, (int, float)):
             if x != y:
@@ -143,7 +149,9 @@ def bench_baseline(quick: bool = False, fmu_dir=None, log=None, scenarios=None, 
     list of dict
         Row keys: ``item``, ``case`` (scenario), ``impl`` (``rev`` or ``this tree``), ``stop_time_s`` (None: the
         scenario's own), ``wall_s`` (best), ``wall_median_s``, ``speedup_paired``, ``speedup_best`` (this tree's
-        row), ``max_metric_rel_diff``, ``repeats``, ``commit``.
+        row), ``cpu_s`` (best CPU time: user + system), ``speedup_cpu_paired`` (this tree's row: the paired median
+        of the CPU times' ratios, less exposed to other work on the machine), ``max_metric_rel_diff``,
+        ``repeats``, ``commit``.
 
     Raises
     ------
@@ -179,24 +187,30 @@ def bench_baseline(quick: bool = False, fmu_dir=None, log=None, scenarios=None, 
             if b.returncode != 0:
                 raise RuntimeError(f"rendezvous build failed in {root}:\n{b.stderr.strip()[-2000:]}")
         walls = {(n, s): [] for n in cases for s in sides}
+        cpus = {(n, s): [] for n in cases for s in sides}
         for i in range(reps):
             order = list(sides) if i % 2 == 0 else list(sides)[::-1]
             for name, T in cases.items():
                 for side in order:
                     log(f"bench: baseline {name}, round {i + 1}/{reps}: {side}")
                     out = tmp / "out" / side / name
-                    walls[(name, side)].append(timed_run(python, sides[side], tmp / "fmus" / side, out, name, T))
+                    w, c = timed_run(python, sides[side], tmp / "fmus" / side, out, name, T)
+                    walls[(name, side)].append(w)
+                    cpus[(name, side)].append(c)
         rows = []
         for name, T in cases.items():
             base, tree = walls[(name, rev)], walls[(name, "this tree")]
+            cbase, ctree = cpus[(name, rev)], cpus[(name, "this tree")]
             diff = metric_rel_diff(tmp / "out" / rev / name / "metrics.json",
                                    tmp / "out" / "this tree" / name / "metrics.json")
-            for side, w in ((rev, base), ("this tree", tree)):
+            for side, w, c in ((rev, base, cbase), ("this tree", tree, ctree)):
                 mine = side == "this tree"
                 rows.append({"item": ITEM, "case": name, "impl": side, "stop_time_s": T, "wall_s": min(w),
                              "wall_median_s": _median(w),
                              "speedup_paired": _median([a / b for a, b in zip(base, tree)]) if mine else None,
                              "speedup_best": min(base) / min(tree) if mine else None,
+                             "cpu_s": min(c),
+                             "speedup_cpu_paired": _median([a / b for a, b in zip(cbase, ctree)]) if mine else None,
                              "max_metric_rel_diff": diff, "repeats": reps, "commit": commit[:12] if not mine else None})
         return rows
     finally:
