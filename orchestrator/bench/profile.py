@@ -22,7 +22,8 @@ calls per macro step and its cost per call:
 ``FMU slave layer``
     ``fmus/slave.py`` (``_fmi``, ``get_real``/``set_real``, ``do_step``'s checks);
 ``<component>: state save``
-    the component's ``get_state`` (``do_step`` saves it to roll back a failed step);
+    the component's rollback snapshot (``snapshot``, by default its ``get_state``: ``do_step`` saves it to
+    roll back a failed step; none for a component whose step is a no-op);
 ``RelativeMotionPlant: integrator`` and ``RelativeMotionPlant: rhs``
     :meth:`models.integrate.DormandPrince.integrate` without the right-hand
     sides, and the right-hand-side evaluations (their count per macro step is
@@ -159,6 +160,7 @@ def _patch_copy(prefix, patch):
             patch(cls, "step", "step", component=cls.NAME)
             patch(cls, "compute_outputs", "outputs", component=cls.NAME)
             patch(cls, "get_state", "state save", component=cls.NAME)
+            patch(cls, "snapshot", "state save", component=cls.NAME)  # the rollback's own form (the plant's)
     if integrate is not None:
         patch(integrate.DormandPrince, "integrate", "integrator", rhs_of=1)
     if sdre is not None:
