@@ -97,6 +97,9 @@ class ComponentMixin:
         # value it writes and clears nothing; any other way of changing an input (the base class's setters, a
         # restored FMU state, reset) sets it
         self._check_inputs = True
+        # whether a step can change the component's state (a component whose step is the base class's no-op
+        # has nothing to roll back when it fails: no snapshot before each step)
+        self._step_changes_state = bool(getattr(comp, "step_changes_state", lambda: True)())
 
     # -- registration ------------------------------------------------------------
     def _register_ports(self, var):
@@ -211,12 +214,16 @@ class ComponentMixin:
             if self._check_inputs:
                 self.c.check_inputs(current_time)  # raises NonFiniteError naming the input
                 self._check_inputs = False
-            saved = self.c.get_state()
-            try:
-                self.c.step(current_time, step_size)
-            except Exception:
-                self.c.set_state(saved)
-                raise
+            c = self.c
+            if self._step_changes_state:
+                saved = c.snapshot()
+                try:
+                    c.step(current_time, step_size)
+                except Exception:
+                    c.restore(saved)
+                    raise
+            else:
+                c.step(current_time, step_size)
         except Exception as exc:
             self._fail(f"{type(exc).__name__}: {exc}", f"doStep at t = {current_time!r}")
             return False
@@ -264,7 +271,10 @@ class ComponentSlave(ComponentMixin, Fmi2Slave):
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
         self._init_component()
-        self._real_get = {}  # value reference -> (is output, getter without the refresh): get_real's fast path
+        self._real_where = {}  # Real variable's value reference -> (name, flat index or None): get_real's fast path
+        self._get_plans = {}  # tuple of value references -> get_real's plan (_get_plan)
+        self._set_plans = {}  # tuple of value references -> set_real's plan (_set_plan)
+        self._bool_where = {}  # Boolean variable's value reference -> name: get_boolean's fast path
         self._real_set = {}  # Real input's value reference -> (name, flat index or None, feedthrough): set_real's
         self._output_vrs = set()
         for var in self.component.VARIABLES:
@@ -276,49 +286,119 @@ class ComponentSlave(ComponentMixin, Fmi2Slave):
             vr = v.value_reference
             if var.causality == "output":
                 self._output_vrs.add(vr)
+            if var.type == "Boolean" and not var.shape:
+                self._bool_where[vr] = var.name
             if var.type == "Real":
-                self._real_get[vr] = self._raw_real_getter(var, i)
+                self._real_where[vr] = (var.name, i if var.shape else None)
                 if var.causality == "input":
                     self._real_set[vr] = (var.name, i if var.shape else None, var.name in self._feedthrough)
 
-    def _raw_real_getter(self, var, i):
-        values, name = self.c.values, var.name
-        if not var.shape:
-            return lambda: float(values[name])
-        return lambda: float(values[name].flat[i])
 
+    def _get_plan(self, vrs):
+        """``(reads an output, [(variable, start, stop)])`` for reading ``vrs``: runs of consecutive elements
+        of one variable (``start`` None: a scalar), made once per tuple of value references."""
+        key = tuple(vrs)
+        plan = self._get_plans.get(key)
+        if plan is None:
+            runs = []
+            for vr in key:
+                name, i = self._real_where[vr]  # KeyError: not a Real variable
+                if i is not None and runs and runs[-1][0] == name and runs[-1][2] == i:
+                    runs[-1][2] = i + 1
+                else:
+                    runs.append([name, i, None if i is None else i + 1])
+            # a run of every element of a 1-D variable is read with one tolist, without a slice
+            full = {v.name: len(v.element_names()) for v in self.component.VARIABLES if len(v.shape) == 1}
+            plan = (not self._output_vrs.isdisjoint(key),
+                    [(n, a, b, a == 0 and b == full.get(n)) for n, a, b in runs])
+            if len(self._get_plans) < 1024:
+                self._get_plans[key] = plan
+        return plan
 
     def get_real(self, vrs):
-        """fmi2GetReal: outputs brought up to date once for the whole call, then read directly."""
-        fast = self._real_get
+        """fmi2GetReal: outputs brought up to date once for the whole call, then read directly, a run of
+        consecutive elements of one variable at a time."""
         try:
-            getters = [fast[vr] for vr in vrs]
+            outputs, runs = self._get_plan(vrs)
         except (KeyError, TypeError):
             return super().get_real(vrs)  # not Real, or no such variable: pythonfmu's own error
-        if not self._output_vrs.isdisjoint(vrs):
+        if outputs:
             self._refresh()
-        return [g() for g in getters]
+        values = self.c.values
+        out = []
+        for name, a, b, whole in runs:
+            v = values[name]
+            if a is None:
+                out.append(float(v))
+            elif whole:
+                out += v.tolist()
+            else:
+                out += v.ravel().tolist()[a:b]
+        return out
+
+    def _set_plan(self, vrs):
+        """``(sets a feedthrough input, [(variable, start, stop, 1-D)])`` for setting the Real inputs ``vrs``
+        (``start`` None: a scalar), made once per tuple of value references."""
+        key = tuple(vrs)
+        plan = self._set_plans.get(key)
+        if plan is None:
+            runs, feed = [], False
+            for vr in key:
+                name, i, ft = self._real_set[vr]  # KeyError: not a Real input
+                feed = feed or ft
+                if i is not None and runs and runs[-1][0] == name and runs[-1][2] == i:
+                    runs[-1][2] = i + 1
+                else:
+                    runs.append([name, i, None if i is None else i + 1])
+            sizes = {v.name: v.size for v in self.component.VARIABLES}
+            one_d = {v.name for v in self.component.VARIABLES if len(v.shape) == 1}
+            # (name, start, stop, how): 0 a scalar, 1 every element of a 1-D variable, 2 a slice, 3 through .flat
+            plan = (feed, [(n, a, b, 0 if a is None else 1 if (n in one_d and a == 0 and b == sizes[n])
+                            else 2 if n in one_d else 3) for n, a, b in runs])
+            if len(self._set_plans) < 1024:
+                self._set_plans[key] = plan
+        return plan
 
     def set_real(self, vrs, values):
-        """fmi2SetReal: inputs written straight into the component's arrays (pythonfmu's loop for anything else)."""
-        fast = self._real_set
+        """fmi2SetReal: inputs written straight into the component's arrays, a run of consecutive elements of
+        one variable at a time (pythonfmu's loop for anything else)."""
         try:
-            targets = [fast[vr] for vr in vrs]
+            feedthrough, runs = self._set_plan(vrs)
         except (KeyError, TypeError):
             return super().set_real(vrs, values)  # parameters, outputs, unknown references: pythonfmu's path
+        if len(values) != len(vrs):
+            raise ValueError(f"set_real: {len(vrs)} value references and {len(values)} values")
+        if not math.isfinite(sum(values)):
+            self._check_inputs = True  # doStep names it (Component.check_inputs)
         store = self.c.values
-        stale = False
-        for (name, i, feedthrough), x in zip(targets, values):
-            x = float(x)
-            if not math.isfinite(x):
-                self._check_inputs = True  # doStep names it (Component.check_inputs)
-            if i is None:
-                store[name] = np.array(x)
+        j = 0
+        for name, a, b, how in runs:
+            if how == 0:
+                store[name] = np.array(float(values[j]))
+                j += 1
+                continue
+            k = j + b - a
+            if how == 1:
+                store[name][...] = values[j:k]
+            elif how == 2:
+                store[name][a:b] = values[j:k]
             else:
-                store[name].flat[i] = x
-            stale = stale or feedthrough
-        if stale:
+                store[name].flat[a:b] = values[j:k]
+            j = k
+        if feedthrough:
             self._stale = True
+
+    def get_boolean(self, vrs):
+        """fmi2GetBoolean: outputs brought up to date once for the whole call (pythonfmu's loop for anything else)."""
+        where = self._bool_where
+        try:
+            names = [where[vr] for vr in vrs]
+        except (KeyError, TypeError):
+            return super().get_boolean(vrs)
+        if not self._output_vrs.isdisjoint(vrs):
+            self._refresh()
+        values = self.c.values
+        return [bool(values[n]) for n in names]
 
 
     def reset(self):
@@ -341,6 +421,8 @@ class ComponentSlave(ComponentMixin, Fmi2Slave):
                 return 0, self.get_real(*args)
             if name == "set_real":
                 return 0, self.set_real(*args)
+            if name == "get_boolean":
+                return 0, self.get_boolean(*args)
             if name == "setup_experiment":
                 tol_def, tol, start, stop_def, stop = args
                 self.setup_experiment(start, stop if stop_def else None, tol if tol_def else None)
