@@ -34,6 +34,34 @@ Methods
     Schur basis. More Newton steps (:func:`newton_refine`) follow whenever
     the relative residual exceeds :data:`REFINE_ABOVE`. Same P as every
     other method, at a residual no worse than scipy's on the paper's problems.
+
+Warm start along a trajectory (issue 18)
+----------------------------------------
+The SDRE controller (eqs. 32-42) solves eq. (42) at every step, and successive
+problems differ little. :class:`WarmRiccati` keeps the last solutions and
+takes Newton-Kleinman steps (:func:`solve_care_warm`: one symmetric Lyapunov
+solve each, ``Ak^T X + X Ak = Res(Pk)``, ``Ak = A - S Pk``) from the cubic
+extrapolation of the last four; on a slowly moving state the first step is a
+chord step (the Lyapunov operator inverse of an earlier exact step: one
+matrix-vector product). A warm result is accepted only when
+
+* its relative residual (:func:`riccati_residual`'s definition, computed with
+  the cold path's ``S = B R^-1 B^T``) is at most :data:`WARM_ACCEPT_BELOW`,
+  the bound :func:`solve_care` refines its own result to
+  (:data:`REFINE_ABOVE`, 1e-14); the steps go on to the round-off level
+  (:data:`WARM_POLISH_BELOW`, 1e-15) when they can;
+* it is the stabilising solution, by Lyapunov's theorem: ``Ac^T P + P Ac =
+  -(Q + P S P - Res)`` exactly, with ``Ac = A - S P``, so ``P > 0`` (a
+  Cholesky factorisation with a round-off margin) and ``Q + P S P - Res > 0``
+  (``lambda_min(Q) > |Res|`` plus a margin, else a factorisation, else the
+  eigenvalues of ``Ac``) prove ``Ac`` stable;
+
+otherwise the cold solve (``"auto"``) is taken and counted as a fallback.
+Every solution returned is thus either a cold one or one that passed this
+test for its own step's matrices (at least one Newton step is always taken:
+never the previous solution as it is). The memory (the last solutions, the
+operator inverse, the counters) is part of the controller's FMU state
+(:meth:`WarmRiccati.get_state`).
 """
 
 from __future__ import annotations
@@ -222,7 +250,7 @@ def _require_finite(**arrays):
 ACCEPT_BELOW = 1e-11
 
 
-def _gain_matrix(B, R):
+def gain_matrix(B, R):
     """``S = B R^-1 B^T`` (symmetric): a Cholesky solve when R is positive definite, as it must be."""
     B = np.asarray(B, float)
     R = np.asarray(R, float)
@@ -231,6 +259,9 @@ def _gain_matrix(B, R):
         X = np.linalg.solve(R, B.T)  # not positive definite: the general solve (and its error if singular)
     S = B @ X
     return 0.5 * (S + S.T)
+
+
+_gain_matrix = gain_matrix
 
 
 def _hamiltonian_F(A, S, Q):
@@ -462,3 +493,417 @@ def riccati_residual(P, A, B, Q, R) -> float:
     res = PA + PA.T - PSP + Q
     den = np.linalg.norm(PA + PA.T) + np.linalg.norm(PSP) + np.linalg.norm(Q)
     return float(np.linalg.norm(res) / den) if den > 0 else float(np.linalg.norm(res))
+
+
+# ----------------------------------------------------------------------------
+# Warm start: Newton-Kleinman from the previous solution of a sequence
+# ----------------------------------------------------------------------------
+#: Newton steps :func:`solve_care_warm` takes at most before it gives up (the cold solve then takes over).
+WARM_MAX_STEPS = 3
+
+#: The acceptance bound of a warm result's relative residual: the cold path's own (:data:`REFINE_ABOVE`).
+WARM_ACCEPT_BELOW = REFINE_ABOVE
+
+#: Newton steps go on (within :data:`WARM_MAX_STEPS`) until the relative residual is at most this, the
+#: round-off level of the cold path's polished results (about 1e-16 on the paper's problems, 4.5 eps here).
+WARM_POLISH_BELOW = 1e-15
+
+_EPS = float(np.finfo(float).eps)
+
+
+def solve_care_warm(P0, A, S, Q, q_norm=None, tol: float = WARM_ACCEPT_BELOW, max_steps: int = WARM_MAX_STEPS,
+                    q_min=None, K_inv=None):
+    """Newton-Kleinman steps for eq. (42) from a warm start ``P0``; the accepted iterate or None.
+
+    ``P0`` is (a prediction of) the stabilising solution from a nearby
+    problem (the previous controller steps'). Each step solves one symmetric
+    Lyapunov equation in its ``n(n+1)/2`` unknowns (the upper triangle, as
+    :func:`lyapunov_symmetric`),
+    ``Ak^T X + X Ak = Res(Pk)``, ``Ak = A - S Pk``, ``P(k+1) = Pk - X``,
+    where ``Res(P) = P A + A^T P - P S P + Q`` and ``S = B R^-1 B^T``
+    (Kleinman's iteration, which converges quadratically from a stabilising
+    start; see also Saluzzi & Strazzullo, arXiv 2501.07439, for Newton-Kleinman
+    along a family of Riccati equations).
+
+    The first step may be a *chord* step: with ``K_inv``, the inverse of the
+    Lyapunov operator of an earlier exact step (a nearby ``Ak``), when the
+    start's residual is small (``|Res(P0)| <= CHORD_BELOW (|P0 S P0| + |Q|)``, its upper triangle): one
+    matrix-vector product instead of forming and factorising the operator.
+    Its error is the operator's change times the (small) correction, and its
+    result passes the same acceptance test as any other; if not accepted,
+    exact steps follow. An exact step keeps its operator's inverse for the
+    next call when the sequence moves slowly (a start's residual at most
+    :data:`CHORD_KEEP_BELOW`, or a chord step that was not accepted), and
+    drops it otherwise.
+
+    Steps go on while the residual decreases, until it is at most
+    :data:`WARM_POLISH_BELOW` (the round-off level of the cold path's
+    polished results) or ``max_steps`` are taken; the result is the first
+    iterate at the round-off level, else the last one within ``tol``. An
+    iterate ``Pk`` with ``k >= 1`` (never the start itself: at least one
+    step is taken) is accepted when both hold:
+
+    1. its relative residual (the definition of :func:`riccati_residual`,
+       ``|Res| / (|PA + A^T P| + |PSP| + |Q|)``, Frobenius, computed from
+       this problem's matrices with the cold path's S) is at most ``tol``, by default
+       :data:`REFINE_ABOVE`, the bound to which the cold :func:`solve_care`
+       refines its own result;
+    2. it is the stabilising solution, shown by Lyapunov's theorem: with
+       ``Ac = A - S Pk``, ``Ac^T Pk + Pk Ac = -M``, ``M = Q + Pk S Pk - Res(Pk)``,
+       exactly, so ``Pk > 0`` and ``M > 0`` prove ``Ac`` stable. ``Pk > 0``
+       is checked by a Cholesky factorisation of ``Pk - t I``, with a margin
+       ``t = 2 n (n + 1) eps |Pk|`` (Frobenius) that covers the
+       factorisation's round-off.
+       ``M > 0`` needs no factorisation when Q is positive definite: ``P S P``
+       is positive semi-definite, so ``lambda_min(M) >= lambda_min(Q) - |Res|``,
+       and ``lambda_min(Q) > (r + 8 n eps) d`` (``r`` the relative residual,
+       ``d`` its denominator, the margin covering the residual's own
+       round-off) proves it; otherwise a Cholesky factorisation of M with the
+       same margin, and if M is singular (a Q that is only semi-definite),
+       the eigenvalues of ``Ac`` decide. A non-stabilising solution of eq.
+       (42) fails this test (for ``Q > 0`` the stabilising solution is the
+       only positive semi-definite one).
+
+    Parameters
+    ----------
+    P0 : ndarray, (n, n)
+        Symmetric warm start.
+    A : ndarray, (n, n)
+    S : ndarray, (n, n)
+        ``B R^-1 B^T``, formed as the cold path forms it (:func:`gain_matrix`), so that both measure
+        the residual of the same equation.
+    Q : ndarray, (n, n)
+        Symmetric (only its upper triangle enters the Newton steps).
+    q_norm : float, optional
+        ``|Q|`` (Frobenius), if known.
+    tol : float
+        Acceptance bound of the relative residual.
+    max_steps : int
+        Newton steps at most.
+    q_min : float, optional
+        The smallest eigenvalue of Q, if known (else the test of M always factorises it).
+    K_inv : ndarray, (n(n+1)/2, n(n+1)/2), optional
+        An earlier exact step's Lyapunov operator inverse, for a chord first step (n <= 12 only).
+
+    Returns
+    -------
+    tuple or None
+        ``(P, relative residual, steps, K_inv, chord)``: ``K_inv`` the
+        operator inverse to keep (the one given, the last exact step's, or None),
+        ``chord`` whether the first step was one; or None when no iterate
+        up to ``max_steps`` is accepted, the residual grows or is not finite,
+        or a Lyapunov operator is singular: the caller then solves cold.
+    """
+    n = A.shape[0]
+    if q_norm is None:
+        q_norm = _fro(Q)
+    P = P0
+    r_prev = math.inf
+    lyap = _LYAP_T.get(n) or (_lyap_t(n) if n <= 12 else None)
+    if lyap is None:
+        K_inv = None
+    chord = False
+    best = None
+    polish = min(tol, WARM_POLISH_BELOW)
+    # (ndarray.dot, not @: for 6 x 6 matrices the operator's dispatch costs as much as the product)
+    for k in range(max_steps + 1):
+        SP = S.dot(P)
+        PSP = P.dot(SP)
+        PA = P.dot(A)
+        H = PA + PA.T
+        Res = H - PSP
+        Res += Q
+        if k:
+            den = math.sqrt(np.vdot(H, H)) + math.sqrt(np.vdot(PSP, PSP)) + q_norm
+            r = math.sqrt(np.vdot(Res, Res)) / den if den > 0 else math.inf
+            if not r < r_prev:  # no progress, or not finite: the best iterate within the bound, if any
+                break
+            if r <= polish:
+                return (P, r, k, K_inv, chord) if _stabilising(P, PSP, Res, Q, A, SP, r, den, n, q_min) else None
+            if r <= tol:
+                best = (P, PSP, Res, SP, r, den, k)
+            r_prev = r
+        if k == max_steps:
+            break
+        if lyap is None:
+            try:
+                X = lyapunov_symmetric(A - SP, Res)
+            except np.linalg.LinAlgError:
+                return None
+        else:
+            destT, src, m, up, full, rhs_I = lyap
+            rhs = Res.take(up)
+            if k == 0:
+                small = math.sqrt(np.vdot(rhs, rhs)) / (math.sqrt(np.vdot(PSP, PSP)) + q_norm)
+                slow = small <= CHORD_KEEP_BELOW  # a slowly moving sequence: chord steps will pay
+            if k == 0 and K_inv is not None and small <= CHORD_BELOW:
+                x = K_inv.dot(rhs)
+                chord = True
+            else:
+                Ak = A - SP
+                KT = np.bincount(destT, weights=Ak.take(src), minlength=m * m).reshape(m, m)
+                if slow or chord:  # the solution and the operator's inverse, for the next calls' chord steps
+                    b = rhs_I.copy()
+                    b[:, 0] = rhs
+                    _, _, xb, info = lapack.dgesv(KT.T, b, overwrite_a=1, overwrite_b=1)
+                    x, K_inv = xb[:, 0], xb[:, 1:]
+                else:
+                    _, _, x, info = lapack.dgesv(KT.T, rhs, overwrite_a=1, overwrite_b=1)
+                    K_inv = None  # a fast-moving sequence: an inverse from here would not serve the next step
+                if info != 0:
+                    return None
+            X = x[full]
+        P = P - X
+    if best is None:
+        return None
+    P, PSP, Res, SP, r, den, k = best
+    return (P, r, k, K_inv, chord) if _stabilising(P, PSP, Res, Q, A, SP, r, den, n, q_min) else None
+
+
+#: A chord first step (:func:`solve_care_warm`) is taken only when the start's residual is at most this times
+#: ``|P S P| + |Q|`` (a lower bound of the relative residual's denominator).
+CHORD_BELOW = 1e-11
+
+#: An exact first step keeps its operator's inverse (for the next calls' chord steps) only when the start's
+#: residual is at most this times ``|P S P| + |Q|``; otherwise it drops any it had.
+CHORD_KEEP_BELOW = 1e-10
+
+
+def _stabilising(P, PSP, Res, Q, A, SP, r, den, n, q_min) -> bool:
+    """Lyapunov's certificate of :func:`solve_care_warm` that ``A - S P`` is stable (see there)."""
+    I = _eye(n)
+    _, info = lapack.dpotrf(P - (2.0 * n * (n + 1) * _EPS * math.sqrt(np.vdot(P, P))) * I, overwrite_a=1)
+    if info != 0:
+        return False
+    margin = 8.0 * n * _EPS * den
+    if q_min is not None and q_min > r * den + margin:
+        return True
+    M = Q + PSP
+    M -= Res
+    _, info = lapack.dpotrf(M - margin * I, overwrite_a=1)
+    if info == 0:
+        return True
+    # M not (safely) positive definite: Q is only semi-definite; the closed loop's eigenvalues decide
+    ev = np.linalg.eigvals(A - SP)
+    return bool(np.all(np.isfinite(ev)) and ev.real.max() < 0)
+
+
+_EYE: dict = {}
+
+
+def _eye(n):
+    got = _EYE.get(n)
+    if got is None:
+        got = _EYE[n] = np.eye(n)
+    return got
+
+
+_LYAP_T: dict = {}
+
+
+def _lyap_t(n):
+    """:func:`_lyap_index` arranged for the warm Newton step: the operator's transpose in C order (so
+    that its ``.T`` is the Fortran-ordered operator LAPACK takes without a copy), and the upper triangle."""
+    dest, src, m, up, _, full = _lyap_index(n)
+    destT = (dest % m) * m + dest // m
+    rhs_I = np.zeros((m, m + 1), order="F")  # [right-hand side | I]: the solution and the operator's inverse
+    rhs_I[:, 1:] = np.eye(m)
+    got = _LYAP_T[n] = (destT, src, m, up, full, rhs_I)
+    return got
+
+
+class WarmRiccati:
+    """The stabilising solutions of a sequence of Riccati equations (eq. 42) with fixed Q and R, warm-started.
+
+    The SDRE controller (eqs. 32-42) solves one equation per step, with
+    ``A(x)`` and ``B(x)`` changing little from one step to the next.
+    :meth:`solve` takes Newton-Kleinman steps (:func:`solve_care_warm`)
+    from a prediction of this step's solution: the quadratic extrapolation
+    ``3 P1 - 3 P2 + P3`` through the last three solutions (an error of
+    third order in the step along a smooth trajectory at a uniform step),
+    else the last solution (too little history); if that start is not
+    accepted, from the last solution; if neither is accepted, it solves cold
+    (:func:`solve_care`, ``"auto"``) and counts a fallback. The start only
+    decides how many Newton steps are needed: every solution returned is
+    either a cold one or a warm one that passed the acceptance test of
+    :func:`solve_care_warm` for this step's matrices.
+
+    Parameters
+    ----------
+    Q : ndarray, (n, n)
+        Symmetric positive semi-definite (its symmetric part is used).
+    R : ndarray, (m, m)
+        Symmetric positive definite.
+    tol, max_steps
+        As in :func:`solve_care_warm`.
+
+    Attributes
+    ----------
+    history : list of ndarray
+        The last (up to) :data:`HISTORY` solutions, oldest first: the warm start of the next :meth:`solve`.
+    n_warm : int
+        Solves accepted from a warm start.
+    n_cold : int
+        Cold solves (the first, and every fallback).
+    n_fallback : int
+        Solves whose warm starts were not accepted (each followed by a cold solve).
+    n_chord : int
+        Accepted warm solves whose first step was a chord step (:func:`solve_care_warm`).
+    K_inv : ndarray or None
+        The inverse of the last exact Newton step's Lyapunov operator, for chord steps.
+    last : tuple
+        ``("warm", steps, residual)`` or ``("cold", None, None)``: how the last solve went.
+    """
+
+    #: Solutions kept for the prediction.
+    HISTORY = 4
+
+    def __init__(self, Q, R, tol: float = WARM_ACCEPT_BELOW, max_steps: int = WARM_MAX_STEPS):
+        Q = np.asarray(Q, float)
+        self.Q = 0.5 * (Q + Q.T)
+        self.R = np.asarray(R, float)
+        self.q_norm = _fro(self.Q)
+        self.q_min = float(np.linalg.eigvalsh(self.Q).min()) if np.all(np.isfinite(self.Q)) else None
+        self.tol = float(tol)
+        self.max_steps = int(max_steps)
+        self.history: list = []
+        self._lists: list = []  # the history as lists, made when the state is first asked for
+        self.K_inv = None  # the last exact Newton step's Lyapunov operator inverse (chord steps)
+        self._K_inv_list = None
+        self._key = None  # the communication point of the last solve, and the memory from before it
+        self._snap = None
+        self.n_warm = self.n_cold = self.n_fallback = self.n_chord = 0
+        self.last = ("cold", None, None)
+
+    @property
+    def P(self):
+        """The last solution, or None."""
+        return self.history[-1] if self.history else None
+
+    def gain(self, B) -> np.ndarray:
+        """``S = B R^-1 B^T`` for this R, as the cold path forms it (:func:`gain_matrix`)."""
+        return _gain_matrix(B, self.R)
+
+    def solve(self, A, B, S=None, key=None) -> np.ndarray:
+        """The stabilising P for ``(A, B)``: warm when accepted, else cold.
+
+        Parameters
+        ----------
+        A : ndarray, (n, n)
+        B : ndarray, (n, m)
+        S : ndarray, (n, n), optional
+            :meth:`gain` of B, when the caller has it (a constant B).
+        key : float, optional
+            The communication point of this solve. Solving again with the key of the last solve
+            solves from the memory as it was before that solve, and replaces it: the memory holds one
+            solution per communication point, the last one computed there, however often a master
+            evaluates the outputs at that point (so two masters that differ only in their extra
+            evaluations compute the same bits). Without a key every solve is a new point.
+
+        Raises
+        ------
+        RiccatiError
+            From the cold solve: no stabilising solution (the history is kept).
+        """
+        if key is not None:
+            if key == self._key and self._snap is not None:
+                self._restore(self._snap)
+            else:
+                self._key = key
+                self._snap = self._memory()
+        h = self.history
+        if h:
+            if S is None:
+                S = _gain_matrix(B, self.R)
+            P1 = h[-1]
+            got = None
+            if len(h) == self.HISTORY:
+                P0 = self._predict(h)
+                got = solve_care_warm(P0, A, S, self.Q, self.q_norm, self.tol, self.max_steps, self.q_min,
+                                      self.K_inv)
+            if got is None:
+                got = solve_care_warm(P1, A, S, self.Q, self.q_norm, self.tol, self.max_steps, self.q_min,
+                                      self.K_inv)
+            if got is not None:
+                P = got[0]
+                self._push(P)
+                if got[3] is not self.K_inv:
+                    self.K_inv, self._K_inv_list = got[3], None
+                self.n_warm += 1
+                self.n_chord += got[4]
+                self.last = ("warm", got[2], got[1])
+                return P
+            self.n_fallback += 1
+        P = solve_care(A, B, self.Q, self.R)
+        self.n_cold += 1
+        self._push(P)
+        self.last = ("cold", None, None)
+        return P
+
+    @staticmethod
+    def _predict(h):
+        """The cubic through the last four solutions, at the next step: ``4 P1 - 6 P2 + 4 P3 - P4``."""
+        P0 = h[3] + h[1]
+        P0 *= 4.0
+        P6 = h[2] * 6.0
+        P6 += h[0]
+        P0 -= P6
+        return P0
+
+    def _push(self, P):
+        h, lists = self.history, self._lists
+        if len(h) == self.HISTORY:
+            del h[0], lists[0]
+        h.append(P)
+        lists.append(None)
+
+    def _memory(self):
+        """Everything a solve changes (the arrays are never changed in place: shallow copies suffice)."""
+        return (list(self.history), list(self._lists), self.K_inv, self._K_inv_list,
+                self.n_warm, self.n_cold, self.n_fallback, self.n_chord)
+
+    def _restore(self, m):
+        (h, lists, self.K_inv, self._K_inv_list,
+         self.n_warm, self.n_cold, self.n_fallback, self.n_chord) = m
+        self.history, self._lists = list(h), list(lists)
+
+    @staticmethod
+    def _json(m):
+        """A memory (:meth:`_memory`) as JSON-serialisable data, converting each matrix once."""
+        h, lists = m[0], m[1]
+        for i, L in enumerate(lists):
+            if L is None:
+                lists[i] = h[i].tolist()
+        K_inv, K_list = m[2], m[3]
+        if K_list is None and K_inv is not None:
+            K_list = K_inv.tolist()
+        return [list(lists), K_list, *m[4:]], K_list
+
+    @staticmethod
+    def _from_json(d):
+        hist, K_inv, *counts = d
+        h = [np.array(P, dtype=float) for P in hist]
+        K = None if K_inv is None else np.array(K_inv, dtype=float, order="F")
+        return (h, [P.tolist() for P in h], K, None if K is None else K.tolist(), *counts)
+
+    def get_state(self):
+        """The warm start's memory and the counters, as JSON-serialisable data (for the FMU state):
+        ``[memory, key, memory before the solve at key]``, a memory being ``[history as nested lists,
+        K_inv as nested lists or None, n_warm, n_cold, n_fallback, n_chord]``.
+
+        Each matrix is converted once (the arrays are never changed in place): asking for the state at
+        every step, as an FMU's ``doStep`` does for its rollback, costs one conversion.
+        """
+        cur, self._K_inv_list = self._json((self.history, self._lists, self.K_inv, self._K_inv_list,
+                                            self.n_warm, self.n_cold, self.n_fallback, self.n_chord))
+        snap = None
+        if self._snap is not None:
+            snap, K_list = self._json(self._snap)
+            self._snap = self._snap[:3] + (K_list,) + self._snap[4:]
+        return [cur, self._key, snap]
+
+    def set_state(self, s):
+        """Restore :meth:`get_state`'s data."""
+        cur, self._key, snap = s
+        self._restore(self._from_json(cur))
+        self._snap = None if snap is None else self._from_json(snap)

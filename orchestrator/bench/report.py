@@ -63,7 +63,9 @@ TITLES = {
     "master-overhead": "2. Master overhead per macro step (two trivial C FMUs)",
     "end-to-end": "3. End to end: co-simulation against the monolithic run",
     "growth": "4. Growth with simulated duration and with the number of FMUs",
-    "campaign": "5. Monte Carlo throughput: runs per hour on 1 and 2 workers",
+    "profile": "5. Profile: where a shipped run spends each macro step",
+    "baseline": "6. Baseline: rendezvous run against commit 54d4b7d",
+    "campaign": "7. Monte Carlo throughput: runs per hour on 1 and 2 workers",
 }
 
 

@@ -10,6 +10,12 @@ Items, in order (each module's docstring says what it measures and how):
     :func:`orchestrator.bench.endtoend.bench_endtoend`.
 ``growth``
     :func:`orchestrator.bench.growth.bench_growth`.
+``profile``
+    :func:`orchestrator.bench.profile.bench_profile`: the per-step breakdown of ``docking-6dof`` and
+    ``paper-position`` as ``rendezvous run --no-plots`` runs them.
+``baseline``
+    :func:`orchestrator.bench.baseline.bench_baseline`: ``rendezvous run`` of the same two scenarios, this
+    tree against commit 54d4b7d (a ``git worktree`` of it), alternating.
 ``campaign``
     :func:`orchestrator.bench.campaign.bench_campaign`.
 
@@ -32,7 +38,7 @@ import traceback
 
 from . import report
 
-ITEMS = ("sdre", "master-overhead", "end-to-end", "growth", "campaign")
+ITEMS = ("sdre", "master-overhead", "end-to-end", "growth", "profile", "baseline", "campaign")
 
 
 def _cpu() -> str:
@@ -88,6 +94,18 @@ def _growth(quick, fmu_dir, log):
     return bench_growth(quick, fmu_dir, log=log)
 
 
+def _profile(quick, fmu_dir, log):
+    from .profile import bench_profile
+
+    return bench_profile(quick, fmu_dir, log=log)
+
+
+def _baseline(quick, fmu_dir, log):
+    from .baseline import bench_baseline
+
+    return bench_baseline(quick, fmu_dir, log=log)
+
+
 def _campaign(quick, fmu_dir, log):
     from .campaign import bench_campaign
 
@@ -95,16 +113,18 @@ def _campaign(quick, fmu_dir, log):
 
 
 RUNNERS = {"sdre": _sdre, "master-overhead": _master_overhead, "end-to-end": _endtoend, "growth": _growth,
+           "profile": _profile, "baseline": _baseline,
            "campaign": _campaign}
 
 
 def goals(items: dict) -> dict:
     """``{item: {goal: {"value", "goal", "met"}}}`` from the measured rows."""
-    from . import campaign, endtoend, growth, master_overhead, sdre
+    from . import baseline, campaign, endtoend, growth, master_overhead, profile, sdre
 
     out = {}
     for item, mod in (("sdre", sdre), ("master-overhead", master_overhead), ("end-to-end", endtoend),
-                      ("growth", growth), ("campaign", campaign)):
+                      ("growth", growth), ("profile", profile), ("baseline", baseline),
+                      ("campaign", campaign)):
         if items.get(item):
             out[item] = mod.goals(items[item])
     return out
