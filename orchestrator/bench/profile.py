@@ -171,7 +171,8 @@ def _patch_copy(prefix, patch):
             elif callable(obj) and not isinstance(obj, type) and m.endswith("models.riccati"):
                 patch(sdre, name, "Riccati solve")
             elif isinstance(obj, type) and m.endswith("models.riccati"):
-                for meth in [k for k in vars(obj) if not k.startswith("__") and callable(vars(obj)[k])]:
+                for meth in [k for k in vars(obj) if not k.startswith("__") and (callable(vars(obj)[k]) or
+                                                                   isinstance(vars(obj)[k], (staticmethod, classmethod)))]:
                     patch(obj, meth, "Riccati solve")
 
 
@@ -201,6 +202,8 @@ def patched(timers: Timers):
                 n = len(args[0]) if call in ("get_real", "set_real") else 0
                 timers.calls[(call, n)] += 1
                 return fmi_timed(self, call, args)
+        elif isinstance(orig, (staticmethod, classmethod)):  # timed as the function it holds, kept its kind
+            wrapped = type(orig)(timers.wrap(label, orig.__func__, **kw))
         else:
             wrapped = timers.wrap(label, orig, **kw)
         setattr(owner, name, wrapped)
