@@ -55,8 +55,14 @@ def add_arguments(p: argparse.ArgumentParser):
     p.add_argument("--stop-time", type=_positive("--stop-time"), default=None, help="stop time of each run [s]")
     p.add_argument("--step", type=_positive("--step"), default=None, help="communication step [s]")
     p.add_argument("--algorithm", choices=["gauss-seidel", "jacobi"], default=None, help="master algorithm")
-    p.add_argument("--set", action="append", default=[], metavar="COMPONENT.VARIABLE=VALUE",
-                   help="a value for every run (the nominal of a relative dispersion; repeatable)")
+    p.add_argument("--set", action="append", default=[], metavar="[COMPONENT.]NAME=VALUE",
+                   help="a value for every run (the nominal of a relative dispersion; repeatable): NAME=VALUE a "
+                        "system parameter and every variable connected to it, COMPONENT.VARIABLE=VALUE one "
+                        "component's")
+    p.add_argument("--allow-mismatch", action="store_true",
+                   help="say nothing when a --set gives one component's copy of a system parameter another value "
+                        "than its partners' (the dispersion's own values never warn: the plant alone is "
+                        "dispersed by design)")
     p.add_argument("--replace", action="append", default=[], metavar="COMPONENT=FMU",
                    help="replace a component's FMU (repeatable)")
     p.add_argument("--fmu-dir", default="build/fmus", help="where this project's FMUs are built")
@@ -84,7 +90,7 @@ def main_montecarlo(args) -> int:
     res = run_campaign(args.system, args.runs, args.seed, args.dispersion, args.out, args.workers, args.scheduler,
                        args.serial, args.stop_time, args.step, args.algorithm, args.set, args.replace, args.fmu_dir,
                        progress=not args.quiet, plots=not args.no_plots, retry_failed=args.retry_failed,
-                       run_timeout=args.run_timeout)
+                       run_timeout=args.run_timeout, allow_mismatch=args.allow_mismatch)
     summary = res.summary
     rate = "-" if summary["success_rate"] is None else f"{100 * summary['success_rate']:.1f} %"
     ci = summary["success_rate_ci95"]

@@ -397,7 +397,7 @@ class CampaignResult:
 def run_campaign(system, runs, seed, dispersion=None, out_dir=None, workers=None, scheduler=None, serial=False,
                  stop_time=None, step=None, algorithm=None, sets=(), replaces=(), fmu_dir="build/fmus",
                  progress=True, plots=True, retry_failed=False, log=None, run_timeout=DEFAULT_RUN_TIMEOUT,
-                 _stop_after=None, _on_result=None) -> CampaignResult:
+                 _stop_after=None, _on_result=None, allow_mismatch=False) -> CampaignResult:
     """Run (or resume) a campaign; see the module docstring.
 
     ``workers``: LocalCluster worker processes (default: one per core); ``scheduler``: the address of
@@ -425,7 +425,7 @@ def run_campaign(system, runs, seed, dispersion=None, out_dir=None, workers=None
     os.makedirs(out_dir, exist_ok=True)
     with _Lock(out_dir):
         plan = plan_campaign(system, runs, seed, dispersion, out_dir, stop_time, step, algorithm, sets, replaces,
-                             fmu_dir, log)
+                             fmu_dir, log, allow_mismatch=allow_mismatch)
         t_planned = time.perf_counter()
         table = RunTable(os.path.join(out_dir, RUNS_FILE), plan.columns, log)
         done = table.load()

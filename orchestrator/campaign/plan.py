@@ -131,7 +131,7 @@ def _nominals(disp, loops, system, problems):
 
 
 def plan_campaign(system, runs, seed, dispersion=None, out_dir=None, stop_time=None, step=None, algorithm=None,
-                  sets=(), replaces=(), fmu_dir="build/fmus", log=None) -> Plan:
+                  sets=(), replaces=(), fmu_dir="build/fmus", log=None, allow_mismatch=False) -> Plan:
     """Pack the system into ``DIR/system.ssp``, check the dispersion against it, and fix the campaign's identity.
 
     Raises
@@ -164,7 +164,9 @@ def plan_campaign(system, runs, seed, dispersion=None, out_dir=None, stop_time=N
         pack(system, tmp, fmu_dir, (), replaces, log)
         with open(tmp, "rb") as fh:
             sha = hashlib.sha256(fh.read()).hexdigest()
-        with load_system(tmp, sets, (), fmu_dir, log) as loaded:
+        # a user's --set of one copy of a system parameter warns here, once (--allow-mismatch: meant); the runs'
+        # dispersed values are the plant's alone by design (a model-error study) and warn nowhere
+        with load_system(tmp, sets, (), fmu_dir, log, allow_mismatch=allow_mismatch) as loaded:
             spec = loaded.spec
             disp = disp.with_vectors(_vector_elements(loaded))  # plant.r0 -> plant.r0[1..3]
             problems += [f"{v.where}: {v.names[0]!r}: a direction distribution needs a vector (or 2 names or more)"

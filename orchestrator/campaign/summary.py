@@ -108,8 +108,10 @@ def _g(x, nd=5):
 def reproduce_command(plan, row) -> str:
     sets = [s for s in plan.user_sets]
     sets += [f"{n}={_cell(row[n])}" for n in plan.dispersion.columns(plan.loops) if n in row]
+    # --allow-mismatch: the dispersed values are the plant's alone, by design (the controller keeps its model)
     return (f"rendezvous run {os.path.join(plan.out_dir, SYSTEM_FILE)} --stop-time {plan.stop_time:g} "
-            f"--step {plan.step:g} --algorithm {plan.algorithm} " + " ".join(f"--set '{s}'" for s in sets))
+            f"--step {plan.step:g} --algorithm {plan.algorithm} --allow-mismatch "
+            + " ".join(f"--set '{s}'" for s in sets))
 
 
 def markdown(plan, summary, rows, figures) -> str:

@@ -461,3 +461,32 @@ def test_the_seed_has_a_default_and_is_printed_and_stored(fmu_dir, tmp_path):
                        stop_time=0.4, fmu_dir=fmu_dir, progress=False, plots=False, log=print)
     stored = json.loads((tmp_path / "s" / "campaign.json").read_text())
     assert stored["identity"]["seed"] == DEFAULT_SEED and res.summary["seed"] == DEFAULT_SEED
+
+
+def test_a_run_is_reproduced_by_its_command_without_a_mismatch_warning(serial, fmu_dir, disp_file, tmp_path):
+    """The command the summary gives for a run (reproduce_command) runs it again through the CLI: the same
+    metrics, bit for bit, and no warning although the dispersion changes the plant's copies of the system
+    parameters alone (--allow-mismatch in the command: the model error is meant)."""
+    import shlex
+
+    from orchestrator.campaign import metric_names, plan_campaign, read_table, reproduce_command
+
+    _, rows = read_table(Path(serial) / RUNS_FILE)
+    row = next(r for r in rows if r["status"] == "completed")
+    plan = plan_campaign(SYSTEM, RUNS, SEED, str(disp_file), str(serial), float(STOP), fmu_dir=str(fmu_dir),
+                         log=lambda m: None)
+    cmd = reproduce_command(plan, row)
+    assert "--allow-mismatch" in cmd and "plant.chaser_mass=" in cmd
+    argv = shlex.split(cmd)[1:] + ["--out", str(tmp_path / "again"), "--quiet", "--no-plots", "--fmu-dir", str(fmu_dir)]
+    p = subprocess.run([sys.executable, "-m", "orchestrator.cli", *argv], capture_output=True, text=True, timeout=600)
+    assert p.returncode == 0, p.stderr
+    assert "warning" not in p.stderr, p.stderr
+    metrics = json.loads((tmp_path / "again" / "metrics.json").read_text())["metrics"]
+    compared = [m for m in metric_names() if isinstance(row.get(m), float) and metrics.get(m) is not None]
+    assert len(compared) >= 3
+    for m in compared:
+        assert metrics[m] == row[m], m
+    # without the flag the same command warns, naming the plant's and the controller's masses
+    q = subprocess.run([sys.executable, "-m", "orchestrator.cli", *[a for a in argv if a != "--allow-mismatch"]],
+                       capture_output=True, text=True, timeout=600)
+    assert q.returncode == 0 and "plant.chaser_mass" in q.stderr and "controller.mass" in q.stderr, q.stderr
