@@ -73,7 +73,7 @@ def _sdre(quick, fmu_dir, log):
     if importlib.util.find_spec(f"{__package__}.sdre") is None:
         return None  # not written yet: the item is left out
     mod = importlib.import_module(f"{__package__}.sdre")
-    return mod.bench_sdre(quick)
+    return mod.bench_sdre(quick, fmu_dir, log=log)
 
 
 def _master_overhead(quick, fmu_dir, log):
