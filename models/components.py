@@ -33,6 +33,7 @@ from .integrate import DormandPrince
 from .lqr import LQRAttitudeController, LQRPositionController
 from .plant import PlantParams, RelativeMotionPlant
 from .sdre import SDREAttitudeController, SDREPositionController
+from .sdre import _norm as _quaternion_norm
 from .wheels import ReactionWheelAssembly, ThrusterActuator, preset
 
 
@@ -415,8 +416,10 @@ class SDREControllerComponent(_ControllerBase):
                 v["F"] = np.zeros(3)
                 ok = False
         if self.att is not None:
-            if np.linalg.norm(v["q"]) > 0:
-                r = self.att.command(v["q"], v["w"], v["h_w"], key=t)
+            q = np.asarray(v["q"], dtype=float)
+            n = _quaternion_norm(q)  # np.linalg.norm(q), computed once for the test and the command
+            if n > 0:
+                r = self.att._command(q, n, v["w"], v["h_w"], t)
                 v["tau"] = r.u
                 ok = ok and r.riccati_ok
             else:  # a zero quaternion is no attitude: no command

@@ -67,11 +67,23 @@ class ControlResult:
     over_10x: bool
 
 
+def _result(u, u_raw, riccati_ok, saturated, over_10x, _new=object.__new__, _cls=ControlResult):
+    """``ControlResult(u, u_raw, riccati_ok, saturated, over_10x)``, made without the frozen dataclass's
+    ``__init__`` (one ``object.__setattr__`` per field): the same fields in the instance's ``__dict__``."""
+    r = _new(_cls)
+    r.__dict__.update(u=u, u_raw=u_raw, riccati_ok=riccati_ok, saturated=saturated, over_10x=over_10x)
+    return r
+
+
 def saturate(u_raw, u_max: float) -> tuple[np.ndarray, bool, bool]:
     """Per-axis constraint of eq. (62): ``(u, saturated, over_10x)``; ``u_max = 0`` is unlimited."""
     u_raw = np.asarray(u_raw, dtype=float)
     if u_max <= 0:
         return u_raw.copy(), False, False
+    if u_raw.shape == (3,):  # a command within the limit (the common case), in scalar arithmetic: a NaN fails
+        u0, u1, u2 = u_raw.tolist()  # every comparison and goes on to the element-wise path
+        if abs(u0) <= u_max and abs(u1) <= u_max and abs(u2) <= u_max:
+            return u_raw.copy(), False, False
     a = np.abs(u_raw)
     top = float(a.max())
     if top <= u_max:  # within the limit (the common case): one comparison
@@ -114,6 +126,13 @@ def check_inertia(name, I):
         raise ParameterError(name, I.tolist(), f"must be invertible in floating point (eigenvalues {ev.min():.3g} "
                              f"to {ev.max():.3g}: its inverse overflows or is round-off)")
     return I
+
+
+def _norm(q):
+    """``np.linalg.norm(q)`` of a real float array, as it computes it (``sqrt(x.dot(x))`` of the raveled
+    array), without its per-call checks."""
+    q = q.ravel(order="K")
+    return math.sqrt(q.dot(q))
 
 
 class _SDREBase:
@@ -196,11 +215,19 @@ class _SDREBase:
             ok = False
             self.n_fallback += 1
             K = self.K_last
-        u_raw = -K.dot(x)
-        u, sat, over = saturate(u_raw, self.u_max)
+        u_raw = K.dot(x)
+        np.negative(u_raw, out=u_raw)  # -K x, without a second array
+        u_max = self.u_max
+        if u_max <= 0:  # unlimited
+            return _result(u_raw.copy(), u_raw, ok, False, False)
+        if u_raw.shape == (3,):  # within the limit (the common case): saturate()'s scalar test
+            u0, u1, u2 = u_raw.tolist()
+            if abs(u0) <= u_max and abs(u1) <= u_max and abs(u2) <= u_max:
+                return _result(u_raw.copy(), u_raw, ok, False, False)
+        u, sat, over = saturate(u_raw, u_max)
         if over:
             self.n_over_10x += 1
-        return ControlResult(u, u_raw, ok, sat, over)
+        return _result(u, u_raw, ok, sat, over)
 
     @property
     def n_warm_fallback(self) -> int:
@@ -293,9 +320,19 @@ class SDREAttitudeController(_SDREBase):
         ``key``: the communication point, if any (:meth:`models.riccati.WarmRiccati.solve`).
         """
         q = np.asarray(q, dtype=float)
-        q = q / np.linalg.norm(q)
-        if q[3] < 0:
-            q = -q
-        x = np.concatenate((q[0:3], np.asarray(w, dtype=float)))
+        return self._command(q, _norm(q), w, h_w, key)
+
+    def _command(self, q, n, w, h_w, key):
+        """:meth:`command` for a float array ``q`` of norm ``n`` (:func:`_norm`)."""
+        if q.shape == (4,) and n != 0.0:  # in scalar arithmetic: the same divisions and signs as the arrays'
+            q0, q1, q2, q3 = q.tolist()
+            q0, q1, q2, q3 = q0 / n, q1 / n, q2 / n, q3 / n
+            w0, w1, w2 = np.asarray(w, dtype=float).tolist()
+            x = (np.array([-q0, -q1, -q2, w0, w1, w2]) if q3 < 0 else np.array([q0, q1, q2, w0, w1, w2]))
+        else:
+            q = q / n
+            if q[3] < 0:
+                q = -q
+            x = np.concatenate((q[0:3], np.asarray(w, dtype=float)))
         A, B = attitude_AB(x, self.I_C, self.I_C_inv, h_w if self.wheels else None)
         return self._solve(A, B, x, False, key)
