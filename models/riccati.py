@@ -841,11 +841,14 @@ class WarmRiccati:
         return P
 
     @staticmethod
-    def _predict(h):
-        """The cubic through the last four solutions, at the next step: ``4 P1 - 6 P2 + 4 P3 - P4``."""
+    def _predict(h, _four=np.array(4.0), _six=np.array(6.0)):
+        """The cubic through the last four solutions, at the next step: ``4 P1 - 6 P2 + 4 P3 - P4``.
+
+        (The factors as 0-d arrays: the same products as by the floats, without numpy's conversion of a
+        Python scalar at each call.)"""
         P0 = h[3] + h[1]
-        P0 *= 4.0
-        P6 = h[2] * 6.0
+        P0 *= _four
+        P6 = h[2] * _six
         P6 += h[0]
         P0 -= P6
         return P0

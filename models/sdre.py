@@ -128,6 +128,10 @@ def check_inertia(name, I):
     return I
 
 
+#: 0.5 as a 0-d array: the same products as by the float, without numpy's conversion of a Python scalar.
+_HALF = np.array(0.5)
+
+
 def _norm(q):
     """``np.linalg.norm(q)`` of a real float array, as it computes it (``sqrt(x.dot(x))`` of the raveled
     array), without its per-call checks."""
@@ -195,14 +199,14 @@ class _SDREBase:
         ok = True
         try:
             if constant_B:
-                S, RiBt = self._constants(B)
+                S, RiBt = (self._S, self._RiBt) if B is self._of else self._constants(B)
             else:
                 RiBt = self.R_inv.dot(B.T)
                 S = None
                 if self.riccati is not None:  # B R^-1 B^T from the gain's factor, symmetric
                     S = B.dot(RiBt)
                     S += S.T
-                    S *= 0.5
+                    S *= _HALF
             # the same solve as _riccati (ndarray.dot: for these small matrices @ costs as much as the product)
             P = (solve_care(A, B, self.Q, self.R, self.method) if self.riccati is None
                  else self.riccati.solve(A, B, S, key))
