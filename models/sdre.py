@@ -205,7 +205,7 @@ class _SDREBase:
                 S = None
                 if self.riccati is not None:  # B R^-1 B^T from the gain's factor, symmetric
                     S = B.dot(RiBt)
-                    S += S.T
+                    S = S + S.T  # the same sums as in place, without numpy's copy of the overlapping S.T
                     S *= _HALF
             # the same solve as _riccati (ndarray.dot: for these small matrices @ costs as much as the product)
             P = (solve_care(A, B, self.Q, self.R, self.method) if self.riccati is None
