@@ -712,6 +712,10 @@ def _lyap_t(n):
     return got
 
 
+#: The factors of :meth:`WarmRiccati._predict` as 0-d arrays (never changed).
+_FOUR, _SIX = np.array(4.0), np.array(6.0)
+
+
 class WarmRiccati:
     """The stabilising solutions of a sequence of Riccati equations (eq. 42) with fixed Q and R, warm-started.
 
@@ -841,14 +845,14 @@ class WarmRiccati:
         return P
 
     @staticmethod
-    def _predict(h, _four=np.array(4.0), _six=np.array(6.0)):
+    def _predict(h):
         """The cubic through the last four solutions, at the next step: ``4 P1 - 6 P2 + 4 P3 - P4``.
 
-        (The factors as 0-d arrays: the same products as by the floats, without numpy's conversion of a
-        Python scalar at each call.)"""
+        (The factors as 0-d arrays, :data:`_FOUR` and :data:`_SIX`: the same products as by the floats,
+        without numpy's conversion of a Python scalar at each call.)"""
         P0 = h[3] + h[1]
-        P0 *= _four
-        P6 = h[2] * _six
+        P0 *= _FOUR
+        P6 = h[2] * _SIX
         P6 += h[0]
         P0 -= P6
         return P0
