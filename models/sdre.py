@@ -219,8 +219,7 @@ class _SDREBase:
             ok = False
             self.n_fallback += 1
             K = self.K_last
-        u_raw = K.dot(x)
-        np.negative(u_raw, out=u_raw)  # -K x, without a second array
+        u_raw = -K.dot(x)
         u_max = self.u_max
         if u_max <= 0:  # unlimited
             return _result(u_raw.copy(), u_raw, ok, False, False)
