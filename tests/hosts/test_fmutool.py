@@ -4,12 +4,13 @@
 * ``fmucontainer -container position.csv:10 -sequential``: the closed position loop of
   paper-position.ssd (SDREController, ThrusterActuator, RelativeMotionPlant, the scenario's
   connections and parameter bindings) as one container FMU, simulated with ``fmpy.simulate_fmu`` and
-  compared with this project's master running the same system: the plant's outputs are the same bit
-  for bit. The container steps its FMUs in the order of the FMU rules, each with the outputs just
+  compared with this project's master running the same system: the outputs agree to 1e-12 of each
+  variable's largest magnitude (bit for bit before the controller's Riccati solves were warm-started:
+  the container evaluates the controller in another pattern, so its warm starts differ in the last
+  bits). The container steps its FMUs in the order of the FMU rules, each with the outputs just
   computed by the ones before (the master's Gauss-Seidel order controller -> actuator -> plant), and
   exposes an embedded FMU's outputs as they were after its own step: the controller's and actuator's
-  outputs it reports at t_k+1 are the ones the master reports at t_k (computed from the plant at t_k),
-  also bit for bit.
+  outputs it reports at t_k+1 are the ones the master reports at t_k (computed from the plant at t_k).
 
 About the toolbox's ERROR lines "Cannot expose FMI-2 array aggregate 'r' in an FMI-2 container": the
 toolbox groups FMI 2.0 structured names ``r[1]``, ``r[2]``, ``r[3]`` into a virtual array port ``r``
@@ -145,7 +146,12 @@ def test_fmucontainer_position_loop_matches_master(fmu_dir, tmp_path):
         else:  # controller and actuator outputs: the container's at t_k+1 are the master's at t_k
             same = np.array_equal(a[1:].view(np.uint64), b[:-1].view(np.uint64))
             d = np.abs(a[1:] - b[:-1])
-        if not same:
-            diffs[name] = float(np.nanmax(d))
-    assert diffs == {}, f"max abs difference per variable: {diffs}"
+        # to round-off: the SDRE controller's warm-started Riccati solves (models.riccati.WarmRiccati) start
+        # from the solutions of the previous communication points, so a host that evaluates the controller
+        # in another pattern than this master ends in other last bits (each solution within the cold
+        # solver's relative residual bound, 1e-14)
+        scale = float(np.nanmax(np.abs(b))) if np.any(b) else 1.0
+        if not same and float(np.nanmax(d)) > 1e-12 * scale:
+            diffs[name] = float(np.nanmax(d)) / scale
+    assert diffs == {}, f"max difference per variable, relative to its largest magnitude: {diffs}"
     assert np.any(m["controller.F[1]"] != 0.0)

@@ -57,7 +57,7 @@ def test_runner_writes_every_item_and_peer(fmu_dir, tmp_path, monkeypatch):
         "paper-attitude-thrusters": 0.4, "paper-position": 30.0}})
     import orchestrator.bench.sdre
 
-    monkeypatch.setattr(orchestrator.bench.sdre, "bench_sdre", lambda quick=False: [
+    monkeypatch.setattr(orchestrator.bench.sdre, "bench_sdre", lambda quick=False, *a, **kw: [
         {"item": "sdre", "case": "position", "impl": "ours", "us_per_solve": 1.0, "error": None}])
     doc = runner.run_bench(quick=True, out_dir=str(tmp_path / "out"), fmu_dir=str(fmu_dir))
     assert doc["errors"] == {}
