@@ -12,7 +12,6 @@ from __future__ import annotations
 import hashlib
 import html
 import uuid
-from xml.sax.saxutils import quoteattr
 
 from .slave import fmi_attributes
 
@@ -33,6 +32,16 @@ LOG_CATEGORIES = {
     "logStatusFatal": "Log messages with fmi2Fatal status.",
     "logAll": "Log all messages.",
 }
+
+
+def quoteattr(data: str) -> str:
+    """``xml.sax.saxutils.quoteattr``, the same characters escaped and the same quotes chosen (that
+    module imports urllib.request: 25 ms at every command's start)."""
+    data = data.replace("&", "&amp;").replace(">", "&gt;").replace("<", "&lt;")
+    data = data.replace("\n", "&#10;").replace("\r", "&#13;").replace("\t", "&#9;")
+    if '"' in data:
+        return "'%s'" % data if "'" not in data else '"%s"' % data.replace('"', "&quot;")
+    return '"%s"' % data
 
 
 def _fmt(v, typ):

@@ -58,13 +58,33 @@ from __future__ import annotations
 
 from .common import (BLAS_ENV, CAMPAIGN_FILE, EXECUTION_COLUMNS, KEY_METRICS, RUNS_FILE, SUMMARY_JSON,
                      SUMMARY_MD, SYSTEM_FILE, CampaignError, metric_names)
-from . import dispersion
-from .cli import add_arguments, add_parser, main_montecarlo
-from .execute import CampaignResult, Execution, run_campaign
-from .plan import Plan, plan_campaign
-from .summary import markdown, plot_campaign, reproduce_command, summarize, wilson, write_outputs
-from .table import RunTable, parse_cell, read_table
-from .worker import run_one
+
+# The rest is imported when first used (PEP 562): every `rendezvous` command builds its parser with
+# this package's add_parser, and only `montecarlo` needs dask and the campaign's machinery.
+_LAZY = {"dispersion": ".dispersion",
+         **dict.fromkeys(("add_arguments", "add_parser", "main_montecarlo"), ".cli"),
+         **dict.fromkeys(("CampaignResult", "Execution", "run_campaign"), ".execute"),
+         **dict.fromkeys(("Plan", "plan_campaign"), ".plan"),
+         **dict.fromkeys(("markdown", "plot_campaign", "reproduce_command", "summarize", "wilson", "write_outputs"),
+                         ".summary"),
+         **dict.fromkeys(("RunTable", "parse_cell", "read_table"), ".table"),
+         "run_one": ".worker"}
+
+
+def __getattr__(name):
+    module = _LAZY.get(name)
+    if module is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    import importlib
+
+    m = importlib.import_module(module, __name__)
+    value = m if name == "dispersion" else getattr(m, name)
+    globals()[name] = value
+    return value
+
+
+def __dir__():
+    return sorted(set(globals()) | set(_LAZY))
 
 __all__ = ["BLAS_ENV", "CAMPAIGN_FILE", "EXECUTION_COLUMNS", "KEY_METRICS", "RUNS_FILE", "SUMMARY_JSON", "SUMMARY_MD",
            "SYSTEM_FILE", "CampaignError", "CampaignResult", "Execution", "Plan", "RunTable", "add_arguments",

@@ -7,8 +7,6 @@ import sys
 
 from ..system.spec import SystemSpecError
 from .common import DEFAULT_RUN_TIMEOUT, DEFAULT_SEED, KEY_METRICS, RUNS_FILE, SUMMARY_JSON, SUMMARY_MD
-from .execute import run_campaign
-from .summary import _g
 
 
 def _positive(name):
@@ -87,6 +85,9 @@ def add_parser(subparsers):
 def main_montecarlo(args) -> int:
     """The ``rendezvous montecarlo`` handler: 0 when the campaign is complete (failed runs are results),
     130 when interrupted, 1 when runs are missing; bad input raises (exit status 2 in the CLI)."""
+    from .execute import run_campaign
+    from .summary import _g
+
     res = run_campaign(args.system, args.runs, args.seed, args.dispersion, args.out, args.workers, args.scheduler,
                        args.serial, args.stop_time, args.step, args.algorithm, args.set, args.replace, args.fmu_dir,
                        progress=not args.quiet, plots=not args.no_plots, retry_failed=args.retry_failed,
