@@ -20,7 +20,8 @@ Each ``.fmu`` holds
 
 Building is deterministic: same sources, same bytes, same GUID (fixed
 timestamps and file order in the archive; the GUID is a hash of the
-content without the hints file, so it does not depend on where the build ran).
+content without the hints file and the bytecode, so it does not depend on where the build ran
+or with which Python; the bytes, with the bytecode of the building Python's version, do).
 """
 
 from __future__ import annotations
@@ -226,11 +227,45 @@ def fmu_contents(name: str, standalone: bool = False) -> dict:
         files[HINTS] = python_config()
     files.update(_binaries(name))
     files["documentation/index.html"] = documentation(comp, name)
+    files = with_bytecode(files)
     tool = f"rendezvous-fmu (pythonfmu {pythonfmu.__version__})"
     draft = model_description(comp, generation_tool=tool)
-    guid = deterministic_guid(draft.encode(), *[k.encode() + b"\0" + files[k] for k in sorted(files) if k != HINTS])
+    guid = deterministic_guid(draft.encode(), *[k.encode() + b"\0" + files[k] for k in sorted(files)
+                                                if k != HINTS and PYCACHE not in k])
     files["modelDescription.xml"] = model_description(comp, guid=guid, generation_tool=tool).encode()
     return files
+
+
+#: Where the bytecode of a bundled module goes, beside it (Python's own layout).
+PYCACHE = "/__pycache__/"
+
+
+def with_bytecode(files: dict) -> dict:
+    """``files`` with the bytecode of every bundled module beside it, as this Python writes its own cache:
+    ``resources/<dir>/__pycache__/<module>.<cache tag>.pyc``, hash-checked (the pyc holds the source's
+    hash, which the import compares with the file's: a pyc is never used for another source, and its
+    bytes do not depend on timestamps).
+
+    Without it the FMU's Python compiles the bundle from source whenever it is extracted, about 85 ms
+    at every run. A host running another Python version (another cache tag) ignores the files and
+    compiles, as before. The bytecode is left out of the GUID (:func:`fmu_contents`): it is derived from
+    the sources, which are in it.
+    """
+    import importlib._bootstrap_external as bootstrap  # the stdlib's pyc writer (py_compile's own)
+
+    tag = sys.implementation.cache_tag
+    out = {k: v for k, v in files.items() if PYCACHE not in k}
+    if tag is None or not hasattr(bootstrap, "_code_to_hash_pyc"):
+        return out
+    for arc, src in list(out.items()):
+        if not (arc.startswith("resources/") and arc.endswith(".py")) or arc.startswith("resources/python/") \
+                or arc == "resources/probe_python.py":  # the standalone runtime's own; a script, not imported
+            continue
+        folder, _, fname = arc.rpartition("/")
+        code = compile(src, fname, "exec", dont_inherit=True)
+        out[f"{folder}{PYCACHE}{fname[:-3]}.{tag}.pyc"] = bytes(
+            bootstrap._code_to_hash_pyc(code, importlib.util.source_hash(src), True))
+    return out
 
 
 def bundled_script(script: Path, pkg: str) -> bytes:

@@ -42,7 +42,7 @@ from pythonfmu3 import FmuBuilder
 
 from models.components import COMPONENTS
 
-from .build import FMU_DIR, bundle, bundled_script, documentation, write_fmu
+from .build import FMU_DIR, PYCACHE, bundle, bundled_script, documentation, with_bytecode, write_fmu
 from .modeldescription import deterministic_guid
 
 #: The FMI 3.0 FMUs: model name -> script in fmus/fmi3/.
@@ -129,8 +129,9 @@ def fmu3_contents(name: str) -> dict:
     for arc, data in shared.items():
         files[f"resources/{arc}"] = data
     files["documentation/index.html"] = documentation(comp, f"{name} (FMI 3.0)")
+    files = with_bytecode(files)  # its own modules' bytecode, the FMI 2.0 bundle's dropped with it if unused
     draft = _model_description(built["modelDescription.xml"], _TOKEN_PLACEHOLDER)
-    token = deterministic_guid(draft, *[files[k] for k in sorted(files)])
+    token = deterministic_guid(draft, *[files[k] for k in sorted(files) if PYCACHE not in k])
     files["modelDescription.xml"] = _model_description(built["modelDescription.xml"], token)
     return files
 
