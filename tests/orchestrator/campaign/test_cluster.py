@@ -177,6 +177,15 @@ def test_a_campaign_on_a_scheduler_and_two_workers_equals_the_serial_one(serial,
         assert not list((d / "tmp").glob("rdv_mc_run_*"))
 
 
+def _wait_for_a_row(proc, out):
+    """Until the campaign in ``proc`` has a run on disk in ``out`` (the header and one row)."""
+    deadline = time.monotonic() + TIMEOUT
+    while not ((out / RUNS_FILE).exists() and (out / RUNS_FILE).read_bytes().count(b"\n") >= 2):
+        assert proc.poll() is None, proc.stderr.read()
+        assert time.monotonic() < deadline
+        time.sleep(0.02)
+
+
 def test_a_worker_killed_in_a_run_is_replaced_and_the_table_is_the_same(serial, cluster, fmu_dir, tmp_path):
     """SIGKILL one worker process once rows are on disk; its nanny starts a new one, which gets the system from
     the scheduler (the upload plugin); the run it was in is done again (the scheduler's allowed failures)."""
@@ -184,11 +193,7 @@ def test_a_worker_killed_in_a_run_is_replaced_and_the_table_is_the_same(serial, 
     out = tmp_path / "killed"
     proc = montecarlo(out, fmu_dir, "--scheduler", cluster.address, wait=False)
     try:
-        deadline = time.monotonic() + TIMEOUT
-        while not ((out / RUNS_FILE).exists() and (out / RUNS_FILE).read_bytes().count(b"\n") >= 2):
-            assert proc.poll() is None, proc.stderr.read()
-            assert time.monotonic() < deadline
-            time.sleep(0.02)
+        _wait_for_a_row(proc, out)
         victim = sorted(pids.values())[0]
         os.kill(victim, signal.SIGKILL)
         stdout, stderr = proc.communicate(timeout=TIMEOUT)
@@ -212,11 +217,7 @@ def test_a_lost_scheduler_ends_the_campaign_with_a_clear_error_and_it_resumes_el
         _worker_pids(c.address, 2)
         proc = montecarlo(out, fmu_dir, "--scheduler", c.address, wait=False)
         try:
-            deadline = time.monotonic() + TIMEOUT
-            while not ((out / RUNS_FILE).exists() and (out / RUNS_FILE).read_bytes().count(b"\n") >= 2):
-                assert proc.poll() is None, proc.stderr.read()
-                assert time.monotonic() < deadline
-                time.sleep(0.02)
+            _wait_for_a_row(proc, out)
             os.killpg(c.procs[0].pid, signal.SIGKILL)  # the scheduler
             t0 = time.monotonic()
             stdout, stderr = proc.communicate(timeout=TIMEOUT)
