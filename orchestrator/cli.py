@@ -444,10 +444,13 @@ def main(argv=None) -> int:
 
     with interrupts.Interrupts():  # from the start: SIGINT and SIGTERM end every command cleanly
         try:
-            return _main(argv)
+            status = _main(argv)
         except KeyboardInterrupt:
             print("rendezvous: interrupted", file=sys.stderr)
-            return interrupts.exit_status()
+            status = interrupts.exit_status()
+        if interrupts.requested() is not None:  # handled: the process ends with this status
+            interrupts.forget_handled_interrupt()
+        return status
 
 
 def _main(argv) -> int:

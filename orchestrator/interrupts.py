@@ -33,6 +33,24 @@ def exit_status(default: int = 130) -> int:
     return 128 + _received if _received is not None else default
 
 
+def forget_handled_interrupt():
+    """Tell CPython that the interrupt was handled, so that the process ends with the command's exit status.
+
+    CPython 3.11 marks a ``KeyboardInterrupt`` that interrupts code run by ``exec()`` of a string (as
+    ``dataclasses`` and ``namedtuple`` make their methods: matplotlib does while it draws) as unhandled,
+    even when it is caught, and at exit kills the process with SIGINT instead of returning its status:
+    a SIGTERM'd ``rendezvous run`` then ended as killed by SIGINT (exit -2 to ``subprocess``), not with
+    143, about one time in ten when the signal came while the plots were drawn. Clearing the flag
+    (``_Py_UnhandledKeyboardInterrupt``) restores the status. A Python without that flag is left as it is.
+    """
+    try:
+        import ctypes
+
+        ctypes.c_int.in_dll(ctypes.pythonapi, "_Py_UnhandledKeyboardInterrupt").value = 0
+    except (AttributeError, ValueError, OSError):
+        pass
+
+
 #: Blocks that must finish (clean-up) in progress: an interrupt meanwhile waits for them (:func:`deferred`).
 _deferring = 0
 _pending = False

@@ -133,3 +133,29 @@ def test_an_interrupted_report_or_bench_leaves_nothing(fmu_dir, dirs, command):
     err = interrupted(proc, signal.SIGINT)
     assert err.rstrip().endswith("rendezvous: interrupted"), err
     assert list(tmp.iterdir()) == []
+
+
+def test_an_interrupt_caught_in_exec_code_still_ends_with_the_commands_status(tmp_path):
+    """CPython 3.11 marks a KeyboardInterrupt inside exec()'d code as unhandled even when it is caught, and
+    then ends the process by SIGINT (exit -2) instead of its status: the SIGTERM'd run that ended so (while
+    matplotlib made a dataclass) is replayed deterministically here; forget_handled_interrupt restores 143."""
+    mod = tmp_path / "interrupted_in_exec.py"
+    mod.write_text(
+        "import os, signal, sys\n"
+        "from orchestrator import interrupts\n"
+        "with interrupts.Interrupts():\n"
+        "    try:\n"
+        "        exec('import os, signal\\nos.kill(os.getpid(), signal.SIGTERM)\\nfor i in range(10**8): pass')\n"
+        "    except KeyboardInterrupt:\n"
+        "        pass\n"
+        "    if sys.argv[1] == 'forget':\n"
+        "        interrupts.forget_handled_interrupt()\n"
+        "sys.exit(interrupts.exit_status())\n")
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(ROOT), str(tmp_path)]))
+    fixed = subprocess.run([sys.executable, "-m", "interrupted_in_exec", "forget"], env=env, capture_output=True,
+                           text=True, timeout=60)
+    assert fixed.returncode == 143, fixed.stderr
+    if sys.version_info[:2] == (3, 11):  # the CPython behaviour worked around (not the case on every version)
+        raw = subprocess.run([sys.executable, "-m", "interrupted_in_exec", "keep"], env=env, capture_output=True,
+                             text=True, timeout=60)
+        assert raw.returncode == -signal.SIGINT, raw.stderr
