@@ -31,8 +31,11 @@ class RunOutput:
 
 def run_system(system, out_dir=None, stop_time=None, step=None, algorithm=None, sets=(), replaces=(),
                fmu_dir=DEFAULT_FMU_DIR, progress=True, plots=True, stop_when_docked=False, decimation=1,
-               record=None, logging_on=False, log=None, allow_mismatch=False) -> RunOutput:
+               record=None, logging_on=False, log=None, allow_mismatch=False, write_csv=True) -> RunOutput:
     """Run a system end to end and write ``results.csv``, ``metrics.json`` and plots into ``out_dir``.
+
+    ``write_csv=False`` keeps the recorded values in memory only (:attr:`RunOutput.columns`; a Monte Carlo
+    run, whose folder is removed, needs no file).
 
     Raises
     ------
@@ -42,11 +45,11 @@ def run_system(system, out_dir=None, stop_time=None, step=None, algorithm=None, 
     log = log or (lambda m: print(m, file=sys.stderr))
     with load_system(system, sets, replaces, fmu_dir, log, allow_mismatch=allow_mismatch) as loaded:
         return execute(loaded, out_dir, stop_time, step, algorithm, progress, plots, stop_when_docked, decimation,
-                       record, logging_on)
+                       record, logging_on, write_csv)
 
 
 def execute(system, out_dir=None, stop_time=None, step=None, algorithm=None, progress=True, plots=True,
-            stop_when_docked=False, decimation=1, record=None, logging_on=False) -> RunOutput:
+            stop_when_docked=False, decimation=1, record=None, logging_on=False, write_csv=True) -> RunOutput:
     """Run a loaded system and write its results into ``out_dir`` (default ``results/<system name>``)."""
     from models.metrics import METRIC_DOCS
 
@@ -68,13 +71,15 @@ def execute(system, out_dir=None, stop_time=None, step=None, algorithm=None, pro
     for p in (csv_path, metrics_path):  # never leave old results looking like this run's
         if os.path.exists(p):
             os.remove(p)
-    rec = Recorder(csv_path, record, decimation)
+    rec = Recorder(csv_path if write_csv else None, record, decimation)
     ex.observers.append(rec)
     if progress:
         ex.observers.append(ProgressObserver(spec.name))
     res = ex.run()
+    if rec.error and res.status != "failed":  # the last rows could not be written as the run ended
+        res.status, res.error = "failed", f"results.csv is incomplete: {rec.error}"
     cols = rec.columns()
-    files, metrics = [csv_path], {}
+    files, metrics = [csv_path] if write_csv else [], {}
     try:  # an interrupt from here on keeps what is written: results.csv, then metrics.json, then the plots
         closed = loops(system)
         metrics = compute_metrics(cols, closed) if len(cols["time"]) > 1 else {}

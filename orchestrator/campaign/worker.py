@@ -165,7 +165,7 @@ def run_one(task: dict, system) -> dict:
                 with dog:
                     r = run_system(path, out_dir=d, stop_time=task["stop_time"], step=task["step"],
                                    algorithm=task["algorithm"], sets=task["sets"], fmu_dir=d, progress=False,
-                                   plots=False, log=lambda m: None)
+                                   plots=False, log=lambda m: None, write_csv=False)
             except RunTimeout:
                 r = None
             if dog.fired:  # whatever the run reported after the watchdog fired, it did not finish in time

@@ -13,7 +13,9 @@ import csv
 import numpy as np
 from fmpy.fmi1 import FMICallException
 
+from .. import interrupts
 from ..system.spec import SystemSpecError, base_type
+from .csvwriter import PROCESS_ROWS, CsvWriterError, InlineWriter, ProcessWriter
 
 
 class Observer:
@@ -74,13 +76,19 @@ class Recorder(Observer):
 
     Each row is read by one raw FMI read per component and type straight into a
     preallocated buffer, copied into a block of rows (a numpy array) and
-    formatted a block at a time.
+    formatted a block at a time: by a writer process beside the run when the run
+    records at least ``process_rows`` rows (:mod:`.csvwriter`; None: never), else
+    in this process; the file is the same byte for byte. :attr:`error` says why
+    rows could not be written (the run then fails, or, when it happens as the run
+    ends, :func:`orchestrator.run.execute` reports it).
     """
 
-    def __init__(self, path=None, variables=None, decimation=1, flush_every=200):
+    def __init__(self, path=None, variables=None, decimation=1, flush_every=200, process_rows=PROCESS_ROWS):
         if decimation < 1:
             raise ValueError(f"decimation = {decimation!r}: must be an integer >= 1")
         self.path = path
+        self.process_rows = process_rows
+        self.error = None  # why rows could not be written (the file or the writer process), or None
         self.selection = variables
         self.decimation = int(decimation)
         self.flush_every = max(1, int(flush_every))
@@ -121,8 +129,11 @@ class Recorder(Observer):
         self._width = len(names) + 1
         self._new_block()
         if self.path:
-            self._fh = open(self.path, "w", newline="")
-            csv.writer(self._fh).writerow(["time"] + names)
+            with open(self.path, "w", newline="") as fh:
+                csv.writer(fh).writerow(["time"] + names)
+            rows = execution.n_steps // self.decimation + 1
+            self._fh = (ProcessWriter(self.path, self._width)
+                        if self.process_rows is not None and rows >= self.process_rows else InlineWriter(self.path))
 
     def _new_block(self):
         self._block = np.empty((self.flush_every, self._width))
@@ -151,19 +162,30 @@ class Recorder(Observer):
             self._new_block()
 
     def _write(self):
-        """Write the rows of the current block not written yet, and flush."""
+        """Write the rows of the current block not written yet (to the file, or to the writer process)."""
         if self._fh and self._n > self._written:
-            rows = self._block[self._written:self._n].tolist()
-            # what csv.writer writes for these fields (no field needs quoting), without its per-field work
-            self._fh.write("".join([",".join(map(repr, r)) + "\r\n" for r in rows]))
-            self._fh.flush()
+            block = self._block[self._written:self._n]
+            self._written = self._n
+            try:
+                with interrupts.deferred():  # a block is sent whole
+                    self._fh.write(block)
+            except CsvWriterError as exc:
+                self.error = str(exc)
+                self._fh = None  # the writer process has ended
+                raise
         self._written = self._n
 
     def finish(self, execution, status):
+        """Write the rest and close the file (wait until the writer process has written every row)."""
         if self._fh:
-            self._write()
-            self._fh.close()
-            self._fh = None
+            try:
+                self._write()
+                with interrupts.deferred():
+                    self._fh.close()
+            except CsvWriterError as exc:
+                self.error = str(exc)
+            finally:
+                self._fh = None
 
     def _array(self) -> np.ndarray:
         blocks = self._blocks + ([self._block[: self._n]] if self._block is not None else [])
