@@ -442,15 +442,45 @@ class ComponentSlave(ComponentMixin, Fmi2Slave):
             if name.startswith(("get_", "set_")):
                 return 0, getattr(self, name)(*args)
             raise NotImplementedError(f"FMI call {name!r}")
-        except KeyboardInterrupt:  # the host's user interrupted this call: fail it quietly, no traceback
+        except (KeyboardInterrupt, Exception) as exc:
+            return self._fmi_failed(name, exc)
+
+    def _fmi_failed(self, name, exc):
+        """``(fmi2Error, None)`` for FMI call ``name`` that raised ``exc``, which is logged."""
+        if isinstance(exc, KeyboardInterrupt):  # the host's user interrupted this call: fail it quietly
             self.log(f"{self.instance_name} ({self.modelName}), {name}: interrupted", Fmi2Status.error)
             return 3, None
-        except Exception as exc:  # the FMU's error handling: log it, return fmi2Error
-            if self._failed is None or name != "exit_initialization_mode":
-                self.log(f"{self.instance_name} ({self.modelName}), {name}: {type(exc).__name__}: {exc}",
-                         Fmi2Status.error)
-            self.log("".join(traceback.format_exception(exc)), Fmi2Status.ok, "logAll")  # debug logging only
-            return 3, None
+        # the FMU's error handling: log it, return fmi2Error
+        if self._failed is None or name != "exit_initialization_mode":
+            self.log(f"{self.instance_name} ({self.modelName}), {name}: {type(exc).__name__}: {exc}",
+                     Fmi2Status.error)
+        self.log("".join(traceback.format_exception(exc)), Fmi2Status.ok, "logAll")  # debug logging only
+        return 3, None
+
+    # the calls of every step, each reached by the binary directly (the same as _fmi(name, args))
+    def _fmi_get_real(self, vrs):
+        try:
+            return 0, self.get_real(vrs)
+        except (KeyboardInterrupt, Exception) as exc:
+            return self._fmi_failed("get_real", exc)
+
+    def _fmi_set_real(self, vrs, values):
+        try:
+            return 0, self.set_real(vrs, values)
+        except (KeyboardInterrupt, Exception) as exc:
+            return self._fmi_failed("set_real", exc)
+
+    def _fmi_get_boolean(self, vrs):
+        try:
+            return 0, self.get_boolean(vrs)
+        except (KeyboardInterrupt, Exception) as exc:
+            return self._fmi_failed("get_boolean", exc)
+
+    def _fmi_do_step(self, current_time, step_size):
+        try:
+            return (0 if self.do_step(current_time, step_size) else 3), None
+        except (KeyboardInterrupt, Exception) as exc:
+            return self._fmi_failed("do_step", exc)
 
     def _fmi_log(self, logging_on):
         """Take the queued log lines as ``(status, category, message)``; debug lines only when logging is on."""

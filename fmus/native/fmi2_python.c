@@ -3,7 +3,11 @@
  *
  * Every fmi2 function forwards to the slave object's ``_fmi(name, args)``
  * method (fmus/slave.py), which returns ``(status, value)`` and never raises;
- * log lines the slave queued are passed to the host's logger after each call.
+ * the calls of every step (fmi2GetReal, fmi2SetReal, fmi2GetBoolean,
+ * fmi2DoStep) go straight to the slave's methods of their own
+ * (``_fmi_get_real``...: the same, without the dispatch on the name), with the
+ * value references as a tuple remembered for the next call with the same ones.
+ * Log lines the slave queued are passed to the host's logger after each call.
  *
  * Why not pythonfmu's binary: it maps every Python exception to fmi2Fatal
  * (so invalid parameters cannot give fmi2Error), releases a borrowed
@@ -66,9 +70,11 @@ static struct {
     PyObject *(*PyObject_GetAttrString)(PyObject *, const char *);
     PyObject *(*PyObject_Call)(PyObject *, PyObject *, PyObject *);
     PyObject *(*PyObject_CallMethod)(PyObject *, const char *, const char *, ...);
+    PyObject *(*PyObject_CallFunctionObjArgs)(PyObject *, ...);
     PyObject *(*Py_BuildValue)(const char *, ...);
     PyObject *(*PyTuple_New)(Py_ssize_t);
     PyObject *(*PyTuple_GetItem)(PyObject *, Py_ssize_t);
+    int (*PyTuple_SetItem)(PyObject *, Py_ssize_t, PyObject *);
     Py_ssize_t (*PyTuple_Size)(PyObject *);
     PyObject *(*PyList_New)(Py_ssize_t);
     int (*PyList_SetItem)(PyObject *, Py_ssize_t, PyObject *);
@@ -142,7 +148,8 @@ static int load_symbols(plat_lib handle, char *err, size_t errlen)
     SYM(Py_IsInitialized); SYM(Py_InitializeEx); SYM(PyEval_SaveThread);
     SYM(PyGILState_Ensure); SYM(PyGILState_Release); SYM(PyImport_ImportModule);
     SYM(PyObject_GetAttrString); SYM(PyObject_Call); SYM(PyObject_CallMethod); SYM(Py_BuildValue);
-    SYM(PyTuple_New); SYM(PyTuple_GetItem); SYM(PyTuple_Size); SYM(PyList_New); SYM(PyList_SetItem);
+    SYM(PyObject_CallFunctionObjArgs);
+    SYM(PyTuple_New); SYM(PyTuple_GetItem); SYM(PyTuple_SetItem); SYM(PyTuple_Size); SYM(PyList_New); SYM(PyList_SetItem);
     SYM(PyList_GetItem); SYM(PyList_Size); SYM(PyList_Insert); SYM(PyList_Append); SYM(PyList_SetSlice);
     SYM(PyLong_FromUnsignedLong); SYM(PyLong_FromLong); SYM(PyLong_AsLong); SYM(PyFloat_FromDouble);
     SYM(PyFloat_AsDouble); SYM(PyBool_FromLong); SYM(PyObject_IsTrue); SYM(PyUnicode_FromString);
@@ -476,8 +483,26 @@ static int ensure_python(const char *resources, char *msg, size_t msglen)
     return 1;
 }
 
+/* The calls of every step, each straight to a method of its own (see call_fast). */
+enum { FAST_GET_REAL, FAST_SET_REAL, FAST_GET_BOOLEAN, FAST_DO_STEP, N_FAST };
+static const char *const FAST_METHODS[N_FAST] = {"_fmi_get_real", "_fmi_set_real", "_fmi_get_boolean",
+                                                 "_fmi_do_step"};
+static const char *const FAST_NAMES[N_FAST] = {"get_real", "set_real", "get_boolean", "do_step"};
+
+/* The value-reference tuples of the last few distinct calls: a master asks for the same references at
+ * every step, so the tuple is made once (and the slave finds its plan for it by the same key). */
+#define VR_CACHE 8
+typedef struct {
+    size_t n;
+    fmi2ValueReference *vr;
+    PyObject *tuple;
+} VrTuple;
+
 typedef struct {
     PyObject *slave;
+    PyObject *fast[N_FAST]; /* the slave's bound methods FAST_METHODS, or NULL: through _fmi(name, args) */
+    VrTuple vrs[VR_CACHE];
+    int vrs_next;
     PyObject *queue; /* the slave's log_queue (a list), or NULL: drain_log skips the call when it is empty */
     PyObject *held; /* keeps the strings returned by fmi2GetString alive */
     fmi2CallbackFunctions cb;
@@ -533,6 +558,8 @@ static void drain_log(Instance *in)
  * Call slave._fmi(name, args); store the value (new reference) in *value if wanted.
  * Consumes the reference to args. Called with the GIL held.
  */
+static fmi2Status call_result(Instance *in, const char *name, PyObject *res, PyObject **value);
+
 static fmi2Status call(Instance *in, const char *name, PyObject *args, PyObject **value)
 {
     if (value) *value = NULL;
@@ -543,6 +570,36 @@ static fmi2Status call(Instance *in, const char *name, PyObject *args, PyObject 
     }
     PyObject *res = py.PyObject_CallMethod(in->slave, "_fmi", "(sO)", name, args);
     py.Py_DecRef(args);
+    return call_result(in, name, res, value);
+}
+
+/*
+ * Call the slave's method FAST_METHODS[k] with the arguments a (and b, if not NULL): the same as
+ * call(in, FAST_NAMES[k], (a, b), value), without the name's dispatch. Consumes the references to a and b.
+ */
+static fmi2Status call_fast(Instance *in, int k, PyObject *a, PyObject *b, int nargs, PyObject **value)
+{
+    if (!in->fast[k]) {
+        PyObject *args = nargs == 1 ? py.Py_BuildValue("(N)", a) : py.Py_BuildValue("(NN)", a, b);
+        return call(in, FAST_NAMES[k], args, value);
+    }
+    if (value) *value = NULL;
+    if (!a || (nargs == 2 && !b)) {
+        if (a) py.Py_DecRef(a);
+        if (b) py.Py_DecRef(b);
+        py.PyErr_Clear();
+        host_log(in, fmi2Error, "logStatusError", "could not build the call's arguments");
+        return fmi2Error;
+    }
+    PyObject *res = py.PyObject_CallFunctionObjArgs(in->fast[k], a, nargs == 2 ? b : NULL, NULL);
+    py.Py_DecRef(a);
+    if (nargs == 2) py.Py_DecRef(b);
+    return call_result(in, FAST_NAMES[k], res, value);
+}
+
+/* The status and value of a call's result (a new reference, or NULL when Python raised). */
+static fmi2Status call_result(Instance *in, const char *name, PyObject *res, PyObject **value)
+{
     fmi2Status st = fmi2Error;
     if (!res) {
         int interrupted = print_python_error();
@@ -567,6 +624,12 @@ static void release_instance(Instance *in)
 {
     call(in, "free", py.Py_BuildValue("()"), NULL);
     py.Py_DecRef(in->slave);
+    for (int k = 0; k < N_FAST; ++k)
+        if (in->fast[k]) py.Py_DecRef(in->fast[k]);
+    for (int i = 0; i < VR_CACHE; ++i) {
+        if (in->vrs[i].tuple) py.Py_DecRef(in->vrs[i].tuple);
+        free(in->vrs[i].vr);
+    }
     if (in->queue) py.Py_DecRef(in->queue);
     if (in->held) py.Py_DecRef(in->held);
     free(in->name);
@@ -600,6 +663,40 @@ static PyObject *vr_list(const fmi2ValueReference vr[], size_t n)
     PyObject *l = py.PyList_New((Py_ssize_t)n);
     for (size_t i = 0; i < n; ++i) py.PyList_SetItem(l, (Py_ssize_t)i, py.PyLong_FromUnsignedLong(vr[i]));
     return l;
+}
+
+/* The value references as a tuple (a new reference): one of the cached ones when they are the same. */
+static PyObject *vr_tuple(Instance *in, const fmi2ValueReference vr[], size_t n)
+{
+    for (int i = 0; i < VR_CACHE; ++i) {
+        VrTuple *e = &in->vrs[i];
+        if (e->tuple && e->n == n && (n == 0 || memcmp(e->vr, vr, n * sizeof *vr) == 0)) {
+            py.Py_IncRef(e->tuple);
+            return e->tuple;
+        }
+    }
+    PyObject *t = py.PyTuple_New((Py_ssize_t)n);
+    if (!t) return NULL;
+    for (size_t i = 0; i < n; ++i) {
+        PyObject *x = py.PyLong_FromUnsignedLong(vr[i]);
+        if (!x || py.PyTuple_SetItem(t, (Py_ssize_t)i, x) != 0) {
+            py.Py_DecRef(t);
+            return NULL;
+        }
+    }
+    fmi2ValueReference *copy = malloc(n ? n * sizeof *vr : 1);
+    if (copy) {
+        VrTuple *e = &in->vrs[in->vrs_next];
+        in->vrs_next = (in->vrs_next + 1) % VR_CACHE;
+        if (e->tuple) py.Py_DecRef(e->tuple);
+        free(e->vr);
+        memcpy(copy, vr, n * sizeof *vr);
+        e->n = n;
+        e->vr = copy;
+        e->tuple = t;
+        py.Py_IncRef(t);
+    }
+    return t;
 }
 
 /* ---------------------------------------------------------------------- */
@@ -708,6 +805,10 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     if (in->slave) {
         in->queue = py.PyObject_GetAttrString(in->slave, "log_queue");
         if (!in->queue) py.PyErr_Clear();
+        for (int k = 0; k < N_FAST; ++k) {
+            in->fast[k] = py.PyObject_GetAttrString(in->slave, FAST_METHODS[k]);
+            if (!in->fast[k]) py.PyErr_Clear();
+        }
     }
     if (!in->slave) {
         int interrupted = print_python_error();
@@ -791,7 +892,13 @@ static fmi2Status conversion_status(Instance *in, fmi2Status st)
 static fmi2Status get_values(Instance *in, const char *name, const fmi2ValueReference vr[], size_t n,
                              PyObject **list)
 {
-    fmi2Status st = call(in, name, py.Py_BuildValue("(N)", vr_list(vr, n)), list);
+    fmi2Status st;
+    if (strcmp(name, "get_real") == 0)
+        st = call_fast(in, FAST_GET_REAL, vr_tuple(in, vr, n), NULL, 1, list);
+    else if (strcmp(name, "get_boolean") == 0)
+        st = call_fast(in, FAST_GET_BOOLEAN, vr_tuple(in, vr, n), NULL, 1, list);
+    else
+        st = call(in, name, py.Py_BuildValue("(N)", vr_list(vr, n)), list);
     if (st > fmi2Warning || !*list) {
         if (*list) py.Py_DecRef(*list); /* the value of a failed call is None: drop it */
         *list = NULL;
@@ -863,7 +970,10 @@ fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t 
         BEGIN                                                                                \
         PyObject *vals = py.PyList_New((Py_ssize_t)n);                                             \
         for (size_t i = 0; i < n; ++i) py.PyList_SetItem(vals, (Py_ssize_t)i, MAKE(value[i]));     \
-        st = call(in, NAME, py.Py_BuildValue("(NN)", vr_list(vr, n), vals), NULL);          \
+        if (strcmp(NAME, "set_real") == 0)                                                   \
+            st = call_fast(in, FAST_SET_REAL, vr_tuple(in, vr, n), vals, 2, NULL);           \
+        else                                                                                 \
+            st = call(in, NAME, py.Py_BuildValue("(NN)", vr_list(vr, n), vals), NULL);      \
         END                                                                                  \
     }
 
@@ -982,7 +1092,7 @@ fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReferenc
 fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noSetFMUStatePriorToCurrentPoint)
 {
     (void)noSetFMUStatePriorToCurrentPoint;
-    BEGIN st = call(in, "do_step", py.Py_BuildValue("(dd)", t, h), NULL); END
+    BEGIN st = call_fast(in, FAST_DO_STEP, py.PyFloat_FromDouble(t), py.PyFloat_FromDouble(h), 2, NULL); END
 }
 
 fmi2Status fmi2CancelStep(fmi2Component c) { return unsupported(c, "fmi2CancelStep"); }
