@@ -70,7 +70,8 @@ static struct {
     PyObject *(*PyObject_GetAttrString)(PyObject *, const char *);
     PyObject *(*PyObject_Call)(PyObject *, PyObject *, PyObject *);
     PyObject *(*PyObject_CallMethod)(PyObject *, const char *, const char *, ...);
-    PyObject *(*PyObject_CallFunctionObjArgs)(PyObject *, ...);
+    PyObject *(*PyObject_CallMethodObjArgs)(PyObject *, PyObject *, ...);
+    PyObject *(*PyUnicode_InternFromString)(const char *);
     PyObject *(*Py_BuildValue)(const char *, ...);
     PyObject *(*PyTuple_New)(Py_ssize_t);
     PyObject *(*PyTuple_GetItem)(PyObject *, Py_ssize_t);
@@ -148,7 +149,7 @@ static int load_symbols(plat_lib handle, char *err, size_t errlen)
     SYM(Py_IsInitialized); SYM(Py_InitializeEx); SYM(PyEval_SaveThread);
     SYM(PyGILState_Ensure); SYM(PyGILState_Release); SYM(PyImport_ImportModule);
     SYM(PyObject_GetAttrString); SYM(PyObject_Call); SYM(PyObject_CallMethod); SYM(Py_BuildValue);
-    SYM(PyObject_CallFunctionObjArgs);
+    SYM(PyObject_CallMethodObjArgs); SYM(PyUnicode_InternFromString);
     SYM(PyTuple_New); SYM(PyTuple_GetItem); SYM(PyTuple_SetItem); SYM(PyTuple_Size); SYM(PyList_New); SYM(PyList_SetItem);
     SYM(PyList_GetItem); SYM(PyList_Size); SYM(PyList_Insert); SYM(PyList_Append); SYM(PyList_SetSlice);
     SYM(PyLong_FromUnsignedLong); SYM(PyLong_FromLong); SYM(PyLong_AsLong); SYM(PyFloat_FromDouble);
@@ -500,7 +501,7 @@ typedef struct {
 
 typedef struct {
     PyObject *slave;
-    PyObject *fast[N_FAST]; /* the slave's bound methods FAST_METHODS, or NULL: through _fmi(name, args) */
+    PyObject *fast[N_FAST]; /* the names FAST_METHODS (interned) of methods the slave has, or NULL: _fmi(name, args) */
     VrTuple vrs[VR_CACHE];
     int vrs_next;
     PyObject *queue; /* the slave's log_queue (a list), or NULL: drain_log skips the call when it is empty */
@@ -591,7 +592,7 @@ static fmi2Status call_fast(Instance *in, int k, PyObject *a, PyObject *b, int n
         host_log(in, fmi2Error, "logStatusError", "could not build the call's arguments");
         return fmi2Error;
     }
-    PyObject *res = py.PyObject_CallFunctionObjArgs(in->fast[k], a, nargs == 2 ? b : NULL, NULL);
+    PyObject *res = py.PyObject_CallMethodObjArgs(in->slave, in->fast[k], a, nargs == 2 ? b : NULL, NULL);
     py.Py_DecRef(a);
     if (nargs == 2) py.Py_DecRef(b);
     return call_result(in, FAST_NAMES[k], res, value);
@@ -805,9 +806,13 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     if (in->slave) {
         in->queue = py.PyObject_GetAttrString(in->slave, "log_queue");
         if (!in->queue) py.PyErr_Clear();
-        for (int k = 0; k < N_FAST; ++k) {
-            in->fast[k] = py.PyObject_GetAttrString(in->slave, FAST_METHODS[k]);
-            if (!in->fast[k]) py.PyErr_Clear();
+        for (int k = 0; k < N_FAST; ++k) { /* looked up at each call, as _fmi is (a profiler may wrap them) */
+            PyObject *m = py.PyObject_GetAttrString(in->slave, FAST_METHODS[k]);
+            if (m) {
+                py.Py_DecRef(m);
+                in->fast[k] = py.PyUnicode_InternFromString(FAST_METHODS[k]);
+            }
+            py.PyErr_Clear();
         }
     }
     if (!in->slave) {

@@ -13,14 +13,14 @@ calls per macro step and its cost per call:
     and the ctypes call of each raw FMI function);
 ``FMI crossing``
     from the master's call of an FMI function of this project's binary
-    (``fmus/native/fmi2_python.c``) to the slave's ``_fmi`` and back: the
+    (``fmus/native/fmi2_python.c``) to the slave's ``_fmi`` (or ``_fmi_get_real``...) and back: the
     GIL, the C-to-Python argument and result conversions. It is not timed
     in the run (a timer there would cost more than the crossing): each kind
     of call of the run (function and number of values) is timed afterwards
     on a ThrusterActuator FMU, as the time of the raw call minus the time
     inside ``_fmi``, and multiplied by the run's count;
 ``FMU slave layer``
-    ``fmus/slave.py`` (``_fmi``, ``get_real``/``set_real``, ``do_step``'s checks);
+    ``fmus/slave.py`` (``_fmi`` and the direct ``_fmi_get_real``..., ``get_real``/``set_real``, ``do_step``'s checks);
 ``<component>: state save``
     the component's rollback snapshot (``snapshot``, by default its ``get_state``: ``do_step`` saves it to
     roll back a failed step; none for a component whose step is a no-op);
@@ -155,6 +155,8 @@ def _patch_copy(prefix, patch):
                                                            "models.integrate", "models.sdre"))
     if slave is not None:
         patch(slave.ComponentSlave, "_fmi", "FMU slave layer", fmi=True)
+        for call in ("get_real", "set_real", "get_boolean", "do_step"):  # the binary's direct calls
+            patch(slave.ComponentSlave, f"_fmi_{call}", "FMU slave layer", fmi=call)
     if components is not None:
         for cls in components.COMPONENTS.values():
             patch(cls, "step", "step", component=cls.NAME)
@@ -195,13 +197,20 @@ def patched(timers: Timers):
         if name not in vars(owner) or (id(owner), name) in done:
             return
         orig = vars(owner)[name]
-        if fmi:
+        if fmi is True:  # _fmi(name, args)
             fmi_timed = timers.wrap(label, orig)
 
             def wrapped(self, call, args):
                 n = len(args[0]) if call in ("get_real", "set_real") else 0
                 timers.calls[(call, n)] += 1
                 return fmi_timed(self, call, args)
+        elif fmi:  # _fmi_<call>(*args): the binary's direct call of FMI call ``fmi``
+            fmi_timed, call = timers.wrap(label, orig), fmi
+
+            def wrapped(self, *args):
+                n = len(args[0]) if call in ("get_real", "set_real") else 0
+                timers.calls[(call, n)] += 1
+                return fmi_timed(self, *args)
         elif isinstance(orig, (staticmethod, classmethod)):  # timed as the function it holds, kept its kind
             wrapped = type(orig)(timers.wrap(label, orig.__func__, **kw))
         else:

@@ -37,6 +37,7 @@ import math
 import time as _time
 from dataclasses import dataclass, field
 
+import numpy as np
 from fmpy.fmi1 import FMICallException
 
 from .. import interrupts
@@ -66,6 +67,53 @@ class _CallInfo:
     link: object
     transfer: bool  # a Transfer's read or write (a transfer failure), else a Jacobi read or write
     offset: int
+
+
+class Watch:
+    """Values of some variables of one component at the current communication point (:meth:`Execution.watch`).
+
+    Attributes
+    ----------
+    component : str
+    vrs : list of int
+        The value references, in the order of :attr:`values`.
+    values : numpy.ndarray
+        Their values, brought up to date by the execution at every communication point, before the observers
+        and the stop conditions are called (from the first one, at the start time, on). Read it then; never
+        write it. FMI 2.0 raw calls: a view of the read's own buffer (float64 for Real, int32 for Integer and
+        Boolean: any non-zero fmi2Boolean is true); otherwise float64 (booleans as 1.0 and 0.0).
+    """
+
+    __slots__ = ("component", "vrs", "values")
+
+    def __init__(self, component, vrs):
+        self.component, self.vrs, self.values = component, list(vrs), None
+
+
+class _WatchGroup:
+    """Every watched variable of one component and FMI accessor: one read per communication point.
+
+    Raw calls: the read that also gives this component's connected outputs at the end of a macro step
+    (the last read of it once nothing changes it any more) reads these too, into one buffer shared by
+    every macro step's calls, so the links' values are in it as well (:attr:`link_start`).
+    """
+
+    def __init__(self, component, typ, accessor):
+        self.component, self.typ, self.accessor = component, typ, accessor
+        self.vrs = []  # each watch a contiguous run of it (then, raw, the links' source references)
+        self.watches = []  # (Watch, start)
+        self.link_start = {}  # id(link) -> where the link's values are in vrs (raw)
+        self.buffer = None
+        self.array = None
+
+    def place(self, vrs) -> int:
+        """Where ``vrs`` is, or is put, as a contiguous run of :attr:`vrs`."""
+        n = len(vrs)
+        for i in range(len(self.vrs) - n + 1):
+            if self.vrs[i:i + n] == vrs:
+                return i
+        self.vrs += vrs
+        return len(self.vrs) - n
 
 
 class Execution:
@@ -148,6 +196,7 @@ class Execution:
         self.time = self.t0
         self.terminated_by = None  # the first component that asked to end the run (FMI 3.0 terminateSimulation)
         self.loop = None
+        self._watch_groups = None  # {(component, accessor): _WatchGroup}, open while observers start
 
     # -- set-up ------------------------------------------------------------------
     def _initialize(self):
@@ -188,6 +237,42 @@ class Execution:
             raise FMUCallError(f"{lk.src} -> {lk.dst}", f"{src.fmi}GetXXX/{dst.fmi}SetXXX", f"status {exc.status}",
                                self.time, src.log[-3:] + dst.log[-3:]) from None
 
+    # -- values for the observers -------------------------------------------------------
+    def watch(self, component, typ, vrs) -> Watch:
+        """The values of ``component``'s variables ``vrs`` (model-description type ``typ``) at every
+        communication point, read by the execution (:class:`Watch`).
+
+        For observers and stop conditions, from their ``start``: the variables of one component and FMI
+        accessor are read by one call at each communication point, shared by every watch (raw calls: also
+        with the read of that component's connected outputs), rather than by one call per observer.
+        """
+        if self._watch_groups is None:
+            raise RuntimeError("Execution.watch: call it from an observer's or a stop condition's start()")
+        inst = self.instances[component]
+        acc = inst.accessor(typ)
+        g = self._watch_groups.get((component, acc))
+        if g is None:
+            g = self._watch_groups[(component, acc)] = _WatchGroup(component, typ, acc)
+        w = Watch(component, vrs)
+        g.watches.append((w, g.place(w.vrs)))
+        return w
+
+    def _setup_watches(self, raw):
+        """The buffers of the watched values; raw calls: the links' source references placed beside them."""
+        for (comp, acc), g in self._watch_groups.items():
+            inst = self.instances[comp]
+            if raw:
+                for links in self.links.values():
+                    for lk in links:
+                        if lk.src == comp and inst.accessor(lk.typ) == acc:
+                            g.link_start[id(lk)] = g.place(list(lk.src_vr))
+                g.buffer = inst.raw_buffer(g.typ, max(1, len(g.vrs)))
+                g.array = np.ctypeslib.as_array(g.buffer)
+            else:
+                g.array = np.zeros(len(g.vrs))
+            for w, start in g.watches:
+                w.values = g.array[start:start + len(w.vrs)]
+
     # -- the run ------------------------------------------------------------------
     def run(self) -> RunResult:
         """Initialise, step to the stop time (or a stop condition), terminate and free every FMU."""
@@ -197,6 +282,7 @@ class Execution:
         started = []
         try:
             self._initialize()
+            self._watch_groups = {}
             for ob in self.observers:
                 ob.start(self)
                 started.append(ob)
@@ -204,6 +290,7 @@ class Execution:
                 sc.start(self)
             raw = self._raw_possible()
             self.loop = "compiled" if raw else "general"
+            self._setup_watches(raw)
             status, error = self._loop(raw)
         except KeyboardInterrupt:
             status, error = "interrupted", f"interrupted at t = {self.time!r} s"
@@ -255,13 +342,13 @@ class Execution:
         def cycle_of(k):
             key = (tuple(algo.due(k).values()), tuple(algo.due(k + 1).values()))
             if key not in patterns:
-                patterns[key] = calls(algo.cycle(k))
+                patterns[key] = calls(algo.cycle(k), 1)
             return patterns[key]
 
         cycles = [cycle_of(r) for r in range(period)] if period <= self.MAX_PERIOD else None
         self._failed = False
         self.time, self.last_step = t0, n == 0
-        self._run_calls(calls(algo.first()), 0)
+        self._run_calls(calls(algo.first(), 0), 0)
         for ob in observers:
             ob.observe(self, 0, t0)
         if any([sc.reached(self, 0, t0) for sc in conditions]):
@@ -292,8 +379,11 @@ class Execution:
                 self._op_failed(op, st, k)
 
     # -- events as calls through fmpy ---------------------------------------------------------------------
-    def _fmpy_calls(self, events):
-        """Each event as one call through fmpy's bindings: ``() -> 0``; a failure raises as it happens."""
+    def _fmpy_calls(self, events, end_offset):
+        """Each event as one call through fmpy's bindings: ``() -> 0``; a failure raises as it happens.
+
+        Then the reads of the watched values (:meth:`watch`), which belong to the values at t_k+``end_offset``.
+        """
         ops, pending, advanced = [], {}, False
         H = self.step_size
         for ev in events:
@@ -310,7 +400,19 @@ class Execution:
                 ops.append(self._fmpy_read(ev.link, box))
             else:
                 ops.append(self._fmpy_write(ev.link, pending.pop(id(ev.link))))
+        if self._watch_groups:
+            if end_offset and not advanced:
+                ops.append(self._advance)
+            ops += [self._fmpy_watch(g) for g in self._watch_groups.values()]
         return ops
+
+    def _fmpy_watch(self, g):
+        inst, arr = self.instances[g.component], g.array
+
+        def read():
+            arr[:] = inst.get_values(g.typ, g.vrs)
+            return 0
+        return read
 
     def _advance(self):
         self._k += 1
@@ -349,13 +451,17 @@ class Execution:
         return write
 
     # -- events as raw FMI 2.0 calls ----------------------------------------------------------------------
-    def _raw_calls(self, events):
+    def _raw_calls(self, events, end_offset):
         """Events as raw calls: ``[callable() -> status]``, their error data in ``self._info``.
 
         Reads of one source (and type) are merged into one call, placed at the
         first of them, while nothing can change that source's outputs (no input
         of it set, no step of it); each write takes its values from a view into
-        the read's buffer.
+        the read's buffer. The watched values (:meth:`watch`) of a component are
+        read by its last read, when nothing changes it after that one (into the
+        watch's buffer, shared by every macro step's calls); else, when the
+        events step it or set one of its inputs (``first``: always), by a read
+        at the end, which belongs to the values at t_k+``end_offset``.
         """
         H = self.step_size
         items, open_reads, pending = [], {}, {}
@@ -385,12 +491,41 @@ class Execution:
             else:
                 items.append((ev, slot))
                 invalidate(lk.dst)
+        canonical, at_end = {}, []  # id(ReadGroup) -> the _WatchGroup it reads into; the reads at the end
+        for (comp, acc), wg in (self._watch_groups or {}).items():
+            touched, final = end_offset == 0, None
+            for it in items:
+                if isinstance(it, Step):
+                    hit = it.component == comp
+                elif isinstance(it, ReadGroup):
+                    if it.source == comp and self.instances[comp].accessor(it.typ) == acc:
+                        final = it
+                    continue
+                else:
+                    hit = it[0].link.dst == comp
+                if hit:
+                    touched, final = True, None
+            if final is not None:
+                canonical[id(final)] = wg
+            elif touched:
+                at_end.append(wg)
+        items += at_end
         ops = []
         for it in items:
-            if isinstance(it, ReadGroup):
-                inst = self.instances[it.source]
-                it.buffer = inst.raw_buffer(it.typ, len(it.vrs))
+            if isinstance(it, _WatchGroup):
+                inst = self.instances[it.component]
                 op = inst.raw_get(it.typ, it.vrs, it.buffer)
+                self._info[id(op)] = _CallInfo("read", f"fmi2Get{it.accessor}", None, False, end_offset)
+                ops.append(op)
+            elif isinstance(it, ReadGroup):
+                inst = self.instances[it.source]
+                wg = canonical.get(id(it))
+                if wg is None:
+                    it.buffer = inst.raw_buffer(it.typ, len(it.vrs))
+                    op = inst.raw_get(it.typ, it.vrs, it.buffer)
+                else:
+                    it.buffer = wg
+                    op = inst.raw_get(wg.typ, wg.vrs, wg.buffer)
                 self._info[id(op)] = _CallInfo("read", f"fmi2Get{inst.accessor(it.typ)}", it.first, it.transfer,
                                                it.offset)
                 ops.append(op)
@@ -404,7 +539,11 @@ class Execution:
                 ev, slot = it
                 lk = ev.link
                 ct = RAW_CTYPES[lk.typ]
-                vals = (ct * slot.size).from_buffer(slot.group.buffer, slot.start * ctypes.sizeof(ct))
+                src = slot.group.buffer
+                if isinstance(src, _WatchGroup):  # the read into the watched values' buffer
+                    vals = (ct * slot.size).from_buffer(src.buffer, src.link_start[id(lk)] * ctypes.sizeof(ct))
+                else:
+                    vals = (ct * slot.size).from_buffer(src, slot.start * ctypes.sizeof(ct))
                 if lk.real and not lk.identity:
                     out = (ct * slot.size)()
                     ops.append(Affine(vals, out, lk.factor, lk.offset))

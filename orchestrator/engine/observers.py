@@ -11,7 +11,6 @@ from __future__ import annotations
 import csv
 
 import numpy as np
-from fmpy.fmi1 import FMICallException
 
 from .. import interrupts
 from ..system.spec import SystemSpecError, base_type
@@ -41,28 +40,10 @@ def observes(ob) -> bool:
     return not isinstance(ob, Observer) or type(ob).observe is not Observer.observe
 
 
-def raw_reader(inst, typ, vrs):
-    """``(read, values)``: a raw FMI 2.0 read of ``vrs`` into a preallocated array, or None when not possible."""
-    if not inst.raw_supported(typ):
-        return None
-    buf = inst.raw_buffer(typ, len(vrs))
-    return inst.raw_get(typ, vrs, buf), buf
-
-
 def column_kind(typ):
     """What a recorded column is read as: ``Real``, ``Boolean``, ``Integer`` (with Enumeration), or other."""
     b = base_type(typ)
     return "Integer" if b == "Enumeration" else b
-
-
-class _Columns:
-    """One read of a recorded row: a component's outputs of one FMI accessor, into columns ``a:b``."""
-
-    __slots__ = ("inst", "kind", "typ", "vrs", "raw", "view", "a", "b")
-
-    def __init__(self, inst, kind, typ, vrs, raw, a, b):
-        self.inst, self.kind, self.typ, self.vrs, self.raw, self.a, self.b = inst, kind, typ, vrs, raw, a, b
-        self.view = None if raw is None else np.ctypeslib.as_array(raw[1])  # the read's buffer (no copy)
 
 
 class Recorder(Observer):
@@ -74,8 +55,8 @@ class Recorder(Observer):
     that fails keeps everything recorded before it; they are also kept in memory
     (:meth:`columns`, :attr:`rows`).
 
-    Each row is read by one raw FMI read per component and type straight into a
-    preallocated buffer, copied into a block of rows (a numpy array) and
+    Each row is read by the execution (:meth:`~.execution.Execution.watch`: one read per component and FMI
+    accessor, shared with the read of its connected outputs), copied into a block of rows (a numpy array) and
     formatted a block at a time: by a writer process beside the run when the run
     records at least ``process_rows`` rows (:mod:`.csvwriter`; None: never), else
     in this process; the file is the same byte for byte. :attr:`error` says why
@@ -116,8 +97,7 @@ class Recorder(Observer):
                         by_accessor.setdefault(inst.accessor(v.type), []).append(v)
                 for vs in by_accessor.values():
                     vrs = [v.valueReference for v in vs]
-                    groups.append(_Columns(inst, kind, vs[0].type, vrs, raw_reader(inst, vs[0].type, vrs), col,
-                                           col + len(vrs)))
+                    groups.append((execution.watch(cname, vs[0].type, vrs), kind == "Boolean", col, col + len(vrs)))
                     names += [f"{cname}.{v.name}" for v in vs]
                     col += len(vrs)
         if self.selection is not None:
@@ -144,17 +124,8 @@ class Recorder(Observer):
             return
         row = self._block[self._n]
         row[0] = t
-        for g in self.groups:
-            if g.raw is None:
-                row[g.a:g.b] = [float(x) for x in g.inst.get_values(g.typ, g.vrs)]
-                continue
-            st = g.raw[0]()
-            if st > 1:  # what fmpy's getter raises
-                raise FMICallException(function=f"fmi2Get{g.inst.accessor(g.typ)}", status=st)
-            if g.kind == "Boolean":
-                row[g.a:g.b] = g.view != 0  # any non-zero fmi2Boolean is true: 1.0
-            else:
-                row[g.a:g.b] = g.view
+        for w, boolean, a, b in self.groups:
+            row[a:b] = (w.values != 0) if boolean else w.values  # any non-zero fmi2Boolean is true: 1.0
         self._n += 1
         if self._n == self.flush_every:
             self._write()

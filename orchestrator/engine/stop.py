@@ -10,9 +10,6 @@ from __future__ import annotations
 
 import math
 
-from fmpy.fmi1 import FMICallException
-
-from .observers import raw_reader
 
 
 class StopCondition:
@@ -51,18 +48,10 @@ class Docked(StopCondition):
 
     def start(self, execution):
         inst = execution.instances[self.component]
-        self.vr = inst.vr(self.names)
-        self.inst = inst
-        self._raw = raw_reader(inst, "Real", self.vr)
+        self.watched = execution.watch(self.component, inst.variables[self.names[0]].type, inst.vr(self.names))
 
     def reached(self, execution, k, t):
-        if self._raw is None:
-            x = self.inst.get_real(self.vr)
-        else:
-            st = self._raw[0]()
-            if st > 1:
-                raise FMICallException(function="fmi2GetReal", status=st)
-            x = self._raw[1]
+        x = self.watched.values.tolist()
         if math.hypot(*x[0:3]) < self.max_range and math.hypot(*x[3:6]) < self.max_speed:
             self.time = t
             return True

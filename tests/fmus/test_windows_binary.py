@@ -236,7 +236,8 @@ X void *Py_BuildValue(const char *f, ...) { (void)f; return dummy; }
 X void *PyTuple_New(ssize n) { (void)n; return dummy; }
 X void *PyTuple_GetItem(void *t, ssize i) { (void)t; (void)i; return dummy; }
 X int PyTuple_SetItem(void *t, ssize i, void *o) { (void)t; (void)i; (void)o; return 0; }
-X void *PyObject_CallFunctionObjArgs(void *o, ...) { (void)o; return NULL; }
+X void *PyObject_CallMethodObjArgs(void *o, void *n, ...) { (void)o; (void)n; return NULL; }
+X void *PyUnicode_InternFromString(const char *s) { (void)s; return dummy; }
 X ssize PyTuple_Size(void *t) { (void)t; return 0; }
 X void *PyList_New(ssize n) { (void)n; return dummy; }
 X int PyList_SetItem(void *l, ssize i, void *o) { (void)l; (void)i; (void)o; return 0; }
