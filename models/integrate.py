@@ -79,6 +79,57 @@ def _sum(a) -> float:
     return res
 
 
+_SUBSTEPS = {}  # number of components -> its substep function (_substep)
+
+
+def _substep(n: int):
+    """The stages, solution and scaled squared errors of one Dormand-Prince substep on ``n`` components.
+
+    ``substep(f, t, h, y, k1, atols, rtol) -> (y_new, k7, squares)``: the state and the right-hand side
+    are lists (or sequences) of ``n`` floats. The function is generated once per ``n``, one line per
+    component and stage with the tableau's coefficients as literals (``repr``: the same doubles), so
+    that no list is zipped and no comprehension runs per stage; every element is computed by the same
+    IEEE operations in the same order as the component-by-component form
+    ``y_i + h * (a_s1 k1_i + a_s2 k2_i + ...)``, so the results are the same bit for bit.
+    """
+    fn = _SUBSTEPS.get(n)
+    if fn is not None:
+        return fn
+    r = repr
+    a, b, e, c = _A, _B, _E, _C
+    idx = range(n)
+
+    def unpack(names, src):
+        return f"    {', '.join(names)}{',' if n == 1 else ''} = {src}" if n else f"    {src}"
+
+    lines = ["def substep(f, t, h, y, k1, atols, rtol):", unpack([f"y{i}" for i in idx], "y"),
+             unpack([f"p1_{i}" for i in idx], "k1")]
+    for st in range(2, 7):  # k2 .. k6
+        coef = a[st - 1]
+        terms = lambda i: " + ".join(f"{r(coef[j])} * p{j + 1}_{i}" for j in range(st - 1))
+        args = ", ".join(f"y{i} + h * ({terms(i)})" for i in idx)
+        tt = "t + h" if st == 6 else f"t + {r(c[st - 1])} * h"
+        lines.append(f"    k{st} = f({tt}, [{args}])")
+        lines.append(unpack([f"p{st}_{i}" for i in idx], f"k{st}"))
+    bsum = lambda i: " + ".join(f"{r(b[j])} * p{j + 1}_{i}" for j in (0, 2, 3, 4, 5))
+    lines.append(f"    y_new = [{', '.join(f'y{i} + h * ({bsum(i)})' for i in idx)}]")
+    lines.append("    k7 = f(t + h, y_new)")
+    lines.append(unpack([f"p7_{i}" for i in idx], "k7"))
+    lines.append(unpack([f"yn{i}" for i in idx], "y_new"))
+    lines.append(unpack([f"at{i}" for i in idx], "atols"))
+    esum = lambda i: " + ".join(f"{r(e[j])} * p{j + 1}_{i}" for j in (0, 2, 3, 4, 5, 6))
+    for i in idx:
+        # the error estimate scaled by atol + rtol max(|y|, |y_new|) (max as numpy's: NaN wins)
+        lines.append(f"    a = abs(y{i}); b = abs(yn{i})")
+        lines.append(f"    q{i} = h * ({esum(i)}) / (at{i} + rtol * (a if a >= b or b != b else b))")
+    # squared as e * e, not e ** 2 (C's pow, which differs from numpy's square in the last bit)
+    lines.append(f"    return y_new, k7, [{', '.join(f'q{i} * q{i}' for i in idx)}]")
+    ns = {}
+    exec(compile("\n".join(lines) + "\n", f"<Dormand-Prince substep, {n} components>", "exec"), ns)
+    fn = _SUBSTEPS[n] = ns["substep"]
+    return fn
+
+
 def _finite(a) -> bool:
     """Whether every value of the float sequence ``a`` is finite (a finite sum first: one call)."""
     return math.isfinite(sum(a)) or all(map(math.isfinite, a))
@@ -198,34 +249,16 @@ class DormandPrince:
         if not _finite(k1):
             raise NonFiniteError(f"non-finite derivative at t = {t!r}")
         steps = 0
-        c2, c3, c4, c5 = _C[1:5]
-        (a21,), (a31, a32), (a41, a42, a43), (a51, a52, a53, a54), (a61, a62, a63, a64, a65) = _A[1:6]
-        b1, _, b3, b4, b5, b6, _ = _B
-        e1, _, e3, e4, e5, e6, e7 = _E
+        substep = _substep(n)
         while True:
             remaining = t1 - t
             last = h >= remaining * (1.0 - 1e-12)
             if last:
                 h = remaining
             # the stages: y + h * (a_s1 k1 + a_s2 k2 + ...), summed left to right as the array form did
-            k2 = f(t + c2 * h, [yi + h * (a21 * p1) for yi, p1 in zip(y, k1)])
-            k3 = f(t + c3 * h, [yi + h * (a31 * p1 + a32 * p2) for yi, p1, p2 in zip(y, k1, k2)])
-            k4 = f(t + c4 * h, [yi + h * (a41 * p1 + a42 * p2 + a43 * p3) for yi, p1, p2, p3 in zip(y, k1, k2, k3)])
-            k5 = f(t + c5 * h, [yi + h * (a51 * p1 + a52 * p2 + a53 * p3 + a54 * p4)
-                                for yi, p1, p2, p3, p4 in zip(y, k1, k2, k3, k4)])
-            k6 = f(t + h, [yi + h * (a61 * p1 + a62 * p2 + a63 * p3 + a64 * p4 + a65 * p5)
-                           for yi, p1, p2, p3, p4, p5 in zip(y, k1, k2, k3, k4, k5)])
-            y_new = [yi + h * (b1 * p1 + b3 * p3 + b4 * p4 + b5 * p5 + b6 * p6)
-                     for yi, p1, p3, p4, p5, p6 in zip(y, k1, k3, k4, k5, k6)]
-            k7 = f(t + h, y_new)
+            y_new, k7, squares = substep(f, t, h, y, k1, atols, rtol)
             self.n_eval += 6
-            # the error estimate scaled by atol + rtol max(|y|, |y_new|), squared (max as numpy's: NaN wins;
-            # e * e, not e ** 2: the latter is C's pow, which differs from numpy's square in the last bit)
-            err = [h * (e1 * p1 + e3 * p3 + e4 * p4 + e5 * p5 + e6 * p6 + e7 * p7)
-                   for p1, p3, p4, p5, p6, p7 in zip(k1, k3, k4, k5, k6, k7)]
-            q = [e / (at + rtol * (a if a >= b or b != b else b))
-                 for e, at, a, b in zip(err, atols, map(abs, y), map(abs, y_new))]
-            en = math.sqrt(_sum([e * e for e in q] + zeros) / nn)
+            en = math.sqrt(_sum(squares + zeros) / nn)
             if not math.isfinite(en):
                 if h < 1e-12 * max(1.0, abs(t)):
                     raise NonFiniteError(f"non-finite state while integrating at t = {t!r}")

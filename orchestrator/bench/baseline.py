@@ -8,7 +8,9 @@ NAME --no-plots --quiet --out ... --fmu-dir ...`` from its own folder with
 ``PYTHONPATH`` set to that folder (checked first: its own ``orchestrator``,
 ``models`` and ``fmus`` are the ones imported, not an editable install's),
 with its FMUs built by its own ``rendezvous build`` into its own folder
-before any timing, with ``OPENBLAS_NUM_THREADS=1``.
+and its bytecode written (``compileall``, as a user's Python writes it at
+the first run; ``PYTHONDONTWRITEBYTECODE`` is unset) before any timing,
+with ``OPENBLAS_NUM_THREADS=1``.
 
 Each round runs every scenario on both sides, one after the other, the side
 that goes first alternating from round to round; the wall time of each run
@@ -57,6 +59,7 @@ def side_env(root: Path) -> dict:
     for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
         env[var] = "1"
     env.pop("PYTHONHOME", None)
+    env.pop("PYTHONDONTWRITEBYTECODE", None)  # as a user's Python: bytecode written (see bench_baseline)
     return env
 
 
@@ -186,6 +189,10 @@ def bench_baseline(quick: bool = False, fmu_dir=None, log=None, scenarios=None, 
                                cwd=root, env=side_env(root), text=True, capture_output=True)
             if b.returncode != 0:
                 raise RuntimeError(f"rendezvous build failed in {root}:\n{b.stderr.strip()[-2000:]}")
+            # each side's own bytecode, as a user's Python writes it at the first run (a shell with
+            # PYTHONDONTWRITEBYTECODE set would otherwise compile every module at every timed run)
+            subprocess.run([python, "-m", "compileall", "-q", "orchestrator", "models", "fmus"], cwd=root,
+                           env=side_env(root), capture_output=True)
         walls = {(n, s): [] for n in cases for s in sides}
         cpus = {(n, s): [] for n in cases for s in sides}
         for i in range(reps):
