@@ -634,7 +634,7 @@ def solve_care_warm(P0, A, S, Q, q_norm=None, tol: float = WARM_ACCEPT_BELOW, ma
             destT, src, m, up, full, rhs_I = lyap
             rhs = Res.take(up)
             if k == 0:
-                small = math.sqrt(np.vdot(rhs, rhs)) / (math.sqrt(np.vdot(PSP, PSP)) + q_norm)
+                small = math.sqrt(rhs.dot(rhs)) / (math.sqrt(np.vdot(PSP, PSP)) + q_norm)  # (1-D: dot, vdot's sum)
                 slow = small <= CHORD_KEEP_BELOW  # a slowly moving sequence: chord steps will pay
             if k == 0 and K_inv is not None and small <= CHORD_BELOW:
                 x = K_inv.dot(rhs)
@@ -645,10 +645,10 @@ def solve_care_warm(P0, A, S, Q, q_norm=None, tol: float = WARM_ACCEPT_BELOW, ma
                 if slow or chord:  # the solution and the operator's inverse, for the next calls' chord steps
                     b = rhs_I.copy()
                     b[:, 0] = rhs
-                    _, _, xb, info = lapack.dgesv(KT.T, b, overwrite_a=1, overwrite_b=1)
+                    _, _, xb, info = lapack.dgesv(KT.T, b, 1, 1)  # overwrite_a, overwrite_b (positional: cheaper)
                     x, K_inv = xb[:, 0], xb[:, 1:]
                 else:
-                    _, _, x, info = lapack.dgesv(KT.T, rhs, overwrite_a=1, overwrite_b=1)
+                    _, _, x, info = lapack.dgesv(KT.T, rhs, 1, 1)
                     K_inv = None  # a fast-moving sequence: an inverse from here would not serve the next step
                 if info != 0:
                     return None
@@ -672,7 +672,8 @@ CHORD_KEEP_BELOW = 1e-10
 def _stabilising(P, PSP, Res, Q, A, SP, r, den, n, q_min) -> bool:
     """Lyapunov's certificate of :func:`solve_care_warm` that ``A - S P`` is stable (see there)."""
     I = _eye(n)
-    _, info = lapack.dpotrf(P - (2.0 * n * (n + 1) * _EPS * math.sqrt(np.vdot(P, P))) * I, overwrite_a=1)
+    # (lower=0, clean=1, overwrite_a=1, positional: f2py parses keywords at a cost comparable to a 6 x 6 product)
+    _, info = lapack.dpotrf(P - (2.0 * n * (n + 1) * _EPS * math.sqrt(np.vdot(P, P))) * I, 0, 1, 1)
     if info != 0:
         return False
     margin = 8.0 * n * _EPS * den
@@ -680,7 +681,7 @@ def _stabilising(P, PSP, Res, Q, A, SP, r, den, n, q_min) -> bool:
         return True
     M = Q + PSP
     M -= Res
-    _, info = lapack.dpotrf(M - margin * I, overwrite_a=1)
+    _, info = lapack.dpotrf(M - margin * I, 0, 1, 1)
     if info == 0:
         return True
     # M not (safely) positive definite: Q is only semi-definite; the closed loop's eigenvalues decide
