@@ -314,9 +314,13 @@ class KeplerOrbit:
     def eci_list(self, t: float, state: OrbitState | None = None) -> tuple[list, list]:
         """:meth:`eci` as two lists of 3 floats."""
         s = self.state(t) if state is None else state
-        ct, st = math.cos(s.theta), math.sin(s.theta)
+        return self.eci_of(s.theta, s.r)
+
+    def eci_of(self, theta: float, r: float) -> tuple[list, list]:
+        """:meth:`eci_list` at true anomaly ``theta`` [rad] and radius ``r`` [m] (from :meth:`anomalies`)."""
+        ct, st = math.cos(theta), math.sin(theta)
         vf = self._speed_scale
-        r1, r2 = s.r * ct, s.r * st
+        r1, r2 = r * ct, r * st
         v1, v2 = -vf * st, vf * (self.e + ct)
         R00, R01, R02, R10, R11, R12, R20, R21, R22 = self._rotation
         # R @ [r1, r2, 0] and R @ [v1, v2, 0]

@@ -281,7 +281,8 @@ class RelativeMotionPlant:
                         ia.pad = 0
                     x_att = np.array(x7.tolist() + _Z3)
                 # keep |q| = 1 (the integrator drifts at the tolerance level)
-                x_att[0:4] /= np.linalg.norm(x_att[0:4])
+                q = x_att[0:4]
+                q /= math.sqrt(q.dot(q))  # np.linalg.norm(q) as it computes it (sqrt of dot), without its checks
         except Exception:
             self.int_trans.h, self.int_att.h = h_trans, h_att  # the step did not happen
             raise
@@ -365,17 +366,18 @@ class RelativeMotionPlant:
     # -- outputs ------------------------------------------------------------
     def output_values(self, t) -> dict:
         """:meth:`outputs` as lists of floats and floats (no array made)."""
-        s = self.orbit.state(t)
-        rT, vT = self.orbit.eci_list(t, s)
+        _, _, theta, r_T, _, omega, omegadot = self.orbit.anomalies(t)  # orbit.state(t)'s values, no object
+        rT, vT = self.orbit.eci_of(theta, r_T)
+        r = self.x_trans[0:3]
         xt = self.x_trans.tolist()
         xa = self.x_att.tolist()
         rho, rhodot = xt[0:3], xt[3:6]
         rC, vC = relative_to_eci_list(rT, vT, rho, rhodot)
         return {
             "r": rho, "v": rhodot, "q": xa[0:4], "w": xa[4:7],
-            "range": float(np.linalg.norm(self.x_trans[0:3])),
-            "r_T": s.r, "theta_T": s.theta % (2.0 * math.pi),
-            "omega_T": s.omega, "omegadot_T": s.omegadot,
+            "range": math.sqrt(r.dot(r)),  # np.linalg.norm(r) as it computes it (sqrt of dot)
+            "r_T": r_T, "theta_T": theta % (2.0 * math.pi),
+            "omega_T": omega, "omegadot_T": omegadot,
             "rC_eci": rC, "vC_eci": vC, "rT_eci": rT, "vT_eci": vT,
         }
 

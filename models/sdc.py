@@ -48,12 +48,24 @@ def position_A(x, r_T: float, omega: float, omegadot: float, mu: float) -> np.nd
     x0, x1, x2 = float(x[0]), float(x[1]), float(x[2])
     k, c, _ = gravity_difference_coefficient(r_T, (x0, x1, x2), mu)
     w2 = omega * omega
-    return np.array([[0.0, 0.0, 0.0, 1.0, 0.0, 0.0],
-                     [0.0, 0.0, 0.0, 0.0, 1.0, 0.0],
-                     [0.0, 0.0, 0.0, 0.0, 0.0, 1.0],
-                     [w2 - k + c * (2.0 * r_T + x0), omegadot + c * x1, c * x2, 0.0, 2.0 * omega, 0.0],
-                     [-omegadot, w2 - k, 0.0, -2.0 * omega, 0.0, 0.0],
-                     [0.0, 0.0, -k, 0.0, 0.0, 0.0]])
+    # [[0, I], [G, C]]: the constant entries from a template, the others set (a copy and eight stores cost
+    # less than an array made from nested lists)
+    A = _POSITION_A0.copy()
+    a = A.reshape(36)
+    a[18] = w2 - k + c * (2.0 * r_T + x0)
+    a[19] = omegadot + c * x1
+    a[20] = c * x2
+    a[22] = 2.0 * omega
+    a[24] = -omegadot
+    a[25] = w2 - k
+    a[27] = -2.0 * omega
+    a[32] = -k
+    return A
+
+
+_POSITION_A0 = np.zeros((6, 6))
+_POSITION_A0[0, 3] = _POSITION_A0[1, 4] = _POSITION_A0[2, 5] = 1.0
+_POSITION_A0.flags.writeable = False  # the template (its copies are writable)
 
 
 def position_B(mass: float) -> np.ndarray:
