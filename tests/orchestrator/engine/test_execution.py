@@ -174,3 +174,49 @@ def test_compiled_loop_fails_as_the_general_loop_fails(trivial, algorithm, compo
     if parameter == "fail_step_at" or algorithm == "gauss-seidel":  # Jacobi's read failures carry no log
         assert "failure requested at t = 0.005" in error
     assert all(r == results[0] for r in results), results
+
+
+class _Watcher(Observer):
+    """Watches every output and, at every communication point, compares the watched values with a direct read."""
+
+    def start(self, sim):
+        self.sim, self.watches, self.checked = sim, [], 0
+        for n, inst in sim.instances.items():
+            vrs = [v.valueReference for v in sim.mds[n].modelVariables if v.causality == "output"]
+            self.watches.append((inst, vrs, sim.watch(n, "Real", vrs)))
+            self.watches.append((inst, vrs[::-1], sim.watch(n, "Real", vrs[::-1])))  # a second watch, reversed
+
+    def observe(self, sim, k, t):
+        for inst, vrs, w in self.watches:
+            assert list(w.values) == inst.get_real(vrs), (inst.name, k)
+            self.checked += 1
+
+
+@pytest.mark.parametrize("algorithm", ["gauss-seidel", "jacobi"])
+@pytest.mark.parametrize("rates", [(1, 1), (1, 2), (3, 2)])
+@pytest.mark.parametrize("compiled", [True, False])
+def test_watched_values_are_the_values_a_direct_read_gives(trivial, tmp_path, algorithm, rates, compiled):
+    """Execution.watch (one read per component, merged with the read of its connected outputs) against an FMI read
+    of the same variables at every communication point, multi-rate included."""
+    system = _system(tmp_path / "rates.ssd", trivial[0], *rates)
+    w = _Watcher()
+    assert _run(system, algorithm, compiled, [w])[0] == "completed"
+    assert w.checked == 61 * 8
+
+
+def test_observers_add_no_fmi_call_for_values_the_step_reads_anyway(fmu_dir):
+    """docking-6dof's macro step with the recorder and the docking monitor: 16 FMI calls, not 19. The step's own 13
+    (3 steps, 10 reads and writes) read the plant's and the controller's Real outputs for the observers too; 3 reads
+    are the observers' own: the Booleans of the controller and the actuator, and the actuator's outputs after its
+    last input is set (before: one read per observer, component and accessor, 6)."""
+    from orchestrator.results.docking import monitor_for
+
+    with load_system("docking-6dof", fmu_dir=str(fmu_dir)) as system:
+        sim = Execution(system, stop_time=0.4, observers=[Recorder(), monitor_for(system)])
+        cycles = []
+        raw = sim._raw_calls
+        sim._raw_calls = lambda events, end: cycles.append((end, raw(events, end))) or cycles[-1][1]
+        assert sim.run().status == "completed"
+    (step,) = [ops for end, ops in cycles if end == 1]  # one pattern: every component steps every macro step
+    fmi = [op for op in step if hasattr(op, "func")]  # the raw FMI calls (functools.partial of a C function)
+    assert len(fmi) == 16
