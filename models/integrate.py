@@ -230,7 +230,25 @@ class DormandPrince:
             if chk is not None:
                 def check(t, y):
                     chk(t, np.array(y).reshape(shape))
-        y = y0.ravel().tolist()
+        return np.array(self._run(f, t0, y0.ravel().tolist(), t1, check, shape)).reshape(shape)
+
+    def integrate_list(self, f, t0: float, y0: list, t1: float, check=None) -> list:
+        """:meth:`integrate` of a 1-D state given and returned as a list of floats (``lists`` only): the same
+        substeps and numbers, without the conversions to and from an array.
+
+        Raises
+        ------
+        ValueError
+            Without ``lists``.
+        """
+        if not self.lists:
+            raise ValueError("integrate_list: the integrator passes arrays (lists=False)")
+        if t1 - t0 <= 0.0:
+            return list(y0)
+        return self._run(f, t0, list(y0), t1, check, (len(y0),))
+
+    def _run(self, f, t0, y, t1, check, shape) -> list:
+        """The integration from ``t0`` to ``t1`` of the state ``y`` (a list of floats, of the state's ``shape``)."""
         n = len(y)
         if self.pad < 0:
             raise ValueError(f"pad = {self.pad!r}: must be >= 0")
@@ -243,7 +261,7 @@ class DormandPrince:
                                           else np.broadcast_to(atol, shape).ravel().tolist())
         rtol = self.rtol
         t = t0
-        h = min(self.h, self.max_step, span)
+        h = min(self.h, self.max_step, t1 - t0)
         k1 = f(t, y)
         self.n_eval += 1
         if not _finite(k1):
@@ -282,7 +300,7 @@ class DormandPrince:
                         raise NonFiniteError(f"non-finite state at t = {t!r}")
                     if check is not None:
                         check(t, y)
-                    return np.array(y).reshape(shape)
+                    return y
                 h = self.h
             else:
                 h *= max(0.2, 0.9 * en ** -0.2)

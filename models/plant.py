@@ -261,15 +261,15 @@ class RelativeMotionPlant:
             if translation:
                 m = self.mass
                 accel = [(F_[0] + F_dist_[0]) / m, (F_[1] + F_dist_[1]) / m, (F_[2] + F_dist_[2]) / m]
-                x_trans = self._integrate("translation", self.int_trans, self.translation_rhs_list(accel), t,
-                                          x_trans, h, self._check_translation)
+                x_trans = np.array(self._integrate("translation", self.int_trans, self.translation_rhs_list(accel),
+                                                   t, x_trans.tolist(), h, self._check_translation))
             xa = x_att.tolist()
             if attitude_ and (any(xa[4:10]) or any(tau_) or any(tau_dist_)):
                 torque = [tau_[0] + tau_dist_[0], tau_[1] + tau_dist_[1], tau_[2] + tau_dist_[2]]
                 f = self.attitude_rhs_list(torque, h_w_)
                 ia = self.int_att
                 if any(xa[7:10]):  # a rotating target
-                    x_att = self._integrate("attitude", ia, f, t, xa, h, self._check_attitude)
+                    x_att = np.array(self._integrate("attitude", ia, f, t, xa, h, self._check_attitude))
                 else:
                     # a non-rotating target stays so (no torque on it: its rate's derivative is exactly zero):
                     # the first 7 components are integrated, the target's rate is the integrator's phantom
@@ -279,7 +279,7 @@ class RelativeMotionPlant:
                         x7 = self._integrate("attitude", ia, f, t, xa[0:7], h, self._check_attitude)
                     finally:
                         ia.pad = 0
-                    x_att = np.array(x7.tolist() + _Z3)
+                    x_att = np.array(x7 + _Z3)
                 # keep |q| = 1 (the integrator drifts at the tolerance level)
                 q = x_att[0:4]
                 q /= math.sqrt(q.dot(q))  # np.linalg.norm(q) as it computes it (sqrt of dot), without its checks
@@ -290,11 +290,12 @@ class RelativeMotionPlant:
 
     # -- bounded work (see the module docstring) ------------------------------
     def _integrate(self, which, integrator, f, t, x, h, check):
-        """``integrator.integrate`` over ``[t, t + h]``, its errors naming the state ``which``."""
+        """``integrator.integrate_list`` of the list ``x`` over ``[t, t + h]`` (a list), its errors naming the
+        state ``which``."""
         try:
             # a trial substep of a diverging state may overflow: the integrator rejects it (and shrinks the
             # substep) or names the state (the right-hand sides are float arithmetic: no numpy warning)
-            return integrator.integrate(f, t, x, t + h, check)
+            return integrator.integrate_list(f, t, x, t + h, check)
         except IntegrationLimitError as e:
             if which == "attitude" and e.state is not None:
                 e.state = _full_attitude(e.state)

@@ -25,7 +25,7 @@ calls per macro step and its cost per call:
     the component's rollback snapshot (``snapshot``, by default its ``get_state``: ``do_step`` saves it to
     roll back a failed step; none for a component whose step is a no-op);
 ``RelativeMotionPlant: integrator`` and ``RelativeMotionPlant: rhs``
-    :meth:`models.integrate.DormandPrince.integrate` without the right-hand
+    :meth:`models.integrate.DormandPrince.integrate` (and ``integrate_list``) without the right-hand
     sides, and the right-hand-side evaluations (their count per macro step is
     the ``calls_per_step`` column);
 ``RelativeMotionPlant: step``, ``RelativeMotionPlant: outputs``
@@ -165,6 +165,7 @@ def _patch_copy(prefix, patch):
             patch(cls, "snapshot", "state save", component=cls.NAME)  # the rollback's own form (the plant's)
     if integrate is not None:
         patch(integrate.DormandPrince, "integrate", "integrator", rhs_of=1)
+        patch(integrate.DormandPrince, "integrate_list", "integrator", rhs_of=1)  # the plant's (lists in and out)
     if sdre is not None:
         for name, obj in list(vars(sdre).items()):
             m = getattr(obj, "__module__", None) or ""

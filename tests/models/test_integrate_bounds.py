@@ -146,16 +146,16 @@ def test_shipped_scenarios_need_a_small_fraction_of_the_budget(monkeypatch, name
     """Measured here: the largest number of substeps in one call stays below a twentieth of the budget
     (the full runs: 10 for paper-position's attitude, 3 for its translation, 2 at 0.04 s steps)."""
     most = [0]
-    orig = DormandPrince.integrate
+    orig = DormandPrince._run  # what integrate and integrate_list both run
 
-    def counting(self, f, t0, y0, t1, check=None):
+    def counting(self, f, t0, y, t1, check, shape):
         n0 = self.n_eval
         try:
-            return orig(self, f, t0, y0, t1, check)
+            return orig(self, f, t0, y, t1, check, shape)
         finally:
             most[0] = max(most[0], (self.n_eval - n0 - 1) // 6)
 
-    monkeypatch.setattr(DormandPrince, "integrate", counting)
+    monkeypatch.setattr(DormandPrince, "_run", counting)
     closedloop.simulate(closedloop.scenarios()[name].with_(stop_time=stop))
     assert 1 <= most[0] <= MAX_SUBSTEPS // 20
 
