@@ -512,7 +512,7 @@ _EPS = float(np.finfo(float).eps)
 
 
 def solve_care_warm(P0, A, S, Q, q_norm=None, tol: float = WARM_ACCEPT_BELOW, max_steps: int = WARM_MAX_STEPS,
-                    q_min=None, K_inv=None):
+                    q_min=None, K_inv=None, keep_slow=True):
     """Newton-Kleinman steps for eq. (42) from a warm start ``P0``; the accepted iterate or None.
 
     ``P0`` is (a prediction of) the stabilising solution from a nearby
@@ -534,7 +534,10 @@ def solve_care_warm(P0, A, S, Q, q_norm=None, tol: float = WARM_ACCEPT_BELOW, ma
     exact steps follow. An exact step keeps its operator's inverse for the
     next call when the sequence moves slowly (a start's residual at most
     :data:`CHORD_KEEP_BELOW`, or a chord step that was not accepted), and
-    drops it otherwise.
+    drops it otherwise; with ``keep_slow`` false, a start's residual must be
+    small enough for a chord step itself (:data:`CHORD_BELOW`), for a
+    sequence whose inverses kept on a slow start went unused
+    (:class:`WarmRiccati`).
 
     Steps go on while the residual decreases, until it is at most
     :data:`WARM_POLISH_BELOW` (the round-off level of the cold path's
@@ -584,6 +587,9 @@ def solve_care_warm(P0, A, S, Q, q_norm=None, tol: float = WARM_ACCEPT_BELOW, ma
         The smallest eigenvalue of Q, if known (else the test of M always factorises it).
     K_inv : ndarray, (n(n+1)/2, n(n+1)/2), optional
         An earlier exact step's Lyapunov operator inverse, for a chord first step (n <= 12 only).
+    keep_slow : bool
+        Whether an exact step keeps its operator's inverse on a start's residual at most
+        :data:`CHORD_KEEP_BELOW` (else only at most :data:`CHORD_BELOW`).
 
     Returns
     -------
@@ -635,7 +641,8 @@ def solve_care_warm(P0, A, S, Q, q_norm=None, tol: float = WARM_ACCEPT_BELOW, ma
             rhs = Res.take(up)
             if k == 0:
                 small = math.sqrt(rhs.dot(rhs)) / (math.sqrt(np.vdot(PSP, PSP)) + q_norm)  # (1-D: dot, vdot's sum)
-                slow = small <= CHORD_KEEP_BELOW  # a slowly moving sequence: chord steps will pay
+                # a slowly moving sequence: chord steps will pay
+                slow = small <= (CHORD_KEEP_BELOW if keep_slow else CHORD_BELOW)
             if k == 0 and K_inv is not None and small <= CHORD_BELOW:
                 x = K_inv.dot(rhs)
                 chord = True
@@ -756,6 +763,12 @@ class WarmRiccati:
         Accepted warm solves whose first step was a chord step (:func:`solve_care_warm`).
     K_inv : ndarray or None
         The inverse of the last exact Newton step's Lyapunov operator, for chord steps.
+    cool : bool
+        An inverse kept for a solve went unused (its start was too far for a chord step): until a
+        chord step is taken again, an exact step keeps its inverse only when its own start is close
+        enough for a chord step (``keep_slow=False`` of :func:`solve_care_warm`). A sequence moving
+        too fast for chord steps (``paper-position``'s 10 s steps) then stops paying for inverses it
+        never uses; one that takes them (``docking-6dof``'s 0.04 s steps) keeps them as before.
     last : tuple
         ``("warm", steps, residual)`` or ``("cold", None, None)``: how the last solve went.
     """
@@ -774,6 +787,7 @@ class WarmRiccati:
         self.history: list = []
         self._lists: list = []  # the history as lists, made when the state is first asked for
         self.K_inv = None  # the last exact Newton step's Lyapunov operator inverse (chord steps)
+        self.cool = False  # an inverse kept went unused: keep none on a merely slow start until a chord step
         self._K_inv_list = None
         self._key = None  # the communication point of the last solve, and the memory from before it
         self._snap = None
@@ -825,13 +839,17 @@ class WarmRiccati:
             if len(h) == self.HISTORY:
                 P0 = self._predict(h)
                 got = solve_care_warm(P0, A, S, self.Q, self.q_norm, self.tol, self.max_steps, self.q_min,
-                                      self.K_inv)
+                                      self.K_inv, not self.cool)
             if got is None:
                 got = solve_care_warm(P1, A, S, self.Q, self.q_norm, self.tol, self.max_steps, self.q_min,
-                                      self.K_inv)
+                                      self.K_inv, not self.cool)
             if got is not None:
                 P = got[0]
                 self._push(P)
+                if got[4]:  # a chord step: the inverses pay
+                    self.cool = False
+                elif self.K_inv is not None:  # an inverse kept for this solve went unused
+                    self.cool = True
                 if got[3] is not self.K_inv:
                     self.K_inv, self._K_inv_list = got[3], None
                 self.n_warm += 1
@@ -868,11 +886,12 @@ class WarmRiccati:
     def _memory(self):
         """Everything a solve changes (the arrays are never changed in place: shallow copies suffice)."""
         return (list(self.history), list(self._lists), self.K_inv, self._K_inv_list,
-                self.n_warm, self.n_cold, self.n_fallback, self.n_chord)
+                self.n_warm, self.n_cold, self.n_fallback, self.n_chord, self.cool)
 
     def _restore(self, m):
         (h, lists, self.K_inv, self._K_inv_list,
-         self.n_warm, self.n_cold, self.n_fallback, self.n_chord) = m
+         self.n_warm, self.n_cold, self.n_fallback, self.n_chord, *cool) = m
+        self.cool = bool(cool[0]) if cool else False  # a memory from before the flag: False
         self.history, self._lists = list(h), list(lists)
 
     @staticmethod
@@ -897,13 +916,13 @@ class WarmRiccati:
     def get_state(self):
         """The warm start's memory and the counters, as JSON-serialisable data (for the FMU state):
         ``[memory, key, memory before the solve at key]``, a memory being ``[history as nested lists,
-        K_inv as nested lists or None, n_warm, n_cold, n_fallback, n_chord]``.
+        K_inv as nested lists or None, n_warm, n_cold, n_fallback, n_chord, cool]``.
 
         Each matrix is converted once (the arrays are never changed in place): asking for the state at
         every step, as an FMU's ``doStep`` does for its rollback, costs one conversion.
         """
         cur, self._K_inv_list = self._json((self.history, self._lists, self.K_inv, self._K_inv_list,
-                                            self.n_warm, self.n_cold, self.n_fallback, self.n_chord))
+                                            self.n_warm, self.n_cold, self.n_fallback, self.n_chord, self.cool))
         snap = None
         if self._snap is not None:
             snap, K_list = self._json(self._snap)

@@ -96,7 +96,8 @@ def test_the_state_holds_the_memory_and_the_memory_changes_the_bits():
     state = json.loads(s._fmu_state_to_bytes(s._get_fmu_state()))
     for key in ("pos", "att"):
         K, n10, nfb, warm = state["component"][key]
-        (history, K_inv, n_warm, n_cold, n_fallback, n_chord), point, before = warm
+        (history, K_inv, n_warm, n_cold, n_fallback, n_chord, cool), point, before = warm
+        assert isinstance(cool, bool)
         assert point == 19 * H and len(before[0]) == WarmRiccati.HISTORY  # the memory from before that point
         assert len(history) == WarmRiccati.HISTORY and n_cold == 1 and n_warm == 19 and n_fallback == 0
         assert np.shape(history[-1]) == (6, 6) and np.shape(K) == (3, 6)

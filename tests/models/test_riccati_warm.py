@@ -312,3 +312,33 @@ def test_solving_again_at_the_same_point_replaces_the_solve_there():
         plain.solve(As[0] if k % 3 else As[-1], B)
         plain.solve(A, B)
     assert plain.n_warm + plain.n_cold == 2 * len(As)
+
+
+def test_inverses_kept_for_chord_steps_that_never_come_are_no_longer_computed(monkeypatch):
+    """paper-position's 10 s steps: the starts are often slow enough to keep the Lyapunov operator's inverse
+    (CHORD_KEEP_BELOW) but never close enough for a chord step (CHORD_BELOW); once a kept inverse goes unused,
+    the solver stops computing them (``cool``) until a chord step is taken again. The solutions are the ones
+    computed with every inverse kept, bit for bit here, and within the acceptance bound in any case."""
+    from scipy.linalg import lapack
+
+    inverses = []
+    real = lapack.dgesv
+
+    def counting(a, b, *args):
+        inverses.append(b.ndim == 2)  # the right-hand side with the identity beside it: the inverse too
+        return real(a, b, *args)
+
+    runs = {}
+    for cool in (True, False):
+        inverses.clear()
+        if not cool:  # every inverse kept, as before the rule
+            monkeypatch.setattr(riccati, "solve_care_warm",
+                                lambda *a, _f=riccati.solve_care_warm, **k: _f(*a[:9], True, **k))
+        monkeypatch.setattr(riccati.lapack, "dgesv", counting)
+        runs[cool] = (closedloop.simulate(closedloop.scenarios()["paper-position"].with_(stop_time=6000.0)),
+                      sum(inverses), len(inverses))
+        monkeypatch.undo()
+    (res_cool, kept_cool, n_cool), (res_all, kept_all, n_all) = runs[True], runs[False]
+    assert n_cool == n_all >= 600 and kept_all >= 100  # one exact step or more per controller step
+    assert kept_cool <= 5 < kept_all
+    assert res_cool.metrics == res_all.metrics
