@@ -97,6 +97,9 @@ PROBE = NATIVE_DIR / "probe.py"
 #: The one file of build-machine hints: the interpreter recorded at build time. It is left out of
 #: the GUID, so the GUID does not depend on where the project or its virtual environment lies.
 HINTS = "resources/python.txt"
+#: The FMU's GUID, which the binary compares with the one the host passes to fmi2Instantiate (a host whose
+#: model description is not this FMU's is refused). Derived from the content, so left out of the GUID.
+GUID_FILE = "resources/guid.txt"
 #: The file that marks a standalone FMU's runtime (fmus/standalone.py).
 RUNTIME_MARK = "resources/python/runtime.txt"
 _native_cache: dict = {}
@@ -233,6 +236,7 @@ def fmu_contents(name: str, standalone: bool = False) -> dict:
     guid = deterministic_guid(draft.encode(), *[k.encode() + b"\0" + files[k] for k in sorted(files)
                                                 if k != HINTS and PYCACHE not in k])
     files["modelDescription.xml"] = model_description(comp, guid=guid, generation_tool=tool).encode()
+    files[GUID_FILE] = guid.encode()  # derived from the rest, so outside the hash
     return files
 
 

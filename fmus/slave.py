@@ -482,6 +482,13 @@ class ComponentSlave(ComponentMixin, Fmi2Slave):
         except (KeyboardInterrupt, Exception) as exc:
             return self._fmi_failed("do_step", exc)
 
+    def _fmi_variables(self):
+        """``[(value reference, type letter, causality, variability, name)]``: what the binary checks every
+        fmi2GetXXX/fmi2SetXXX against before it calls the slave (the state machine's set rules)."""
+        letter = {Real: "R", Integer: "I", Boolean: "B", String: "S"}
+        return [(vr, letter.get(type(v), "?"), v.causality.name, v.variability.name, v.name)
+                for vr, v in self.vars.items()]
+
     def _fmi_log(self, logging_on):
         """Take the queued log lines as ``(status, category, message)``; debug lines only when logging is on."""
         out = [(int(m.status), m.category, m.msg) for m in self.log_queue

@@ -37,6 +37,7 @@
 #ifndef _WIN32
 #define _GNU_SOURCE /* dladdr, setenv, strdup, clock_gettime, posix_spawn */
 #endif
+#include <math.h>
 #include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -102,7 +103,8 @@ static struct {
     void (*PyErr_Print)(void);
     void (*PyErr_Clear)(void);
     int (*PyErr_ExceptionMatches)(PyObject *);
-    PyObject **PyExc_KeyboardInterrupt; /* a data symbol: the address of the exception type */
+    PyObject **PyExc_KeyboardInterrupt; /* data symbols: the addresses of the exception types */
+    PyObject **PyExc_SystemExit;
     void (*Py_IncRef)(PyObject *);
     void (*Py_DecRef)(PyObject *);
 } py;
@@ -157,22 +159,29 @@ static int load_symbols(plat_lib handle, char *err, size_t errlen)
     SYM(PyUnicode_AsUTF8); SYM(PyBytes_FromStringAndSize); SYM(PyBytes_AsString); SYM(PyBytes_Size);
     SYM(PySys_GetObject); SYM(PySys_SetObject); SYM(PyErr_Occurred); SYM(PyErr_Print); SYM(PyErr_Clear);
     SYM(Py_IncRef); SYM(Py_DecRef); SYM(PyErr_ExceptionMatches); SYM(PyExc_KeyboardInterrupt);
+    SYM(PyExc_SystemExit);
     return 1;
 }
 
 /*
  * A Python error that reached this binary: printed on stderr, except the host user's interrupt
  * (KeyboardInterrupt, which only a Python host's signal handler raises): cleared without a traceback,
- * the call fails and the host handles its interrupt. Returns 1 for an interrupt. GIL held.
+ * the call fails and the host handles its interrupt; and SystemExit, which PyErr_Print would turn into
+ * an exit of the host's process: cleared. Returns PYERR_INTERRUPT, PYERR_EXIT or PYERR_OTHER. GIL held.
  */
+enum { PYERR_OTHER, PYERR_INTERRUPT, PYERR_EXIT };
 static int print_python_error(void)
 {
     if (py.PyErr_ExceptionMatches(*py.PyExc_KeyboardInterrupt)) {
         py.PyErr_Clear();
-        return 1;
+        return PYERR_INTERRUPT;
+    }
+    if (py.PyErr_ExceptionMatches(*py.PyExc_SystemExit)) {
+        py.PyErr_Clear();
+        return PYERR_EXIT;
     }
     py.PyErr_Print();
-    return 0;
+    return PYERR_OTHER;
 }
 
 /* The value of "key=value" in text (lines), the n-th such line (0 first), as a malloc'ed string or NULL. */
@@ -499,7 +508,90 @@ typedef struct {
     PyObject *tuple;
 } VrTuple;
 
+/*
+ * The FMI 2.0 co-simulation state machine (FMI 2.0.4, section 4.2.4), after the Modelica Association's
+ * Reference-FMUs: every function first checks the instance's state against the mask of the states in
+ * which the standard allows it, and every pointer argument, before any Python is called.
+ *
+ * Transitions: fmi2Instantiate -> instantiated; fmi2EnterInitializationMode -> initialization mode;
+ * fmi2ExitInitializationMode -> step complete; fmi2DoStep -> step complete (fmi2Discard: step failed);
+ * fmi2Terminate -> terminated; fmi2Reset -> instantiated; fmi2SetFMUstate -> the state the FMU state was
+ * taken in. Any call that returns fmi2Error (a refused call included) leaves the instance in the error
+ * state, where only the calls that read (fmi2GetXXX, fmi2GetFMUstate and its serialization),
+ * fmi2SetDebugLogging, fmi2SetFMUstate (FMI 2.0.4, section 2.1.3: "it can be tried to restart the
+ * simulation from a formerly stored FMU state"), fmi2Reset and fmi2FreeInstance are allowed; after
+ * fmi2Fatal only fmi2FreeInstance is. This FMU never runs a step asynchronously, so the states step in
+ * progress and step canceled are never entered.
+ */
+enum {
+    S_INSTANTIATED = 1 << 0,
+    S_INIT = 1 << 1,
+    S_STEP_COMPLETE = 1 << 2,
+    S_STEP_FAILED = 1 << 3,
+    S_TERMINATED = 1 << 4,
+    S_ERROR = 1 << 5,
+    S_FATAL = 1 << 6
+};
+/* every state but fatal: fmi2FreeInstance's mask adds it */
+#define M_LIVE (S_INSTANTIATED | S_INIT | S_STEP_COMPLETE | S_STEP_FAILED | S_TERMINATED | S_ERROR)
+#define M_GET (S_INIT | S_STEP_COMPLETE | S_STEP_FAILED | S_TERMINATED | S_ERROR)
+#define M_SET (S_INSTANTIATED | S_INIT | S_STEP_COMPLETE)
+#define M_STATUS (S_STEP_COMPLETE | S_STEP_FAILED | S_TERMINATED)
+
+static const char *state_phrase(int s)
+{
+    switch (s) {
+    case S_INSTANTIATED: return "before initialization";
+    case S_INIT: return "in initialization mode";
+    case S_STEP_COMPLETE: return "after initialization";
+    case S_STEP_FAILED: return "after a failed step";
+    case S_TERMINATED: return "after fmi2Terminate";
+    case S_ERROR: return "after an fmi2Error";
+    default: return "after fmi2Fatal";
+    }
+}
+
+/* What the host can do, for a call of mask refused in state s. */
+static const char *state_hint(int s, int mask)
+{
+    if (s == S_FATAL) return "the instance is unusable: only fmi2FreeInstance is allowed";
+    if (s == S_ERROR)
+        return "an earlier call failed: only fmi2GetXXX, fmi2GetFMUstate and its serialization, fmi2SetFMUstate "
+               "(back to a state stored before), fmi2Reset and fmi2FreeInstance are allowed";
+    if (s == S_TERMINATED) return "call fmi2Reset to simulate again, or fmi2FreeInstance";
+    if (s == S_INSTANTIATED)
+        return (mask & S_INIT) ? "call fmi2EnterInitializationMode first"
+                               : "call fmi2EnterInitializationMode and fmi2ExitInitializationMode first";
+    if (s == S_INIT && (mask & (S_STEP_COMPLETE | S_STEP_FAILED))) return "call fmi2ExitInitializationMode first";
+    if (s == S_STEP_FAILED) return "the last step failed: call fmi2Terminate, fmi2Reset or fmi2FreeInstance";
+    return "it is allowed only once, before initialization ends; call fmi2Reset to start again";
+}
+
+/* A variable of the FMU, from the slave's table (_fmi_variables), indexed by value reference. */
+enum { C_PARAMETER = 1, C_INPUT, C_OUTPUT, C_OTHER };
+enum { V_FIXED = 1, V_TUNABLE, V_CONSTANT, V_OTHER };
 typedef struct {
+    char type; /* 'R', 'I', 'B', 'S'; 0: no variable has this value reference */
+    char causality;
+    char variability;
+    char *name;
+} Var;
+
+/* An FMU state handed to the host: the slave's serialised state (a Python bytes object) and the state of the
+ * state machine it was taken in (fmi2SetFMUstate goes back to both, as the Reference-FMUs do), in the
+ * instance's list. */
+typedef struct FmuState {
+    struct FmuState *next;
+    PyObject *blob;
+    int state;
+} FmuState;
+
+/* A serialised FMU state: this header (magic, version, the state machine's state), then the slave's bytes. */
+#define STATE_MAGIC "RDVS"
+#define STATE_HEADER 6
+
+typedef struct Instance {
+    struct Instance *next_live; /* the list of live instances (every fmi2Component is looked up in it) */
     PyObject *slave;
     PyObject *fast[N_FAST]; /* the names FAST_METHODS (interned) of methods the slave has, or NULL: _fmi(name, args) */
     VrTuple vrs[VR_CACHE];
@@ -509,15 +601,44 @@ typedef struct {
     fmi2CallbackFunctions cb;
     char *name;
     int logging_on;
+    int state;   /* one of the S_ states */
+    Var *vars;   /* [nvars], indexed by value reference */
+    size_t nvars;
+    FmuState *states; /* the FMU states this instance handed out and the host has not freed */
     int busy;  /* a call on this instance is in progress (changed with the GIL held) */
     int freed; /* fmi2FreeInstance came during that call: the call frees the instance when it returns */
 } Instance;
 
+/* Every instance this binary created and the host has not freed (changed with the GIL held). */
+static Instance *live_instances = NULL;
+
+static Instance *find_live(const void *c)
+{
+    for (Instance *i = live_instances; i; i = i->next_live)
+        if ((const void *)i == c) return i;
+    return NULL;
+}
+
+static void unlink_live(Instance *in)
+{
+    for (Instance **p = &live_instances; *p; p = &(*p)->next_live)
+        if (*p == in) {
+            *p = in->next_live;
+            return;
+        }
+}
+
+#define PREFIX "rendezvous-fmu: "
+
 /* The message is passed as the format string (with any '%' doubled), so that hosts which do not
- * expand printf arguments (fmpy, for one) see the text itself. */
+ * expand printf arguments (fmpy, for one) see the text itself. Without a logger: on stderr. */
 static void host_log(Instance *in, fmi2Status st, const char *cat, const char *msg)
 {
-    if (!in->cb.logger) return;
+    if (!in->cb.logger) {
+        fprintf(stderr, PREFIX "%s [%s]: %s\n", in->name ? in->name : "", cat, msg);
+        fflush(stderr);
+        return;
+    }
     size_t n = 0;
     for (const char *p = msg; *p; ++p) n += (*p == '%') ? 2 : 1;
     char *fmt = malloc(n + 1), *o = fmt;
@@ -529,6 +650,49 @@ static void host_log(Instance *in, fmi2Status st, const char *cat, const char *m
     *o = 0;
     in->cb.logger(in->cb.componentEnvironment, in->name, st, cat, fmt);
     free(fmt);
+}
+
+#if defined(__GNUC__)
+__attribute__((format(printf, 3, 4)))
+#endif
+static void host_logf(Instance *in, fmi2Status st, const char *fmt, ...)
+{
+    char msg[2048];
+    va_list ap;
+    va_start(ap, fmt);
+    vsnprintf(msg, sizeof msg, fmt, ap);
+    va_end(ap);
+    host_log(in, st, st >= fmi2Error ? "logStatusError" : st == fmi2Warning ? "logStatusWarning" : "logAll", msg);
+}
+
+/* A call on something that is not a live instance of this binary (NULL, freed, never created): it
+ * has no logger, so the line goes to stderr (at most 20 such lines per process). */
+static void no_instance(const char *fn, const void *c)
+{
+    static int told = 0;
+    if (told >= 20) return;
+    ++told;
+    if (c)
+        fprintf(stderr, PREFIX "%s: %p is not a live instance of this FMU (freed, or never created by its "
+                        "fmi2Instantiate); the call is refused\n", fn, c);
+    else
+        fprintf(stderr, PREFIX "%s: the instance is NULL; the call is refused\n", fn);
+    fflush(stderr);
+}
+
+/* fmi2Instantiate failed: the line goes to the host's logger and, once per process, to stderr too, where
+ * a host that hides FMU log lines below its debug level (Ecos' program) or carries on after a failed
+ * instantiation still shows it. */
+static void instantiate_failed(Instance *tmp, const char *msg)
+{
+    static int told = 0;
+    if (tmp && tmp->cb.logger) host_log(tmp, fmi2Error, "logStatusError", msg);
+    if (!told || !tmp || !tmp->cb.logger) {
+        told = 1;
+        fprintf(stderr, PREFIX "fmi2Instantiate of %s failed: %s\n", tmp && tmp->name ? tmp->name : "an instance",
+                msg);
+        fflush(stderr);
+    }
 }
 
 /* Pass the slave's queued log lines to the host. Called with the GIL held. */
@@ -550,7 +714,12 @@ static void drain_log(Instance *in)
         long st = py.PyLong_AsLong(py.PyTuple_GetItem(t, 0));
         const char *cat = py.PyUnicode_AsUTF8(py.PyTuple_GetItem(t, 1));
         const char *msg = py.PyUnicode_AsUTF8(py.PyTuple_GetItem(t, 2));
-        host_log(in, (fmi2Status)st, cat ? cat : "logAll", msg ? msg : "");
+        if (py.PyErr_Occurred()) {
+            py.PyErr_Clear();
+            continue;
+        }
+        host_log(in, (st >= fmi2OK && st <= fmi2Pending) ? (fmi2Status)st : fmi2Error, cat ? cat : "logAll",
+                 msg ? msg : "");
     }
     py.Py_DecRef(lst);
 }
@@ -598,21 +767,37 @@ static fmi2Status call_fast(Instance *in, int k, PyObject *a, PyObject *b, int n
     return call_result(in, FAST_NAMES[k], res, value);
 }
 
-/* The status and value of a call's result (a new reference, or NULL when Python raised). */
+/* The status and value of a call's result (a new reference, or NULL when Python raised). The slave
+ * answers (status, value) with a status of fmi2OK to fmi2Fatal; anything else breaks the protocol
+ * between this binary and its slave, and the instance can no longer be trusted: fmi2Fatal. */
 static fmi2Status call_result(Instance *in, const char *name, PyObject *res, PyObject **value)
 {
     fmi2Status st = fmi2Error;
     if (!res) {
-        int interrupted = print_python_error();
-        char msg[256];
-        snprintf(msg, sizeof msg, interrupted ? "%s: interrupted" : "%s: Python raised outside the slave's error handling",
-                 name);
-        host_log(in, fmi2Error, "logStatusError", msg);
+        int why = print_python_error();
+        if (why == PYERR_EXIT) {
+            host_logf(in, fmi2Fatal, "%s: the model raised SystemExit (sys.exit was called): the instance can no "
+                      "longer be used", name);
+            st = fmi2Fatal;
+        } else {
+            host_logf(in, fmi2Error, why == PYERR_INTERRUPT ? "%s: interrupted"
+                                                            : "%s: Python raised outside the slave's error handling "
+                                                              "(the traceback is on stderr)", name);
+        }
     } else {
-        st = (fmi2Status)py.PyLong_AsLong(py.PyTuple_GetItem(res, 0));
-        if (value) {
-            *value = py.PyTuple_GetItem(res, 1);
-            py.Py_IncRef(*value);
+        PyObject *code = py.PyTuple_Size(res) == 2 ? py.PyTuple_GetItem(res, 0) : NULL;
+        long s = code ? py.PyLong_AsLong(code) : -1;
+        if (py.PyErr_Occurred() || s < fmi2OK || s > fmi2Fatal) {
+            py.PyErr_Clear();
+            host_logf(in, fmi2Fatal, "%s: the Python slave answered outside its protocol with this binary (not a "
+                      "(status, value) pair): the instance can no longer be used", name);
+            st = fmi2Fatal;
+        } else {
+            st = (fmi2Status)s;
+            if (value) {
+                *value = py.PyTuple_GetItem(res, 1);
+                py.Py_IncRef(*value);
+            }
         }
         py.Py_DecRef(res);
     }
@@ -620,11 +805,23 @@ static fmi2Status call_result(Instance *in, const char *name, PyObject *res, PyO
     return st;
 }
 
+static void free_states(Instance *in)
+{
+    while (in->states) {
+        FmuState *s = in->states;
+        in->states = s->next;
+        py.Py_DecRef(s->blob);
+        free(s);
+    }
+}
+
 /* The slave's free() and the instance's memory. Called with the GIL held. */
 static void release_instance(Instance *in)
 {
-    call(in, "free", py.Py_BuildValue("()"), NULL);
-    py.Py_DecRef(in->slave);
+    if (in->slave) {
+        call(in, "free", py.Py_BuildValue("()"), NULL);
+        py.Py_DecRef(in->slave);
+    }
     for (int k = 0; k < N_FAST; ++k)
         if (in->fast[k]) py.Py_DecRef(in->fast[k]);
     for (int i = 0; i < VR_CACHE; ++i) {
@@ -633,31 +830,180 @@ static void release_instance(Instance *in)
     }
     if (in->queue) py.Py_DecRef(in->queue);
     if (in->held) py.Py_DecRef(in->held);
+    free_states(in);
+    for (size_t i = 0; i < in->nvars; ++i) free(in->vars[i].name);
+    free(in->vars);
     free(in->name);
     free(in);
 }
 
-/* One call at a time per instance (the Python code of a call lets other threads run): a call from
- * another thread meanwhile returns fmi2Error without touching the slave, and fmi2FreeInstance is
- * left to the call in progress, which frees the instance when it returns. */
-#define BEGIN                                                                                      \
-    Instance *in = (Instance *)c;                                                                  \
-    if (!in) return fmi2Error;                                                                     \
-    PyGILState_STATE gil = py.PyGILState_Ensure();                                                 \
-    fmi2Status st;                                                                                 \
-    if (in->busy) {                                                                                \
-        host_log(in, fmi2Error, "logStatusError", "another thread is in a call on this instance"); \
-        py.PyGILState_Release(gil);                                                                \
-        return fmi2Error;                                                                          \
-    }                                                                                              \
-    in->busy = 1;                                                                                  \
+/* The start of every call on an instance: the instance looked up among the live ones, one call at a
+ * time per instance (the Python code of a call lets other threads run: a call from another thread
+ * meanwhile returns fmi2Error without touching the slave), and the state machine. Returns the
+ * instance with the GIL held, or NULL (the call returns fmi2Error). */
+static Instance *enter_call(fmi2Component c, const char *fn, int mask, PyGILState_STATE *gil)
+{
+    if (!c || !py_loaded) {
+        no_instance(fn, c);
+        return NULL;
+    }
+    *gil = py.PyGILState_Ensure();
+    Instance *in = find_live(c);
+    if (!in) {
+        py.PyGILState_Release(*gil);
+        no_instance(fn, c);
+        return NULL;
+    }
+    if (in->busy) {
+        host_logf(in, fmi2Error, "%s: another thread is in a call on this instance", fn);
+        py.PyGILState_Release(*gil);
+        return NULL;
+    }
+    if (!(in->state & mask)) {
+        host_logf(in, fmi2Error, "%s is not allowed %s (%s)", fn, state_phrase(in->state), state_hint(in->state, mask));
+        if (in->state != S_FATAL) in->state = S_ERROR;
+        py.PyGILState_Release(*gil);
+        return NULL;
+    }
+    in->busy = 1;
     ++calls_in_flight;
-#define END                                                                                        \
-    --calls_in_flight;                                                                             \
-    in->busy = 0;                                                                                  \
-    if (in->freed) release_instance(in);                                                           \
-    py.PyGILState_Release(gil);                                                                    \
+    return in;
+}
+
+/* The end of every call: the state the call leads to (next, when it succeeded; 0: unchanged). */
+static fmi2Status leave_call(Instance *in, PyGILState_STATE gil, fmi2Status st, int next)
+{
+    if (st == fmi2Fatal)
+        in->state = S_FATAL;
+    else if (st == fmi2Error)
+        in->state = in->state == S_FATAL ? S_FATAL : S_ERROR;
+    else if (next)
+        in->state = next;
+    --calls_in_flight;
+    in->busy = 0;
+    if (in->freed) release_instance(in);
+    py.PyGILState_Release(gil);
     return st;
+}
+
+/* Every call on an instance is BEGIN(name, mask) ... END; in between, st is the status and next the state
+ * it leads to on success (no return in between: END releases the instance and the GIL). */
+#define BEGIN(FN, MASK)                                   \
+    PyGILState_STATE gil;                                 \
+    Instance *in = enter_call(c, FN, MASK, &gil);         \
+    if (!in) return fmi2Error;                            \
+    fmi2Status st = fmi2OK;                               \
+    int next = 0;
+#define END return leave_call(in, gil, st, next);
+
+/* 1 (after logging) when the pointer argument what of fn is NULL. */
+static int is_null(Instance *in, const char *fn, const void *p, const char *what)
+{
+    if (p) return 0;
+    host_logf(in, fmi2Error, "%s: %s is NULL", fn, what);
+    return 1;
+}
+
+static const char *type_name(char t)
+{
+    return t == 'R' ? "Real" : t == 'I' ? "Integer" : t == 'B' ? "Boolean" : "String";
+}
+
+/* Why the variable v cannot be set in state s, or NULL when it can (FMI 2.0.4, section 4.2.4: in
+ * instantiated and initialization mode the parameters and inputs, in step complete the inputs and
+ * tunable parameters; outputs, calculated values and constants never). */
+static const char *set_refused(int s, const Var *v)
+{
+    if (v->variability == V_CONSTANT) return "is a constant: it cannot be set";
+    if (v->causality == C_INPUT) return NULL;
+    if (v->causality == C_OUTPUT) return "is an output: the FMU computes it, it cannot be set";
+    if (v->causality == C_PARAMETER) {
+        if ((s & (S_INSTANTIATED | S_INIT)) || v->variability == V_TUNABLE) return NULL;
+        return "is a fixed parameter: it can be set only before fmi2ExitInitializationMode";
+    }
+    return "is a calculated or local variable: it cannot be set";
+}
+
+/* Checks the value references of fn: each a variable of type t (and, when set, one that may be set now). */
+static int check_vrs(Instance *in, const char *fn, const fmi2ValueReference vr[], size_t n, char t, int set)
+{
+    for (size_t i = 0; i < n; ++i) {
+        const Var *v = vr[i] < in->nvars ? &in->vars[vr[i]] : NULL;
+        if (!v || !v->type) {
+            host_logf(in, fmi2Error, "%s: value reference %u is not a variable of this FMU", fn, (unsigned)vr[i]);
+            return 0;
+        }
+        if (v->type != t) {
+            host_logf(in, fmi2Error, "%s: value reference %u (%s) is a %s variable, not %s %s one", fn,
+                      (unsigned)vr[i], v->name, type_name(v->type), t == 'I' ? "an" : "a", type_name(t));
+            return 0;
+        }
+        const char *why = set ? set_refused(in->state, v) : NULL;
+        if (why) {
+            host_logf(in, fmi2Error, "%s: %s (value reference %u) %s", fn, v->name, (unsigned)vr[i], why);
+            return 0;
+        }
+    }
+    return 1;
+}
+
+/* The arguments of fmi2GetXXX / fmi2SetXXX: 1 when the call goes on to the slave, 0 when st is its status
+ * (nvr = 0: nothing to do, fmi2OK; a NULL array or a wrong value reference: fmi2Error). */
+static int values_call(Instance *in, const char *fn, const fmi2ValueReference vr[], size_t n, const void *value,
+                       char t, int set, fmi2Status *st)
+{
+    if (n == 0) return 0;
+    if (is_null(in, fn, vr, "the value reference array vr") || is_null(in, fn, value, "the value array value") ||
+        !check_vrs(in, fn, vr, n, t, set)) {
+        *st = fmi2Error;
+        return 0;
+    }
+    return 1;
+}
+
+/* The slave's variables (_fmi_variables: [(vr, type, causality, variability, name)]) as in->vars. GIL held. */
+static int load_variables(Instance *in, char *err, size_t errlen)
+{
+    PyObject *lst = py.PyObject_CallMethod(in->slave, "_fmi_variables", "()");
+    Py_ssize_t n = lst ? py.PyList_Size(lst) : -1;
+    size_t nvars = 0;
+    for (Py_ssize_t i = 0; i < n; ++i) {
+        long vr = py.PyLong_AsLong(py.PyTuple_GetItem(py.PyList_GetItem(lst, i), 0));
+        if (vr < 0 || vr > (1L << 24)) {
+            n = -1;
+            break;
+        }
+        if ((size_t)vr + 1 > nvars) nvars = (size_t)vr + 1;
+    }
+    if (n < 0 || py.PyErr_Occurred()) {
+        py.PyErr_Clear();
+        if (lst) py.Py_DecRef(lst);
+        snprintf(err, errlen, "the slave did not list its variables (_fmi_variables)");
+        return 0;
+    }
+    in->vars = calloc(nvars ? nvars : 1, sizeof *in->vars);
+    in->nvars = in->vars ? nvars : 0;
+    for (Py_ssize_t i = 0; in->vars && i < n; ++i) {
+        PyObject *t = py.PyList_GetItem(lst, i);
+        Var *v = &in->vars[py.PyLong_AsLong(py.PyTuple_GetItem(t, 0))];
+        const char *type = py.PyUnicode_AsUTF8(py.PyTuple_GetItem(t, 1));
+        const char *caus = py.PyUnicode_AsUTF8(py.PyTuple_GetItem(t, 2));
+        const char *var = py.PyUnicode_AsUTF8(py.PyTuple_GetItem(t, 3));
+        const char *name = py.PyUnicode_AsUTF8(py.PyTuple_GetItem(t, 4));
+        if (!type || !caus || !var || !name) break;
+        v->type = strchr("RIBS", type[0]) ? type[0] : 0;
+        v->causality = strcmp(caus, "parameter") == 0 ? C_PARAMETER : strcmp(caus, "input") == 0 ? C_INPUT
+                       : strcmp(caus, "output") == 0 ? C_OUTPUT : C_OTHER;
+        v->variability = strcmp(var, "fixed") == 0 ? V_FIXED : strcmp(var, "tunable") == 0 ? V_TUNABLE
+                         : strcmp(var, "constant") == 0 ? V_CONSTANT : V_OTHER;
+        v->name = strdup(name);
+    }
+    int ok = in->vars && !py.PyErr_Occurred();
+    py.PyErr_Clear();
+    py.Py_DecRef(lst);
+    if (!ok) snprintf(err, errlen, "the slave's list of variables (_fmi_variables) is malformed");
+    return ok;
+}
 
 static PyObject *vr_list(const fmi2ValueReference vr[], size_t n)
 {
@@ -717,6 +1063,7 @@ static char *uri_to_path(const char *uri)
         p += 5;
     }
     char *out = malloc(strlen(p) + 1), *o = out;
+    if (!out) return NULL;
     for (; *p; ++p) {
         if (*p == '%' && p[1] && p[2]) {
             char hex[3] = {p[1], p[2], 0};
@@ -752,90 +1099,162 @@ static char *read_first_line(const char *resources, const char *file)
     return out;
 }
 
+/* The slave of a new instance: resources/slavemodule.txt's class slaveclass.txt, created with the GIL held.
+ * NULL with the reason in msg. */
+static PyObject *create_slave(const char *resources, const char *instanceName, fmi2Boolean visible, char *msg,
+                              size_t msglen)
+{
+    char *module = read_first_line(resources, "slavemodule.txt");
+    char *cls = read_first_line(resources, "slaveclass.txt");
+    PyObject *slave = NULL;
+    if (!module || !cls) {
+        snprintf(msg, msglen, "%s/slavemodule.txt or slaveclass.txt is missing: the FMU's resources are incomplete",
+                 resources);
+    } else {
+        PyObject *sys_path = py.PySys_GetObject("path");
+        PyObject *rp = py.PyUnicode_FromString(resources);
+        py.PyList_Insert(sys_path, 0, rp);
+        py.Py_DecRef(rp);
+        PyObject *mod = py.PyImport_ImportModule(module);
+        PyObject *klass = mod ? py.PyObject_GetAttrString(mod, cls) : NULL;
+        if (klass) {
+            PyObject *args = py.PyTuple_New(0);
+            PyObject *kw = py.Py_BuildValue("{s:s,s:s,s:i}", "instance_name", instanceName, "resources", resources,
+                                            "visible", visible ? 1 : 0);
+            slave = py.PyObject_Call(klass, args, kw);
+            py.Py_DecRef(args);
+            py.Py_DecRef(kw);
+            py.Py_DecRef(klass);
+        }
+        if (mod) py.Py_DecRef(mod);
+        if (!slave) {
+            int why = print_python_error();
+            snprintf(msg, msglen, "could not create %s.%s from %s (%s)", module, cls, resources,
+                     why == PYERR_INTERRUPT ? "interrupted" : why == PYERR_EXIT ? "the model raised SystemExit"
+                                                                             : "the Python error is on stderr");
+        }
+    }
+    free(module);
+    free(cls);
+    return slave;
+}
+
 fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String fmuGUID,
                               fmi2String fmuResourceLocation, const fmi2CallbackFunctions *functions,
                               fmi2Boolean visible, fmi2Boolean loggingOn)
 {
-    (void)fmuGUID;
-    if (!functions || !instanceName || !fmuResourceLocation) return NULL;
+    char why[16384];
+    if (!functions) {
+        instantiate_failed(NULL, "functions (the callback functions) is NULL");
+        return NULL;
+    }
     Instance tmp = {0};
     tmp.cb = *functions;
-    tmp.name = (char *)instanceName;
+    tmp.name = (char *)(instanceName ? instanceName : "(no name)");
+    if (!instanceName) {
+        instantiate_failed(&tmp, "instanceName is NULL");
+        return NULL;
+    }
     if (fmuType != fmi2CoSimulation) {
-        host_log(&tmp, fmi2Error, "logStatusError", "this FMU supports co-simulation only");
+        snprintf(why, sizeof why, "fmuType is %d, not fmi2CoSimulation (%d): this FMU supports co-simulation only",
+                 (int)fmuType, (int)fmi2CoSimulation);
+        instantiate_failed(&tmp, why);
+        return NULL;
+    }
+    if (!fmuGUID) {
+        instantiate_failed(&tmp, "fmuGUID is NULL: give the guid attribute of the FMU's modelDescription.xml");
+        return NULL;
+    }
+    if (!fmuResourceLocation) {
+        instantiate_failed(&tmp, "fmuResourceLocation is NULL: this FMU needs its resources folder (the file: URI "
+                                 "of the extracted FMU's resources/)");
         return NULL;
     }
     char *resources = uri_to_path(fmuResourceLocation);
-    static char why[16384];
+    char *guid = resources ? read_first_line(resources, "guid.txt") : NULL;
+    if (!guid) {
+        snprintf(why, sizeof why, "%s/guid.txt is missing: fmuResourceLocation %s is not the resources folder of an "
+                 "extracted rendezvous-fmu FMU", resources ? resources : "?", fmuResourceLocation);
+        instantiate_failed(&tmp, why);
+        free(resources);
+        return NULL;
+    }
+    if (strcmp(guid, fmuGUID) != 0) {
+        snprintf(why, sizeof why, "the GUID given, %s, is not this FMU's GUID, %s: the model description the host "
+                 "read does not belong to this binary (extract the FMU again and use its own modelDescription.xml)",
+                 fmuGUID, guid);
+        instantiate_failed(&tmp, why);
+        free(resources);
+        free(guid);
+        return NULL;
+    }
+    free(guid);
     why[0] = 0;
     if (!ensure_python(resources, why, sizeof why)) {
-        host_log(&tmp, fmi2Error, "logStatusError", why);
+        instantiate_failed(&tmp, why);
         free(resources);
         return NULL;
     }
     if (why[0]) host_log(&tmp, fmi2Warning, "logStatusWarning", why);
-    char *module = read_first_line(resources, "slavemodule.txt");
-    char *cls = read_first_line(resources, "slaveclass.txt");
-    if (!module || !cls) {
-        host_log(&tmp, fmi2Error, "logStatusError", "resources/slavemodule.txt or slaveclass.txt missing");
-        free(resources); free(module); free(cls);
-        return NULL;
-    }
     PyGILState_STATE gil = py.PyGILState_Ensure();
     if (py.PySys_GetObject(OWNED_MARK)) plat_pin_self(); /* a binary like this one started Python: see OWNED_MARK */
     Instance *in = calloc(1, sizeof *in);
+    if (!in) {
+        py.PyGILState_Release(gil);
+        instantiate_failed(&tmp, "out of memory");
+        free(resources);
+        return NULL;
+    }
     in->cb = *functions;
     in->name = strdup(instanceName);
     in->logging_on = loggingOn ? 1 : 0;
-    PyObject *sys_path = py.PySys_GetObject("path");
-    PyObject *rp = py.PyUnicode_FromString(resources);
-    py.PyList_Insert(sys_path, 0, rp);
-    py.Py_DecRef(rp);
-    PyObject *mod = py.PyImport_ImportModule(module);
-    PyObject *klass = mod ? py.PyObject_GetAttrString(mod, cls) : NULL;
-    if (klass) {
-        PyObject *args = py.PyTuple_New(0);
-        PyObject *kw = py.Py_BuildValue("{s:s,s:s,s:i}", "instance_name", instanceName, "resources", resources,
-                                        "visible", visible ? 1 : 0);
-        in->slave = py.PyObject_Call(klass, args, kw);
-        py.Py_DecRef(args);
-        py.Py_DecRef(kw);
-        py.Py_DecRef(klass);
-    }
-    if (mod) py.Py_DecRef(mod);
-    if (in->slave) {
-        in->queue = py.PyObject_GetAttrString(in->slave, "log_queue");
-        if (!in->queue) py.PyErr_Clear();
-        for (int k = 0; k < N_FAST; ++k) { /* looked up at each call, as _fmi is (a profiler may wrap them) */
-            PyObject *m = py.PyObject_GetAttrString(in->slave, FAST_METHODS[k]);
-            if (m) {
-                py.Py_DecRef(m);
-                in->fast[k] = py.PyUnicode_InternFromString(FAST_METHODS[k]);
-            }
-            py.PyErr_Clear();
-        }
+    in->state = S_INSTANTIATED;
+    why[0] = 0;
+    in->slave = create_slave(resources, instanceName, visible, why, sizeof why);
+    if (in->slave && !load_variables(in, why, sizeof why)) {
+        py.Py_DecRef(in->slave);
+        in->slave = NULL;
     }
     if (!in->slave) {
-        int interrupted = print_python_error();
-        char msg[2048];
-        snprintf(msg, sizeof msg, "could not create %s.%s from %s (%s)", module, cls, resources,
-                 interrupted ? "interrupted" : "the Python error is on stderr");
-        host_log(in, fmi2Error, "logStatusError", msg);
+        instantiate_failed(&tmp, why);
+        release_instance(in);
         py.PyGILState_Release(gil);
-        free(in->name); free(in); free(resources); free(module); free(cls);
+        free(resources);
         return NULL;
     }
+    in->queue = py.PyObject_GetAttrString(in->slave, "log_queue");
+    if (!in->queue) py.PyErr_Clear();
+    for (int k = 0; k < N_FAST; ++k) { /* looked up at each call, as _fmi is (a profiler may wrap them) */
+        PyObject *m = py.PyObject_GetAttrString(in->slave, FAST_METHODS[k]);
+        if (m) {
+            py.Py_DecRef(m);
+            in->fast[k] = py.PyUnicode_InternFromString(FAST_METHODS[k]);
+        }
+        py.PyErr_Clear();
+    }
+    in->next_live = live_instances;
+    live_instances = in;
     drain_log(in);
     py.PyGILState_Release(gil);
-    free(resources); free(module); free(cls);
+    free(resources);
     return in;
 }
 
 void fmi2FreeInstance(fmi2Component c)
 {
-    Instance *in = (Instance *)c;
-    if (!in) return;
+    if (!c) return; /* nothing to free */
+    if (!py_loaded) {
+        no_instance("fmi2FreeInstance", c);
+        return;
+    }
     PyGILState_STATE gil = py.PyGILState_Ensure();
+    Instance *in = find_live(c);
+    if (!in) {
+        py.PyGILState_Release(gil);
+        no_instance("fmi2FreeInstance", c);
+        return;
+    }
+    unlink_live(in); /* every later call on it is refused */
     if (in->busy)
         in->freed = 1; /* another thread is in a call on it: that call frees it */
     else
@@ -843,42 +1262,79 @@ void fmi2FreeInstance(fmi2Component c)
     py.PyGILState_Release(gil);
 }
 
+/* The log categories of the model description (fmus/modeldescription.py LOG_CATEGORIES). */
+static const char *const CATEGORIES[] = {"logStatusWarning", "logStatusDiscard", "logStatusError",
+                                         "logStatusFatal", "logAll"};
+
 fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t n, const fmi2String cats[])
 {
-    (void)n; (void)cats;
-    Instance *in = (Instance *)c;
-    if (!in) return fmi2Error;
-    in->logging_on = loggingOn ? 1 : 0;
-    return fmi2OK;
+    BEGIN("fmi2SetDebugLogging", M_LIVE)
+    if (n > 0 && is_null(in, "fmi2SetDebugLogging", cats, "the category array categories")) {
+        st = fmi2Error;
+    } else {
+        for (size_t i = 0; i < n && st == fmi2OK; ++i) {
+            size_t k = 0;
+            while (k < sizeof CATEGORIES / sizeof *CATEGORIES && !(cats[i] && strcmp(cats[i], CATEGORIES[k]) == 0)) ++k;
+            if (!cats[i]) {
+                host_logf(in, fmi2Error, "fmi2SetDebugLogging: category %u is NULL", (unsigned)i);
+                st = fmi2Error;
+            } else if (k == sizeof CATEGORIES / sizeof *CATEGORIES) {
+                host_logf(in, fmi2Warning, "fmi2SetDebugLogging: unknown log category '%s' ignored (this FMU's: "
+                          "logStatusWarning, logStatusDiscard, logStatusError, logStatusFatal, logAll)", cats[i]);
+                st = fmi2Warning;
+            }
+        }
+        if (st <= fmi2Warning) in->logging_on = loggingOn ? 1 : 0;
+    }
+    END
 }
 
 fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean tolDef, fmi2Real tol, fmi2Real start,
                                fmi2Boolean stopDef, fmi2Real stop)
 {
-    BEGIN
-    st = call(in, "setup_experiment", py.Py_BuildValue("(idd id)", tolDef ? 1 : 0, tol, start, stopDef ? 1 : 0,
-                                                       stop), NULL);
+    BEGIN("fmi2SetupExperiment", S_INSTANTIATED)
+    if (!isfinite(start) || (stopDef && !(isfinite(stop) && stop >= start))) {
+        host_logf(in, fmi2Error, "fmi2SetupExperiment: startTime %.17g%s%.17g: the start must be finite and the stop "
+                  "time, when defined, finite and not before it", start, stopDef ? ", stopTime " : "",
+                  stopDef ? stop : 0.0);
+        st = fmi2Error;
+    } else {
+        st = call(in, "setup_experiment", py.Py_BuildValue("(idd id)", tolDef ? 1 : 0, tol, start, stopDef ? 1 : 0,
+                                                           stop), NULL);
+    }
     END
 }
 
 fmi2Status fmi2EnterInitializationMode(fmi2Component c)
 {
-    BEGIN st = call(in, "enter_initialization_mode", py.Py_BuildValue("()"), NULL); END
+    BEGIN("fmi2EnterInitializationMode", S_INSTANTIATED)
+    st = call(in, "enter_initialization_mode", py.Py_BuildValue("()"), NULL);
+    next = S_INIT;
+    END
 }
 
 fmi2Status fmi2ExitInitializationMode(fmi2Component c)
 {
-    BEGIN st = call(in, "exit_initialization_mode", py.Py_BuildValue("()"), NULL); END
+    BEGIN("fmi2ExitInitializationMode", S_INIT)
+    st = call(in, "exit_initialization_mode", py.Py_BuildValue("()"), NULL);
+    next = S_STEP_COMPLETE;
+    END
 }
 
 fmi2Status fmi2Terminate(fmi2Component c)
 {
-    BEGIN st = call(in, "terminate", py.Py_BuildValue("()"), NULL); END
+    BEGIN("fmi2Terminate", S_STEP_COMPLETE | S_STEP_FAILED)
+    st = call(in, "terminate", py.Py_BuildValue("()"), NULL);
+    next = S_TERMINATED;
+    END
 }
 
 fmi2Status fmi2Reset(fmi2Component c)
 {
-    BEGIN st = call(in, "reset", py.Py_BuildValue("()"), NULL); END
+    BEGIN("fmi2Reset", M_LIVE)
+    st = call(in, "reset", py.Py_BuildValue("()"), NULL);
+    next = S_INSTANTIATED;
+    END
 }
 
 /* Values ---------------------------------------------------------------- */
@@ -909,7 +1365,8 @@ static fmi2Status get_values(Instance *in, const char *name, const fmi2ValueRefe
         *list = NULL;
         return st > fmi2Warning ? st : fmi2Error;
     }
-    if ((size_t)py.PyList_Size(*list) != n) {
+    if (py.PyList_Size(*list) != (Py_ssize_t)n) {
+        py.PyErr_Clear();
         host_log(in, fmi2Error, "logStatusError", "the slave returned the wrong number of values");
         py.Py_DecRef(*list);
         *list = NULL;
@@ -918,158 +1375,225 @@ static fmi2Status get_values(Instance *in, const char *name, const fmi2ValueRefe
     return st;
 }
 
-fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Real value[])
-{
-    BEGIN
-    PyObject *l;
-    st = get_values(in, "get_real", vr, n, &l);
-    if (l) {
-        for (size_t i = 0; i < n; ++i) value[i] = py.PyFloat_AsDouble(py.PyList_GetItem(l, (Py_ssize_t)i));
-        py.Py_DecRef(l);
-        st = conversion_status(in, st);
+#define GETTER(FN, NAME, TYPE, CTYPE, CONVERT)                                                          \
+    fmi2Status FN(fmi2Component c, const fmi2ValueReference vr[], size_t n, CTYPE value[])           \
+    {                                                                                                \
+        BEGIN(#FN, M_GET)                                                                            \
+        PyObject *l = NULL;                                                                          \
+        if (values_call(in, #FN, vr, n, value, TYPE, 0, &st)) st = get_values(in, NAME, vr, n, &l); \
+        if (l) {                                                                                     \
+            for (size_t i = 0; i < n; ++i) {                                                         \
+                PyObject *x = py.PyList_GetItem(l, (Py_ssize_t)i);                                  \
+                CONVERT;                                                                             \
+            }                                                                                        \
+            st = conversion_status(in, st);                                                          \
+            if (TYPE == 'S' && st <= fmi2Warning) {                                                 \
+                if (in->held) py.Py_DecRef(in->held);                                                \
+                in->held = l; /* the strings stay valid until the next fmi2GetString */               \
+            } else {                                                                                 \
+                py.Py_DecRef(l);                                                                     \
+            }                                                                                        \
+        }                                                                                            \
+        END                                                                                          \
     }
-    END
-}
 
-fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Integer value[])
-{
-    BEGIN
-    PyObject *l;
-    st = get_values(in, "get_integer", vr, n, &l);
-    if (l) {
-        for (size_t i = 0; i < n; ++i) value[i] = (fmi2Integer)py.PyLong_AsLong(py.PyList_GetItem(l, (Py_ssize_t)i));
-        py.Py_DecRef(l);
-        st = conversion_status(in, st);
-    }
-    END
-}
+GETTER(fmi2GetReal, "get_real", 'R', fmi2Real, value[i] = py.PyFloat_AsDouble(x))
+GETTER(fmi2GetInteger, "get_integer", 'I', fmi2Integer, value[i] = (fmi2Integer)py.PyLong_AsLong(x))
+GETTER(fmi2GetBoolean, "get_boolean", 'B', fmi2Boolean, value[i] = py.PyObject_IsTrue(x) > 0 ? fmi2True : fmi2False)
+GETTER(fmi2GetString, "get_string", 'S', fmi2String, value[i] = py.PyUnicode_AsUTF8(x))
 
-fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Boolean value[])
-{
-    BEGIN
-    PyObject *l;
-    st = get_values(in, "get_boolean", vr, n, &l);
-    if (l) {
-        for (size_t i = 0; i < n; ++i) value[i] = py.PyObject_IsTrue(py.PyList_GetItem(l, (Py_ssize_t)i)) ? fmi2True : fmi2False;
-        py.Py_DecRef(l);
-    }
-    END
-}
-
-fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2String value[])
-{
-    BEGIN
-    PyObject *l;
-    st = get_values(in, "get_string", vr, n, &l);
-    if (l) {
-        for (size_t i = 0; i < n; ++i) value[i] = py.PyUnicode_AsUTF8(py.PyList_GetItem(l, (Py_ssize_t)i));
-        if (in->held) py.Py_DecRef(in->held);
-        in->held = l; /* the strings stay valid until the next fmi2GetString */
-    }
-    END
-}
-
-#define SETTER(FN, NAME, CTYPE, MAKE)                                                        \
-    fmi2Status FN(fmi2Component c, const fmi2ValueReference vr[], size_t n, const CTYPE value[]) \
-    {                                                                                        \
-        BEGIN                                                                                \
-        PyObject *vals = py.PyList_New((Py_ssize_t)n);                                             \
-        for (size_t i = 0; i < n; ++i) py.PyList_SetItem(vals, (Py_ssize_t)i, MAKE(value[i]));     \
-        if (strcmp(NAME, "set_real") == 0)                                                   \
-            st = call_fast(in, FAST_SET_REAL, vr_tuple(in, vr, n), vals, 2, NULL);           \
-        else                                                                                 \
-            st = call(in, NAME, py.Py_BuildValue("(NN)", vr_list(vr, n), vals), NULL);      \
-        END                                                                                  \
+#define SETTER(FN, NAME, TYPE, CTYPE, MAKE)                                                                  \
+    fmi2Status FN(fmi2Component c, const fmi2ValueReference vr[], size_t n, const CTYPE value[])             \
+    {                                                                                                        \
+        BEGIN(#FN, M_SET)                                                                                    \
+        if (values_call(in, #FN, vr, n, value, TYPE, 1, &st)) {                                              \
+            PyObject *vals = py.PyList_New((Py_ssize_t)n);                                                   \
+            for (size_t i = 0; vals && i < n; ++i) py.PyList_SetItem(vals, (Py_ssize_t)i, MAKE(value[i]));   \
+            if (TYPE == 'R')                                                                                 \
+                st = call_fast(in, FAST_SET_REAL, vr_tuple(in, vr, n), vals, 2, NULL);                       \
+            else                                                                                             \
+                st = call(in, NAME, vals ? py.Py_BuildValue("(NN)", vr_list(vr, n), vals) : NULL, NULL);     \
+        }                                                                                                    \
+        END                                                                                                  \
     }
 
 #define MK_REAL(x) py.PyFloat_FromDouble(x)
 #define MK_INT(x) py.PyLong_FromLong(x)
 #define MK_BOOL(x) py.PyBool_FromLong((x) ? 1 : 0)
 #define MK_STR(x) py.PyUnicode_FromString((x) ? (x) : "")
-SETTER(fmi2SetReal, "set_real", fmi2Real, MK_REAL)
-SETTER(fmi2SetInteger, "set_integer", fmi2Integer, MK_INT)
-SETTER(fmi2SetBoolean, "set_boolean", fmi2Boolean, MK_BOOL)
-SETTER(fmi2SetString, "set_string", fmi2String, MK_STR)
+SETTER(fmi2SetReal, "set_real", 'R', fmi2Real, MK_REAL)
+SETTER(fmi2SetInteger, "set_integer", 'I', fmi2Integer, MK_INT)
+SETTER(fmi2SetBoolean, "set_boolean", 'B', fmi2Boolean, MK_BOOL)
+SETTER(fmi2SetString, "set_string", 'S', fmi2String, MK_STR)
 
-/* FMU state: a Python bytes object (the serialised state) -------------- */
+/* FMU states: FmuState records in the instance's list (a pointer the host passes is looked up there
+ * before it is used: a freed, foreign or made-up one is refused, never dereferenced) --------------- */
+static FmuState *find_state(Instance *in, const void *p)
+{
+    for (FmuState *s = in->states; s; s = s->next)
+        if ((const void *)s == p) return s;
+    return NULL;
+}
+
+/* The FMU state p of fn, or NULL after logging why it is not one of this instance's. */
+static FmuState *known_state(Instance *in, const char *fn, const void *p)
+{
+    FmuState *s = p ? find_state(in, p) : NULL;
+    if (!s) {
+        if (p)
+            host_logf(in, fmi2Error, "%s: %p is not an FMU state of this instance (freed, made by another instance, "
+                      "or never made by fmi2GetFMUstate or fmi2DeSerializeFMUstate)", fn, p);
+        else
+            host_logf(in, fmi2Error, "%s: the FMU state is NULL", fn);
+    }
+    return s;
+}
+
+/* Keep blob (a new reference), taken in machine state ms, as the FMU state *state: the same record when
+ * *state is one of this instance's. */
+static void keep_state(Instance *in, fmi2FMUstate *state, PyObject *blob, int ms)
+{
+    FmuState *s = *state ? find_state(in, *state) : NULL;
+    if (s) {
+        py.Py_DecRef(s->blob);
+    } else {
+        s = calloc(1, sizeof *s);
+        if (!s) {
+            py.Py_DecRef(blob);
+            *state = NULL;
+            return;
+        }
+        s->next = in->states;
+        in->states = s;
+    }
+    s->blob = blob;
+    s->state = ms;
+    *state = s;
+}
+
 fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *state)
 {
-    BEGIN
-    PyObject *blob;
-    st = call(in, "get_state", py.Py_BuildValue("()"), &blob);
-    if (st <= fmi2Warning && blob) {
-        if (*state) py.Py_DecRef((PyObject *)*state);
-        *state = blob;
-    } else if (blob) {
-        py.Py_DecRef(blob);
+    BEGIN("fmi2GetFMUstate", M_LIVE)
+    if (is_null(in, "fmi2GetFMUstate", state, "FMUstate (where the state's pointer goes)") ||
+        (*state && !known_state(in, "fmi2GetFMUstate", *state))) {
+        st = fmi2Error;
+    } else {
+        PyObject *blob;
+        st = call(in, "get_state", py.Py_BuildValue("()"), &blob);
+        if (st <= fmi2Warning && blob && py.PyBytes_Size(blob) >= 0) {
+            keep_state(in, state, blob, in->state);
+            if (!*state) st = fmi2Error;
+        } else {
+            py.PyErr_Clear();
+            if (blob) py.Py_DecRef(blob);
+            if (st <= fmi2Warning) st = fmi2Error;
+        }
     }
     END
 }
 
 fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate state)
 {
-    BEGIN
-    if (!state) {
-        host_log(in, fmi2Error, "logStatusError", "fmi2SetFMUstate: no state");
+    BEGIN("fmi2SetFMUstate", M_LIVE)
+    FmuState *s = known_state(in, "fmi2SetFMUstate", state);
+    if (!s) {
         st = fmi2Error;
     } else {
-        py.Py_IncRef((PyObject *)state);
-        st = call(in, "set_state", py.Py_BuildValue("(N)", (PyObject *)state), NULL);
+        py.Py_IncRef(s->blob);
+        st = call(in, "set_state", py.Py_BuildValue("(N)", s->blob), NULL);
+        next = s->state;
     }
     END
 }
 
 fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *state)
 {
-    BEGIN
-    if (state && *state) {
-        py.Py_DecRef((PyObject *)*state);
-        *state = NULL;
+    BEGIN("fmi2FreeFMUstate", M_LIVE)
+    if (is_null(in, "fmi2FreeFMUstate", state, "FMUstate (the pointer to the state)")) {
+        st = fmi2Error;
+    } else if (*state) { /* a NULL state: nothing to free */
+        FmuState *s = known_state(in, "fmi2FreeFMUstate", *state);
+        if (!s) {
+            st = fmi2Error;
+        } else {
+            for (FmuState **p = &in->states; *p; p = &(*p)->next)
+                if (*p == s) {
+                    *p = s->next;
+                    break;
+                }
+            py.Py_DecRef(s->blob);
+            free(s);
+            *state = NULL;
+        }
     }
-    st = fmi2OK;
     END
 }
 
 fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate state, size_t *size)
 {
-    BEGIN
-    *size = state ? (size_t)py.PyBytes_Size((PyObject *)state) : 0;
-    st = state ? fmi2OK : fmi2Error;
+    BEGIN("fmi2SerializedFMUstateSize", M_LIVE)
+    FmuState *s = is_null(in, "fmi2SerializedFMUstateSize", size, "size") ? NULL
+                  : known_state(in, "fmi2SerializedFMUstateSize", state);
+    if (!s)
+        st = fmi2Error;
+    else
+        *size = STATE_HEADER + (size_t)py.PyBytes_Size(s->blob);
     END
 }
 
 fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate state, fmi2Byte out[], size_t size)
 {
-    BEGIN
-    if (!state || (size_t)py.PyBytes_Size((PyObject *)state) > size) {
+    BEGIN("fmi2SerializeFMUstate", M_LIVE)
+    FmuState *s = known_state(in, "fmi2SerializeFMUstate", state);
+    size_t need = s ? STATE_HEADER + (size_t)py.PyBytes_Size(s->blob) : 0;
+    if (!s || is_null(in, "fmi2SerializeFMUstate", out, "serializedState")) {
+        st = fmi2Error;
+    } else if (need > size) {
+        host_logf(in, fmi2Error, "fmi2SerializeFMUstate: the buffer has %zu bytes, the state needs %zu "
+                  "(fmi2SerializedFMUstateSize)", size, need);
         st = fmi2Error;
     } else {
-        memcpy(out, py.PyBytes_AsString((PyObject *)state), (size_t)py.PyBytes_Size((PyObject *)state));
-        st = fmi2OK;
+        memcpy(out, STATE_MAGIC, 4);
+        out[4] = 1; /* the format's version */
+        out[5] = (fmi2Byte)s->state;
+        memcpy(out + STATE_HEADER, py.PyBytes_AsString(s->blob), need - STATE_HEADER);
     }
     END
 }
 
 fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte data[], size_t size, fmi2FMUstate *state)
 {
-    BEGIN
-    PyObject *blob = py.PyBytes_FromStringAndSize(data, (Py_ssize_t)size);
-    if (*state) py.Py_DecRef((PyObject *)*state);
-    *state = blob;
-    st = blob ? fmi2OK : fmi2Error;
+    BEGIN("fmi2DeSerializeFMUstate", M_LIVE)
+    if (is_null(in, "fmi2DeSerializeFMUstate", state, "FMUstate (where the state's pointer goes)") ||
+        (size > 0 && is_null(in, "fmi2DeSerializeFMUstate", data, "serializedState"))) {
+        st = fmi2Error;
+    } else if (size < STATE_HEADER || memcmp(data, STATE_MAGIC, 4) != 0 || data[4] != 1 ||
+               !((data[5] & M_LIVE) && !(data[5] & (data[5] - 1))) || size > (((size_t)-1) >> 1)) {
+        host_logf(in, fmi2Error, "fmi2DeSerializeFMUstate: the %zu bytes are not a state serialised by this FMU "
+                  "(fmi2SerializeFMUstate)", size);
+        st = fmi2Error;
+    } else {
+        /* the slave's bytes are checked when the state is set (fmi2SetFMUstate): a broken state fails there */
+        PyObject *blob = py.PyBytes_FromStringAndSize(data + STATE_HEADER, (Py_ssize_t)(size - STATE_HEADER));
+        if (!blob) {
+            py.PyErr_Clear();
+            st = fmi2Error;
+        } else {
+            if (*state && !find_state(in, *state)) *state = NULL; /* an output: a new state */
+            keep_state(in, state, blob, data[5]);
+            if (!*state) st = fmi2Error;
+        }
+    }
     END
 }
 
-/* Not supported --------------------------------------------------------- */
+/* Not supported (the model description says so) -------------------------- */
 static fmi2Status unsupported(fmi2Component c, const char *fn)
 {
-    Instance *in = (Instance *)c;
-    if (in) {
-        char msg[128];
-        snprintf(msg, sizeof msg, "%s is not supported by this FMU", fn);
-        host_log(in, fmi2Error, "logStatusError", msg);
-    }
-    return fmi2Error;
+    BEGIN(fn, M_LIVE)
+    host_logf(in, fmi2Error, "%s is not supported by this FMU", fn);
+    st = fmi2Error;
+    END
 }
 
 fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference u[], size_t nu,
@@ -1097,16 +1621,36 @@ fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReferenc
 fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noSetFMUStatePriorToCurrentPoint)
 {
     (void)noSetFMUStatePriorToCurrentPoint;
-    BEGIN st = call_fast(in, FAST_DO_STEP, py.PyFloat_FromDouble(t), py.PyFloat_FromDouble(h), 2, NULL); END
+    BEGIN("fmi2DoStep", S_STEP_COMPLETE)
+    if (!isfinite(t) || !isfinite(h) || !(h > 0)) {
+        host_logf(in, fmi2Error, "fmi2DoStep: currentCommunicationPoint %.17g, communicationStepSize %.17g: both "
+                  "must be finite and the step > 0", t, h);
+        st = fmi2Error;
+    } else {
+        st = call_fast(in, FAST_DO_STEP, py.PyFloat_FromDouble(t), py.PyFloat_FromDouble(h), 2, NULL);
+        next = st == fmi2Discard ? S_STEP_FAILED : S_STEP_COMPLETE;
+    }
+    END
 }
 
-fmi2Status fmi2CancelStep(fmi2Component c) { return unsupported(c, "fmi2CancelStep"); }
+fmi2Status fmi2CancelStep(fmi2Component c) { return unsupported(c, "fmi2CancelStep (no step runs asynchronously)"); }
 
-#define STATUS_GETTER(FN, T)                                                     \
-    fmi2Status FN(fmi2Component c, const fmi2StatusKind s, T *value)             \
-    {                                                                            \
-        (void)s; (void)value;                                                    \
-        return unsupported(c, #FN);                                              \
+/* The status of an asynchronous or failed step: this FMU steps synchronously and never discards one
+ * (a failed step is fmi2Error), so only fmi2Terminated has an answer: the FMU never asks to stop. */
+#define STATUS_GETTER(FN, T)                                                                             \
+    fmi2Status FN(fmi2Component c, const fmi2StatusKind s, T *value)                                     \
+    {                                                                                                    \
+        BEGIN(#FN, M_STATUS)                                                                             \
+        if (is_null(in, #FN, value, "value")) {                                                          \
+            st = fmi2Error;                                                                              \
+        } else if (strcmp(#T, "fmi2Boolean") == 0 && s == fmi2Terminated) {                            \
+            memset(value, 0, sizeof *value); /* fmi2False */                                             \
+        } else {                                                                                         \
+            host_logf(in, fmi2Discard, #FN ": status kind %d is not available (this FMU steps "          \
+                      "synchronously and never discards a step)", (int)s);                              \
+            st = fmi2Discard;                                                                            \
+        }                                                                                                \
+        END                                                                                              \
     }
 
 STATUS_GETTER(fmi2GetStatus, fmi2Status)

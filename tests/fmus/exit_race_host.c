@@ -10,6 +10,7 @@
 #include <string.h>
 #include <time.h>
 #include "fmi2Functions.h"
+#include "host_guid.h"
 
 static void logger(fmi2ComponentEnvironment e, fmi2String n, fmi2Status s, fmi2String c, fmi2String m, ...)
 {
@@ -49,7 +50,7 @@ int main(int argc, char **argv)
     do_step = (fmi2DoStepTYPE *)dlsym(h, "fmi2DoStep");
     get_real = (fmi2GetRealTYPE *)dlsym(h, "fmi2GetReal");
     fmi2CallbackFunctions cb = {logger, calloc, free, NULL, NULL};
-    comp = fmi2Instantiate("race", fmi2CoSimulation, "", argv[2], &cb, fmi2False, fmi2False);
+    comp = fmi2Instantiate("race", fmi2CoSimulation, host_guid(argv[2]), argv[2], &cb, fmi2False, fmi2False);
     if (!comp) { printf("instantiate failed\n"); return 1; }
     int delay_ms = atoi(argv[3]);
     out_vr = (fmi2ValueReference)atoi(argv[4]);

@@ -43,6 +43,7 @@
 #include <stdlib.h>
 #include <string.h>
 #include "fmi2Functions.h"
+#include "host_guid.h"
 
 static void logger(fmi2ComponentEnvironment e, fmi2String n, fmi2Status s, fmi2String c, fmi2String m, ...)
 {
@@ -71,7 +72,7 @@ static int single(int argc, char **argv)
     LOAD(fmi2TerminateTYPE, fmi2Terminate)
     LOAD(fmi2FreeInstanceTYPE, fmi2FreeInstance)
     fmi2CallbackFunctions cb = {logger, calloc, free, NULL, NULL};
-    fmi2Component c = fmi2Instantiate("host", fmi2CoSimulation, "", argv[2], &cb, fmi2False, fmi2False);
+    fmi2Component c = fmi2Instantiate("host", fmi2CoSimulation, host_guid(argv[2]), argv[2], &cb, fmi2False, fmi2False);
     if (!c) { printf("instantiate failed\n"); return 1; }
     double h_step = atof(argv[3]);
     int n = atoi(argv[4]);

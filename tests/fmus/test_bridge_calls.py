@@ -60,4 +60,5 @@ def test_sets_steps_and_boolean_reads_through_the_direct_calls(fmu_dir, plant):
 def test_a_failing_read_is_an_fmi_error_with_its_message(plant):
     with pytest.raises(FMICallException):
         plant.get_real([987654])
-    assert any("get_real" in m for _, _, m in plant.log)
+    # refused by the binary before the slave is called: the call and the reference named
+    assert any("fmi2GetReal: value reference 987654 is not a variable of this FMU" in m for _, _, m in plant.log)

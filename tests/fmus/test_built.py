@@ -178,14 +178,23 @@ def test_nan_input_fails_the_step_with_a_message(fmu_dir):
 
 
 def test_inputs_are_checked_after_every_change(fmu_dir):
-    """A finite value clears a bad input; a non-finite one set after good steps is caught again."""
+    """A finite value clears a bad input; a non-finite one set after good steps is caught again. After the
+    failed step the instance is in FMI's error state: only a state stored before brings it back (FMI 2.0.4,
+    section 2.1.3), and the run goes on from there."""
     with FMUInstance(path(fmu_dir, "RelativeMotionPlant"), "p") as f:
         f.initialize(0.0)
         f.set({"F[1]": float("nan")})
-        with pytest.raises(FMUCallError, match=r"F\[1\] = nan"):
-            f.do_step(0.0, 10.0)
-        f.set({"F[1]": 1.0})
+        f.set({"F[1]": 1.0})  # cleared before any step
         f.do_step(0.0, 10.0)
+        saved = f.fmu.getFMUstate()
+        f.set({"F[1]": float("nan")})
+        with pytest.raises(FMUCallError, match=r"F\[1\] = nan"):
+            f.do_step(10.0, 10.0)
+        with pytest.raises(FMUCallError, match="fmi2SetReal is not allowed after an fmi2Error"):
+            f.set({"F[1]": 1.0})
+        f.fmu.setFMUstate(saved)  # step complete at t = 10 again, F[1] = 1
+        f.fmu.freeFMUstate(saved)
+        f.worst = "ok"
         f.do_step(10.0, 10.0)
         f.set({"F[1]": 2.0, "F[3]": -float("inf")})
         with pytest.raises(FMUCallError, match=r"F\[3\] = -inf"):
@@ -193,13 +202,15 @@ def test_inputs_are_checked_after_every_change(fmu_dir):
 
 
 def test_wrong_communication_point_is_rejected(fmu_dir):
-    with FMUInstance(path(fmu_dir, "ThrusterActuator"), "t") as f:
-        f.initialize(0.0)
-        f.do_step(0.0, 0.5)
-        with pytest.raises(FMUCallError, match="communication point 2.0 is not the FMU's time 0.5"):
-            f.do_step(2.0, 0.5)
-        with pytest.raises(FMUCallError, match="step -0.5 must be > 0"):
-            f.do_step(0.5, -0.5)
+    for t, h, message in ((2.0, 0.5, "communication point 2.0 is not the FMU's time 0.5"),
+                          (0.5, -0.5, "communicationStepSize -0.5: both must be finite and the step > 0")):
+        with FMUInstance(path(fmu_dir, "ThrusterActuator"), "t") as f:
+            f.initialize(0.0)
+            f.do_step(0.0, 0.5)
+            with pytest.raises(FMUCallError, match=message):
+                f.do_step(t, h)
+            with pytest.raises(FMUCallError, match="fmi2DoStep is not allowed after an fmi2Error"):
+                f.do_step(0.5, 0.5)
 
 
 @pytest.mark.slow

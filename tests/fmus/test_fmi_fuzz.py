@@ -1,0 +1,34 @@
+"""Randomized FMI call sequences on the FMU binary (``fmi_fuzz.py``, a hypothesis state machine driving the
+ThrusterActuator's binary through ctypes), in a child process: every status must be the one the FMI 2.0
+state machine and the argument rules give, and the host must never crash or hang. 2,000 sequences of up to
+25 calls, derandomized (the same sequences at every run)."""
+
+import os
+import re
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+SCRIPT = Path(__file__).with_name("fmi_fuzz.py")
+SEQUENCES = 2000
+
+
+def test_random_call_sequences_follow_the_state_machine(fmu_dir, tmp_path):
+    d = tmp_path / "ThrusterActuator"
+    zipfile.ZipFile(fmu_dir / "ThrusterActuator.fmu").extractall(d)
+    trail = tmp_path / "trail.txt"
+    root = Path(__file__).resolve().parents[2]
+    env = {**os.environ, "PYTHONPATH": str(root), "OPENBLAS_NUM_THREADS": "1"}
+    try:
+        r = subprocess.run([sys.executable, str(SCRIPT), str(d), str(SEQUENCES), str(trail)], capture_output=True,
+                           text=True, env=env, timeout=900)
+    except subprocess.TimeoutExpired:
+        raise AssertionError("the randomized sequences hung; the last calls:\n" + trail.read_text()[-3000:])
+    last = trail.read_text().splitlines()[-30:] if trail.exists() else []
+    assert r.returncode == 0, (f"exit {r.returncode} (negative: the host crashed)\n{r.stdout[-6000:]}\n"
+                               f"{r.stderr[-6000:]}\nthe last calls:\n" + "\n".join(last))
+    m = re.search(r"sequences=(\d+) calls=(\d+)", r.stdout)
+    assert m, r.stdout
+    print(m.group(0))
+    assert int(m.group(1)) >= SEQUENCES
