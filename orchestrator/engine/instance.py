@@ -108,6 +108,7 @@ class FMUInstance:
         self.worst = "ok"  # worst status an FMI call returned: after error/fatal, FMI limits what may follow
         self._experiment = (None, 0.0, None)  # FMI 3.0: (tolerance, start, stop) for enterInitializationMode
         self._instantiated = False
+        self._initialized = False  # exitInitializationMode succeeded: terminate is allowed (FMI's state machine)
         self._raw = None  # FMI 2.0: (component pointer, {function name: C function}), made on first use
         if self.fmi_major == 2:
             self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self.unzipdir,
@@ -336,6 +337,7 @@ class FMUInstance:
     def exit_initialization_mode(self):
         """fmi2ExitInitializationMode / fmi3ExitInitializationMode."""
         self.call(self.fmu.exitInitializationMode, name=f"{self.fmi}ExitInitializationMode")
+        self._initialized = True
 
     def initialize(self, start_time=0.0, stop_time=None, parameters=None):
         """Set up the experiment, set the parameters, enter and exit initialisation mode."""
@@ -364,11 +366,11 @@ class FMUInstance:
     def free(self):
         """Terminate and free the instance as FMI 2.0 and 3.0 allow, and remove the extracted files.
 
-        After a call returned an error, terminate is not allowed (only freeInstance);
-        after a fatal error, no further call is: the instance is then abandoned, not freed.
+        Terminate only after initialisation, and not after a call returned an error (then only freeInstance
+        is allowed); after a fatal error, no further call is: the instance is then abandoned, not freed.
         """
         if self._instantiated:
-            if self.worst == "ok":
+            if self.worst == "ok" and self._initialized:
                 try:
                     self.fmu.terminate()
                 except Exception:

@@ -10,7 +10,8 @@
     default plant FMU cannot start there, the standalone FMUs (``build_all(standalone=True)``)
     give in the C host exactly the numbers the default FMUs give through fmpy outside.
 (c) Ecos' C++ program ``ecos simulate`` on a packed SSP of the standalone FMUs inside the
-    namespace writes the same CSV as on the default FMUs outside.
+    namespace writes the same CSV as on the default FMUs outside; on the default FMUs there, its stderr
+    says why they cannot start (Ecos hides FMU log lines below its debug level).
 
 Run with ``-s`` to see the report (what was hidden, the proof, the sizes, the comparisons).
 """
@@ -245,6 +246,35 @@ def test_ecos_runs_the_standalone_ssp_without_python_like_the_default_one_with(h
     assert len(outside.columns["time"]) == n + 1
     assert same_values
     assert ta == tb
+
+
+@pytest.mark.slow
+def test_ecos_shows_why_a_default_fmu_cannot_start_on_a_machine_without_python(hidden, fmu_dir, work):
+    """Ecos' program shows FMU log lines only at --logLevel debug, and carries on after a failed instantiation
+    (it exits 0 with a CSV of zeros): the binary also writes why fmi2Instantiate failed on stderr, once per
+    process, so that the user of any host sees it."""
+    from orchestrator import interop
+    from orchestrator.system.ssd import PARAMETER_SET_NAME
+
+    try:
+        exe = interop.ecos_executable()
+    except interop.ToolUnavailableError as exc:
+        pytest.skip(str(exc))
+    dirs, files = hidden
+    default_ssp = pack(fmu_dir, work / "ssp-default-nopy")
+    run_dir = work / "ecos-nopy"
+    run_dir.mkdir()
+    cmd = [exe, "simulate", "--path", str(default_ssp), "--stepSize", "10.0", "--stopTime", "100.0",
+           "--parameterSet", PARAMETER_SET_NAME, "--noParallel", "--logLevel", "warn"]
+    r = hosts.in_namespace(dirs, files, "exec " + " ".join(shlex.quote(c) for c in cmd), env={"PATH": "/usr/bin:/bin"},
+                           cwd=str(run_dir))
+    say("", "== Ecos on the default SSP in the namespace (no Python)", f"   exit status {r.returncode}",
+        *[f"   {ln}" for ln in r.stderr.strip().splitlines()[:12]])
+    assert "rendezvous-fmu: fmi2Instantiate of" in r.stderr, (r.stdout + r.stderr)[-3000:]
+    for text in ("no usable Python for this FMU", "rendezvous build --standalone"):
+        assert text in r.stderr, text
+    # once per process for each FMU's binary (each is a library of its own), however often it is called
+    assert 1 <= r.stderr.count("rendezvous-fmu: fmi2Instantiate of") <= 3
 
 
 @pytest.mark.slow

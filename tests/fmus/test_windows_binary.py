@@ -178,7 +178,7 @@ int main(int argc, char **argv)
     fmi2InstantiateTYPE *inst = (fmi2InstantiateTYPE *)(void *)GetProcAddress(h, "fmi2Instantiate");
     printf("version=%s types=%s\n", ver(), tp());
     fmi2CallbackFunctions cb = {logger, calloc, free, NULL, NULL};
-    fmi2Component c = inst("inst1", fmi2CoSimulation, "{guid}", argv[2], &cb, fmi2False, fmi2True);
+    fmi2Component c = inst("inst1", fmi2CoSimulation, getenv("FMU_GUID"), argv[2], &cb, fmi2False, fmi2True);
     printf("instance=%s\n", c ? "created" : "NULL");
     char *e = getenv("PYTHONHOME");
     printf("host PYTHONHOME after=%s\n", e ? e : "(unset)");
@@ -307,7 +307,8 @@ def run_host(box, preload=None, **extra) -> str:
     d, env, fmu = box
     args = [WINE, str(d / "host.exe"), win_path(fmu / "binaries" / "win64" / f"{NAMES[0]}.dll"),
             file_uri(fmu / "resources")] + ([win_path(preload)] if preload else [])
-    r = subprocess.run(args, env={**env, **extra}, capture_output=True, timeout=300)
+    guid = re.search(r' guid="([^"]+)"', (fmu / "modelDescription.xml").read_text()).group(1)  # as a host reads it
+    r = subprocess.run(args, env={**env, "FMU_GUID": guid, **extra}, capture_output=True, timeout=300)
     return r.stdout.decode("utf-8", "replace").replace("\r\n", "\n")
 
 
