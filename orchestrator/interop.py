@@ -36,6 +36,7 @@ first order in the step.
 
 from __future__ import annotations
 
+import contextlib
 import importlib
 import importlib.metadata
 import os
@@ -170,17 +171,58 @@ def import_ecospy():
                                    "(`apt-get install libtbb12`; .ci/setup does it)") from exc
 
 
+#: The prefix of the lines this project's FMU binary writes on stderr when an instance could not be created
+#: or a host called it with no instance (fmus/native/fmi2_python.c): Ecos carries on after a failed
+#: fmi2Instantiate and shows FMU log lines only at debug level, so these lines are how a run knows.
+FMU_STDERR_PREFIX = "rendezvous-fmu: "
+
+
+def _fmu_failures(text: str) -> list[str]:
+    return [ln for ln in text.splitlines() if ln.startswith(FMU_STDERR_PREFIX)]
+
+
+@contextlib.contextmanager
+def _stderr_captured(out: list):
+    """Collect what this process (its C code included) writes on file descriptor 2 into ``out``; echo it."""
+    sys.stderr.flush()
+    saved = os.dup(2)
+    with tempfile.TemporaryFile() as tmp:
+        os.dup2(tmp.fileno(), 2)
+        try:
+            yield
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+            tmp.seek(0)
+            text = tmp.read().decode("utf-8", "replace")
+            out.append(text)
+            if text:
+                sys.stderr.write(text)
+                sys.stderr.flush()
+
+
 def run_ecos(ssp, stop_time, step, variables) -> Trajectory:
-    """Run ``ssp`` in Ecos (in this process) at a fixed ``step`` [s], recording ``variables`` from ``t = 0``."""
+    """Run ``ssp`` in Ecos (in this process) at a fixed ``step`` [s], recording ``variables`` from ``t = 0``.
+
+    Ecos carries on when an FMU cannot be instantiated: the FMU's stderr lines during loading and
+    initialisation make it a :class:`ToolRunError` instead of a run of zeros.
+    """
     ecospy = import_ecospy()
     n = number_of_steps(stop_time, step)
     ids = [(f"{c}.{v}", f"{c}::{v}") for c, v in _split(variables)]
+    err: list = []
     try:
-        sim = ecospy.EcosSimulation(step_size=step, ssp_path=os.path.abspath(ssp))
+        with _stderr_captured(err):
+            sim = ecospy.EcosSimulation(step_size=step, ssp_path=os.path.abspath(ssp))
     except Exception as exc:  # ecospy raises bare Exception with the library's message
         raise ToolRunError(f"ecos could not load {ssp}: {exc}") from exc
     try:
-        if not sim.init(parameter_set=PARAMETER_SET_NAME):
+        with _stderr_captured(err):
+            ok = sim.init(parameter_set=PARAMETER_SET_NAME)
+        failures = _fmu_failures("".join(err))
+        if failures:
+            raise ToolRunError(f"ecos: an FMU of {ssp} could not start:\n  " + "\n  ".join(failures[:4]))
+        if not ok:
             raise ToolRunError(f"ecos: initialisation of {ssp} failed: {ecospy.EcosLib.get_last_error()}")
 
         def row(t):
@@ -253,6 +295,9 @@ def run_ecos_cli(ssp, stop_time, step, variables, workdir=None, timeout=600) -> 
         except subprocess.TimeoutExpired as exc:
             raise ToolRunError(f"ecos-cli: no result after {timeout} s: {' '.join(cmd)}") from exc
         csvs = [f for f in os.listdir(workdir) if f.endswith(".csv")]
+        failures = _fmu_failures(p.stderr or "")
+        if failures:  # Ecos exits 0 and writes a CSV after a failed fmi2Instantiate
+            raise ToolRunError(f"ecos-cli: an FMU of {ssp} could not start:\n  " + "\n  ".join(failures[:4]))
         if p.returncode != 0 or len(csvs) != 1:
             tail = (p.stderr or p.stdout or "").strip().splitlines()[-8:]
             raise ToolRunError(f"ecos-cli exited {p.returncode} on {ssp}:\n  " + "\n  ".join(tail))

@@ -218,11 +218,13 @@ def test_plant_fmu_fails_the_step_and_logs_why(tmp_path):
     assert any("torqued (RelativeMotionPlant), doStep at t = 0.0: IntegrationLimitError: attitude diverges at "
                "t = " in m and "relative angular rate |w| = " in m and "divergence bound 200 rad/s" in m
                for m in errors), log
-    f.terminate()
-    f.freeInstance()
+    f.freeInstance()  # after fmi2Error: no fmi2Terminate (FMI 2.0's error state)
 
     log.clear()
     g = instance("spinning", **{"w0[1]": 5.0 * AXIS[0], "w0[2]": 5.0 * AXIS[1], "w0[3]": 0.0})
+    qvr = [vr[f"q[{i}]"] for i in (1, 2, 3, 4)]
+    q0 = g.getReal(qvr)
+    saved = g.getFMUstate()
     with pytest.raises(Exception, match="fmi2DoStep"):
         g.doStep(currentCommunicationPoint=0.0, communicationStepSize=10.0)
     errors = [m for s, m in log if s >= 3]
@@ -230,9 +232,13 @@ def test_plant_fmu_fails_the_step_and_logs_why(tmp_path):
                and f"more than {MAX_SUBSTEPS} substeps in one communication step" in m
                and "relative angular rate |w| = 5 rad/s" in m for m in errors), log
     wall = time.perf_counter() - w0
-    # the instance kept its state: the step, shorter, goes on from t = 0
+    # the instance kept its state (read in FMI's error state, where reads are allowed); back to the state
+    # stored before the step (FMI 2.0.4, 2.1.3), the step, shorter, goes on from t = 0
+    assert g.getReal(qvr) == q0
+    g.setFMUstate(saved)
+    g.freeFMUstate(saved)
     g.doStep(currentCommunicationPoint=0.0, communicationStepSize=1.0)
-    q = g.getReal([vr[f"q[{i}]"] for i in (1, 2, 3, 4)])
+    q = g.getReal(qvr)
     assert np.allclose(dcm(np.array(q)), rodrigues(AXIS, 5.0), rtol=0, atol=1e-8)
     g.terminate()
     g.freeInstance()

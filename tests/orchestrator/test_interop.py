@@ -177,6 +177,38 @@ def test_ecos_native_program_reports_a_bad_archive(tmp_path):
         interop.run_ecos_cli(str(bad), 1.0, 0.5, ["plant.r[1]"])
 
 
+def _with_stale_fmu(ssp, out, member="resources/ThrusterActuator.fmu"):
+    """A copy of the archive ``ssp`` whose ``member`` FMU has a model description of another GUID."""
+    import io
+    import zipfile
+
+    with zipfile.ZipFile(ssp) as src, zipfile.ZipFile(out, "w") as dst:
+        for info in src.infolist():
+            data = src.read(info)
+            if info.filename == member:
+                buf = io.BytesIO()
+                with zipfile.ZipFile(io.BytesIO(data)) as f, zipfile.ZipFile(buf, "w") as g:
+                    for i in f.infolist():
+                        d = f.read(i)
+                        if i.filename == "modelDescription.xml":
+                            guid = d.decode().split(' guid="', 1)[1].split('"', 1)[0]
+                            d = d.replace(guid.encode(), b"{00000000-0000-5000-8000-000000000bad}")
+                        g.writestr(i, d)
+                data = buf.getvalue()
+            dst.writestr(info, data)
+    return out
+
+
+@pytest.mark.parametrize("tool", [pytest.param(t, marks=needs(t)) for t in ("ecos", "ecos-cli")])
+def test_ecos_with_an_fmu_that_cannot_start_is_an_error_not_a_run_of_zeros(fmu_dir, tmp_path, tool):
+    """Ecos (in process and its program) carries on after a failed fmi2Instantiate and exits 0 with the
+    instance's outputs at zero; the FMU's stderr line makes the run fail with the FMU's reason."""
+    ssp = pack("paper-attitude-thrusters", tmp_path / "pat.ssp", str(fmu_dir), log=lambda m: None)
+    stale = _with_stale_fmu(ssp, tmp_path / "stale.ssp")
+    with pytest.raises(interop.ToolRunError, match=r"could not start:\n.*is not this FMU's GUID"):
+        interop.run_tool(tool, str(stale), 0.2, 0.04, ["plant.w[1]", "actuator.tau[1]"])
+
+
 @needs("libcosim", "ecos-cli")
 def test_crosscheck_command(fmu_dir, tmp_path):
     """`rendezvous crosscheck` prints each tool's largest difference and writes crosscheck.json."""
