@@ -662,7 +662,8 @@ static void host_logf(Instance *in, fmi2Status st, const char *fmt, ...)
     va_start(ap, fmt);
     vsnprintf(msg, sizeof msg, fmt, ap);
     va_end(ap);
-    host_log(in, st, st >= fmi2Error ? "logStatusError" : st == fmi2Warning ? "logStatusWarning" : "logAll", msg);
+    host_log(in, st, st == fmi2Fatal ? "logStatusFatal" : st == fmi2Error ? "logStatusError"
+                     : st == fmi2Discard ? "logStatusDiscard" : st == fmi2Warning ? "logStatusWarning" : "logAll", msg);
 }
 
 /* A call on something that is not a live instance of this binary (NULL, freed, never created): it
