@@ -42,12 +42,16 @@ import pythonfmu
 
 from models.components import COMPONENTS
 
-from .modeldescription import deterministic_guid, model_description, variables_table
+from .modeldescription import deterministic_guid, model_description, model_description3, variables_table
 
 ROOT = Path(__file__).resolve().parent.parent
 FMU_DIR = Path(__file__).resolve().parent
 #: The FMUs this project ships: model name -> script in fmus/.
 FMUS = {name: FMU_DIR / f"{name}.py" for name in COMPONENTS}
+#: Their FMI 3.0 twins: model name -> script in fmus/fmi3/.
+FMUS3 = {name: FMU_DIR / "fmi3" / f"{name}.py" for name in COMPONENTS}
+#: The FMI versions this project builds.
+FMI_VERSIONS = (2, 3)
 _DATE = (1980, 1, 1, 0, 0, 0)
 _PYTHONFMU = Path(pythonfmu.__file__).resolve().parent
 
@@ -90,8 +94,11 @@ class BuildError(RuntimeError):
 NATIVE_DIR = FMU_DIR / "native"
 NATIVE_SRC = NATIVE_DIR / "fmi2_python.c"
 #: Every file the FMU binary is compiled from (one translation unit: fmi2_python.c includes the rest).
-NATIVE_SOURCES = (NATIVE_SRC, NATIVE_DIR / "platform.h", NATIVE_DIR / "platform_posix.c",
-                  NATIVE_DIR / "platform_win32.c")
+NATIVE_SOURCES = (NATIVE_SRC, NATIVE_DIR / "fmi3_python.c", NATIVE_DIR / "platform.h",
+                  NATIVE_DIR / "platform_posix.c", NATIVE_DIR / "platform_win32.c")
+#: The standard FMI headers the binary is compiled against (fmpy's copies: FMI 2.0.4 and FMI 3.0).
+FMI_HEADERS = ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h",
+               "fmi3Functions.h", "fmi3FunctionTypes.h", "fmi3PlatformTypes.h")
 #: The script the binary runs on a candidate interpreter (resources/probe_python.py).
 PROBE = NATIVE_DIR / "probe.py"
 #: The one file of build-machine hints: the interpreter recorded at build time. It is left out of
@@ -136,7 +143,9 @@ def zig_cc(target: str) -> list[str]:
     return [sys.executable, "-m", "ziglang", "cc", "-target", target]
 
 
-#: The FMU binaries: FMI platform folder -> (zig target, file suffix, extra flags).
+#: The FMI 3.0 name of each FMI 2.0 platform folder (the binary is the same file: it exports both APIs).
+PLATFORMS3 = {"linux64": "x86_64-linux", "win64": "x86_64-windows"}
+#: The FMU binaries: FMI 2.0 platform folder -> (zig target, file suffix, extra flags).
 TARGETS = {
     # x86_64 Linux, glibc 2.17 or newer (posix_spawn, clock_gettime, dlopen in libdl)
     "linux64": ("x86_64-linux-gnu.2.17", ".so", ["-fPIC", "-ldl"]),
@@ -163,13 +172,14 @@ def fmu_binary(platform: str) -> bytes:
     key = f"{platform}:{digest.hexdigest()}"
     if key in _native_cache:
         return _native_cache[key]
-    headers = Path(fmpy.__file__).resolve().parent / "c-code"  # the standard FMI 2.0 headers
-    if not (headers / "fmi2Functions.h").exists():
-        raise BuildError(f"FMI 2.0 headers not found in {headers}")
+    headers = Path(fmpy.__file__).resolve().parent / "c-code"  # the standard FMI 2.0 and 3.0 headers
+    missing = [h for h in FMI_HEADERS if not (headers / h).exists()]
+    if missing:
+        raise BuildError(f"FMI headers {', '.join(missing)} not found in {headers}")
     cc = zig_cc(target)
     out = "fmi2_python" + suffix
     with tempfile.TemporaryDirectory(prefix=f"rdv_{platform}_") as d:
-        for h in ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h"):
+        for h in FMI_HEADERS:
             shutil.copy(headers / h, Path(d) / h)
         for name, data in sources.items():
             (Path(d) / name).write_bytes(data)
@@ -202,23 +212,33 @@ def python_config() -> bytes:
             f"RENDEZVOUS_FMU_PYTHON\npython={sys.executable}\n").encode()
 
 
-def _binaries(model_identifier: str) -> dict:
-    """linux64 and win64: this project's binary (fmus/native/), compiled from its sources."""
-    return {f"binaries/{platform}/{model_identifier}{suffix}": fmu_binary(platform)
-            for platform, (_, suffix, _) in TARGETS.items()}
+def _binaries(model_identifier: str, fmi_version: int = 2) -> dict:
+    """This project's binary (fmus/native/), compiled from its sources, in the FMI version's platform folders
+    (FMI 2.0: linux64, win64; FMI 3.0: x86_64-linux, x86_64-windows)."""
+    return {f"binaries/{platform if fmi_version == 2 else PLATFORMS3[platform]}/{model_identifier}{suffix}":
+            fmu_binary(platform) for platform, (_, suffix, _) in TARGETS.items()}
 
 
-def fmu_contents(name: str, standalone: bool = False) -> dict:
+def _check_version(fmi_version) -> int:
+    if fmi_version not in FMI_VERSIONS:
+        raise BuildError(f"FMI version {fmi_version!r}: this project builds FMI 2.0 and FMI 3.0 FMUs (2 or 3)")
+    return fmi_version
+
+
+def fmu_contents(name: str, standalone: bool = False, fmi_version: int = 2) -> dict:
     """Every file of FMU ``name`` as ``{arcname: bytes}``.
 
     ``standalone``: carry a relocatable CPython runtime in ``resources/python/``
     (:mod:`fmus.standalone`) instead of the build-machine hint ``resources/python.txt``.
+    ``fmi_version``: 2 (FMI 2.0) or 3 (FMI 3.0: the script of ``fmus/fmi3/``, the FMI 3.0 description and
+    platform folders, the same binary and bundle).
     """
+    _check_version(fmi_version)
     comp = COMPONENTS[name]
     pkg, shared = bundle()
-    module = f"{name}_{pkg[4:]}"
+    module = f"{name}_{pkg[4:]}" if fmi_version == 2 else f"{name}_fmi3_{pkg[4:]}"
     files = {f"resources/{k}": v for k, v in shared.items()}
-    files[f"resources/{module}.py"] = bundled_script(FMUS[name], pkg)
+    files[f"resources/{module}.py"] = bundled_script(FMUS[name] if fmi_version == 2 else FMUS3[name], pkg)
     files["resources/slavemodule.txt"] = module.encode()
     files["resources/slaveclass.txt"] = name.encode()
     files["resources/probe_python.py"] = PROBE.read_bytes()
@@ -228,14 +248,15 @@ def fmu_contents(name: str, standalone: bool = False) -> dict:
         files.update(runtime_files())
     else:
         files[HINTS] = python_config()
-    files.update(_binaries(name))
-    files["documentation/index.html"] = documentation(comp, name)
+    files.update(_binaries(name, fmi_version))
+    files["documentation/index.html"] = documentation(comp, name if fmi_version == 2 else f"{name} (FMI 3.0)")
     files = with_bytecode(files)
     tool = f"rendezvous-fmu (pythonfmu {pythonfmu.__version__})"
-    draft = model_description(comp, generation_tool=tool)
+    describe = model_description if fmi_version == 2 else model_description3
+    draft = describe(comp, generation_tool=tool)
     guid = deterministic_guid(draft.encode(), *[k.encode() + b"\0" + files[k] for k in sorted(files)
                                                 if k != HINTS and PYCACHE not in k])
-    files["modelDescription.xml"] = model_description(comp, guid=guid, generation_tool=tool).encode()
+    files["modelDescription.xml"] = describe(comp, guid, generation_tool=tool).encode()
     files[GUID_FILE] = guid.encode()  # derived from the rest, so outside the hash
     return files
 
@@ -307,14 +328,15 @@ def write_fmu(path, files: dict) -> Path:
     return path
 
 
-def build(name: str, out_dir, standalone: bool = False) -> Path:
+def build(name: str, out_dir, standalone: bool = False, fmi_version: int = 2) -> Path:
     """Build FMU ``name`` (a key of :data:`FMUS`) into ``out_dir``; return its path.
 
-    ``standalone``: with its own Python runtime (see :func:`fmu_contents`).
+    ``standalone``: with its own Python runtime; ``fmi_version``: 2 or 3 (see :func:`fmu_contents`).
     """
     if name not in FMUS:
         raise KeyError(f"unknown FMU {name!r}; known: {', '.join(FMUS)}")
-    return write_fmu(Path(out_dir) / f"{name}.fmu", fmu_contents(name, standalone=standalone))
+    return write_fmu(Path(out_dir) / f"{name}.fmu", fmu_contents(name, standalone=standalone,
+                                                                 fmi_version=fmi_version))
 
 
 def is_standalone(path) -> bool:
@@ -326,14 +348,22 @@ def is_standalone(path) -> bool:
         return False
 
 
-def build_all(out_dir="build/fmus", names=None, standalone: bool = False) -> list[Path]:
+def fmi_version_of(path) -> int:
+    """The FMI version (2 or 3) of this project's FMU archive at ``path``: 3 when it has FMI 3.0 platform folders."""
+    try:
+        with zipfile.ZipFile(path) as z:
+            return 3 if any(n.startswith(f"binaries/{PLATFORMS3['linux64']}/") for n in z.namelist()) else 2
+    except (OSError, zipfile.BadZipFile):
+        return 2
+
+
+def build_all(out_dir="build/fmus", names=None, standalone: bool = False, fmi_version: int = 2) -> list[Path]:
     """Build every FMU (or those in ``names``) into ``out_dir``."""
-    return [build(n, out_dir, standalone=standalone) for n in (names or FMUS)]
+    return [build(n, out_dir, standalone=standalone, fmi_version=fmi_version) for n in (names or FMUS)]
 
 
 def sources_mtime() -> float:
-    """Newest modification time of everything an FMU is built from."""
-    fmi3_only = {"slave3.py", "build3.py"}  # the FMI 3.0 exports (fmus/build3.py) are built apart
-    paths = (list((ROOT / "models").rglob("*.py")) + [p for p in FMU_DIR.glob("*.py") if p.name not in fmi3_only]
+    """Newest modification time of everything an FMU (FMI 2.0 or 3.0) is built from."""
+    paths = (list((ROOT / "models").rglob("*.py")) + list(FMU_DIR.glob("*.py")) + list(FMU_DIR.glob("fmi3/*.py"))
              + [p for p in NATIVE_SOURCES if p.exists()] + [PROBE])
     return max(p.stat().st_mtime for p in paths)

@@ -1,10 +1,12 @@
-"""The FMI 2.0 model description of a component, generated from its declaration.
+"""The FMI 2.0 and FMI 3.0 model descriptions of a component, generated from its declaration.
 
 pythonfmu 0.7's own description lacks ``ModelStructure/InitialUnknowns``,
 output ``dependencies`` (read as "depends on every input": false algebraic
 loops for a master) and units, and carries a random GUID and a date. This one
 is complete, declares SI units, and is deterministic: its GUID is a hash of
-its own content and of the bundled sources.
+its own content and of the bundled sources. The FMI 3.0 description
+(:func:`model_description3`) declares the same variables with the same value
+references, plus the independent variable ``time``.
 """
 
 from __future__ import annotations
@@ -122,6 +124,84 @@ def model_description(component, guid: str = "{00000000-0000-0000-0000-000000000
     for idx, var in outs:
         L.append(f'      <Unknown index="{idx}"/>')
     L.append("    </InitialUnknowns>")
+    L.append("  </ModelStructure>")
+    L.append("</fmiModelDescription>")
+    return "\n".join(L) + "\n"
+
+
+#: FMI 2.0 type -> FMI 3.0 type of the declared variables.
+FMI3_TYPES = {"Real": "Float64", "Integer": "Int32", "Boolean": "Boolean", "String": "String"}
+
+
+def model_description3(component, token: str = "{00000000-0000-0000-0000-000000000000}",
+                       generation_tool: str = "rendezvous-fmu", version: str = "") -> str:
+    """The FMI 3.0 modelDescription.xml text of ``component`` (a :class:`models.components.Component` class).
+
+    Every declared variable as in :func:`model_description` (the same names, value references,
+    causalities, variabilities, units and exact start values), typed Float64, Int32, Boolean or
+    String, every one a scalar (vector and matrix elements as ``r[1]``, ``I_C[1,2]``, as in FMI 2.0 and
+    the SSP connections); then ``time``, the independent variable. The co-simulation capabilities are
+    the binary's (:file:`fmus/native/fmi3_python.c`): FMU states and their serialization, variable
+    steps; no event mode needed, no early return, no intermediate update.
+    """
+    rows = scalar_variables(component)
+    index_of = {}
+    for idx, name, var, i in rows:
+        index_of.setdefault(var.name, []).append(idx - 1)  # value references
+    units = sorted({v.unit for v in component.VARIABLES if v.type == "Real" and v.unit} | {"s"})
+    unknown = [u for u in units if u not in UNITS]
+    if unknown:
+        raise ValueError(f"{component.NAME}: no unit definition for {unknown}")
+    L = ['<?xml version="1.0" encoding="UTF-8"?>']
+    attrs = dict(fmiVersion="3.0", modelName=component.NAME, instantiationToken=token,
+                 description=component.DESCRIPTION, generationTool=generation_tool,
+                 variableNamingConvention="structured")
+    if version:
+        attrs["version"] = version
+    L.append("<fmiModelDescription " + " ".join(f"{k}={quoteattr(v)}" for k, v in attrs.items()) + ">")
+    L.append(f'  <CoSimulation modelIdentifier={quoteattr(component.NAME)} needsExecutionTool="true" '
+             'canBeInstantiatedOnlyOncePerProcess="false" canGetAndSetFMUState="true" canSerializeFMUState="true" '
+             'canHandleVariableCommunicationStepSize="true" hasEventMode="false" '
+             'canReturnEarlyAfterIntermediateUpdate="false" providesIntermediateUpdate="false" '
+             'maxOutputDerivativeOrder="0"/>')
+    L.append("  <UnitDefinitions>")
+    for u in units:
+        exps = " ".join(f'{k}="{e}"' for k, e in UNITS[u].items())
+        L.append(f"    <Unit name={quoteattr(u)}>" + (f"<BaseUnit {exps}/>" if exps else "<BaseUnit/>") + "</Unit>")
+    L.append("  </UnitDefinitions>")
+    L.append("  <LogCategories>")
+    for k, d in LOG_CATEGORIES.items():
+        L.append(f"    <Category name={quoteattr(k)} description={quoteattr(d.replace('fmi2', 'fmi3'))}/>")
+    L.append("  </LogCategories>")
+    t0, t1, h = component.DEFAULT_EXPERIMENT
+    L.append(f'  <DefaultExperiment startTime="{t0!r}" stopTime="{t1!r}" stepSize="{h!r}"/>')
+    L.append("  <ModelVariables>")
+    for idx, name, var, i in rows:
+        caus, variab, initial = fmi_attributes(var)
+        tag = FMI3_TYPES[var.type]
+        a = f"name={quoteattr(name)} valueReference=\"{idx - 1}\" description={quoteattr(var.description)} " \
+            f"causality=\"{caus}\" variability=\"{variab}\""
+        if initial:
+            a += f' initial="{initial}"'
+        start = None if var.causality == "output" else _fmt(var.start_values()[i], var.type)
+        if start is not None and var.type != "String":
+            a += f" start={quoteattr(start)}"
+        if var.type == "Real" and var.unit:
+            a += f" unit={quoteattr(var.unit)}"
+        if var.type == "String" and start is not None:
+            L.append(f"    <{tag} {a}><Start value={quoteattr(start)}/></{tag}>")
+        else:
+            L.append(f"    <{tag} {a}/>")
+    L.append(f'    <Float64 name="time" valueReference="{len(rows)}" description="simulation time" '
+             'causality="independent" variability="continuous" unit="s"/>')
+    L.append("  </ModelVariables>")
+    L.append("  <ModelStructure>")
+    outs = [(idx - 1, var) for idx, name, var, i in rows if var.causality == "output"]
+    for vr, var in outs:
+        deps = sorted(j for d in var.depends for j in index_of[d])
+        L.append(f'    <Output valueReference="{vr}" dependencies="{" ".join(map(str, deps))}"/>')
+    for vr, var in outs:
+        L.append(f'    <InitialUnknown valueReference="{vr}"/>')
     L.append("  </ModelStructure>")
     L.append("</fmiModelDescription>")
     return "\n".join(L) + "\n"

@@ -10,14 +10,33 @@ description, the FMU state) comes from the component's declaration in
 :mod:`models.components`. This module imports only pythonfmu and numpy, so
 that it can be bundled into each FMU next to a copy of ``models``.
 
-It holds two classes: :class:`ComponentMixin`, everything that does not
-depend on the FMI version (port registration from the declaration, the
-accessors and the lazy output refresh, parameter validation and its log
-line, the checks and the rollback of ``doStep``, the FMU state), which the
-FMI 3.0 slave (:mod:`fmus.slave3`, over pythonfmu3) shares; and
-:class:`ComponentSlave`, the FMI 2.0 slave over pythonfmu (its enumerations,
-the fast ``fmi2GetReal``/``fmi2SetReal`` paths, ``fmi2Reset`` and the bridge
-to this project's FMU binary).
+It holds three classes: :class:`ComponentMixin`, everything that does not
+depend on pythonfmu (port registration from the declaration, the accessors
+and the lazy output refresh, parameter validation and its log line, the
+checks and the rollback of ``doStep``, the FMU state); :class:`ComponentSlave`,
+the slave over pythonfmu's ``Fmi2Slave`` (its enumerations, the fast
+``fmi2GetReal``/``fmi2SetReal`` paths, ``fmi2Reset`` and the bridge to this
+project's FMU binary); and :class:`ComponentSlave3`, the FMI 3.0 slave: the
+same, with the independent variable ``time``.
+
+FMI 3.0
+-------
+Both standards run on this project's one FMU binary (``fmus/native/``:
+``fmi2_python.c`` exports the FMI 2.0 functions; ``fmi3_python.c``, in the
+same binary, the FMI 3.0 ones). The binary holds everything that differs
+between them: the signatures, the state machine's FMI 3.0 form,
+``fmi3EnterInitializationMode``'s experiment (passed on as
+``setup_experiment`` then ``enter_initialization_mode``), the
+``instantiationToken`` check, the ``fmi3DoStep`` outputs. It calls the same
+slave methods for both, so an FMI 3.0 FMU behaves as its FMI 2.0 twin, bit for
+bit, by construction: a failed step is ``fmi3Error`` with the model's message,
+an invalid parameter too. :class:`ComponentSlave3` adds what FMI 3.0 requires,
+the independent variable ``time`` (Float64, s), with the value reference after
+every declared variable: every declared variable keeps its FMI 2.0 value
+reference, name, unit and start value. The FMI 3.0 slave lives in this module,
+not one of its own, because every FMU of a build shares one copy of the bundle
+in a process: what the first FMU's script imported is what later ones find,
+even after a host has deleted the first one's folder.
 
 Behaviour, as FMI 2.0 co-simulation asks
 ----------------------------------------
@@ -495,3 +514,24 @@ class ComponentSlave(ComponentMixin, Fmi2Slave):
                if logging_on or int(m.status) >= int(Fmi2Status.warning)]
         self.log_queue.clear()
         return out
+
+
+class ComponentSlave3(ComponentSlave):
+    """FMI 3.0 co-simulation slave over a :class:`models.components.Component` subclass (set ``component``)."""
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        #: the value reference of the independent variable ``time``: after every declared variable
+        self.time_vr = len(self.vars)
+
+    def get_real(self, vrs):
+        """fmi3GetFloat64: the FMI 2.0 slave's ``get_real``, and ``time`` (the FMU's current time, in s)."""
+        t = self.time_vr
+        if t not in vrs:
+            return super().get_real(vrs)
+        rest = iter(super().get_real([vr for vr in vrs if vr != t]))
+        return [self._time if vr == t else next(rest) for vr in vrs]
+
+    def _fmi_variables(self):
+        """The FMI 2.0 slave's table and ``time``, the independent variable (read only)."""
+        return super()._fmi_variables() + [(self.time_vr, "R", "independent", "continuous", "time")]

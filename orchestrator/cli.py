@@ -74,6 +74,9 @@ SET_HELP = ("set a parameter or an input's start value (repeatable): NAME=VALUE 
 MISMATCH_HELP = ("say nothing when a --set gives one component's copy of a system parameter another value than "
                  "its partners' (a model-error study); by default that is a warning")
 REPLACE_HELP = "replace a component's FMU: a path to an .fmu, or one of this project's FMU names (repeatable)"
+FMI_VERSION_HELP = ("this project's FMUs as FMI 2.0 (2, the default) or FMI 3.0 (3) co-simulation units: built "
+                    "into --fmu-dir when missing or older than their sources (a system's FMUs of its own are used "
+                    "as they are)")
 SYSTEM_HELP = "scenario name (see 'rendezvous scenarios') or path to an .ssd or .ssp"
 
 
@@ -83,7 +86,21 @@ def _system_options(p, system_help=SYSTEM_HELP):
     p.add_argument("--set", action="append", default=[], metavar="[COMPONENT.]NAME=VALUE", help=SET_HELP)
     p.add_argument("--allow-mismatch", action="store_true", help=MISMATCH_HELP)
     p.add_argument("--replace", action="append", default=[], metavar="COMPONENT=FMU", help=REPLACE_HELP)
-    p.add_argument("--fmu-dir", default="build/fmus", help=FMU_DIR_HELP)
+    p.add_argument("--fmu-dir", default=None, help=FMU_DIR_HELP + "; build/fmus3 with --fmi-version 3")
+    p.add_argument("--fmi-version", choices=["2", "3"], default=None, help=FMI_VERSION_HELP)
+
+
+def default_fmu_dir(fmi_version, standalone=False) -> str:
+    """Where ``rendezvous build`` writes and the commands find this project's FMUs of an FMI version."""
+    if standalone:
+        return "build/fmus-standalone" if int(fmi_version or 2) == 2 else "build/fmus3-standalone"
+    return "build/fmus3" if int(fmi_version or 2) == 3 else "build/fmus"
+
+
+def _system_args(args):
+    """``(fmu_dir, fmi_version)`` of a command that loads a system (``--fmu-dir``, ``--fmi-version``)."""
+    version = int(args.fmi_version) if args.fmi_version else None
+    return args.fmu_dir or default_fmu_dir(version), version
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -151,9 +168,9 @@ def _parser() -> argparse.ArgumentParser:
                        description="Build the FMUs: " + ", ".join(FMU_NAMES) + ". See docs/export.md for "
                        "which build to hand to a colleague.")
     b.add_argument("--out", default=None, help="output folder (default build/fmus, build/fmus-standalone with "
-                   "--standalone, or build/fmus3 for FMI 3.0)")
+                   "--standalone; FMI 3.0: build/fmus3, build/fmus3-standalone)")
     b.add_argument("--fmi-version", choices=["2", "3"], default="2",
-                   help="2: FMI 2.0 (default, our own binary); 3: FMI 3.0 co-simulation (pythonfmu3)")
+                   help="2: FMI 2.0 (default); 3: FMI 3.0 co-simulation (the same binary and Python code)")
     b.add_argument("--standalone", action="store_true",
                    help="each FMU carries a relocatable CPython runtime with numpy and scipy (Linux x86_64): "
                    "it runs in hosts on machines with no Python installed")
@@ -205,9 +222,11 @@ def _cmd_run(args) -> int:
     unknown = sorted(set(formats) - {"csv", "mat"})
     if unknown or not formats:
         raise UsageError(f"--format {args.format!r}: use csv, mat or csv,mat")
+    fmu_dir, version = _system_args(args)
     out = run_system(args.system, args.out, args.stop_time, args.step, args.algorithm, args.set, args.replace,
-                     args.fmu_dir, progress=not args.quiet, plots=not args.no_plots, allow_mismatch=args.allow_mismatch,
-                     stop_when_docked=args.stop_when_docked, decimation=args.decimation, logging_on=args.debug)
+                     fmu_dir, progress=not args.quiet, plots=not args.no_plots, allow_mismatch=args.allow_mismatch,
+                     stop_when_docked=args.stop_when_docked, decimation=args.decimation, logging_on=args.debug,
+                     fmi_version=version)
     res = out.result
     if "mat" in formats and len(out.columns["time"]):
         from .results.matfile import write_mat
@@ -256,8 +275,9 @@ def _cmd_validate(args) -> int:
     from .system import load_system
     from .system.spec import summarise_names
 
-    with load_system(args.system, args.set, args.replace, args.fmu_dir,
-                     allow_mismatch=args.allow_mismatch) as system:
+    fmu_dir, version = _system_args(args)
+    with load_system(args.system, args.set, args.replace, fmu_dir, allow_mismatch=args.allow_mismatch,
+                     fmi_version=version) as system:
         spec = system.spec
         params = (f", {len(summarise_names(spec.parameters))} system parameters connected {len(spec.parameter_connections)} "
                   "times" if spec.parameters else "")
@@ -271,7 +291,8 @@ def _cmd_pack(args) -> int:
 
     if not args.out.endswith(".ssp"):
         raise UsageError(f"--out {args.out!r}: the file name must end in .ssp")
-    print(f"wrote {pack(args.system, args.out, args.fmu_dir, args.set, args.replace, allow_mismatch=args.allow_mismatch)}")
+    fmu_dir, version = _system_args(args)
+    print(f"wrote {pack(args.system, args.out, fmu_dir, args.set, args.replace, allow_mismatch=args.allow_mismatch, fmi_version=version)}")
     return 0
 
 
@@ -330,12 +351,7 @@ FMU_NAMES = ("RelativeMotionPlant", "SDREController", "ReactionWheelActuator", "
 def _cmd_build(args) -> int:
     from fmus.build import FMUS, BuildError, build
 
-    if args.fmi_version == "3":
-        from fmus.build3 import build3
-
-        build = build3  # noqa: F811 - the same loop builds the FMI 3.0 exports
-    if args.standalone and args.fmi_version == "3":
-        raise UsageError("--standalone builds FMI 2.0 FMUs only; leave out --fmi-version 3")
+    version = int(args.fmi_version)
     if args.cross_check and (args.standalone or args.fmi_version == "3" or args.names or args.out):
         raise UsageError("--cross-check writes the five default FMI 2.0 FMUs: give it alone")
     unknown = [n for n in args.names if n not in FMUS]
@@ -347,10 +363,9 @@ def _cmd_build(args) -> int:
 
             print(f"wrote the FMI Cross-Check tree {write_cross_check(args.cross_check)}")
             return 0
-        default = "build/fmus3" if args.fmi_version == "3" else "build/fmus"
-        args.out = args.out or ("build/fmus-standalone" if args.standalone else default)
+        args.out = args.out or default_fmu_dir(version, args.standalone)
         for name in args.names or FMUS:
-            p = build(name, args.out, standalone=True) if args.standalone else build(name, args.out)
+            p = build(name, args.out, standalone=args.standalone, fmi_version=version)
             size = f" ({os.path.getsize(p) / 1e6:.1f} MB)" if args.standalone else ""
             print(f"built {p}{size}")
     except BuildError as exc:

@@ -31,11 +31,13 @@ class RunOutput:
 
 def run_system(system, out_dir=None, stop_time=None, step=None, algorithm=None, sets=(), replaces=(),
                fmu_dir=DEFAULT_FMU_DIR, progress=True, plots=True, stop_when_docked=False, decimation=1,
-               record=None, logging_on=False, log=None, allow_mismatch=False, write_csv=True) -> RunOutput:
+               record=None, logging_on=False, log=None, allow_mismatch=False, write_csv=True,
+               fmi_version=None) -> RunOutput:
     """Run a system end to end and write ``results.csv``, ``metrics.json`` and plots into ``out_dir``.
 
     ``write_csv=False`` keeps the recorded values in memory only (:attr:`RunOutput.columns`; a Monte Carlo
-    run, whose folder is removed, needs no file).
+    run, whose folder is removed, needs no file). ``fmi_version`` (2 or 3): the version of this project's FMUs
+    the system uses, built into ``fmu_dir`` when missing (:func:`orchestrator.system.load_system`).
 
     Raises
     ------
@@ -43,7 +45,8 @@ def run_system(system, out_dir=None, stop_time=None, step=None, algorithm=None, 
         On bad input (every problem listed), before any FMU is stepped.
     """
     log = log or (lambda m: print(m, file=sys.stderr))
-    with load_system(system, sets, replaces, fmu_dir, log, allow_mismatch=allow_mismatch) as loaded:
+    with load_system(system, sets, replaces, fmu_dir, log, allow_mismatch=allow_mismatch,
+                     fmi_version=fmi_version) as loaded:
         return execute(loaded, out_dir, stop_time, step, algorithm, progress, plots, stop_when_docked, decimation,
                        record, logging_on, write_csv)
 

@@ -1,8 +1,8 @@
 """FMI 3.0 FMU: the orbit + relative-motion plant. Ports and behaviour: models.components.PlantComponent."""
 
-from fmus.slave3 import ComponentSlave3, Fmi3Slave
+from fmus.slave import ComponentSlave3
 from models.components import PlantComponent
 
 
-class RelativeMotionPlantFmi3(ComponentSlave3, Fmi3Slave):  # Fmi3Slave named: pythonfmu3 finds the FMU class by it
+class RelativeMotionPlant(ComponentSlave3):
     component = PlantComponent

@@ -44,6 +44,7 @@
 #include <string.h>
 
 #include "fmi2Functions.h"
+#include "fmi3Functions.h"
 #include "platform.h"
 #ifdef _WIN32
 #include "platform_win32.c"
@@ -530,12 +531,13 @@ enum {
     S_STEP_FAILED = 1 << 3,
     S_TERMINATED = 1 << 4,
     S_ERROR = 1 << 5,
-    S_FATAL = 1 << 6
+    S_FATAL = 1 << 6,
+    S_EVENT = 1 << 7 /* FMI 3.0 only: event mode, for a host that instantiated with eventModeUsed (fmi3_python.c) */
 };
 /* every state but fatal: fmi2FreeInstance's mask adds it */
-#define M_LIVE (S_INSTANTIATED | S_INIT | S_STEP_COMPLETE | S_STEP_FAILED | S_TERMINATED | S_ERROR)
-#define M_GET (S_INIT | S_STEP_COMPLETE | S_STEP_FAILED | S_TERMINATED | S_ERROR)
-#define M_SET (S_INSTANTIATED | S_INIT | S_STEP_COMPLETE)
+#define M_LIVE (S_INSTANTIATED | S_INIT | S_STEP_COMPLETE | S_STEP_FAILED | S_TERMINATED | S_ERROR | S_EVENT)
+#define M_GET (S_INIT | S_STEP_COMPLETE | S_STEP_FAILED | S_TERMINATED | S_ERROR | S_EVENT)
+#define M_SET (S_INSTANTIATED | S_INIT | S_STEP_COMPLETE | S_EVENT)
 #define M_STATUS (S_STEP_COMPLETE | S_STEP_FAILED | S_TERMINATED)
 
 static const char *state_phrase(int s)
@@ -547,6 +549,7 @@ static const char *state_phrase(int s)
     case S_STEP_FAILED: return "after a failed step";
     case S_TERMINATED: return "after fmi2Terminate";
     case S_ERROR: return "after an fmi2Error";
+    case S_EVENT: return "in event mode";
     default: return "after fmi2Fatal";
     }
 }
@@ -563,12 +566,14 @@ static const char *state_hint(int s, int mask)
         return (mask & S_INIT) ? "call fmi2EnterInitializationMode first"
                                : "call fmi2EnterInitializationMode and fmi2ExitInitializationMode first";
     if (s == S_INIT && (mask & (S_STEP_COMPLETE | S_STEP_FAILED))) return "call fmi2ExitInitializationMode first";
+    if (s == S_EVENT) return "call fmi3EnterStepMode first";
+    if (s == S_STEP_COMPLETE && mask == S_EVENT) return "it is allowed in event mode only (fmi3EnterEventMode)";
     if (s == S_STEP_FAILED) return "the last step failed: call fmi2Terminate, fmi2Reset or fmi2FreeInstance";
     return "it is allowed only once, before initialization ends; call fmi2Reset to start again";
 }
 
 /* A variable of the FMU, from the slave's table (_fmi_variables), indexed by value reference. */
-enum { C_PARAMETER = 1, C_INPUT, C_OUTPUT, C_OTHER };
+enum { C_PARAMETER = 1, C_INPUT, C_OUTPUT, C_INDEPENDENT, C_OTHER };
 enum { V_FIXED = 1, V_TUNABLE, V_CONSTANT, V_OTHER };
 typedef struct {
     char type; /* 'R', 'I', 'B', 'S'; 0: no variable has this value reference */
@@ -605,6 +610,10 @@ typedef struct Instance {
     Var *vars;   /* [nvars], indexed by value reference */
     size_t nvars;
     FmuState *states; /* the FMU states this instance handed out and the host has not freed */
+    int v3;    /* an FMI 3.0 instance (fmi3InstantiateCoSimulation): log3, its messages name the fmi3 functions */
+    fmi3InstanceEnvironment env3;
+    fmi3LogMessageCallback log3;
+    int event_mode_used; /* FMI 3.0: the host instantiated with eventModeUsed */
     int busy;  /* a call on this instance is in progress (changed with the GIL held) */
     int freed; /* fmi2FreeInstance came during that call: the call frees the instance when it returns */
 } Instance;
@@ -634,6 +643,15 @@ static void unlink_live(Instance *in)
  * expand printf arguments (fmpy, for one) see the text itself. Without a logger: on stderr. */
 static void host_log(Instance *in, fmi2Status st, const char *cat, const char *msg)
 {
+    if (in->v3) { /* FMI 3.0's logger takes the message as it is */
+        if (in->log3)
+            in->log3(in->env3, (fmi3Status)st, cat, msg);
+        else {
+            fprintf(stderr, PREFIX "%s [%s]: %s\n", in->name ? in->name : "", cat, msg);
+            fflush(stderr);
+        }
+        return;
+    }
     if (!in->cb.logger) {
         fprintf(stderr, PREFIX "%s [%s]: %s\n", in->name ? in->name : "", cat, msg);
         fflush(stderr);
@@ -652,6 +670,38 @@ static void host_log(Instance *in, fmi2Status st, const char *cat, const char *m
     free(fmt);
 }
 
+/* The binary's own messages for an FMI 3.0 instance: the FMI 2.0 names in them (the state machine's hints)
+ * as FMI 3.0 names them: fmi2X -> fmi3X, FMUstate -> FMUState, DeSerialize -> Deserialize, fmi2Instantiate ->
+ * fmi3InstantiateCoSimulation. */
+static void fmi3_names(char *msg, size_t size)
+{
+    char out[2048];
+    size_t o = 0;
+    for (const char *p = msg; *p && o + 32 < sizeof out;) {
+        if (strncmp(p, "fmi2Instantiate", 15) == 0) {
+            memcpy(out + o, "fmi3InstantiateCoSimulation", 27);
+            o += 27;
+            p += 15;
+        } else if (strncmp(p, "fmi2", 4) == 0) {
+            memcpy(out + o, "fmi3", 4);
+            o += 4;
+            p += 4;
+        } else if (strncmp(p, "DeSerialize", 11) == 0) {
+            memcpy(out + o, "Deserialize", 11);
+            o += 11;
+            p += 11;
+        } else if (strncmp(p, "FMUstate", 8) == 0) {
+            memcpy(out + o, "FMUState", 8);
+            o += 8;
+            p += 8;
+        } else {
+            out[o++] = *p++;
+        }
+    }
+    out[o] = 0;
+    snprintf(msg, size, "%s", out);
+}
+
 #if defined(__GNUC__)
 __attribute__((format(printf, 3, 4)))
 #endif
@@ -662,6 +712,7 @@ static void host_logf(Instance *in, fmi2Status st, const char *fmt, ...)
     va_start(ap, fmt);
     vsnprintf(msg, sizeof msg, fmt, ap);
     va_end(ap);
+    if (in->v3) fmi3_names(msg, sizeof msg);
     host_log(in, st, st == fmi2Fatal ? "logStatusFatal" : st == fmi2Error ? "logStatusError"
                      : st == fmi2Discard ? "logStatusDiscard" : st == fmi2Warning ? "logStatusWarning" : "logAll", msg);
 }
@@ -675,7 +726,8 @@ static void no_instance(const char *fn, const void *c)
     ++told;
     if (c)
         fprintf(stderr, PREFIX "%s: %p is not a live instance of this FMU (freed, or never created by its "
-                        "fmi2Instantiate); the call is refused\n", fn, c);
+                        "%s); the call is refused\n", fn, c,
+                strncmp(fn, "fmi3", 4) == 0 ? "fmi3InstantiateCoSimulation" : "fmi2Instantiate");
     else
         fprintf(stderr, PREFIX "%s: the instance is NULL; the call is refused\n", fn);
     fflush(stderr);
@@ -687,11 +739,12 @@ static void no_instance(const char *fn, const void *c)
 static void instantiate_failed(Instance *tmp, const char *msg)
 {
     static int told = 0;
-    if (tmp && tmp->cb.logger) host_log(tmp, fmi2Error, "logStatusError", msg);
-    if (!told || !tmp || !tmp->cb.logger) {
+    int logger = tmp && (tmp->v3 ? tmp->log3 != NULL : tmp->cb.logger != NULL);
+    if (logger) host_log(tmp, fmi2Error, "logStatusError", msg);
+    if (!told || !logger) {
         told = 1;
-        fprintf(stderr, PREFIX "fmi2Instantiate of %s failed: %s\n", tmp && tmp->name ? tmp->name : "an instance",
-                msg);
+        fprintf(stderr, PREFIX "%s of %s failed: %s\n", tmp && tmp->v3 ? "fmi3InstantiateCoSimulation" : "fmi2Instantiate",
+                tmp && tmp->name ? tmp->name : "an instance", msg);
         fflush(stderr);
     }
 }
@@ -850,7 +903,7 @@ static Instance *enter_call(fmi2Component c, const char *fn, int mask, PyGILStat
     }
     *gil = py.PyGILState_Ensure();
     Instance *in = find_live(c);
-    if (!in) {
+    if (!in || in->v3 != (strncmp(fn, "fmi3", 4) == 0)) { /* an FMI 2.0 instance is not an FMI 3.0 one */
         py.PyGILState_Release(*gil);
         no_instance(fn, c);
         return NULL;
@@ -905,10 +958,30 @@ static int is_null(Instance *in, const char *fn, const void *p, const char *what
     return 1;
 }
 
-static const char *type_name(char t)
+/* The name of a type letter: 'R', 'I', 'B', 'S' (FMI 2.0 Real, Integer, Boolean, String; FMI 3.0 Float64,
+ * Int32, Boolean, String), and the FMI 3.0 types no variable of this FMU has (fmi3_python.c). */
+static const char *type_name(const Instance *in, char t)
 {
-    return t == 'R' ? "Real" : t == 'I' ? "Integer" : t == 'B' ? "Boolean" : "String";
+    switch (t) {
+    case 'R': return in->v3 ? "Float64" : "Real";
+    case 'I': return in->v3 ? "Int32" : "Integer";
+    case 'B': return "Boolean";
+    case 'S': return "String";
+    case 'f': return "Float32";
+    case '1': return "Int8";
+    case '2': return "UInt8";
+    case '3': return "Int16";
+    case '4': return "UInt16";
+    case '5': return "UInt32";
+    case '6': return "Int64";
+    case '7': return "UInt64";
+    case 'y': return "Binary";
+    case 'k': return "Clock";
+    default: return "?";
+    }
 }
+
+static const char *article(const char *type_name) { return strchr("AEIOU", type_name[0]) ? "an" : "a"; }
 
 /* Why the variable v cannot be set in state s, or NULL when it can (FMI 2.0.4, section 4.2.4: in
  * instantiated and initialization mode the parameters and inputs, in step complete the inputs and
@@ -922,6 +995,7 @@ static const char *set_refused(int s, const Var *v)
         if ((s & (S_INSTANTIATED | S_INIT)) || v->variability == V_TUNABLE) return NULL;
         return "is a fixed parameter: it can be set only before fmi2ExitInitializationMode";
     }
+    if (v->causality == C_INDEPENDENT) return "is the independent variable: the FMU advances it, it cannot be set";
     return "is a calculated or local variable: it cannot be set";
 }
 
@@ -935,8 +1009,9 @@ static int check_vrs(Instance *in, const char *fn, const fmi2ValueReference vr[]
             return 0;
         }
         if (v->type != t) {
-            host_logf(in, fmi2Error, "%s: value reference %u (%s) is a %s variable, not %s %s one", fn,
-                      (unsigned)vr[i], v->name, type_name(v->type), t == 'I' ? "an" : "a", type_name(t));
+            host_logf(in, fmi2Error, "%s: value reference %u (%s) is %s %s variable, not %s %s one", fn,
+                      (unsigned)vr[i], v->name, article(type_name(in, v->type)), type_name(in, v->type),
+                      article(type_name(in, t)), type_name(in, t));
             return 0;
         }
         const char *why = set ? set_refused(in->state, v) : NULL;
@@ -994,7 +1069,8 @@ static int load_variables(Instance *in, char *err, size_t errlen)
         if (!type || !caus || !var || !name) break;
         v->type = strchr("RIBS", type[0]) ? type[0] : 0;
         v->causality = strcmp(caus, "parameter") == 0 ? C_PARAMETER : strcmp(caus, "input") == 0 ? C_INPUT
-                       : strcmp(caus, "output") == 0 ? C_OUTPUT : C_OTHER;
+                       : strcmp(caus, "output") == 0 ? C_OUTPUT : strcmp(caus, "independent") == 0 ? C_INDEPENDENT
+                       : C_OTHER;
         v->variability = strcmp(var, "fixed") == 0 ? V_FIXED : strcmp(var, "tunable") == 0 ? V_TUNABLE
                          : strcmp(var, "constant") == 0 ? V_CONSTANT : V_OTHER;
         v->name = strdup(name);
@@ -1140,11 +1216,91 @@ static PyObject *create_slave(const char *resources, const char *instanceName, f
     return slave;
 }
 
+/* The instantiation both standards share, after the checks of their own arguments: tmp holds the callbacks
+ * and the name, token is the host's GUID (FMI 2.0) or instantiation token (FMI 3.0), resources the resources
+ * folder (malloc'ed; freed here). The new live instance, or NULL after instantiate_failed. */
+static Instance *instantiate(Instance *tmp, const char *token, char *resources, int visible, int loggingOn)
+{
+    char why[16384];
+    const char *what = tmp->v3 ? "instantiationToken" : "GUID";
+    char *guid = resources ? read_first_line(resources, "guid.txt") : NULL;
+    if (!guid) {
+        snprintf(why, sizeof why, "%s/guid.txt is missing: the resource location given is not the resources folder "
+                 "of an extracted rendezvous-fmu FMU", resources ? resources : "?");
+        instantiate_failed(tmp, why);
+        free(resources);
+        return NULL;
+    }
+    if (strcmp(guid, token) != 0) {
+        snprintf(why, sizeof why, "the %s given, %s, is not this FMU's %s, %s: the model description the host "
+                 "read does not belong to this binary (extract the FMU again and use its own modelDescription.xml)",
+                 what, token, what, guid);
+        instantiate_failed(tmp, why);
+        free(resources);
+        free(guid);
+        return NULL;
+    }
+    free(guid);
+    why[0] = 0;
+    if (!ensure_python(resources, why, sizeof why)) {
+        instantiate_failed(tmp, why);
+        free(resources);
+        return NULL;
+    }
+    if (why[0]) host_log(tmp, fmi2Warning, "logStatusWarning", why);
+    PyGILState_STATE gil = py.PyGILState_Ensure();
+    if (py.PySys_GetObject(OWNED_MARK)) plat_pin_self(); /* a binary like this one started Python: see OWNED_MARK */
+    Instance *in = calloc(1, sizeof *in);
+    if (!in) {
+        py.PyGILState_Release(gil);
+        instantiate_failed(tmp, "out of memory");
+        free(resources);
+        return NULL;
+    }
+    in->cb = tmp->cb;
+    in->v3 = tmp->v3;
+    in->env3 = tmp->env3;
+    in->log3 = tmp->log3;
+    in->event_mode_used = tmp->event_mode_used;
+    in->name = strdup(tmp->name);
+    in->logging_on = loggingOn ? 1 : 0;
+    in->state = S_INSTANTIATED;
+    why[0] = 0;
+    in->slave = create_slave(resources, tmp->name, visible, why, sizeof why);
+    if (in->slave && !load_variables(in, why, sizeof why)) {
+        py.Py_DecRef(in->slave);
+        in->slave = NULL;
+    }
+    if (!in->slave) {
+        instantiate_failed(tmp, why);
+        release_instance(in);
+        py.PyGILState_Release(gil);
+        free(resources);
+        return NULL;
+    }
+    in->queue = py.PyObject_GetAttrString(in->slave, "log_queue");
+    if (!in->queue) py.PyErr_Clear();
+    for (int k = 0; k < N_FAST; ++k) { /* looked up at each call, as _fmi is (a profiler may wrap them) */
+        PyObject *m = py.PyObject_GetAttrString(in->slave, FAST_METHODS[k]);
+        if (m) {
+            py.Py_DecRef(m);
+            in->fast[k] = py.PyUnicode_InternFromString(FAST_METHODS[k]);
+        }
+        py.PyErr_Clear();
+    }
+    in->next_live = live_instances;
+    live_instances = in;
+    drain_log(in);
+    py.PyGILState_Release(gil);
+    free(resources);
+    return in;
+}
+
 fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String fmuGUID,
                               fmi2String fmuResourceLocation, const fmi2CallbackFunctions *functions,
                               fmi2Boolean visible, fmi2Boolean loggingOn)
 {
-    char why[16384];
+    char why[256];
     if (!functions) {
         instantiate_failed(NULL, "functions (the callback functions) is NULL");
         return NULL;
@@ -1171,88 +1327,21 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
                                  "of the extracted FMU's resources/)");
         return NULL;
     }
-    char *resources = uri_to_path(fmuResourceLocation);
-    char *guid = resources ? read_first_line(resources, "guid.txt") : NULL;
-    if (!guid) {
-        snprintf(why, sizeof why, "%s/guid.txt is missing: fmuResourceLocation %s is not the resources folder of an "
-                 "extracted rendezvous-fmu FMU", resources ? resources : "?", fmuResourceLocation);
-        instantiate_failed(&tmp, why);
-        free(resources);
-        return NULL;
-    }
-    if (strcmp(guid, fmuGUID) != 0) {
-        snprintf(why, sizeof why, "the GUID given, %s, is not this FMU's GUID, %s: the model description the host "
-                 "read does not belong to this binary (extract the FMU again and use its own modelDescription.xml)",
-                 fmuGUID, guid);
-        instantiate_failed(&tmp, why);
-        free(resources);
-        free(guid);
-        return NULL;
-    }
-    free(guid);
-    why[0] = 0;
-    if (!ensure_python(resources, why, sizeof why)) {
-        instantiate_failed(&tmp, why);
-        free(resources);
-        return NULL;
-    }
-    if (why[0]) host_log(&tmp, fmi2Warning, "logStatusWarning", why);
-    PyGILState_STATE gil = py.PyGILState_Ensure();
-    if (py.PySys_GetObject(OWNED_MARK)) plat_pin_self(); /* a binary like this one started Python: see OWNED_MARK */
-    Instance *in = calloc(1, sizeof *in);
-    if (!in) {
-        py.PyGILState_Release(gil);
-        instantiate_failed(&tmp, "out of memory");
-        free(resources);
-        return NULL;
-    }
-    in->cb = *functions;
-    in->name = strdup(instanceName);
-    in->logging_on = loggingOn ? 1 : 0;
-    in->state = S_INSTANTIATED;
-    why[0] = 0;
-    in->slave = create_slave(resources, instanceName, visible, why, sizeof why);
-    if (in->slave && !load_variables(in, why, sizeof why)) {
-        py.Py_DecRef(in->slave);
-        in->slave = NULL;
-    }
-    if (!in->slave) {
-        instantiate_failed(&tmp, why);
-        release_instance(in);
-        py.PyGILState_Release(gil);
-        free(resources);
-        return NULL;
-    }
-    in->queue = py.PyObject_GetAttrString(in->slave, "log_queue");
-    if (!in->queue) py.PyErr_Clear();
-    for (int k = 0; k < N_FAST; ++k) { /* looked up at each call, as _fmi is (a profiler may wrap them) */
-        PyObject *m = py.PyObject_GetAttrString(in->slave, FAST_METHODS[k]);
-        if (m) {
-            py.Py_DecRef(m);
-            in->fast[k] = py.PyUnicode_InternFromString(FAST_METHODS[k]);
-        }
-        py.PyErr_Clear();
-    }
-    in->next_live = live_instances;
-    live_instances = in;
-    drain_log(in);
-    py.PyGILState_Release(gil);
-    free(resources);
-    return in;
+    return instantiate(&tmp, fmuGUID, uri_to_path(fmuResourceLocation), visible, loggingOn);
 }
 
-void fmi2FreeInstance(fmi2Component c)
+static void free_instance(void *c, const char *fn)
 {
     if (!c) return; /* nothing to free */
     if (!py_loaded) {
-        no_instance("fmi2FreeInstance", c);
+        no_instance(fn, c);
         return;
     }
     PyGILState_STATE gil = py.PyGILState_Ensure();
     Instance *in = find_live(c);
-    if (!in) {
+    if (!in || in->v3 != (strncmp(fn, "fmi3", 4) == 0)) {
         py.PyGILState_Release(gil);
-        no_instance("fmi2FreeInstance", c);
+        no_instance(fn, c);
         return;
     }
     unlink_live(in); /* every later call on it is refused */
@@ -1263,31 +1352,38 @@ void fmi2FreeInstance(fmi2Component c)
     py.PyGILState_Release(gil);
 }
 
+void fmi2FreeInstance(fmi2Component c) { free_instance(c, "fmi2FreeInstance"); }
+
 /* The log categories of the model description (fmus/modeldescription.py LOG_CATEGORIES). */
 static const char *const CATEGORIES[] = {"logStatusWarning", "logStatusDiscard", "logStatusError",
                                          "logStatusFatal", "logAll"};
 
-fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t n, const fmi2String cats[])
+static fmi2Status set_debug_logging(void *c, const char *fn, int loggingOn, size_t n, const char *const cats[])
 {
-    BEGIN("fmi2SetDebugLogging", M_LIVE)
-    if (n > 0 && is_null(in, "fmi2SetDebugLogging", cats, "the category array categories")) {
+    BEGIN(fn, M_LIVE)
+    if (n > 0 && is_null(in, fn, cats, "the category array categories")) {
         st = fmi2Error;
     } else {
         for (size_t i = 0; i < n && st == fmi2OK; ++i) {
             size_t k = 0;
             while (k < sizeof CATEGORIES / sizeof *CATEGORIES && !(cats[i] && strcmp(cats[i], CATEGORIES[k]) == 0)) ++k;
             if (!cats[i]) {
-                host_logf(in, fmi2Error, "fmi2SetDebugLogging: category %u is NULL", (unsigned)i);
+                host_logf(in, fmi2Error, "%s: category %u is NULL", fn, (unsigned)i);
                 st = fmi2Error;
             } else if (k == sizeof CATEGORIES / sizeof *CATEGORIES) {
-                host_logf(in, fmi2Warning, "fmi2SetDebugLogging: unknown log category '%s' ignored (this FMU's: "
-                          "logStatusWarning, logStatusDiscard, logStatusError, logStatusFatal, logAll)", cats[i]);
+                host_logf(in, fmi2Warning, "%s: unknown log category '%s' ignored (this FMU's: logStatusWarning, "
+                          "logStatusDiscard, logStatusError, logStatusFatal, logAll)", fn, cats[i]);
                 st = fmi2Warning;
             }
         }
         if (st <= fmi2Warning) in->logging_on = loggingOn ? 1 : 0;
     }
     END
+}
+
+fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t n, const fmi2String cats[])
+{
+    return set_debug_logging(c, "fmi2SetDebugLogging", loggingOn != fmi2False, n, cats);
 }
 
 fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean tolDef, fmi2Real tol, fmi2Real start,
@@ -1472,11 +1568,11 @@ static void keep_state(Instance *in, fmi2FMUstate *state, PyObject *blob, int ms
     *state = s;
 }
 
-fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *state)
+static fmi2Status get_fmu_state(void *c, const char *fn, void **state)
 {
-    BEGIN("fmi2GetFMUstate", M_LIVE)
-    if (is_null(in, "fmi2GetFMUstate", state, "FMUstate (where the state's pointer goes)") ||
-        (*state && !known_state(in, "fmi2GetFMUstate", *state))) {
+    BEGIN(fn, M_LIVE)
+    if (is_null(in, fn, state, "FMUstate (where the state's pointer goes)") ||
+        (*state && !known_state(in, fn, *state))) {
         st = fmi2Error;
     } else {
         PyObject *blob;
@@ -1493,10 +1589,10 @@ fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *state)
     END
 }
 
-fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate state)
+static fmi2Status set_fmu_state(void *c, const char *fn, void *state)
 {
-    BEGIN("fmi2SetFMUstate", M_LIVE)
-    FmuState *s = known_state(in, "fmi2SetFMUstate", state);
+    BEGIN(fn, M_LIVE)
+    FmuState *s = known_state(in, fn, state);
     if (!s) {
         st = fmi2Error;
     } else {
@@ -1507,13 +1603,13 @@ fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate state)
     END
 }
 
-fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *state)
+static fmi2Status free_fmu_state(void *c, const char *fn, void **state)
 {
-    BEGIN("fmi2FreeFMUstate", M_LIVE)
-    if (is_null(in, "fmi2FreeFMUstate", state, "FMUstate (the pointer to the state)")) {
+    BEGIN(fn, M_LIVE)
+    if (is_null(in, fn, state, "FMUstate (the pointer to the state)")) {
         st = fmi2Error;
     } else if (*state) { /* a NULL state: nothing to free */
-        FmuState *s = known_state(in, "fmi2FreeFMUstate", *state);
+        FmuState *s = known_state(in, fn, *state);
         if (!s) {
             st = fmi2Error;
         } else {
@@ -1530,11 +1626,11 @@ fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *state)
     END
 }
 
-fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate state, size_t *size)
+static fmi2Status serialized_size(void *c, const char *fn, void *state, size_t *size)
 {
-    BEGIN("fmi2SerializedFMUstateSize", M_LIVE)
-    FmuState *s = is_null(in, "fmi2SerializedFMUstateSize", size, "size") ? NULL
-                  : known_state(in, "fmi2SerializedFMUstateSize", state);
+    BEGIN(fn, M_LIVE)
+    FmuState *s = is_null(in, fn, size, "size") ? NULL
+                  : known_state(in, fn, state);
     if (!s)
         st = fmi2Error;
     else
@@ -1542,12 +1638,12 @@ fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate state, size_
     END
 }
 
-fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate state, fmi2Byte out[], size_t size)
+static fmi2Status serialize_state(void *c, const char *fn, void *state, unsigned char out[], size_t size)
 {
-    BEGIN("fmi2SerializeFMUstate", M_LIVE)
-    FmuState *s = known_state(in, "fmi2SerializeFMUstate", state);
+    BEGIN(fn, M_LIVE)
+    FmuState *s = known_state(in, fn, state);
     size_t need = s ? STATE_HEADER + (size_t)py.PyBytes_Size(s->blob) : 0;
-    if (!s || is_null(in, "fmi2SerializeFMUstate", out, "serializedState")) {
+    if (!s || is_null(in, fn, out, "serializedState")) {
         st = fmi2Error;
     } else if (need > size) {
         host_logf(in, fmi2Error, "fmi2SerializeFMUstate: the buffer has %zu bytes, the state needs %zu "
@@ -1556,26 +1652,27 @@ fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate state, fmi2Byte o
     } else {
         memcpy(out, STATE_MAGIC, 4);
         out[4] = 1; /* the format's version */
-        out[5] = (fmi2Byte)s->state;
+        out[5] = (unsigned char)s->state;
         memcpy(out + STATE_HEADER, py.PyBytes_AsString(s->blob), need - STATE_HEADER);
     }
     END
 }
 
-fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte data[], size_t size, fmi2FMUstate *state)
+static fmi2Status deserialize_state(void *c, const char *fn, const unsigned char data[], size_t size, void **state)
 {
-    BEGIN("fmi2DeSerializeFMUstate", M_LIVE)
-    if (is_null(in, "fmi2DeSerializeFMUstate", state, "FMUstate (where the state's pointer goes)") ||
-        (size > 0 && is_null(in, "fmi2DeSerializeFMUstate", data, "serializedState"))) {
+    BEGIN(fn, M_LIVE)
+    if (is_null(in, fn, state, "FMUstate (where the state's pointer goes)") ||
+        (size > 0 && is_null(in, fn, data, "serializedState"))) {
         st = fmi2Error;
     } else if (size < STATE_HEADER || memcmp(data, STATE_MAGIC, 4) != 0 || data[4] != 1 ||
-               !((data[5] & M_LIVE) && !(data[5] & (data[5] - 1))) || size > (((size_t)-1) >> 1)) {
+               !((data[5] & M_LIVE) && !(data[5] & (data[5] - 1))) || (data[5] == S_EVENT && !in->v3) ||
+               size > (((size_t)-1) >> 1)) {
         host_logf(in, fmi2Error, "fmi2DeSerializeFMUstate: the %zu bytes are not a state serialised by this FMU "
                   "(fmi2SerializeFMUstate)", size);
         st = fmi2Error;
     } else {
         /* the slave's bytes are checked when the state is set (fmi2SetFMUstate): a broken state fails there */
-        PyObject *blob = py.PyBytes_FromStringAndSize(data + STATE_HEADER, (Py_ssize_t)(size - STATE_HEADER));
+        PyObject *blob = py.PyBytes_FromStringAndSize((const char *)data + STATE_HEADER, (Py_ssize_t)(size - STATE_HEADER));
         if (!blob) {
             py.PyErr_Clear();
             st = fmi2Error;
@@ -1587,6 +1684,37 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte data[], size_
     }
     END
 }
+
+fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *state)
+{
+    return get_fmu_state(c, "fmi2GetFMUstate", state);
+}
+
+fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate state)
+{
+    return set_fmu_state(c, "fmi2SetFMUstate", state);
+}
+
+fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *state)
+{
+    return free_fmu_state(c, "fmi2FreeFMUstate", state);
+}
+
+fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate state, size_t *size)
+{
+    return serialized_size(c, "fmi2SerializedFMUstateSize", state, size);
+}
+
+fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate state, fmi2Byte out[], size_t size)
+{
+    return serialize_state(c, "fmi2SerializeFMUstate", state, (unsigned char *)out, size);
+}
+
+fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte data[], size_t size, fmi2FMUstate *state)
+{
+    return deserialize_state(c, "fmi2DeSerializeFMUstate", (const unsigned char *)data, size, state);
+}
+
 
 /* Not supported (the model description says so) -------------------------- */
 static fmi2Status unsupported(fmi2Component c, const char *fn)
@@ -1680,3 +1808,6 @@ ME_STUB(fmi2GetDerivatives, (fmi2Component c, fmi2Real dx[], size_t n), (void)dx
 ME_STUB(fmi2GetEventIndicators, (fmi2Component c, fmi2Real z[], size_t n), (void)z; (void)n)
 ME_STUB(fmi2GetContinuousStates, (fmi2Component c, fmi2Real x[], size_t n), (void)x; (void)n)
 ME_STUB(fmi2GetNominalsOfContinuousStates, (fmi2Component c, fmi2Real x[], size_t n), (void)x; (void)n)
+
+/* FMI 3.0: the same instances, state machine, checks and slave, with FMI 3.0's signatures */
+#include "fmi3_python.c"

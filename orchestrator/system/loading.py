@@ -135,28 +135,32 @@ def read_spec(system: str, strict=True) -> SystemSpec:
     return read_system(p, strict)
 
 
-def ensure_fmus(names, fmu_dir=DEFAULT_FMU_DIR, log=None) -> dict:
+def ensure_fmus(names, fmu_dir=DEFAULT_FMU_DIR, log=None, fmi_version=None) -> dict:
     """Build this project's FMUs ``names`` into ``fmu_dir`` when missing or older than their sources.
 
     An FMU is rebuilt as the kind it was: a standalone FMU (``rendezvous build --standalone``) stays
-    standalone.
+    standalone, an FMI 3.0 FMU stays FMI 3.0. ``fmi_version`` (2 or 3, ``--fmi-version``): the version
+    to build a missing FMU as, and to rebuild one of the other version as; None: FMI 2.0 when missing.
     """
-    from fmus.build import build, is_standalone, sources_mtime
+    from fmus.build import build, fmi_version_of, is_standalone, sources_mtime
 
     newest = sources_mtime()
     out = {}
     for n in names:
         p = Path(fmu_dir) / f"{n}.fmu"
-        if not p.exists() or p.stat().st_mtime < newest:
+        have = fmi_version_of(p) if p.exists() else None
+        want = fmi_version or have or 2
+        if not p.exists() or p.stat().st_mtime < newest or have != want:
             standalone = p.exists() and is_standalone(p)
             if log:
-                log(f"building {p}" + (" (standalone)" if standalone else ""))
-            build(n, fmu_dir, standalone=standalone)
+                kind = ", ".join(k for k, on in (("FMI 3.0", want == 3), ("standalone", standalone)) if on)
+                log(f"building {p}" + (f" ({kind})" if kind else ""))
+            build(n, fmu_dir, standalone=standalone, fmi_version=want)
         out[n] = str(p)
     return out
 
 
-def resolve_sources(spec: SystemSpec, fmu_dir=DEFAULT_FMU_DIR, log=None):
+def resolve_sources(spec: SystemSpec, fmu_dir=DEFAULT_FMU_DIR, log=None, fmi_version=None):
     """Point every component at an existing FMU: its own source, or this project's FMU of that name."""
     from fmus.build import FMUS
 
@@ -166,24 +170,24 @@ def resolve_sources(spec: SystemSpec, fmu_dir=DEFAULT_FMU_DIR, log=None):
         if not p.exists() and p.suffix == ".fmu" and p.stem in FMUS:
             ours[c.name] = p.stem
     if ours:
-        paths = ensure_fmus(sorted(set(ours.values())), fmu_dir, log)
+        paths = ensure_fmus(sorted(set(ours.values())), fmu_dir, log, fmi_version)
         for cname, fmu in ours.items():
             spec.components[cname].source = paths[fmu]
 
 
-def resolve_fmu_argument(text: str, fmu_dir=DEFAULT_FMU_DIR, log=None) -> str:
+def resolve_fmu_argument(text: str, fmu_dir=DEFAULT_FMU_DIR, log=None, fmi_version=None) -> str:
     """``--replace`` target: a path to an ``.fmu``, or the name of one of this project's FMUs."""
     from fmus.build import FMUS
 
     if text in FMUS:
-        return ensure_fmus([text], fmu_dir, log)[text]
+        return ensure_fmus([text], fmu_dir, log, fmi_version)[text]
     if not Path(text).exists():
         raise SystemSpecError([f"--replace: {text!r} is neither an FMU file nor one of {', '.join(FMUS)}"])
     return text
 
 
 def load_system(system, sets=(), replaces=(), fmu_dir=DEFAULT_FMU_DIR, log=None, work_dir=None,
-                allow_mismatch=False) -> System:
+                allow_mismatch=False, fmi_version=None) -> System:
     """Load a system, apply ``--replace`` and ``--set``, find its FMUs, validate it and type its values.
 
     Parameters
@@ -199,6 +203,9 @@ def load_system(system, sets=(), replaces=(), fmu_dir=DEFAULT_FMU_DIR, log=None,
     allow_mismatch : bool
         Say nothing when the variables that a system parameter connects start with different values
         (``--allow-mismatch``: a model-error study); by default each such parameter is a warning.
+    fmi_version : {None, 2, 3}
+        The FMI version of this project's FMUs the system uses (``--fmi-version``), built into ``fmu_dir``
+        when missing (:func:`ensure_fmus`); None: as they are there, FMI 2.0 when missing.
 
     Raises
     ------
@@ -210,14 +217,14 @@ def load_system(system, sets=(), replaces=(), fmu_dir=DEFAULT_FMU_DIR, log=None,
     try:
         problems = list(spec.problems)  # the description's own, reported with the FMUs' (all together)
         settings = parse_settings(sets, problems)
-        resolve_sources(spec, fmu_dir, log)
+        resolve_sources(spec, fmu_dir, log, fmi_version)
         for r in replaces:
             if "=" not in r:
                 problems.append(f"--replace {r!r}: expected COMPONENT=FMU")
                 continue
             cname, fmu = (x.strip() for x in r.split("=", 1))
             try:
-                path = resolve_fmu_argument(fmu, fmu_dir, log)
+                path = resolve_fmu_argument(fmu, fmu_dir, log, fmi_version)
             except SystemSpecError as exc:
                 problems += exc.problems
                 continue

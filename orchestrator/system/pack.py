@@ -95,7 +95,10 @@ def _parents(path):
         path = up
 
 
-def pack(system, out_file, fmu_dir=DEFAULT_FMU_DIR, sets=(), replaces=(), log=None, allow_mismatch=False) -> str:
-    """Load ``system`` (a scenario name or a file) with ``--set``/``--replace`` and write it as an SSP archive."""
-    with load_system(system, sets, replaces, fmu_dir, log, allow_mismatch=allow_mismatch) as loaded:
+def pack(system, out_file, fmu_dir=DEFAULT_FMU_DIR, sets=(), replaces=(), log=None, allow_mismatch=False,
+         fmi_version=None) -> str:
+    """Load ``system`` (a scenario name or a file) with ``--set``/``--replace`` and write it as an SSP archive
+    (``fmi_version``: this project's FMUs as FMI 2.0 or 3.0, :func:`.loading.load_system`)."""
+    with load_system(system, sets, replaces, fmu_dir, log, allow_mismatch=allow_mismatch,
+                     fmi_version=fmi_version) as loaded:
         return write_ssp(loaded, out_file)

@@ -1,4 +1,4 @@
-"""The FMI 3.0 co-simulation FMUs (pythonfmu3): conformance, equality with the FMI 2.0 FMUs, in our master.
+"""The FMI 3.0 co-simulation FMUs (this project's binary): conformance, equality with the FMI 2.0 FMUs, in our master.
 
 The FMI 3.0 FMUs are built once per module into a temporary folder; the
 FMI 2.0 ones come from the session's ``fmu_dir``. Every comparison prints
@@ -14,7 +14,7 @@ import pytest
 from fmpy import read_model_description, simulate_fmu
 from fmpy.validation import validate_fmu
 
-from fmus.build3 import FMUS3, build3, build3_all
+from fmus.build import FMUS3, build, build_all
 from orchestrator.engine import FMUCallError, FMUInstance
 from orchestrator.system import base_type
 from orchestrator.run import run_system
@@ -28,7 +28,7 @@ RTOL = 1e-12
 def fmu3_dir(tmp_path_factory):
     """Every FMI 3.0 FMU, built once per module into a temporary folder."""
     d = tmp_path_factory.mktemp("fmus3")
-    build3_all(d)
+    build_all(d, fmi_version=3)
     return d
 
 
@@ -87,16 +87,21 @@ def test_description_declares_the_fmi2_variables_as_fmi3_types(fmu_dir, fmu3_dir
     assert {v.unit for v in md3.modelVariables if v.unit} <= units
 
 
-def test_build_is_deterministic_and_isolated_from_the_fmi2_build(fmu_dir, fmu3_dir, tmp_path):
-    path = build3("SDREController", tmp_path)
+def test_build_is_deterministic_and_shares_the_binary_and_bundle_of_the_fmi2_build(fmu_dir, fmu3_dir, tmp_path):
+    """Same sources, same bytes; one binary for both standards (FMI 3.0 platform folders), one bundle of Python
+    code (so FMI 2.0 and FMI 3.0 FMUs of a build share one copy in a process), no pythonfmu3 inside."""
+    path = build("SDREController", tmp_path, fmi_version=3)
     assert path.read_bytes() == (fmu3_dir / "SDREController.fmu").read_bytes()
     with zipfile.ZipFile(path) as z3, zipfile.ZipFile(fmu_dir / "SDREController.fmu") as z2:
         m3, m2 = (z.read("resources/slavemodule.txt").decode() for z in (z3, z2))
         pkg3 = {n.split("/")[1] for n in z3.namelist() if n.startswith("resources/rdv")}
         pkg2 = {n.split("/")[1] for n in z2.namelist() if n.startswith("resources/rdv")}
-        assert m3 != m2 and len(pkg3) == 1 and len(pkg2) == 1 and pkg3 != pkg2
-        assert f"from {pkg3.pop()}.fmus.slave3 import" in z3.read(f"resources/{m3}.py").decode()
-        assert "binaries/x86_64-linux/SDREController.so" in z3.namelist()
+        assert m3 != m2 and len(pkg3) == 1 and pkg3 == pkg2
+        assert f"from {pkg3.pop()}.fmus.slave import ComponentSlave3" in z3.read(f"resources/{m3}.py").decode()
+        assert z3.read("binaries/x86_64-linux/SDREController.so") == z2.read("binaries/linux64/SDREController.so")
+        assert z3.read("binaries/x86_64-windows/SDREController.dll") == z2.read("binaries/win64/SDREController.dll")
+        assert not [n for n in z3.namelist() if "pythonfmu3" in n or n.startswith("binaries/linux64")]
+        assert z3.read("resources/guid.txt").decode() == read_model_description(str(path)).instantiationToken
 
 
 # -- one FMU alone ---------------------------------------------------------------------------------------
@@ -115,7 +120,7 @@ def test_plant_alone_under_fmpy_equals_the_fmi2_plant(fmu_dir, fmu3_dir):
 
 
 def test_start_time_other_than_zero(fmu_dir, fmu3_dir):
-    """pythonfmu3 does not pass the start time on: the first communication point sets it, as FMI 3.0 requires."""
+    """fmi3EnterInitializationMode's start time is the FMU's: the same run as FMI 2.0 from t = 100 s."""
     out = ["r[1]", "v[2]", "q[1]", "theta_T", "rC_eci[1]"]
     runs = []
     for path in (str(fmu_dir / "RelativeMotionPlant.fmu"), p3(fmu3_dir, "RelativeMotionPlant")):
@@ -173,16 +178,16 @@ def test_nan_input_fails_the_step_with_a_message_and_keeps_the_state(fmu3_dir):
         assert f.get(["r[1]"]) == before
 
 
-def test_invalid_parameter_is_reported_naming_it(fmu3_dir):
-    """pythonfmu3's runtime makes any Python exception fatal; the log line still names the variable."""
+def test_invalid_parameter_is_an_error_naming_it(fmu3_dir):
+    """As in FMI 2.0: fmi3Error (not fmi3Fatal), and the log line names the variable and its value."""
     f = FMUInstance(p3(fmu3_dir, "RelativeMotionPlant"), "bad")
     try:
         with pytest.raises(FMUCallError) as ei:
             f.initialize(0.0, parameters={"chaser_mass": -5.0})
         msg = str(ei.value)
-        assert "fmi3ExitInitializationMode returned fatal" in msg and "chaser_mass = -5.0" in msg, msg
+        assert "fmi3ExitInitializationMode returned error" in msg and "chaser_mass = -5.0" in msg, msg
     finally:
-        f.free()  # abandons the fatal instance, as FMI allows
+        f.free()
 
 
 # -- whole systems in our master ---------------------------------------------------------------------------

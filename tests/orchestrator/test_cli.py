@@ -156,7 +156,6 @@ def test_build_help_lists_every_fmu_and_the_export_options():
 @pytest.mark.parametrize("args, message", [
     (("--out", "/etc/hostname", "ThrusterActuator"), "cannot write /etc/hostname: File exists"),
     (("--cross-check", "/etc/hostname/x"), "cannot write /etc/hostname/x/"),
-    (("--standalone", "--fmi-version", "3"), "--standalone builds FMI 2.0 FMUs only"),
     (("--cross-check", "x", "--standalone"), "--cross-check writes the five default FMI 2.0 FMUs"),
     (("NoSuchFMU",), "unknown FMU 'NoSuchFMU'"),
 ])
