@@ -1,21 +1,24 @@
-"""Build the FMUs: self-contained, deterministic FMI 2.0 co-simulation archives.
+"""Build the FMUs: self-contained, deterministic FMI 2.0 and FMI 3.0 co-simulation archives.
 
 Each ``.fmu`` holds
 
 * ``modelDescription.xml`` generated from the component's declaration
-  (:mod:`fmus.modeldescription`),
-* this project's FMU binary (``fmus/native/``, compiled with zig) as
-  ``binaries/linux64/<modelIdentifier>.so`` and ``binaries/win64/<modelIdentifier>.dll``, and the
+  (:mod:`fmus.modeldescription`: FMI 2.0, or FMI 3.0 with ``fmi_version=3``),
+* this project's FMU binary (``fmus/native/``, compiled with zig; one binary exports the FMI 2.0 and
+  the FMI 3.0 functions) as ``binaries/linux64/<modelIdentifier>.so`` and
+  ``binaries/win64/<modelIdentifier>.dll`` (FMI 3.0: ``binaries/x86_64-linux/``,
+  ``binaries/x86_64-windows/``, the same bytes), and the
   script it runs on a candidate interpreter, ``resources/probe_python.py``,
 * ``resources/python.txt``, the one file of build-machine hints (the interpreter that built it),
   or, in a standalone build, a relocatable CPython runtime in ``resources/python/``
   (:mod:`fmus.standalone`),
-* ``resources/``: the FMU script, pythonfmu's Python package, and this
+* ``resources/``: the FMU script (``fmus/<Name>.py``; FMI 3.0: ``fmus/fmi3/<Name>.py``),
+  pythonfmu's Python package, and this
   project's ``models`` package with :mod:`fmus.slave`, bundled under a
   package name that carries a hash of their sources (``rdv_<hash>``), so
   that FMUs from different versions of this project can share one Python
-  interpreter without their modules colliding, while FMUs of one build share
-  one copy,
+  interpreter without their modules colliding, while FMUs of one build, FMI
+  2.0 and FMI 3.0 alike, share one copy,
 * ``documentation/index.html``: the variables table.
 
 Building is deterministic: same sources, same bytes, same GUID (fixed

@@ -15,3 +15,11 @@ def fmu_dir(tmp_path_factory):
     d = tmp_path_factory.mktemp("fmus")
     build_all(d)
     return d
+
+
+@pytest.fixture(scope="session")
+def fmu3_dir(tmp_path_factory):
+    """Every FMI 3.0 FMU, built once per test session into a temporary folder."""
+    d = tmp_path_factory.mktemp("fmus3")
+    build_all(d, fmi_version=3)
+    return d

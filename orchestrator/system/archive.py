@@ -32,7 +32,7 @@ everything :func:`extract` wrote is removed.
 Defaults and what they are based on
 -----------------------------------
 Measured on this project's archives (``rendezvous build``, ``rendezvous build --standalone``, the FMI 3.0
-exports of :mod:`fmus.build3` and ``rendezvous pack`` of two scenarios):
+exports (then built by pythonfmu3) and ``rendezvous pack`` of two scenarios):
 
 ======================================  =======  ==============  ===================  =====================
 archive                                 members  unpacked total  largest member       largest ratio

@@ -1,20 +1,21 @@
 """The FMI 3.0 co-simulation FMUs (this project's binary): conformance, equality with the FMI 2.0 FMUs, in our master.
 
-The FMI 3.0 FMUs are built once per module into a temporary folder; the
-FMI 2.0 ones come from the session's ``fmu_dir``. Every comparison prints
+The FMI 3.0 FMUs come from the session's ``fmu3_dir``, the FMI 2.0 ones from
+its ``fmu_dir``. Every comparison prints
 the measured maximum difference (``pytest -s`` shows it).
 """
 
 import sys
 import textwrap
 import zipfile
+from pathlib import Path
 
 import numpy as np
 import pytest
 from fmpy import read_model_description, simulate_fmu
 from fmpy.validation import validate_fmu
 
-from fmus.build import FMUS3, build, build_all
+from fmus.build import FMUS3, build
 from orchestrator.engine import FMUCallError, FMUInstance
 from orchestrator.system import base_type
 from orchestrator.run import run_system
@@ -24,12 +25,12 @@ NAMES = list(FMUS3)
 RTOL = 1e-12
 
 
-@pytest.fixture(scope="module")
-def fmu3_dir(tmp_path_factory):
-    """Every FMI 3.0 FMU, built once per module into a temporary folder."""
-    d = tmp_path_factory.mktemp("fmus3")
-    build_all(d, fmi_version=3)
-    return d
+def pythonfmu3_resources() -> str:
+    """pythonfmu3's resources folder (its runtime binaries), or "" when it is not installed."""
+    import importlib.util
+
+    spec = importlib.util.find_spec("pythonfmu3")
+    return str(Path(spec.origin).parent / "resources") if spec else ""
 
 
 def p3(d, name):
@@ -101,6 +102,11 @@ def test_build_is_deterministic_and_shares_the_binary_and_bundle_of_the_fmi2_bui
         assert z3.read("binaries/x86_64-linux/SDREController.so") == z2.read("binaries/linux64/SDREController.so")
         assert z3.read("binaries/x86_64-windows/SDREController.dll") == z2.read("binaries/win64/SDREController.dll")
         assert not [n for n in z3.namelist() if "pythonfmu3" in n or n.startswith("binaries/linux64")]
+        theirs = Path(pythonfmu3_resources()) / "binaries"
+        for ours, name in (("x86_64-linux/SDREController.so", "x86_64-linux/libpythonfmu-export.so"),
+                           ("x86_64-windows/SDREController.dll", "x86_64-windows/pythonfmu-export.dll")):
+            if (theirs / name).exists():  # pythonfmu3's binary (the interop extra installs it): not in our FMUs
+                assert z3.read(f"binaries/{ours}") != (theirs / name).read_bytes()
         assert z3.read("resources/guid.txt").decode() == read_model_description(str(path)).instantiationToken
 
 
@@ -304,3 +310,67 @@ def test_build_command_builds_fmi3(tmp_path):
     fmu = tmp_path / "ThrusterActuator.fmu"
     assert read_model_description(str(fmu)).fmiVersion == "3.0"
     assert validate_fmu(str(fmu)) == []
+
+
+#: every shipped scenario, to a stop time of about 50 to 150 communication steps
+SCENARIO_STOPS = {"paper-position": 1500.0, "paper-attitude-thrusters": 4.0, "paper-attitude-hr0610": 4.0,
+                  "paper-attitude-hr12": 4.0, "docking-6dof": 30.0}
+
+
+def test_fmi_version_3_runs_every_shipped_scenario_to_the_fmi2_results_csv(fmu_dir, tmp_path):
+    """``fmi_version=3`` (``rendezvous run --fmi-version 3``): this project's FMUs built as FMI 3.0 into an empty
+    folder, and every shipped scenario's results.csv, byte for byte the FMI 2.0 run's."""
+    from orchestrator.scenarios import SCENARIOS
+
+    assert set(SCENARIO_STOPS) == set(SCENARIOS)
+    d3 = tmp_path / "fmus3"
+    built = []
+    for name, stop in SCENARIO_STOPS.items():
+        a = run(tmp_path, f"{name}-2", name, fmu_dir, stop_time=stop)
+        b = run(tmp_path, f"{name}-3", name, d3, stop_time=stop, fmi_version=3, log=built.append)
+        ca, cb = (Path(o.out_dir, "results.csv").read_bytes() for o in (a, b))
+        print(f"\n{name} to {stop:g} s: {len(a.columns['time'])} rows; results.csv FMI 3.0 == FMI 2.0: {ca == cb}")
+        assert ca == cb and len(a.columns["time"]) > 40
+    names = {p.name for p in d3.iterdir()}
+    assert {"RelativeMotionPlant.fmu", "SDREController.fmu", "ReactionWheelActuator.fmu"} <= names
+    assert names <= {f"{n}.fmu" for n in FMUS3}
+    assert all(read_model_description(str(p)).fmiVersion == "3.0" for p in d3.iterdir())
+    assert any("(FMI 3.0)" in m for m in built), built
+
+
+def test_a_stale_fmi3_fmu_is_rebuilt_as_fmi3_and_an_explicit_version_wins(fmu3_dir, tmp_path):
+    import os
+    import shutil
+
+    from fmus.build import fmi_version_of
+    from orchestrator.system import ensure_fmus
+
+    shutil.copy(fmu3_dir / "ThrusterActuator.fmu", tmp_path)
+    p = tmp_path / "ThrusterActuator.fmu"
+    os.utime(p, (0, 0))  # older than every source
+    logs = []
+    ensure_fmus(["ThrusterActuator"], tmp_path, logs.append)  # no version asked: as the kind it was
+    assert fmi_version_of(p) == 3 and p.stat().st_mtime > 0 and logs == [f"building {p} (FMI 3.0)"]
+    ensure_fmus(["ThrusterActuator"], tmp_path, logs.append)  # up to date: left alone
+    assert len(logs) == 1
+    ensure_fmus(["ThrusterActuator"], tmp_path, logs.append, fmi_version=2)  # asked for FMI 2.0: rebuilt so
+    assert fmi_version_of(p) == 2 and logs[-1] == f"building {p}"
+
+
+def test_cli_run_fmi_version_3(fmu_dir, tmp_path):
+    """`rendezvous run --fmi-version 3` builds the FMI 3.0 FMUs and writes the FMI 2.0 run's results.csv."""
+    import os
+    import subprocess
+
+    exe = os.path.join(os.path.dirname(sys.executable), "rendezvous")
+    outs = {}
+    for v, d in (("2", fmu_dir), ("3", tmp_path / "f3")):
+        p = subprocess.run([exe, "run", "paper-attitude-hr12", "--fmi-version", v, "--fmu-dir", str(d),
+                            "--stop-time", "2", "--out", str(tmp_path / v), "--no-plots", "--quiet"],
+                           capture_output=True, text=True, timeout=300)
+        assert p.returncode == 0, p.stderr
+        outs[v] = (tmp_path / v / "results.csv").read_bytes()
+    assert "(FMI 3.0)" in p.stderr and outs["3"] == outs["2"]
+    p = subprocess.run([exe, "validate", "paper-attitude-hr12", "--fmu-dir", str(tmp_path / "f3")],
+                       capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0 and "building" not in p.stderr, p.stderr  # FMI 3.0 FMUs there are used as they are

@@ -39,6 +39,16 @@ def fmi2_header_functions() -> set:
     return names
 
 
+def fmi3_header_functions() -> set:
+    """Every function fmi3Functions.h (the FMI 3.0 standard header, from fmpy) declares."""
+    import fmpy
+
+    text = (Path(fmpy.__file__).resolve().parent / "c-code" / "fmi3Functions.h").read_text()
+    names = set(re.findall(r"FMI3_Export\s+fmi3\w+TYPE\s+(fmi3\w+)\s*;", text))
+    assert len(names) >= 70, names  # the header was parsed
+    return names
+
+
 def archive_member(fmu_dir, name, suffix):
     with zipfile.ZipFile(fmu_dir / f"{name}.fmu") as z:
         return z.read(f"binaries/{suffix.format(name=name)}")
@@ -78,11 +88,12 @@ def test_is_a_64_bit_x86_64_dll(fmu_dir):
         assert flags & pefile.DLL_CHARACTERISTICS[f"IMAGE_DLLCHARACTERISTICS_{f}"], f
 
 
-def test_exports_every_fmi2_function_and_nothing_else(fmu_dir):
+def test_exports_every_fmi2_and_fmi3_function_and_nothing_else(fmu_dir):
     # the co-simulation, common and FMU-state functions (canGetAndSetFMUstate and
-    # canSerializeFMUstate are true), and the Model-Exchange ones as stubs: some loaders bind all
+    # canSerializeFMUstate are true), and the Model-Exchange ones as stubs: some loaders bind all;
+    # the same binary is the FMI 3.0 FMUs' (fmi3_python.c), with the whole FMI 3.0 API
     got = exports(pe(dll(fmu_dir, NAMES[0])))
-    assert got == fmi2_header_functions()
+    assert got == fmi2_header_functions() | fmi3_header_functions()
     md = zipfile.ZipFile(fmu_dir / f"{NAMES[0]}.fmu").read("modelDescription.xml").decode()
     assert 'canGetAndSetFMUstate="true"' in md and 'canSerializeFMUstate="true"' in md
     for fn in ("fmi2GetFMUstate", "fmi2SetFMUstate", "fmi2FreeFMUstate", "fmi2SerializedFMUstateSize",
@@ -95,7 +106,7 @@ def test_exports_the_same_functions_as_the_linux_binary(fmu_dir, tmp_path):
     so = tmp_path / "model.so"
     so.write_bytes(archive_member(fmu_dir, NAMES[0], "linux64/{name}.so"))
     out = subprocess.run(["nm", "-D", "--defined-only", str(so)], capture_output=True, text=True, check=True).stdout
-    linux = {line.split()[-1] for line in out.splitlines() if line.split() and line.split()[-1].startswith("fmi2")}
+    linux = {line.split()[-1] for line in out.splitlines() if line.split() and line.split()[-1].startswith("fmi")}
     assert exports(pe(dll(fmu_dir, NAMES[0]))) == linux
 
 
