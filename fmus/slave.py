@@ -258,10 +258,14 @@ class ComponentMixin:
         vals = {}
         for k, v in self.c.values.items():
             vals[k] = v.tolist() if isinstance(v, np.ndarray) else v
-        return {"values": vals, "component": self.c.get_state(), "time": self._time, "t0": self._t0,
-                "stale": self._stale}
+        return {"model": self.component.NAME, "values": vals, "component": self.c.get_state(), "time": self._time,
+                "t0": self._t0, "stale": self._stale}
 
     def _set_fmu_state(self, state):
+        model = state.get("model") if isinstance(state, dict) else None
+        if model != self.component.NAME:  # another model's state (any FMI version of the same model is fine)
+            raise ValueError(f"the FMU state was taken from {model}, not {self.component.NAME}: it cannot be "
+                             "restored here" if model else "not an FMU state of this FMU (it names no model)")
         self._check_inputs = True
         self._build()
         for k, v in state["values"].items():

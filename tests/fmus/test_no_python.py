@@ -12,6 +12,11 @@
 (c) Ecos' C++ program ``ecos simulate`` on a packed SSP of the standalone FMUs inside the
     namespace writes the same CSV as on the default FMUs outside; on the default FMUs there, its stderr
     says why they cannot start (Ecos hides FMU log lines below its debug level).
+(d) FMI 3.0: our FMI 3.0 C host (``native_host3.c``, plain C, dlopen) runs the default FMI 3.0 plant
+    byte for byte like fmusim (``fmusim17``, ``%.17g``; see ``tests/hosts/test_fmusim3.py``), also with
+    eventModeUsed. In the namespace, the default FMI 3.0 plant cannot start (both hosts say why), and a
+    standalone FMI 3.0 plant (``build(..., standalone=True, fmi_version=3)``) gives, in fmusim and in our
+    host, the same bytes as the default FMI 3.0 plant in fmusim outside.
 
 Run with ``-s`` to see the report (what was hidden, the proof, the sizes, the comparisons).
 """
@@ -27,8 +32,9 @@ from pathlib import Path
 
 import pytest
 
-from fmus.build import FMUS, build_all
+from fmus.build import FMUS, build, build_all
 from tests.fmus import hosts
+from tests.hosts.test_fmusim import fmusim  # noqa: F401  (the cached fmusim17; a fixture)
 
 SSD = Path(__file__).resolve().parents[2] / "orchestrator" / "scenarios" / "paper-position.ssd"
 PLANT_STEPS, PLANT_STEP = 20, 60.0
@@ -296,3 +302,147 @@ def test_a_stale_standalone_fmu_is_rebuilt_standalone(standalone, fmu_dir, tmp_p
                       f"building {tmp_path / 'LQRController.fmu'}"]
     assert is_standalone(tmp_path / "ThrusterActuator.fmu") and not is_standalone(tmp_path / "LQRController.fmu")
     assert (tmp_path / "ThrusterActuator.fmu").read_bytes() == (d / "ThrusterActuator.fmu").read_bytes()
+
+
+# -- FMI 3.0: fmusim and our FMI 3.0 C host, with and without Python ------------------------------------
+CLEAN = {"PATH": "/usr/bin:/bin"}  # no PYTHONPATH, no LD_PRELOAD
+
+
+@pytest.fixture(scope="module")
+def host3(work):
+    h = hosts.compile_host(work / "native_host3", src=Path(__file__).with_name("native_host3.c"))
+    if h is None:
+        pytest.skip("no C compiler for the test host")
+    return h
+
+
+def fmusim_cmd(exe, fmu, out, *options):
+    return [str(exe), "--interface-type", "cs", *options, "--stop-time", repr(PLANT_STEPS * PLANT_STEP),
+            "--output-interval", repr(PLANT_STEP), "--output-file", str(out), str(fmu)]
+
+
+def plant3_vrs(fmu):
+    """The FMI 3.0 plant's outputs (value references, names) in model-description order (fmusim's columns)."""
+    import fmpy
+
+    md = fmpy.read_model_description(str(fmu))
+    outs = [v for v in md.modelVariables if v.causality == "output"]
+    assert {v.type for v in outs} == {"Float64"}
+    return [str(v.valueReference) for v in outs], [v.name for v in outs]
+
+
+@pytest.fixture(scope="module")
+def plant3_reference(fmusim, fmu3_dir, work):  # noqa: F811
+    """The default FMI 3.0 plant in fmusim17, Python available: the CSV text."""
+    out = work / "plant3-fmusim.csv"
+    r = subprocess.run(fmusim_cmd(fmusim, fmu3_dir / "RelativeMotionPlant.fmu", out), capture_output=True, text=True,
+                       env=CLEAN, timeout=300, cwd=work)
+    assert r.returncode == 0, (r.stdout + r.stderr)[-3000:]
+    text = out.read_text()
+    _, names = plant3_vrs(fmu3_dir / "RelativeMotionPlant.fmu")
+    assert text.splitlines()[0] == ",".join(f'"{n}"' for n in ["time"] + names)
+    assert len(text.splitlines()) == PLANT_STEPS + 2
+    return text
+
+
+def rows_of(fmusim_csv):
+    """fmusim's CSV without its header: what native_host3 prints."""
+    return "\n".join(fmusim_csv.splitlines()[1:]) + "\n"
+
+
+def same_bytes(want, got) -> str:
+    """"bytes equal", or how many lines differ."""
+    a, b = want.splitlines(), got.splitlines()
+    if want == got:
+        return f"bytes equal ({len(a)} lines)"
+    n = sum(x != y for x, y in zip(a, b)) + abs(len(a) - len(b))
+    return f"DIFFERENT: {n} of {max(len(a), len(b))} lines differ"
+
+
+def test_fmi3_c_host_equals_fmusim_on_the_default_fmi3_plant(host3, plant3_reference, fmu3_dir, work):
+    fmu = fmu3_dir / "RelativeMotionPlant.fmu"
+    d = hosts.extract(fmu, work / "default3-plant")
+    vrs, _ = plant3_vrs(fmu)
+    want = rows_of(plant3_reference)
+    say("", f"== our FMI 3.0 C host vs fmusim17 on the default FMI 3.0 plant ({PLANT_STEPS} steps of {PLANT_STEP:g} s)")
+    for opts in ([], ["--event-mode"]):
+        t = time.perf_counter()
+        r = subprocess.run([str(host3), *opts, str(d), repr(PLANT_STEP), str(PLANT_STEPS), *vrs], capture_output=True,
+                           text=True, env=CLEAN, timeout=300)
+        took = time.perf_counter() - t
+        assert r.returncode == 0, (r.stdout + r.stderr)[-3000:]
+        say(f"   native_host3 {' '.join(opts) or '(eventModeUsed false)'} ({took:.1f} s): {same_bytes(want, r.stdout)}")
+        assert r.stdout == want
+    # the independent variable time (the last value reference) reads back as each communication point
+    import fmpy
+
+    tvr = next(v.valueReference for v in fmpy.read_model_description(str(fmu)).modelVariables if v.name == "time")
+    r = subprocess.run([str(host3), str(d), repr(PLANT_STEP), "3", str(tvr)], capture_output=True, text=True,
+                       env=CLEAN, timeout=300)
+    assert r.returncode == 0 and r.stdout == "".join(f"{k * 60},{k * 60}\n" for k in range(4)), r.stdout + r.stderr
+
+
+@pytest.fixture(scope="module")
+def standalone3(tmp_path_factory, fmu3_dir):
+    """The standalone FMI 3.0 plant, built once."""
+    d = tmp_path_factory.mktemp("standalone3")
+    t = time.perf_counter()
+    fmu = build("RelativeMotionPlant", d, standalone=True, fmi_version=3)
+    built = time.perf_counter() - t
+    size = fmu.stat().st_size
+    say("", f"== standalone FMI 3.0 plant (built in {built:.1f} s): {size} bytes ({size / 2**20:.1f} MiB)")
+    with zipfile.ZipFile(fmu) as a, zipfile.ZipFile(fmu3_dir / "RelativeMotionPlant.fmu") as b:
+        assert a.read("resources/slavemodule.txt") == b.read("resources/slavemodule.txt")
+        assert "resources/python/runtime.txt" in a.namelist() and "resources/python.txt" not in a.namelist()
+        assert b' fmiVersion="3.0"' in a.read("modelDescription.xml")
+    return fmu
+
+
+@pytest.mark.slow
+def test_standalone_fmi3_plant_runs_without_python_in_fmusim_and_in_our_c_host(  # noqa: F811 (fmusim)
+        hidden, standalone3, fmusim, host3, plant3_reference, fmu3_dir, work):
+    dirs, files = hidden
+    for exe in (fmusim, host3):  # the hosts themselves are visible there
+        assert not hosts.under(os.path.realpath(exe), dirs) and os.path.realpath(exe) not in files, exe
+
+    # 1. no Python there, and the default FMI 3.0 plant cannot start: both hosts say why
+    r = hosts.in_namespace(dirs, files, "command -v python3 || echo none; "
+                           f"ls -A {shlex.quote(os.path.realpath(sys.prefix))} | wc -l", env=CLEAN)
+    assert r.returncode == 0 and r.stdout.split() == ["none", "0"], r.stdout + r.stderr
+    default = fmu3_dir / "RelativeMotionPlant.fmu"
+    cmd = fmusim_cmd(fmusim, default, work / "nopy-default3.csv")
+    r = hosts.in_namespace(dirs, files, "exec " + " ".join(shlex.quote(c) for c in cmd), env=CLEAN, cwd=str(work))
+    say("", "== the default FMI 3.0 plant in fmusim in the namespace (no Python)",
+        f"   exit status {r.returncode}; stdout (fmusim's log):",
+        *[f"     {ln}" for ln in r.stdout.strip().splitlines()],
+        "   stderr:", *[f"     {ln}" for ln in r.stderr.strip().splitlines()])
+    assert r.returncode != 0
+    assert "no usable Python for this FMU" in r.stdout and "rendezvous build --standalone" in r.stdout
+    assert "rendezvous-fmu: fmi3InstantiateCoSimulation of instance1 failed: no usable Python" in r.stderr
+    vrs, _ = plant3_vrs(default)
+    d = hosts.extract(default, work / "default3-plant")
+    cmd = [str(host3), str(d), repr(PLANT_STEP), "1", vrs[0]]
+    r = hosts.in_namespace(dirs, files, "exec " + " ".join(shlex.quote(c) for c in cmd), env=CLEAN)
+    assert r.returncode == 1 and "instantiate failed" in r.stdout, r.stdout + r.stderr
+    assert "no usable Python for this FMU" in r.stderr
+
+    # 2. the standalone FMI 3.0 plant there: the bytes of the default one in fmusim outside
+    say("", "== the standalone FMI 3.0 plant inside the namespace vs the default FMI 3.0 plant in fmusim17 outside")
+    out = work / "nopy-standalone3.csv"
+    cmd = fmusim_cmd(fmusim, standalone3, out)
+    t = time.perf_counter()
+    r = hosts.in_namespace(dirs, files, "exec " + " ".join(shlex.quote(c) for c in cmd), env=CLEAN, cwd=str(work))
+    took = time.perf_counter() - t
+    assert r.returncode == 0, (r.stdout + r.stderr)[-3000:]
+    text = out.read_text()
+    say(f"   fmusim17 ({took:.1f} s): {same_bytes(plant3_reference, text)}")
+    sa = hosts.extract(standalone3, work / "standalone3-plant")
+    cmd = [str(host3), str(sa), repr(PLANT_STEP), str(PLANT_STEPS), *vrs]
+    t = time.perf_counter()
+    r2 = hosts.in_namespace(dirs, files, "exec " + " ".join(shlex.quote(c) for c in cmd), env=CLEAN)
+    took = time.perf_counter() - t
+    assert r2.returncode == 0, (r2.stdout + r2.stderr)[-3000:]
+    want = rows_of(plant3_reference)
+    say(f"   native_host3 ({took:.1f} s), vs fmusim17's rows: {same_bytes(want, r2.stdout)}")
+    assert text == plant3_reference
+    assert r2.stdout == want

@@ -560,7 +560,7 @@ int main(int argc, char **argv)
         EXPECT(SetState(c, os), ERR, "is not an FMU state of this instance"); /* the pointer: refused */
         EXPECT(Reset(c), OK, NULL);
         EXPECT(DeSerialize(c, buf, size, &s), OK, NULL); /* the bytes: they are another model's */
-        EXPECT(SetState(c, s), ERR, "set_state");
+        EXPECT(SetState(c, s), ERR, "it cannot be restored here"); /* "the FMU state was taken from X, not Y" */
         free(buf);
         FreeInstance(c);
         FreeInstance(o);
