@@ -14,15 +14,15 @@ through the version-neutral methods of :class:`.instance.FMUInstance` (FMI 3.0
 How the events become calls. Before the first step, each macro step's
 events are turned into a flat list of calls, ``() -> status``:
 
-``raw`` (FMI 2.0 systems whose connections are Real, Integer, Enumeration
-or Boolean)
+``raw`` (systems of FMI 2.0 and FMI 3.0 FMUs whose connections are of one C type:
+FMI 2.0 Real, Integer, Enumeration or Boolean, FMI 3.0 Float64, Int32 or Boolean)
     raw FMI calls bound to preallocated ctypes arrays
     (:meth:`.instance.FMUInstance.raw_get` and friends): value-reference
     arrays and value buffers are made once, a value read from a component is
     written to its destinations from the same buffer (no copy, no Python
     list), and reads of one source and type are merged into one call while
     its outputs cannot change (no input set, no step in between);
-``fmpy`` (any other system: FMI 3.0, String connections, ...)
+``fmpy`` (any other system: String connections, an FMI 2.0 Boolean to an FMI 3.0 one, ...)
     the same events through fmpy's bindings, one call each.
 
 Both give the same state at every step, the same exchanged and recorded
@@ -43,7 +43,7 @@ from fmpy.fmi1 import FMICallException
 from .. import interrupts
 from ..system.spec import SystemSpecError
 from .algorithms import ALGORITHMS, AlgebraicLoopError, execution_order
-from .instance import RAW_CTYPES, FMUCallError, FMUInstance
+from .instance import FMUCallError, FMUInstance
 from .links import Affine, Read, ReadGroup, Step, Transfer, Write, make_links
 from .observers import observes
 
@@ -80,8 +80,9 @@ class Watch:
     values : numpy.ndarray
         Their values, brought up to date by the execution at every communication point, before the observers
         and the stop conditions are called (from the first one, at the start time, on). Read it then; never
-        write it. FMI 2.0 raw calls: a view of the read's own buffer (float64 for Real, int32 for Integer and
-        Boolean: any non-zero fmi2Boolean is true); otherwise float64 (booleans as 1.0 and 0.0).
+        write it. Raw calls: a view of the read's own buffer (float64 for Real and Float64, int32 for Integer,
+        Int32 and an FMI 2.0 Boolean: any non-zero fmi2Boolean is true; bool for an FMI 3.0 Boolean); otherwise
+        float64 (booleans as 1.0 and 0.0).
     """
 
     __slots__ = ("component", "vrs", "values")
@@ -315,14 +316,14 @@ class Execution:
         return RunResult(status, self._k, self.time, _time.perf_counter() - wall0, error, list(self.order))
 
     def _raw_possible(self) -> bool:
-        """FMI 2.0 FMUs only, raw calls possible, every connection between values of one C type."""
+        """Raw calls possible for every FMU (FMI 2.0 or 3.0), every connection between values of one C type."""
         if not all(inst.raw_supported() for inst in self.instances.values()):
             return False
         for links in self.links.values():
             for lk in links:
                 src, dst = self.instances[lk.src], self.instances[lk.dst]
                 if not (src.raw_supported(lk.typ) and dst.raw_supported(lk.dst_typ)
-                        and RAW_CTYPES[lk.typ] is RAW_CTYPES[lk.dst_typ]):
+                        and src.raw_ctype(lk.typ) is dst.raw_ctype(lk.dst_typ)):
                     return False
         return True
 
@@ -450,7 +451,7 @@ class Execution:
             return 0
         return write
 
-    # -- events as raw FMI 2.0 calls ----------------------------------------------------------------------
+    # -- events as raw FMI calls ----------------------------------------------------------------------
     def _raw_calls(self, events, end_offset):
         """Events as raw calls: ``[callable() -> status]``, their error data in ``self._info``.
 
@@ -480,7 +481,7 @@ class Execution:
                 items.append((ev, pending.pop(id(lk))))
                 invalidate(lk.dst)
                 continue
-            key = (lk.src, RAW_CTYPES[lk.typ], self.instances[lk.src].accessor(lk.typ))
+            key = (lk.src, self.instances[lk.src].raw_ctype(lk.typ), self.instances[lk.src].accessor(lk.typ))
             g = open_reads.get(key)
             if g is None:
                 g = open_reads[key] = ReadGroup(lk.src, lk.typ, lk, isinstance(ev, Transfer), ev.offset)
@@ -515,7 +516,7 @@ class Execution:
             if isinstance(it, _WatchGroup):
                 inst = self.instances[it.component]
                 op = inst.raw_get(it.typ, it.vrs, it.buffer)
-                self._info[id(op)] = _CallInfo("read", f"fmi2Get{it.accessor}", None, False, end_offset)
+                self._info[id(op)] = _CallInfo("read", f"{inst.fmi}Get{it.accessor}", None, False, end_offset)
                 ops.append(op)
             elif isinstance(it, ReadGroup):
                 inst = self.instances[it.source]
@@ -526,8 +527,8 @@ class Execution:
                 else:
                     it.buffer = wg
                     op = inst.raw_get(wg.typ, wg.vrs, wg.buffer)
-                self._info[id(op)] = _CallInfo("read", f"fmi2Get{inst.accessor(it.typ)}", it.first, it.transfer,
-                                               it.offset)
+                self._info[id(op)] = _CallInfo("read", f"{inst.fmi}Get{inst.accessor(it.typ)}", it.first,
+                                               it.transfer, it.offset)
                 ops.append(op)
             elif isinstance(it, Step):
                 inst = self.instances[it.component]
@@ -535,10 +536,12 @@ class Execution:
                 op = inst.raw_do_step(self._tb, self.multiples[it.component] * H)
                 self._info[id(op)] = _CallInfo("step", it.component, None, False, it.offset)
                 ops.append(op)
+                if inst.raw_terminate is not None:  # FMI 3.0: the FMU may ask to end the simulation
+                    ops.append(self._raw_terminated(it.component, inst.raw_terminate))
             else:
                 ev, slot = it
                 lk = ev.link
-                ct = RAW_CTYPES[lk.typ]
+                ct = self.instances[lk.src].raw_ctype(lk.typ)
                 src = slot.group.buffer
                 if isinstance(src, _WatchGroup):  # the read into the watched values' buffer
                     vals = (ct * slot.size).from_buffer(src.buffer, src.link_start[id(lk)] * ctypes.sizeof(ct))
@@ -550,10 +553,19 @@ class Execution:
                     vals = out
                 dst = self.instances[lk.dst]
                 op = dst.raw_set(lk.dst_typ, lk.dst_vr, vals)
-                self._info[id(op)] = _CallInfo("write", f"fmi2Set{dst.accessor(lk.dst_typ)}", lk,
+                self._info[id(op)] = _CallInfo("write", f"{dst.fmi}Set{dst.accessor(lk.dst_typ)}", lk,
                                                isinstance(ev, Transfer), ev.offset)
                 ops.append(op)
         return ops
+
+    def _raw_terminated(self, component, flag):
+        """After a raw fmi3DoStep of ``component``: its ``terminateSimulation`` output (``flag``) ends the run,
+        as :meth:`_fmpy_step` does (the values at the end of that step are observed first)."""
+        def check():
+            if flag.value and self.terminated_by is None:
+                self.terminated_by = component
+            return 0
+        return check
 
     def _op_failed(self, op, status, k):
         """A raw call returned ``status`` (non-zero) in the calls of macro step ``k``: raise its error.

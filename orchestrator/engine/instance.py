@@ -43,6 +43,8 @@ _ACCESSORS = {
 _PYTHON = {"Real": float, "Integer": int, "Enumeration": int, "Boolean": bool, "String": str}
 #: FMI 2.0 model-description type -> the C type of its values (fmi2Real, fmi2Integer, fmi2Boolean) for raw calls.
 RAW_CTYPES = {"Real": ctypes.c_double, "Integer": ctypes.c_int, "Enumeration": ctypes.c_int, "Boolean": ctypes.c_int}
+#: The same for FMI 3.0 (fmi3Float64, fmi3Int32, fmi3Boolean: a C99 bool, one byte).
+RAW_CTYPES3 = {"Float64": ctypes.c_double, "Int32": ctypes.c_int32, "Boolean": ctypes.c_bool}
 
 
 class FMUCallError(RuntimeError):
@@ -109,7 +111,8 @@ class FMUInstance:
         self._experiment = (None, 0.0, None)  # FMI 3.0: (tolerance, start, stop) for enterInitializationMode
         self._instantiated = False
         self._initialized = False  # exitInitializationMode succeeded: terminate is allowed (FMI's state machine)
-        self._raw = None  # FMI 2.0: (component pointer, {function name: C function}), made on first use
+        self._raw = None  # (instance pointer, {function name: C function}), made on first use
+        self.raw_terminate = None  # FMI 3.0: raw_do_step's terminateSimulation output (a ctypes.c_bool)
         if self.fmi_major == 2:
             self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self.unzipdir,
                                  modelIdentifier=cs.modelIdentifier, instanceName=instance_name)
@@ -189,20 +192,28 @@ class FMUInstance:
     def _call_name(self, kind, typ):
         return f"{self.fmi}{kind}{self.accessor(typ)}"
 
-    # -- raw FMI 2.0 calls for hot loops ----------------------------------------------------------------
+    # -- raw FMI calls for hot loops ------------------------------------------------------------------
     def raw_supported(self, typ=None) -> bool:
         """Whether :meth:`raw_get`/:meth:`raw_set` (for type ``typ``) and :meth:`raw_do_step` apply.
 
-        True for an instantiated FMI 2.0 FMU whose fmpy binding logs no FMI calls (fmpy's
-        ``fmiCallLogger`` is not set), and ``typ`` (if given) Real, Integer, Enumeration or Boolean.
+        True for an instantiated FMU whose fmpy binding logs no FMI calls (fmpy's ``fmiCallLogger``
+        is not set), and ``typ`` (if given) one of :meth:`raw_ctype`'s types: FMI 2.0 Real, Integer,
+        Enumeration or Boolean; FMI 3.0 Float64, Int32 or Boolean.
         """
-        return (self.fmi_major == 2 and self._instantiated and getattr(self.fmu, "fmiCallLogger", None) is None
-                and (typ is None or typ in RAW_CTYPES))
+        return (self._instantiated and getattr(self.fmu, "fmiCallLogger", None) is None
+                and (typ is None or typ in self._raw_ctypes()))
+
+    def _raw_ctypes(self) -> dict:
+        return RAW_CTYPES if self.fmi_major == 2 else RAW_CTYPES3
+
+    def raw_ctype(self, typ):
+        """The ctypes type of this FMU's values of model-description type ``typ`` in raw calls."""
+        return self._raw_ctypes()[typ]
 
     def _raw_function(self, name):
         if self._raw is None:
             if not self.raw_supported():
-                raise TypeError(f"{self.name}: raw calls need an instantiated FMI 2.0 FMU")
+                raise TypeError(f"{self.name}: raw calls need an instantiated FMU")
             self._raw = (ctypes.c_void_p(self.fmu.component), {})
         c, fns = self._raw
         if name not in fns:
@@ -215,16 +226,19 @@ class FMUInstance:
 
     def raw_buffer(self, typ, n):
         """A zeroed ctypes array of ``n`` values of model-description type ``typ`` (for :meth:`raw_get`)."""
-        return (RAW_CTYPES[typ] * n)()
+        return (self.raw_ctype(typ) * n)()
 
     def _raw_values(self, kind, typ, vrs, values):
         if not self.raw_supported(typ):
             raise TypeError(f"{self.name}: no raw {self.fmi}{kind} for type {typ}")
-        c, f = self._raw_function(f"fmi2{kind}{_ACCESSORS[2][typ]}")
-        n = len(vrs)
-        if len(values) != n or not isinstance(values, ctypes.Array) or values._type_ is not RAW_CTYPES[typ]:
-            raise TypeError(f"{self.name}: raw {kind}: expected a ctypes array of {n} {RAW_CTYPES[typ].__name__}")
-        return functools.partial(f, c, (ctypes.c_uint * n)(*vrs), ctypes.c_size_t(n), values)
+        c, f = self._raw_function(f"{self.fmi}{kind}{self.accessor(typ)}")
+        n, ct = len(vrs), self.raw_ctype(typ)
+        if len(values) != n or not isinstance(values, ctypes.Array) or values._type_ is not ct:
+            raise TypeError(f"{self.name}: raw {kind}: expected a ctypes array of {n} {ct.__name__}")
+        if self.fmi_major == 2:
+            return functools.partial(f, c, (ctypes.c_uint * n)(*vrs), ctypes.c_size_t(n), values)
+        # FMI 3.0: nValues after the values (every variable exchanged here is a scalar: one value each)
+        return functools.partial(f, c, (ctypes.c_uint32 * n)(*vrs), ctypes.c_size_t(n), values, ctypes.c_size_t(n))
 
     def raw_get(self, typ, vrs, values):
         """A callable ``() -> status`` that runs ``fmi2Get<typ>`` of ``vrs`` into the ctypes array ``values``.
@@ -240,7 +254,8 @@ class FMUInstance:
         return self._raw_values("Set", typ, vrs, values)
 
     def raw_do_step(self, time: ctypes.c_double, h: float):
-        """A callable ``() -> status`` that runs ``fmi2DoStep(time.value, h, fmi2True)``.
+        """A callable ``() -> status`` that runs ``fmi2DoStep(time.value, h, fmi2True)`` (FMI 3.0: ``fmi3DoStep``,
+        its ``terminateSimulation`` output in :attr:`raw_terminate`, a ``ctypes.c_bool``, after each call).
 
         ``time`` is a ``ctypes.c_double`` the caller sets before each call (one
         object for every FMU of a loop). Unlike :meth:`do_step`, it neither
@@ -248,8 +263,16 @@ class FMUInstance:
         :meth:`step_failed`). Lines the FMU logs go to :attr:`log` and to
         :attr:`call_log`, which the caller clears before the call.
         """
-        c, f = self._raw_function("fmi2DoStep")
-        return functools.partial(f, c, time, ctypes.c_double(h), 1)
+        if self.fmi_major == 2:
+            c, f = self._raw_function("fmi2DoStep")
+            return functools.partial(f, c, time, ctypes.c_double(h), 1)
+        # FMI 3.0: its four outputs; terminateSimulation is read by the caller (raw_terminate)
+        c, f = self._raw_function("fmi3DoStep")
+        self.raw_terminate = ctypes.c_bool(False)
+        self._raw_outputs = (ctypes.c_bool(False), ctypes.c_bool(False), ctypes.c_double(0.0))
+        event, early, last = self._raw_outputs
+        return functools.partial(f, c, time, ctypes.c_double(h), ctypes.c_bool(True), ctypes.byref(event),
+                                 ctypes.byref(self.raw_terminate), ctypes.byref(early), ctypes.byref(last))
 
     def step_failed(self, status, t):
         """The :class:`FMUCallError` for a raw ``fmi2DoStep`` from ``t`` that returned ``status`` (> 1).

@@ -374,3 +374,27 @@ def test_cli_run_fmi_version_3(fmu_dir, tmp_path):
     p = subprocess.run([exe, "validate", "paper-attitude-hr12", "--fmu-dir", str(tmp_path / "f3")],
                        capture_output=True, text=True, timeout=300)
     assert p.returncode == 0 and "building" not in p.stderr, p.stderr  # FMI 3.0 FMUs there are used as they are
+
+
+@pytest.mark.parametrize("case", ["hr12", "mixed-jacobi"])
+def test_the_compiled_loop_runs_fmi3_fmus_as_the_general_loop(case, fmu_dir, fmu3_dir, tmp_path):
+    """FMI 3.0 FMUs (alone or beside FMI 2.0 ones) run in the master's compiled loop of raw FMI calls, and it
+    records bit for bit what the general loop (one fmpy call per event) records."""
+    from orchestrator.engine import Execution, Recorder
+    from orchestrator.system import load_system
+
+    scenario, _, _, fmi3 = CASES[case]
+    algorithm = "jacobi" if case.endswith("jacobi") else None
+    swaps = [f"{c}={p3(fmu3_dir, n)}" for c, n in fmi3.items()]
+    rows, loops = [], []
+    for compiled in (True, False):
+        with load_system(scenario, replaces=swaps, fmu_dir=str(fmu_dir)) as system:
+            rec = Recorder(str(tmp_path / f"{compiled}.csv"))
+            sim = Execution(system, stop_time=1.0, algorithm=algorithm, observers=[rec])
+            if not compiled:
+                sim._raw_possible = lambda: False
+            assert sim.run().status == "completed"
+            rows.append(rec.rows)
+            loops.append(sim.loop)
+    assert loops == ["compiled", "general"]
+    assert len(rows[0]) == 26 and rows[0] == rows[1]
