@@ -1,6 +1,7 @@
 """This project's FMUs in fmu-manipulation-toolbox (PyPI ``fmu-manipulation-toolbox``, version 2.0).
 
-* ``fmutool -input X.fmu -check``: every FMU is reported compliant with FMI 2.0, with no semantic error.
+* ``fmutool -input X.fmu -check``: every FMU is reported compliant with FMI 2.0, with no semantic error; every
+  FMI 3.0 build (``rendezvous build --fmi-version 3``) compliant with FMI 3.0, with no semantic error.
 * ``fmucontainer -container position.csv:10 -sequential``: the closed position loop of
   paper-position.ssd (SDREController, ThrusterActuator, RelativeMotionPlant, the scenario's
   connections and parameter bindings) as one container FMU, simulated with ``fmpy.simulate_fmu`` and
@@ -59,6 +60,38 @@ def test_fmutool_check(fmu_dir, name):
     assert error_lines(p) == [], out
     assert "This FMU seems to be compliant with FMI-2.0." in out
     assert "No semantic error against the FMI-2 standard." in out
+
+
+@pytest.mark.parametrize("name", FMUS)
+def test_fmutool_check_fmi3(fmu3_dir, name):
+    """The toolbox checks FMI 3.0 too: its fmi3ModelDescription.xsd, and FMI 3.0's own rules (unique value
+    references, the independent variable without a start value, ``<Output>`` and ``<InitialUnknown>`` by
+    value reference)."""
+    p = tool("fmutool", "-input", Path(fmu3_dir) / f"{name}.fmu", "-check")
+    out = p.stdout + p.stderr
+    assert p.returncode == 0, out
+    assert error_lines(p) == [], out
+    assert "This FMU seems to be compliant with FMI-3.0." in out
+    assert "No semantic error against the FMI-3 standard." in out
+
+
+def test_fmutool_check_fmi3_finds_a_broken_fmi3_description(fmu3_dir, tmp_path):
+    """The check above can fail: the same FMU with two variables of one value reference is reported."""
+    import zipfile
+
+    src, bad = Path(fmu3_dir) / "ThrusterActuator.fmu", tmp_path / "ThrusterActuator.fmu"
+    with zipfile.ZipFile(src) as z, zipfile.ZipFile(bad, "w", zipfile.ZIP_DEFLATED) as w:
+        for info in z.infolist():
+            data = z.read(info)
+            if info.filename == "modelDescription.xml":
+                text = data.decode()
+                assert text.count('valueReference="1" ') == 1
+                data = text.replace('valueReference="1" ', 'valueReference="0" ').encode()
+            w.writestr(info, data)
+    p = tool("fmutool", "-input", bad, "-check")
+    errors = error_lines(p)
+    assert any("valueReference 0 is used by 'tau_max' and 'tau_cmd[1]'" in ln for ln in errors), p.stdout + p.stderr
+    assert "No semantic error" not in p.stdout + p.stderr
 
 
 # ----------------------------------------------------------------------------------------------------
