@@ -138,8 +138,8 @@ def model_description3(component, token: str = "{00000000-0000-0000-0000-0000000
     """The FMI 3.0 modelDescription.xml text of ``component`` (a :class:`models.components.Component` class).
 
     Every declared variable as in :func:`model_description` (the same names, value references,
-    causalities, variabilities, units and exact start values), typed Float64, Int32, Boolean or
-    String, every one a scalar (vector and matrix elements as ``r[1]``, ``I_C[1,2]``, as in FMI 2.0 and
+    causalities, variabilities, units and exact start values; a unit through a type of that unit,
+    ``declaredType``), typed Float64, Int32, Boolean or String, every one a scalar (vector and matrix elements as ``r[1]``, ``I_C[1,2]``, as in FMI 2.0 and
     the SSP connections); then ``time``, the independent variable. The co-simulation capabilities are
     the binary's (:file:`fmus/native/fmi3_python.c`): FMU states and their serialization, variable
     steps; no event mode needed, no early return, no intermediate update.
@@ -169,6 +169,13 @@ def model_description3(component, token: str = "{00000000-0000-0000-0000-0000000
         exps = " ".join(f'{k}="{e}"' for k, e in UNITS[u].items())
         L.append(f"    <Unit name={quoteattr(u)}>" + (f"<BaseUnit {exps}/>" if exps else "<BaseUnit/>") + "</Unit>")
     L.append("  </UnitDefinitions>")
+    # a variable's unit through a type of that unit (declaredType): the same meaning as a unit attribute
+    # (FMI 3.0: a variable without one has its declared type's), and the form every host tried reads (fmi-sim
+    # 0.7's parser refuses a unit attribute on a Float64 variable)
+    L.append("  <TypeDefinitions>")
+    for u in units:
+        L.append(f"    <Float64Type name={quoteattr(u)} unit={quoteattr(u)}/>")
+    L.append("  </TypeDefinitions>")
     L.append("  <LogCategories>")
     for k, d in LOG_CATEGORIES.items():
         L.append(f"    <Category name={quoteattr(k)} description={quoteattr(d.replace('fmi2', 'fmi3'))}/>")
@@ -187,13 +194,13 @@ def model_description3(component, token: str = "{00000000-0000-0000-0000-0000000
         if start is not None and var.type != "String":
             a += f" start={quoteattr(start)}"
         if var.type == "Real" and var.unit:
-            a += f" unit={quoteattr(var.unit)}"
+            a += f" declaredType={quoteattr(var.unit)}"
         if var.type == "String" and start is not None:
             L.append(f"    <{tag} {a}><Start value={quoteattr(start)}/></{tag}>")
         else:
             L.append(f"    <{tag} {a}/>")
     L.append(f'    <Float64 name="time" valueReference="{len(rows)}" description="simulation time" '
-             'causality="independent" variability="continuous" unit="s"/>')
+             'causality="independent" variability="continuous" declaredType="s"/>')
     L.append("  </ModelVariables>")
     L.append("  <ModelStructure>")
     outs = [(idx - 1, var) for idx, name, var, i in rows if var.causality == "output"]

@@ -417,12 +417,14 @@ static int ensure_python(const char *resources, char *msg, size_t msglen)
             snprintf(msg, msglen, "the host's Python: %s", err);
             return 0;
         }
-        if (!py.Py_IsInitialized()) {
-            py.Py_InitializeEx(0);
-            py.PyEval_SaveThread();
+        if (py.Py_IsInitialized()) { /* a Python host: its interpreter */
+            py_loaded = 1;
+            return 1;
         }
-        py_loaded = 1;
-        return 1;
+        /* a libpython in the process that nobody started (LD_PRELOAD, a host that links it): started bare it
+           would find neither its standard library nor numpy. Find an interpreter as in any other host: its
+           probe gives the home and the search path (the same library is the same handle when it is the one
+           in the process). */
     }
     Trail t;
     t.text[0] = 0;
@@ -567,7 +569,7 @@ static const char *state_hint(int s, int mask)
                                : "call fmi2EnterInitializationMode and fmi2ExitInitializationMode first";
     if (s == S_INIT && (mask & (S_STEP_COMPLETE | S_STEP_FAILED))) return "call fmi2ExitInitializationMode first";
     if (s == S_EVENT) return "call fmi3EnterStepMode first";
-    if (s == S_STEP_COMPLETE && mask == S_EVENT) return "it is allowed in event mode only (fmi3EnterEventMode)";
+    if (mask == S_EVENT) return "it is allowed in event mode only (fmi3EnterEventMode)"; /* FMI 3.0 only */
     if (s == S_STEP_FAILED) return "the last step failed: call fmi2Terminate, fmi2Reset or fmi2FreeInstance";
     return "it is allowed only once, before initialization ends; call fmi2Reset to start again";
 }
@@ -611,6 +613,8 @@ typedef struct Instance {
     size_t nvars;
     FmuState *states; /* the FMU states this instance handed out and the host has not freed */
     int v3;    /* an FMI 3.0 instance (fmi3InstantiateCoSimulation): log3, its messages name the fmi3 functions */
+    const char *instantiate_fn; /* a refused instantiation's function, when not fmi2Instantiate or
+                                   fmi3InstantiateCoSimulation */
     fmi3InstanceEnvironment env3;
     fmi3LogMessageCallback log3;
     int event_mode_used; /* FMI 3.0: the host instantiated with eventModeUsed */
@@ -743,7 +747,9 @@ static void instantiate_failed(Instance *tmp, const char *msg)
     if (logger) host_log(tmp, fmi2Error, "logStatusError", msg);
     if (!told || !logger) {
         told = 1;
-        fprintf(stderr, PREFIX "%s of %s failed: %s\n", tmp && tmp->v3 ? "fmi3InstantiateCoSimulation" : "fmi2Instantiate",
+        fprintf(stderr, PREFIX "%s of %s failed: %s\n",
+                tmp && tmp->instantiate_fn ? tmp->instantiate_fn
+                : tmp && tmp->v3 ? "fmi3InstantiateCoSimulation" : "fmi2Instantiate",
                 tmp && tmp->name ? tmp->name : "an instance", msg);
         fflush(stderr);
     }
@@ -981,7 +987,7 @@ static const char *type_name(const Instance *in, char t)
     }
 }
 
-static const char *article(const char *type_name) { return strchr("AEIOU", type_name[0]) ? "an" : "a"; }
+static const char *article(const char *type_name) { return strchr("AEIO", type_name[0]) ? "an" : "a"; }
 
 /* Why the variable v cannot be set in state s, or NULL when it can (FMI 2.0.4, section 4.2.4: in
  * instantiated and initialization mode the parameters and inputs, in step complete the inputs and
@@ -1391,9 +1397,10 @@ fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean tolDef, fmi2Real tol
 {
     BEGIN("fmi2SetupExperiment", S_INSTANTIATED)
     if (!isfinite(start) || (stopDef && !(isfinite(stop) && stop >= start))) {
-        host_logf(in, fmi2Error, "fmi2SetupExperiment: startTime %.17g%s%.17g: the start must be finite and the stop "
-                  "time, when defined, finite and not before it", start, stopDef ? ", stopTime " : "",
-                  stopDef ? stop : 0.0);
+        char stop_text[64] = ""; /* the stop time only when it is defined */
+        if (stopDef) snprintf(stop_text, sizeof stop_text, ", stopTime %.17g", stop);
+        host_logf(in, fmi2Error, "fmi2SetupExperiment: startTime %.17g%s: the start must be finite and the stop "
+                  "time, when defined, finite and not before it", start, stop_text);
         st = fmi2Error;
     } else {
         st = call(in, "setup_experiment", py.Py_BuildValue("(idd id)", tolDef ? 1 : 0, tol, start, stopDef ? 1 : 0,
@@ -1669,6 +1676,10 @@ static fmi2Status deserialize_state(void *c, const char *fn, const unsigned char
                size > (((size_t)-1) >> 1)) {
         host_logf(in, fmi2Error, "fmi2DeSerializeFMUstate: the %zu bytes are not a state serialised by this FMU "
                   "(fmi2SerializeFMUstate)", size);
+        st = fmi2Error;
+    } else if (data[5] == S_EVENT && !in->event_mode_used) { /* FMI 3.0: no event mode without eventModeUsed */
+        host_logf(in, fmi2Error, "fmi2DeSerializeFMUstate: the state was taken in event mode, and this instance was "
+                  "created with eventModeUsed = false: it has no event mode");
         st = fmi2Error;
     } else {
         /* the slave's bytes are checked when the state is set (fmi2SetFMUstate): a broken state fails there */

@@ -13,10 +13,12 @@
  *   Event Mode (only when the host instantiated with eventModeUsed) -> S_EVENT; Terminated ->
  *   S_TERMINATED; after fmi3Error -> S_ERROR; after fmi3Fatal -> S_FATAL.
  * fmi3ExitInitializationMode enters Step Mode, or Event Mode with eventModeUsed, where
- * fmi3UpdateDiscreteStates reports no event and fmi3EnterStepMode goes on. A failed step is
- * fmi3Error (the slave keeps its state from before the step), never fmi3Discard. This FMU never
- * returns early (canReturnEarlyAfterIntermediateUpdate="false") and has no intermediate update mode,
- * clocks, structural parameters, configuration mode or directional derivatives.
+ * fmi3UpdateDiscreteStates reports no event and fmi3EnterStepMode goes on. An FMU state carries the state
+ * it was taken in: one taken in Event Mode is refused (fmi3DeserializeFMUState) by an instance without
+ * eventModeUsed, which has no Event Mode. A failed step is fmi3Error (the slave keeps its state from before
+ * the step), never fmi3Discard. This FMU never returns early (canReturnEarlyAfterIntermediateUpdate="false")
+ * and has no intermediate update mode, clocks, structural parameters, configuration mode or directional
+ * derivatives.
  *
  * Variables: every variable of these FMUs is a scalar (vector elements r[1], r[2], ... as in FMI 2.0,
  * with the same value references), so nValues must equal nValueReferences; the independent variable
@@ -50,11 +52,12 @@ static char *resource_folder(const char *path)
     return out;
 }
 
-static void instantiate3_refused(fmi3String instanceName, fmi3InstanceEnvironment env, fmi3LogMessageCallback log,
-                                 const char *msg)
+static void instantiate3_refused(const char *fn, fmi3String instanceName, fmi3InstanceEnvironment env,
+                                 fmi3LogMessageCallback log, const char *msg)
 {
     Instance tmp = {0};
     tmp.v3 = 1;
+    tmp.instantiate_fn = fn;
     tmp.env3 = env;
     tmp.log3 = log;
     tmp.name = (char *)(instanceName ? instanceName : "(no name)");
@@ -110,7 +113,7 @@ fmi3Instance fmi3InstantiateModelExchange(fmi3String instanceName, fmi3String in
                                           fmi3LogMessageCallback logMessage)
 {
     (void)instantiationToken; (void)resourcePath; (void)visible; (void)loggingOn;
-    instantiate3_refused(instanceName, instanceEnvironment, logMessage,
+    instantiate3_refused("fmi3InstantiateModelExchange", instanceName, instanceEnvironment, logMessage,
                          "Model Exchange is not supported: this FMU supports co-simulation only "
                          "(fmi3InstantiateCoSimulation)");
     return NULL;
@@ -125,7 +128,7 @@ fmi3Instance fmi3InstantiateScheduledExecution(fmi3String instanceName, fmi3Stri
 {
     (void)instantiationToken; (void)resourcePath; (void)visible; (void)loggingOn; (void)clockUpdate;
     (void)lockPreemption; (void)unlockPreemption;
-    instantiate3_refused(instanceName, instanceEnvironment, logMessage,
+    instantiate3_refused("fmi3InstantiateScheduledExecution", instanceName, instanceEnvironment, logMessage,
                          "Scheduled Execution is not supported: this FMU supports co-simulation only "
                          "(fmi3InstantiateCoSimulation)");
     return NULL;
@@ -138,9 +141,10 @@ fmi3Status fmi3EnterInitializationMode(fmi3Instance instance, fmi3Boolean tolera
 {
     BEGIN3("fmi3EnterInitializationMode", S_INSTANTIATED)
     if (!isfinite(startTime) || (stopTimeDefined && !(isfinite(stopTime) && stopTime >= startTime))) {
-        host_logf(in, fmi2Error, "fmi3EnterInitializationMode: startTime %.17g%s%.17g: the start must be finite and "
-                  "the stop time, when defined, finite and not before it", startTime,
-                  stopTimeDefined ? ", stopTime " : "", stopTimeDefined ? stopTime : 0.0);
+        char stop[64] = ""; /* the stop time only when it is defined */
+        if (stopTimeDefined) snprintf(stop, sizeof stop, ", stopTime %.17g", stopTime);
+        host_logf(in, fmi2Error, "fmi3EnterInitializationMode: startTime %.17g%s: the start must be finite and "
+                  "the stop time, when defined, finite and not before it", startTime, stop);
         st = fmi2Error;
     } else {
         st = call(in, "setup_experiment", py.Py_BuildValue("(idd id)", toleranceDefined ? 1 : 0, tolerance, startTime,

@@ -240,4 +240,8 @@ def read_model_description(fmu, limits=None, **options):
             _check_bytes(data, display, cap, var)
             z.writestr(name, data)
     buf.seek(0)
-    return fmpy_read_model_description(buf, **options)
+    md = fmpy_read_model_description(buf, **options)
+    for v in md.modelVariables:  # a variable without a unit has its declared type's (FMI 2.0 and 3.0)
+        if not v.unit and v.declaredType is not None and getattr(v.declaredType, "unit", None):
+            v.unit = v.declaredType.unit
+    return md

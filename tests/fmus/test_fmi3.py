@@ -74,6 +74,9 @@ def test_description_declares_the_fmi2_variables_as_fmi3_types(fmu_dir, fmu3_dir
     assert [v.name for v in md2.modelVariables] == list(v3)
     for a in md2.modelVariables:
         b = v3[a.name]
+        if b.declaredType is not None:  # the unit through a type of that unit (a unit attribute: none)
+            assert b.unit is None and b.declaredType.name == b.declaredType.unit
+            b.unit = b.declaredType.unit
         assert b.valueReference == a.valueReference, a.name
         assert b.type == {"Real": "Float64", "Integer": "Int32"}.get(a.type, a.type) and base_type(b.type) == a.type
         assert (b.causality, b.variability, b.initial, b.unit) == (a.causality, a.variability, a.initial, a.unit)
@@ -86,6 +89,10 @@ def test_description_declares_the_fmi2_variables_as_fmi3_types(fmu_dir, fmu3_dir
     assert deps3 == deps2 and {u.variable.name for u in md3.initialUnknowns} == set(deps2)
     units = {u.name for u in md3.unitDefinitions}
     assert {v.unit for v in md3.modelVariables if v.unit} <= units
+    from orchestrator.system.xmlsafe import read_model_description as ours
+
+    assert {v.name: v.unit for v in ours(p3(fmu3_dir, name)).modelVariables if v.name != "time"} == \
+        {v.name: v.unit for v in md2.modelVariables}  # the master reads the declared type's unit
 
 
 def test_build_is_deterministic_and_shares_the_binary_and_bundle_of_the_fmi2_build(fmu_dir, fmu3_dir, tmp_path):

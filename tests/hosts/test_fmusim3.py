@@ -279,3 +279,31 @@ def test_fmi3_plant_resumed_from_its_serialized_state_in_fmusim_continues_byte_f
         f"   resumed half vs the uninterrupted FMI 2.0 run: {result(want, second)}")
     assert first == "\n".join(ref[:k + 2]) + "\n"
     assert second == want
+
+
+def _libpython() -> str:
+    """The shared libpython of the Python that runs the tests, or "" when it has none."""
+    import sysconfig
+
+    lib = Path(sysconfig.get_config_var("LIBDIR") or "", sysconfig.get_config_var("LDLIBRARY") or "")
+    return str(lib) if lib.suffix == ".so" and lib.is_file() else ""
+
+
+@pytest.mark.parametrize("version", [2, 3])
+def test_a_preloaded_libpython_is_started_with_its_home_and_paths(fmusim, fmu_dir, fmu3_dir, plant2, tmp_path,  # noqa: F811
+                                                                version):
+    """``LD_PRELOAD`` of a libpython (a user's old recipe for pythonfmu's binary), without PYTHONPATH: the library
+    is in the process but nobody started it; the binary finds an interpreter as in any other host (its probe gives
+    the home and the search path) and the run is the one without the preload, byte for byte. (pythonfmu3's binary
+    crashed the host here; ours, before, started it bare: "No module named 'math'".)"""
+    lib = _libpython()
+    if not lib:
+        pytest.skip("the tests' Python has no shared libpython")
+    fmu = (fmu_dir if version == 2 else fmu3_dir) / "RelativeMotionPlant.fmu"
+    out = tmp_path / "preload.csv"
+    r = subprocess.run([str(fmusim), "--interface-type", "cs", "--stop-time", repr(PLANT_STOP), "--output-interval",
+                        repr(PLANT_INTERVAL), "--output-file", str(out), str(fmu)], capture_output=True, text=True,
+                       env=dict(ENV, LD_PRELOAD=lib), timeout=300, cwd=tmp_path)
+    assert r.returncode == 0, (r.stdout + r.stderr)[-3000:]
+    say("", f"== fmusim17, LD_PRELOAD={lib}, FMI {version}.0 plant: {result(plant2['17'], out.read_text())}")
+    assert out.read_text() == plant2["17"]
