@@ -523,11 +523,12 @@ def message(p, tmp, fmu_dir) -> str:
 @pytest.fixture(scope="module")
 def outcomes(fmu_dir, tmp_path_factory):
     """Every case run once: ``{name: (completed process, its folder)}``."""
-    out = {}
-    for name, case in CASES.items():
-        tmp = tmp_path_factory.mktemp(re.sub(r"\W+", "_", name))
-        out[name] = (run_case(case, tmp, fmu_dir), tmp)
-    return out
+    from concurrent.futures import ThreadPoolExecutor
+
+    folders = {name: tmp_path_factory.mktemp(re.sub(r"\W+", "_", name)) for name in CASES}
+    with ThreadPoolExecutor(2) as pool:  # each case a process of its own, in a folder of its own: two at a time
+        jobs = {name: pool.submit(run_case, case, folders[name], fmu_dir) for name, case in CASES.items()}
+        return {name: (job.result(), folders[name]) for name, job in jobs.items()}
 
 
 @pytest.mark.parametrize("name", list(CASES))
