@@ -12,6 +12,7 @@ stock one prints ``%.16g``).
 """
 
 import csv
+import fcntl
 import io
 import os
 import shutil
@@ -32,10 +33,13 @@ def fmusim():
         pytest.skip(f"no fmusim sources at {TOOL}")
     cache = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "rendezvous-fmu" / "fmusim-0.0.39"
     exe = cache / "fmusim17"
-    if not os.access(exe, os.X_OK):
-        r = subprocess.run(["bash", str(build), str(cache)], capture_output=True, text=True, timeout=1200)
-        if r.returncode != 0 or not os.access(exe, os.X_OK):
-            pytest.skip(f"fmusim could not be built ({build}): {(r.stdout + r.stderr).strip()[-500:]}")
+    cache.parent.mkdir(parents=True, exist_ok=True)
+    with open(cache.parent / ".fmusim-0.0.39.lock", "w") as lock:  # one build at a time (parallel test processes)
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        if not os.access(exe, os.X_OK):
+            r = subprocess.run(["bash", str(build), str(cache)], capture_output=True, text=True, timeout=1200)
+            if r.returncode != 0 or not os.access(exe, os.X_OK):
+                pytest.skip(f"fmusim could not be built ({build}): {(r.stdout + r.stderr).strip()[-500:]}")
     return exe
 
 
