@@ -97,8 +97,11 @@ class BuildError(RuntimeError):
 NATIVE_DIR = FMU_DIR / "native"
 NATIVE_SRC = NATIVE_DIR / "fmi2_python.c"
 #: Every file the FMU binary is compiled from (one translation unit: fmi2_python.c includes the rest).
-NATIVE_SOURCES = (NATIVE_SRC, NATIVE_DIR / "fmi3_python.c", NATIVE_DIR / "platform.h",
+NATIVE_SOURCES = (NATIVE_SRC, NATIVE_DIR / "fmi3_python.c", NATIVE_DIR / "remote.c", NATIVE_DIR / "platform.h",
                   NATIVE_DIR / "platform_posix.c", NATIVE_DIR / "platform_win32.c")
+#: The model process's program, beside the FMU binary (fmus/native/remote.c): the same sources compiled with
+#: RENDEZVOUS_MODEL_PROCESS into an executable. Linux only (on Windows the FMU runs in process).
+MODEL_PROCESS = "rendezvous-model-process"
 #: The standard FMI headers the binary is compiled against (fmpy's copies: FMI 2.0.4 and FMI 3.0).
 FMI_HEADERS = ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h",
                "fmi3Functions.h", "fmi3FunctionTypes.h", "fmi3PlatformTypes.h")
@@ -151,7 +154,7 @@ PLATFORMS3 = {"linux64": "x86_64-linux", "win64": "x86_64-windows"}
 #: The FMU binaries: FMI 2.0 platform folder -> (zig target, file suffix, extra flags).
 TARGETS = {
     # x86_64 Linux, glibc 2.17 or newer (posix_spawn, clock_gettime, dlopen in libdl)
-    "linux64": ("x86_64-linux-gnu.2.17", ".so", ["-fPIC", "-ldl"]),
+    "linux64": ("x86_64-linux-gnu.2.17", ".so", ["-fPIC", "-ldl", "-lpthread"]),
     # 64-bit Windows, MinGW-w64 headers, linked to the Universal C runtime (ucrtbase.dll through the
     # api-ms-win-crt-* sets), CPython's own C runtime on Windows: one CRT environment. zig's linker
     # writes a content hash where a PE has its time stamp and no PDB path: deterministic bytes.
@@ -159,7 +162,7 @@ TARGETS = {
 }
 
 
-def fmu_binary(platform: str) -> bytes:
+def fmu_binary(platform: str, model_process: bool = False) -> bytes:
     """This project's FMU binary for ``platform`` (a key of :data:`TARGETS`), compiled once per process.
 
     One translation unit (fmi2_python.c with the platform layer for the target), compiled with zig
@@ -172,7 +175,7 @@ def fmu_binary(platform: str) -> bytes:
     target, suffix, flags = TARGETS[platform]
     sources = {p.name: p.read_bytes() for p in NATIVE_SOURCES}
     digest = hashlib.sha256(b"".join(k.encode() + b"\0" + v for k, v in sorted(sources.items())))
-    key = f"{platform}:{digest.hexdigest()}"
+    key = f"{platform}:{model_process}:{digest.hexdigest()}"
     if key in _native_cache:
         return _native_cache[key]
     headers = Path(fmpy.__file__).resolve().parent / "c-code"  # the standard FMI 2.0 and 3.0 headers
@@ -180,13 +183,14 @@ def fmu_binary(platform: str) -> bytes:
     if missing:
         raise BuildError(f"FMI headers {', '.join(missing)} not found in {headers}")
     cc = zig_cc(target)
-    out = "fmi2_python" + suffix
+    out = MODEL_PROCESS if model_process else "fmi2_python" + suffix
     with tempfile.TemporaryDirectory(prefix=f"rdv_{platform}_") as d:
         for h in FMI_HEADERS:
             shutil.copy(headers / h, Path(d) / h)
         for name, data in sources.items():
             (Path(d) / name).write_bytes(data)
-        cmd = cc + ["-std=c99", "-O2", "-shared", "-s", "-Wall", "-I", ".", "fmi2_python.c", "-o", out] + flags
+        kind = ["-DRENDEZVOUS_MODEL_PROCESS"] if model_process else ["-shared"]
+        cmd = cc + ["-std=c99", "-O2"] + kind + ["-s", "-Wall", "-I", ".", "fmi2_python.c", "-o", out] + flags
         r = subprocess.run(cmd, capture_output=True, text=True, cwd=d)
         if r.returncode != 0:
             raise BuildError(f"compiling the FMU binary for {platform} failed ({' '.join(cmd)}):\n{r.stderr}")
@@ -218,8 +222,11 @@ def python_config() -> bytes:
 def _binaries(model_identifier: str, fmi_version: int = 2) -> dict:
     """This project's binary (fmus/native/), compiled from its sources, in the FMI version's platform folders
     (FMI 2.0: linux64, win64; FMI 3.0: x86_64-linux, x86_64-windows)."""
-    return {f"binaries/{platform if fmi_version == 2 else PLATFORMS3[platform]}/{model_identifier}{suffix}":
-            fmu_binary(platform) for platform, (_, suffix, _) in TARGETS.items()}
+    files = {f"binaries/{platform if fmi_version == 2 else PLATFORMS3[platform]}/{model_identifier}{suffix}":
+             fmu_binary(platform) for platform, (_, suffix, _) in TARGETS.items()}
+    folder = "linux64" if fmi_version == 2 else PLATFORMS3["linux64"]
+    files[f"binaries/{folder}/{MODEL_PROCESS}"] = fmu_binary("linux64", model_process=True)
+    return files
 
 
 def _check_version(fmi_version) -> int:
@@ -252,14 +259,16 @@ def fmu_contents(name: str, standalone: bool = False, fmi_version: int = 2) -> d
     else:
         files[HINTS] = python_config()
     files.update(_binaries(name, fmi_version))
-    files["documentation/index.html"] = documentation(comp, name if fmi_version == 2 else f"{name} (FMI 3.0)")
+    files["documentation/index.html"] = documentation(comp, name if fmi_version == 2 else f"{name} (FMI 3.0)",
+                                                      standalone)
     files = with_bytecode(files)
     tool = f"rendezvous-fmu (pythonfmu {pythonfmu.__version__})"
     describe = model_description if fmi_version == 2 else model_description3
-    draft = describe(comp, generation_tool=tool)
+    draft = describe(comp, generation_tool=tool, needs_execution_tool=not standalone)
     guid = deterministic_guid(draft.encode(), *[k.encode() + b"\0" + files[k] for k in sorted(files)
                                                 if k != HINTS and PYCACHE not in k])
-    files["modelDescription.xml"] = describe(comp, guid, generation_tool=tool).encode()
+    files["modelDescription.xml"] = describe(comp, guid, generation_tool=tool,
+                                             needs_execution_tool=not standalone).encode()
     files[GUID_FILE] = guid.encode()  # derived from the rest, so outside the hash
     return files
 
@@ -302,10 +311,35 @@ def bundled_script(script: Path, pkg: str) -> bytes:
     return text.encode()
 
 
-def documentation(comp, heading: str) -> bytes:
-    """``documentation/index.html`` of the component class ``comp``: its description and variables table."""
+def requirements_html(standalone: bool) -> str:
+    """What the FMU needs where it runs, and how it finds it (the documentation's second section)."""
+    from .native.probe import MIN_NUMPY, MIN_PYTHON, MIN_SCIPY
+
+    py, np_, sp = (".".join(map(str, v)) for v in (MIN_PYTHON, MIN_NUMPY, MIN_SCIPY))
+    modes = ("<p>In a Python host (fmpy, ...) whose own Python cannot run the model, and wherever "
+             "<code>RENDEZVOUS_FMU_ISOLATE=1</code> is set, the model runs in a process of its own "
+             "(<code>binaries/&lt;platform&gt;/rendezvous-model-process</code>, Linux), to which the binary forwards "
+             "every call; <code>RENDEZVOUS_FMU_ISOLATE=0</code> forbids that. See the project's "
+             "<code>docs/export.md</code>.</p>")
+    if standalone:
+        return ("<h2>What it needs</h2><p>Nothing beyond the FMU: it carries its own CPython, numpy and scipy in "
+                "<code>resources/python/</code> (<code>needsExecutionTool=\"false\"</code>); "
+                "<code>resources/python/runtime.txt</code> names the versions and the system libraries it expects. "
+                "It runs on Linux x86_64; on Windows it needs a Python as the default FMU does.</p>" + modes)
+    return ("<h2>What it needs</h2><p>A CPython " + py + " or newer with numpy &gt;= " + np_ + " and scipy &gt;= "
+            + sp + " where it runs (<code>needsExecutionTool=\"true\"</code>): the binary looks for one in this order: "
+            "<code>RENDEZVOUS_FMU_PYTHON</code> (an executable, or a virtual environment's folder), the interpreter "
+            "recorded at build time (<code>resources/python.txt</code>), then <code>python3</code> on "
+            "<code>PATH</code>; in a Python host, the host's own interpreter first. A standalone build "
+            "(<code>rendezvous build --standalone</code>) carries its own and needs none.</p>" + modes)
+
+
+def documentation(comp, heading: str, standalone: bool = False) -> bytes:
+    """``documentation/index.html`` of the component class ``comp``: its description, what it needs where it runs
+    (:func:`requirements_html`) and its variables table."""
     return (f"<html><head><meta charset='utf-8'><title>{comp.NAME}</title></head><body>"
-            f"<h1>{heading}</h1><p>{comp.DESCRIPTION}</p>{variables_table(comp, 'html')}</body></html>\n").encode()
+            f"<h1>{heading}</h1><p>{comp.DESCRIPTION}</p>{requirements_html(standalone)}"
+            f"{variables_table(comp, 'html')}</body></html>\n").encode()
 
 
 def write_zip(path: Path, files: dict):

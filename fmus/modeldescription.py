@@ -66,8 +66,13 @@ def scalar_variables(component):
 
 
 def model_description(component, guid: str = "{00000000-0000-0000-0000-000000000000}",
-                      generation_tool: str = "rendezvous-fmu", version: str = "") -> str:
-    """The modelDescription.xml text of ``component`` (a :class:`models.components.Component` class)."""
+                      generation_tool: str = "rendezvous-fmu", version: str = "",
+                      needs_execution_tool: bool = True) -> str:
+    """The modelDescription.xml text of ``component`` (a :class:`models.components.Component` class).
+
+    ``needs_execution_tool``: the default FMU needs a CPython 3.11 or newer with numpy and scipy where it
+    runs (``"true"``); a standalone FMU carries its own and needs nothing (``"false"``).
+    """
     rows = scalar_variables(component)
     index_of = {}
     for idx, name, var, i in rows:
@@ -83,7 +88,8 @@ def model_description(component, guid: str = "{00000000-0000-0000-0000-000000000
     if version:
         attrs["version"] = version
     L.append("<fmiModelDescription " + " ".join(f"{k}={quoteattr(v)}" for k, v in attrs.items()) + ">")
-    L.append(f'  <CoSimulation modelIdentifier={quoteattr(component.NAME)} needsExecutionTool="true" '
+    L.append(f'  <CoSimulation modelIdentifier={quoteattr(component.NAME)} '
+             f'needsExecutionTool="{"true" if needs_execution_tool else "false"}" '
              'canHandleVariableCommunicationStepSize="true" canInterpolateInputs="false" '
              'canBeInstantiatedOnlyOncePerProcess="false" canNotUseMemoryManagementFunctions="true" '
              'canGetAndSetFMUstate="true" canSerializeFMUstate="true"/>')
@@ -134,7 +140,8 @@ FMI3_TYPES = {"Real": "Float64", "Integer": "Int32", "Boolean": "Boolean", "Stri
 
 
 def model_description3(component, token: str = "{00000000-0000-0000-0000-000000000000}",
-                       generation_tool: str = "rendezvous-fmu", version: str = "") -> str:
+                       generation_tool: str = "rendezvous-fmu", version: str = "",
+                       needs_execution_tool: bool = True) -> str:
     """The FMI 3.0 modelDescription.xml text of ``component`` (a :class:`models.components.Component` class).
 
     Every declared variable as in :func:`model_description` (the same names, value references,
@@ -159,7 +166,8 @@ def model_description3(component, token: str = "{00000000-0000-0000-0000-0000000
     if version:
         attrs["version"] = version
     L.append("<fmiModelDescription " + " ".join(f"{k}={quoteattr(v)}" for k, v in attrs.items()) + ">")
-    L.append(f'  <CoSimulation modelIdentifier={quoteattr(component.NAME)} needsExecutionTool="true" '
+    L.append(f'  <CoSimulation modelIdentifier={quoteattr(component.NAME)} '
+             f'needsExecutionTool="{"true" if needs_execution_tool else "false"}" '
              'canBeInstantiatedOnlyOncePerProcess="false" canGetAndSetFMUState="true" canSerializeFMUState="true" '
              'canHandleVariableCommunicationStepSize="true" hasEventMode="false" '
              'canReturnEarlyAfterIntermediateUpdate="false" providesIntermediateUpdate="false" '

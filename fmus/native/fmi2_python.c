@@ -584,12 +584,13 @@ typedef struct {
     char *name;
 } Var;
 
-/* An FMU state handed to the host: the slave's serialised state (a Python bytes object) and the state of the
+/* An FMU state handed to the host: the slave's serialised state (its bytes, copied) and the state of the
  * state machine it was taken in (fmi2SetFMUstate goes back to both, as the Reference-FMUs do), in the
  * instance's list. */
 typedef struct FmuState {
     struct FmuState *next;
-    PyObject *blob;
+    unsigned char *bytes;
+    size_t len;
     int state;
 } FmuState;
 
@@ -618,8 +619,13 @@ typedef struct Instance {
     fmi3InstanceEnvironment env3;
     fmi3LogMessageCallback log3;
     int event_mode_used; /* FMI 3.0: the host instantiated with eventModeUsed */
-    int busy;  /* a call on this instance is in progress (changed with the GIL held) */
+    int busy;  /* a call on this instance is in progress (changed with the lock held) */
     int freed; /* fmi2FreeInstance came during that call: the call frees the instance when it returns */
+    unsigned rid;    /* isolated: the instance's number in the model process (remote.c); 0: the slave is here */
+    char *held_text; /* isolated: the strings of the last fmi2GetString (copies) */
+    const char **held_ptrs;
+    int collect; /* in the model process: log lines go to the answer (remote.c), not to a logger */
+    unsigned gen; /* isolated: the model process it lives in (remote.c's g_gen when it was created) */
 } Instance;
 
 /* Every instance this binary created and the host has not freed (changed with the GIL held). */
@@ -645,8 +651,13 @@ static void unlink_live(Instance *in)
 
 /* The message is passed as the format string (with any '%' doubled), so that hosts which do not
  * expand printf arguments (fmpy, for one) see the text itself. Without a logger: on stderr. */
+static void collect_log(fmi2Status st, const char *cat, const char *msg);
 static void host_log(Instance *in, fmi2Status st, const char *cat, const char *msg)
 {
+    if (in->collect) { /* the model process: the line goes back to the host's binary with the answer */
+        collect_log(st, cat, msg);
+        return;
+    }
     if (in->v3) { /* FMI 3.0's logger takes the message as it is */
         if (in->log3)
             in->log3(in->env3, (fmi3Status)st, cat, msg);
@@ -870,59 +881,90 @@ static void free_states(Instance *in)
     while (in->states) {
         FmuState *s = in->states;
         in->states = s->next;
-        py.Py_DecRef(s->blob);
+        free(s->bytes);
         free(s);
     }
 }
 
-/* The slave's free() and the instance's memory. Called with the GIL held. */
+/*
+ * Where this process's instances run, decided at its first instantiation (decide_mode): MODE_LOCAL, the
+ * Python slave in this process's interpreter (the host's own, or one this binary started); MODE_REMOTE, in the
+ * model process (remote.c), where this binary forwards every call that reaches the model. Both have the same
+ * FMI layer here: the state machine, the argument checks, the log lines and the FMU states.
+ */
+enum { MODE_NONE, MODE_LOCAL, MODE_REMOTE };
+static int g_mode = MODE_NONE;
+
+/* The lock every call on an instance holds: the GIL in process (the slave's Python code releases it while it
+ * runs: the busy flag keeps one call per instance), a recursive mutex when isolated. */
+static int lock_take(void)
+{
+    if (g_mode == MODE_REMOTE) {
+        plat_mutex_lock();
+        return 0;
+    }
+    return (int)py.PyGILState_Ensure();
+}
+
+static void lock_give(int token)
+{
+    if (g_mode == MODE_REMOTE)
+        plat_mutex_unlock();
+    else
+        py.PyGILState_Release((PyGILState_STATE)token);
+}
+
+static void model_release(Instance *in);
+
+/* The slave's free() and the instance's memory. Called with the lock held. */
 static void release_instance(Instance *in)
 {
-    if (in->slave) {
-        call(in, "free", py.Py_BuildValue("()"), NULL);
-        py.Py_DecRef(in->slave);
-    }
-    for (int k = 0; k < N_FAST; ++k)
-        if (in->fast[k]) py.Py_DecRef(in->fast[k]);
-    for (int i = 0; i < VR_CACHE; ++i) {
-        if (in->vrs[i].tuple) py.Py_DecRef(in->vrs[i].tuple);
-        free(in->vrs[i].vr);
-    }
-    if (in->queue) py.Py_DecRef(in->queue);
-    if (in->held) py.Py_DecRef(in->held);
+    model_release(in);
     free_states(in);
     for (size_t i = 0; i < in->nvars; ++i) free(in->vars[i].name);
     free(in->vars);
     free(in->name);
+    free(in->held_text);
+    free(in->held_ptrs);
     free(in);
 }
+
+static int remote_dead(Instance *in, const char *fn);
 
 /* The start of every call on an instance: the instance looked up among the live ones, one call at a
  * time per instance (the Python code of a call lets other threads run: a call from another thread
  * meanwhile returns fmi2Error without touching the slave), and the state machine. Returns the
- * instance with the GIL held, or NULL (the call returns fmi2Error). */
-static Instance *enter_call(fmi2Component c, const char *fn, int mask, PyGILState_STATE *gil)
+ * instance with the lock held, or NULL (the call returns *refused: fmi2Error, or fmi2Fatal when the model
+ * process is gone). */
+static Instance *enter_call(fmi2Component c, const char *fn, int mask, int *lock, fmi2Status *refused)
 {
-    if (!c || !py_loaded) {
+    *refused = fmi2Error;
+    if (!c || g_mode == MODE_NONE) {
         no_instance(fn, c);
         return NULL;
     }
-    *gil = py.PyGILState_Ensure();
+    *lock = lock_take();
     Instance *in = find_live(c);
     if (!in || in->v3 != (strncmp(fn, "fmi3", 4) == 0)) { /* an FMI 2.0 instance is not an FMI 3.0 one */
-        py.PyGILState_Release(*gil);
+        lock_give(*lock);
         no_instance(fn, c);
         return NULL;
     }
     if (in->busy) {
         host_logf(in, fmi2Error, "%s: another thread is in a call on this instance", fn);
-        py.PyGILState_Release(*gil);
+        lock_give(*lock);
+        return NULL;
+    }
+    if (in->rid && in->state != S_FATAL && remote_dead(in, fn)) { /* logged: every call is fmi2Fatal from now on */
+        in->state = S_FATAL;
+        *refused = fmi2Fatal;
+        lock_give(*lock);
         return NULL;
     }
     if (!(in->state & mask)) {
         host_logf(in, fmi2Error, "%s is not allowed %s (%s)", fn, state_phrase(in->state), state_hint(in->state, mask));
         if (in->state != S_FATAL) in->state = S_ERROR;
-        py.PyGILState_Release(*gil);
+        lock_give(*lock);
         return NULL;
     }
     in->busy = 1;
@@ -931,7 +973,7 @@ static Instance *enter_call(fmi2Component c, const char *fn, int mask, PyGILStat
 }
 
 /* The end of every call: the state the call leads to (next, when it succeeded; 0: unchanged). */
-static fmi2Status leave_call(Instance *in, PyGILState_STATE gil, fmi2Status st, int next)
+static fmi2Status leave_call(Instance *in, int lock, fmi2Status st, int next)
 {
     if (st == fmi2Fatal)
         in->state = S_FATAL;
@@ -942,19 +984,20 @@ static fmi2Status leave_call(Instance *in, PyGILState_STATE gil, fmi2Status st, 
     --calls_in_flight;
     in->busy = 0;
     if (in->freed) release_instance(in);
-    py.PyGILState_Release(gil);
+    lock_give(lock);
     return st;
 }
 
 /* Every call on an instance is BEGIN(name, mask) ... END; in between, st is the status and next the state
  * it leads to on success (no return in between: END releases the instance and the GIL). */
-#define BEGIN(FN, MASK)                                   \
-    PyGILState_STATE gil;                                 \
-    Instance *in = enter_call(c, FN, MASK, &gil);         \
-    if (!in) return fmi2Error;                            \
-    fmi2Status st = fmi2OK;                               \
+#define BEGIN(FN, MASK)                                         \
+    int lock;                                                   \
+    fmi2Status refused;                                         \
+    Instance *in = enter_call(c, FN, MASK, &lock, &refused);    \
+    if (!in) return refused;                                    \
+    fmi2Status st = fmi2OK;                                     \
     int next = 0;
-#define END return leave_call(in, gil, st, next);
+#define END return leave_call(in, lock, st, next);
 
 /* 1 (after logging) when the pointer argument what of fn is NULL. */
 static int is_null(Instance *in, const char *fn, const void *p, const char *what)
@@ -1129,6 +1172,226 @@ static PyObject *vr_tuple(Instance *in, const fmi2ValueReference vr[], size_t n)
     return t;
 }
 
+/* The model behind an instance ---------------------------------------------------------------------
+ * Every call that reaches the model goes through the model_ functions below, after the state machine and
+ * the argument checks: to the slave in this process (local_), or to the model process (remote_, remote.c)
+ * when the instance is isolated (in->rid != 0). Called with the lock held; log lines reach the host's
+ * logger before they return, in the order the slave queued them. Booleans are ints (bsize 4: fmi2Boolean)
+ * or bytes (bsize 1: fmi3Boolean); strings are const char * (NULL is set as ""). */
+enum { OP_SETUP = 1, OP_ENTER_INIT, OP_EXIT_INIT, OP_TERMINATE, OP_RESET, N_SIMPLE };
+static const char *const SIMPLE_NAMES[N_SIMPLE] = {"", "setup_experiment", "enter_initialization_mode",
+                                                   "exit_initialization_mode", "terminate", "reset"};
+
+static fmi2Status local_simple(Instance *in, int op, const double a[5])
+{
+    PyObject *args = op == OP_SETUP ? py.Py_BuildValue("(idd id)", a[0] != 0 ? 1 : 0, a[1], a[2], a[3] != 0 ? 1 : 0, a[4])
+                                    : py.Py_BuildValue("()");
+    return call(in, SIMPLE_NAMES[op], args, NULL);
+}
+
+static fmi2Status local_do_step(Instance *in, double t, double h)
+{
+    return call_fast(in, FAST_DO_STEP, py.PyFloat_FromDouble(t), py.PyFloat_FromDouble(h), 2, NULL);
+}
+
+static fmi2Status get_values(Instance *in, const char *name, const fmi2ValueReference vr[], size_t n,
+                             PyObject **list);
+static fmi2Status conversion_status(Instance *in, fmi2Status st);
+
+static const char *get_name(char type)
+{
+    return type == 'R' ? "get_real" : type == 'I' ? "get_integer" : type == 'B' ? "get_boolean" : "get_string";
+}
+
+static const char *set_name(char type)
+{
+    return type == 'R' ? "set_real" : type == 'I' ? "set_integer" : type == 'B' ? "set_boolean" : "set_string";
+}
+
+/* local_get wrote the values (the model process sends them back only then) */
+static int local_written = 0;
+
+static fmi2Status local_get(Instance *in, char type, const fmi2ValueReference vr[], size_t n, void *out, int bsize)
+{
+    PyObject *l = NULL;
+    fmi2Status st = get_values(in, get_name(type), vr, n, &l);
+    local_written = l != NULL;
+    if (!l) return st;
+    for (size_t i = 0; i < n; ++i) {
+        PyObject *x = py.PyList_GetItem(l, (Py_ssize_t)i);
+        switch (type) {
+        case 'R': ((double *)out)[i] = py.PyFloat_AsDouble(x); break;
+        case 'I': ((int *)out)[i] = (int)py.PyLong_AsLong(x); break;
+        case 'B': {
+            int b = py.PyObject_IsTrue(x) > 0;
+            if (bsize == 1)
+                ((unsigned char *)out)[i] = (unsigned char)b;
+            else
+                ((int *)out)[i] = b;
+            break;
+        }
+        default: ((const char **)out)[i] = py.PyUnicode_AsUTF8(x); break;
+        }
+    }
+    st = conversion_status(in, st);
+    if (type == 'S' && st <= fmi2Warning) {
+        if (in->held) py.Py_DecRef(in->held);
+        in->held = l; /* the strings stay valid until the next fmi2GetString */
+    } else {
+        py.Py_DecRef(l);
+    }
+    return st;
+}
+
+static PyObject *vr_list(const fmi2ValueReference vr[], size_t n);
+static PyObject *vr_tuple(Instance *in, const fmi2ValueReference vr[], size_t n);
+
+static fmi2Status local_set(Instance *in, char type, const fmi2ValueReference vr[], size_t n, const void *values,
+                            int bsize)
+{
+    PyObject *vals = py.PyList_New((Py_ssize_t)n);
+    for (size_t i = 0; vals && i < n; ++i) {
+        PyObject *x;
+        switch (type) {
+        case 'R': x = py.PyFloat_FromDouble(((const double *)values)[i]); break;
+        case 'I': x = py.PyLong_FromLong(((const int *)values)[i]); break;
+        case 'B': x = py.PyBool_FromLong((bsize == 1 ? ((const unsigned char *)values)[i] : ((const int *)values)[i]) ? 1 : 0); break;
+        default: {
+            const char *text = ((const char *const *)values)[i];
+            x = py.PyUnicode_FromString(text ? text : "");
+            break;
+        }
+        }
+        py.PyList_SetItem(vals, (Py_ssize_t)i, x);
+    }
+    if (type == 'R') return call_fast(in, FAST_SET_REAL, vr_tuple(in, vr, n), vals, 2, NULL);
+    return call(in, set_name(type), vals ? py.Py_BuildValue("(NN)", vr_list(vr, n), vals) : NULL, NULL);
+}
+
+/* The slave's state, as bytes (malloc'ed) in *bytes. */
+static fmi2Status local_get_state(Instance *in, unsigned char **bytes, size_t *len)
+{
+    PyObject *blob;
+    *bytes = NULL;
+    fmi2Status st = call(in, "get_state", py.Py_BuildValue("()"), &blob);
+    Py_ssize_t n = blob ? py.PyBytes_Size(blob) : -1;
+    if (st <= fmi2Warning && n >= 0) {
+        *bytes = malloc(n ? (size_t)n : 1);
+        if (*bytes) {
+            memcpy(*bytes, py.PyBytes_AsString(blob), (size_t)n);
+            *len = (size_t)n;
+        } else {
+            st = fmi2Error;
+        }
+    } else {
+        py.PyErr_Clear();
+        if (st <= fmi2Warning) st = fmi2Error;
+    }
+    if (blob) py.Py_DecRef(blob);
+    return st;
+}
+
+static fmi2Status local_set_state(Instance *in, const unsigned char *bytes, size_t len)
+{
+    PyObject *blob = py.PyBytes_FromStringAndSize((const char *)bytes, (Py_ssize_t)len);
+    return call(in, "set_state", blob ? py.Py_BuildValue("(N)", blob) : NULL, NULL);
+}
+
+static PyObject *create_slave(const char *resources, const char *instanceName, fmi2Boolean visible, char *msg,
+                              size_t msglen);
+static int load_variables(Instance *in, char *err, size_t errlen);
+
+/* The slave of the new instance in (its name, v3 and logging set), with its variables in in->vars: 1, or 0
+ * with the reason in why. The GIL is held. */
+static int local_create(Instance *in, const char *resources, int visible, char *why, size_t whylen)
+{
+    if (py.PySys_GetObject(OWNED_MARK)) plat_pin_self(); /* a binary like this one started Python: see OWNED_MARK */
+    in->slave = create_slave(resources, in->name, visible, why, whylen);
+    if (in->slave && !load_variables(in, why, whylen)) {
+        py.Py_DecRef(in->slave);
+        in->slave = NULL;
+    }
+    if (!in->slave) return 0;
+    in->queue = py.PyObject_GetAttrString(in->slave, "log_queue");
+    if (!in->queue) py.PyErr_Clear();
+    for (int k = 0; k < N_FAST; ++k) { /* looked up at each call, as _fmi is (a profiler may wrap them) */
+        PyObject *m = py.PyObject_GetAttrString(in->slave, FAST_METHODS[k]);
+        if (m) {
+            py.Py_DecRef(m);
+            in->fast[k] = py.PyUnicode_InternFromString(FAST_METHODS[k]);
+        }
+        py.PyErr_Clear();
+    }
+    drain_log(in);
+    return 1;
+}
+
+static void local_release(Instance *in)
+{
+    if (in->slave) {
+        call(in, "free", py.Py_BuildValue("()"), NULL);
+        py.Py_DecRef(in->slave);
+        in->slave = NULL;
+    }
+    for (int k = 0; k < N_FAST; ++k)
+        if (in->fast[k]) py.Py_DecRef(in->fast[k]);
+    for (int i = 0; i < VR_CACHE; ++i) {
+        if (in->vrs[i].tuple) py.Py_DecRef(in->vrs[i].tuple);
+        free(in->vrs[i].vr);
+    }
+    if (in->queue) py.Py_DecRef(in->queue);
+    if (in->held) py.Py_DecRef(in->held);
+}
+
+/* remote.c: the same functions, forwarded to the model process */
+static fmi2Status remote_simple(Instance *in, int op, const double a[5]);
+static fmi2Status remote_do_step(Instance *in, double t, double h);
+static fmi2Status remote_get(Instance *in, char type, const fmi2ValueReference vr[], size_t n, void *out, int bsize);
+static fmi2Status remote_set(Instance *in, char type, const fmi2ValueReference vr[], size_t n, const void *values,
+                             int bsize);
+static fmi2Status remote_get_state(Instance *in, unsigned char **bytes, size_t *len);
+static fmi2Status remote_set_state(Instance *in, const unsigned char *bytes, size_t len);
+static void remote_release(Instance *in);
+
+static fmi2Status model_simple(Instance *in, int op, const double a[5])
+{
+    return g_mode == MODE_REMOTE ? remote_simple(in, op, a) : local_simple(in, op, a);
+}
+
+static fmi2Status model_do_step(Instance *in, double t, double h)
+{
+    return g_mode == MODE_REMOTE ? remote_do_step(in, t, h) : local_do_step(in, t, h);
+}
+
+static fmi2Status model_get(Instance *in, char type, const fmi2ValueReference vr[], size_t n, void *out, int bsize)
+{
+    return g_mode == MODE_REMOTE ? remote_get(in, type, vr, n, out, bsize) : local_get(in, type, vr, n, out, bsize);
+}
+
+static fmi2Status model_set(Instance *in, char type, const fmi2ValueReference vr[], size_t n, const void *values,
+                            int bsize)
+{
+    return g_mode == MODE_REMOTE ? remote_set(in, type, vr, n, values, bsize) : local_set(in, type, vr, n, values, bsize);
+}
+
+static fmi2Status model_get_state(Instance *in, unsigned char **bytes, size_t *len)
+{
+    return g_mode == MODE_REMOTE ? remote_get_state(in, bytes, len) : local_get_state(in, bytes, len);
+}
+
+static fmi2Status model_set_state(Instance *in, const unsigned char *bytes, size_t len)
+{
+    return g_mode == MODE_REMOTE ? remote_set_state(in, bytes, len) : local_set_state(in, bytes, len);
+}
+
+static void model_release(Instance *in)
+{
+    if (g_mode == MODE_REMOTE)
+        remote_release(in);
+    else
+        local_release(in);
+}
+
 /* ---------------------------------------------------------------------- */
 const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
 const char *fmi2GetVersion(void) { return fmi2Version; }
@@ -1225,6 +1488,9 @@ static PyObject *create_slave(const char *resources, const char *instanceName, f
 /* The instantiation both standards share, after the checks of their own arguments: tmp holds the callbacks
  * and the name, token is the host's GUID (FMI 2.0) or instantiation token (FMI 3.0), resources the resources
  * folder (malloc'ed; freed here). The new live instance, or NULL after instantiate_failed. */
+static int decide_mode(Instance *tmp, const char *resources, char *why, size_t whylen);
+static int remote_create(Instance *in, const char *resources, int visible, char *why, size_t whylen);
+
 static Instance *instantiate(Instance *tmp, const char *token, char *resources, int visible, int loggingOn)
 {
     char why[16384];
@@ -1248,17 +1514,25 @@ static Instance *instantiate(Instance *tmp, const char *token, char *resources, 
     }
     free(guid);
     why[0] = 0;
-    if (!ensure_python(resources, why, sizeof why)) {
+    if (g_mode == MODE_NONE && !decide_mode(tmp, resources, why, sizeof why)) {
         instantiate_failed(tmp, why);
         free(resources);
         return NULL;
     }
-    if (why[0]) host_log(tmp, fmi2Warning, "logStatusWarning", why);
-    PyGILState_STATE gil = py.PyGILState_Ensure();
-    if (py.PySys_GetObject(OWNED_MARK)) plat_pin_self(); /* a binary like this one started Python: see OWNED_MARK */
+    if (g_mode == MODE_LOCAL) {
+        why[0] = 0;
+        if (!ensure_python(resources, why, sizeof why)) {
+            instantiate_failed(tmp, why);
+            free(resources);
+            return NULL;
+        }
+        if (why[0]) host_log(tmp, fmi2Warning, "logStatusWarning", why);
+    }
+    int lock = lock_take();
     Instance *in = calloc(1, sizeof *in);
-    if (!in) {
-        py.PyGILState_Release(gil);
+    if (!in || !(in->name = strdup(tmp->name))) {
+        free(in);
+        lock_give(lock);
         instantiate_failed(tmp, "out of memory");
         free(resources);
         return NULL;
@@ -1268,36 +1542,21 @@ static Instance *instantiate(Instance *tmp, const char *token, char *resources, 
     in->env3 = tmp->env3;
     in->log3 = tmp->log3;
     in->event_mode_used = tmp->event_mode_used;
-    in->name = strdup(tmp->name);
     in->logging_on = loggingOn ? 1 : 0;
     in->state = S_INSTANTIATED;
     why[0] = 0;
-    in->slave = create_slave(resources, tmp->name, visible, why, sizeof why);
-    if (in->slave && !load_variables(in, why, sizeof why)) {
-        py.Py_DecRef(in->slave);
-        in->slave = NULL;
-    }
-    if (!in->slave) {
+    int ok = g_mode == MODE_REMOTE ? remote_create(in, resources, visible, why, sizeof why)
+                                   : local_create(in, resources, visible, why, sizeof why);
+    if (!ok) {
         instantiate_failed(tmp, why);
         release_instance(in);
-        py.PyGILState_Release(gil);
+        lock_give(lock);
         free(resources);
         return NULL;
     }
-    in->queue = py.PyObject_GetAttrString(in->slave, "log_queue");
-    if (!in->queue) py.PyErr_Clear();
-    for (int k = 0; k < N_FAST; ++k) { /* looked up at each call, as _fmi is (a profiler may wrap them) */
-        PyObject *m = py.PyObject_GetAttrString(in->slave, FAST_METHODS[k]);
-        if (m) {
-            py.Py_DecRef(m);
-            in->fast[k] = py.PyUnicode_InternFromString(FAST_METHODS[k]);
-        }
-        py.PyErr_Clear();
-    }
     in->next_live = live_instances;
     live_instances = in;
-    drain_log(in);
-    py.PyGILState_Release(gil);
+    lock_give(lock);
     free(resources);
     return in;
 }
@@ -1339,14 +1598,14 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
 static void free_instance(void *c, const char *fn)
 {
     if (!c) return; /* nothing to free */
-    if (!py_loaded) {
+    if (g_mode == MODE_NONE) {
         no_instance(fn, c);
         return;
     }
-    PyGILState_STATE gil = py.PyGILState_Ensure();
+    int lock = lock_take();
     Instance *in = find_live(c);
     if (!in || in->v3 != (strncmp(fn, "fmi3", 4) == 0)) {
-        py.PyGILState_Release(gil);
+        lock_give(lock);
         no_instance(fn, c);
         return;
     }
@@ -1355,7 +1614,7 @@ static void free_instance(void *c, const char *fn)
         in->freed = 1; /* another thread is in a call on it: that call frees it */
     else
         release_instance(in);
-    py.PyGILState_Release(gil);
+    lock_give(lock);
 }
 
 void fmi2FreeInstance(fmi2Component c) { free_instance(c, "fmi2FreeInstance"); }
@@ -1403,8 +1662,8 @@ fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean tolDef, fmi2Real tol
                   "time, when defined, finite and not before it", start, stop_text);
         st = fmi2Error;
     } else {
-        st = call(in, "setup_experiment", py.Py_BuildValue("(idd id)", tolDef ? 1 : 0, tol, start, stopDef ? 1 : 0,
-                                                           stop), NULL);
+        const double a[5] = {tolDef ? 1 : 0, tol, start, stopDef ? 1 : 0, stop};
+        st = model_simple(in, OP_SETUP, a);
     }
     END
 }
@@ -1412,7 +1671,7 @@ fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean tolDef, fmi2Real tol
 fmi2Status fmi2EnterInitializationMode(fmi2Component c)
 {
     BEGIN("fmi2EnterInitializationMode", S_INSTANTIATED)
-    st = call(in, "enter_initialization_mode", py.Py_BuildValue("()"), NULL);
+    st = model_simple(in, OP_ENTER_INIT, NULL);
     next = S_INIT;
     END
 }
@@ -1420,7 +1679,7 @@ fmi2Status fmi2EnterInitializationMode(fmi2Component c)
 fmi2Status fmi2ExitInitializationMode(fmi2Component c)
 {
     BEGIN("fmi2ExitInitializationMode", S_INIT)
-    st = call(in, "exit_initialization_mode", py.Py_BuildValue("()"), NULL);
+    st = model_simple(in, OP_EXIT_INIT, NULL);
     next = S_STEP_COMPLETE;
     END
 }
@@ -1428,7 +1687,7 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component c)
 fmi2Status fmi2Terminate(fmi2Component c)
 {
     BEGIN("fmi2Terminate", S_STEP_COMPLETE | S_STEP_FAILED)
-    st = call(in, "terminate", py.Py_BuildValue("()"), NULL);
+    st = model_simple(in, OP_TERMINATE, NULL);
     next = S_TERMINATED;
     END
 }
@@ -1436,7 +1695,7 @@ fmi2Status fmi2Terminate(fmi2Component c)
 fmi2Status fmi2Reset(fmi2Component c)
 {
     BEGIN("fmi2Reset", M_LIVE)
-    st = call(in, "reset", py.Py_BuildValue("()"), NULL);
+    st = model_simple(in, OP_RESET, NULL);
     next = S_INSTANTIATED;
     END
 }
@@ -1479,56 +1738,33 @@ static fmi2Status get_values(Instance *in, const char *name, const fmi2ValueRefe
     return st;
 }
 
-#define GETTER(FN, NAME, TYPE, CTYPE, CONVERT)                                                          \
-    fmi2Status FN(fmi2Component c, const fmi2ValueReference vr[], size_t n, CTYPE value[])           \
-    {                                                                                                \
-        BEGIN(#FN, M_GET)                                                                            \
-        PyObject *l = NULL;                                                                          \
-        if (values_call(in, #FN, vr, n, value, TYPE, 0, &st)) st = get_values(in, NAME, vr, n, &l); \
-        if (l) {                                                                                     \
-            for (size_t i = 0; i < n; ++i) {                                                         \
-                PyObject *x = py.PyList_GetItem(l, (Py_ssize_t)i);                                  \
-                CONVERT;                                                                             \
-            }                                                                                        \
-            st = conversion_status(in, st);                                                          \
-            if (TYPE == 'S' && st <= fmi2Warning) {                                                 \
-                if (in->held) py.Py_DecRef(in->held);                                                \
-                in->held = l; /* the strings stay valid until the next fmi2GetString */               \
-            } else {                                                                                 \
-                py.Py_DecRef(l);                                                                     \
-            }                                                                                        \
-        }                                                                                            \
-        END                                                                                          \
+#define GETTER(FN, TYPE, CTYPE)                                                                          \
+    fmi2Status FN(fmi2Component c, const fmi2ValueReference vr[], size_t n, CTYPE value[])                \
+    {                                                                                                     \
+        BEGIN(#FN, M_GET)                                                                                 \
+        if (values_call(in, #FN, vr, n, value, TYPE, 0, &st))                                             \
+            st = model_get(in, TYPE, vr, n, (void *)value, (int)sizeof(CTYPE));                           \
+        END                                                                                               \
     }
 
-GETTER(fmi2GetReal, "get_real", 'R', fmi2Real, value[i] = py.PyFloat_AsDouble(x))
-GETTER(fmi2GetInteger, "get_integer", 'I', fmi2Integer, value[i] = (fmi2Integer)py.PyLong_AsLong(x))
-GETTER(fmi2GetBoolean, "get_boolean", 'B', fmi2Boolean, value[i] = py.PyObject_IsTrue(x) > 0 ? fmi2True : fmi2False)
-GETTER(fmi2GetString, "get_string", 'S', fmi2String, value[i] = py.PyUnicode_AsUTF8(x))
+GETTER(fmi2GetReal, 'R', fmi2Real)
+GETTER(fmi2GetInteger, 'I', fmi2Integer)
+GETTER(fmi2GetBoolean, 'B', fmi2Boolean)
+GETTER(fmi2GetString, 'S', fmi2String)
 
-#define SETTER(FN, NAME, TYPE, CTYPE, MAKE)                                                                  \
-    fmi2Status FN(fmi2Component c, const fmi2ValueReference vr[], size_t n, const CTYPE value[])             \
-    {                                                                                                        \
-        BEGIN(#FN, M_SET)                                                                                    \
-        if (values_call(in, #FN, vr, n, value, TYPE, 1, &st)) {                                              \
-            PyObject *vals = py.PyList_New((Py_ssize_t)n);                                                   \
-            for (size_t i = 0; vals && i < n; ++i) py.PyList_SetItem(vals, (Py_ssize_t)i, MAKE(value[i]));   \
-            if (TYPE == 'R')                                                                                 \
-                st = call_fast(in, FAST_SET_REAL, vr_tuple(in, vr, n), vals, 2, NULL);                       \
-            else                                                                                             \
-                st = call(in, NAME, vals ? py.Py_BuildValue("(NN)", vr_list(vr, n), vals) : NULL, NULL);     \
-        }                                                                                                    \
-        END                                                                                                  \
+#define SETTER(FN, TYPE, CTYPE)                                                                           \
+    fmi2Status FN(fmi2Component c, const fmi2ValueReference vr[], size_t n, const CTYPE value[])          \
+    {                                                                                                     \
+        BEGIN(#FN, M_SET)                                                                                 \
+        if (values_call(in, #FN, vr, n, value, TYPE, 1, &st))                                             \
+            st = model_set(in, TYPE, vr, n, (const void *)value, (int)sizeof(CTYPE));                     \
+        END                                                                                               \
     }
 
-#define MK_REAL(x) py.PyFloat_FromDouble(x)
-#define MK_INT(x) py.PyLong_FromLong(x)
-#define MK_BOOL(x) py.PyBool_FromLong((x) ? 1 : 0)
-#define MK_STR(x) py.PyUnicode_FromString((x) ? (x) : "")
-SETTER(fmi2SetReal, "set_real", 'R', fmi2Real, MK_REAL)
-SETTER(fmi2SetInteger, "set_integer", 'I', fmi2Integer, MK_INT)
-SETTER(fmi2SetBoolean, "set_boolean", 'B', fmi2Boolean, MK_BOOL)
-SETTER(fmi2SetString, "set_string", 'S', fmi2String, MK_STR)
+SETTER(fmi2SetReal, 'R', fmi2Real)
+SETTER(fmi2SetInteger, 'I', fmi2Integer)
+SETTER(fmi2SetBoolean, 'B', fmi2Boolean)
+SETTER(fmi2SetString, 'S', fmi2String)
 
 /* FMU states: FmuState records in the instance's list (a pointer the host passes is looked up there
  * before it is used: a freed, foreign or made-up one is refused, never dereferenced) --------------- */
@@ -1553,24 +1789,25 @@ static FmuState *known_state(Instance *in, const char *fn, const void *p)
     return s;
 }
 
-/* Keep blob (a new reference), taken in machine state ms, as the FMU state *state: the same record when
- * *state is one of this instance's. */
-static void keep_state(Instance *in, fmi2FMUstate *state, PyObject *blob, int ms)
+/* Keep bytes (malloc'ed; taken over), taken in machine state ms, as the FMU state *state: the same record
+ * when *state is one of this instance's. */
+static void keep_state(Instance *in, fmi2FMUstate *state, unsigned char *bytes, size_t len, int ms)
 {
     FmuState *s = *state ? find_state(in, *state) : NULL;
     if (s) {
-        py.Py_DecRef(s->blob);
+        free(s->bytes);
     } else {
         s = calloc(1, sizeof *s);
         if (!s) {
-            py.Py_DecRef(blob);
+            free(bytes);
             *state = NULL;
             return;
         }
         s->next = in->states;
         in->states = s;
     }
-    s->blob = blob;
+    s->bytes = bytes;
+    s->len = len;
     s->state = ms;
     *state = s;
 }
@@ -1582,14 +1819,14 @@ static fmi2Status get_fmu_state(void *c, const char *fn, void **state)
         (*state && !known_state(in, fn, *state))) {
         st = fmi2Error;
     } else {
-        PyObject *blob;
-        st = call(in, "get_state", py.Py_BuildValue("()"), &blob);
-        if (st <= fmi2Warning && blob && py.PyBytes_Size(blob) >= 0) {
-            keep_state(in, state, blob, in->state);
+        unsigned char *bytes = NULL;
+        size_t len = 0;
+        st = model_get_state(in, &bytes, &len);
+        if (st <= fmi2Warning && bytes) {
+            keep_state(in, state, bytes, len, in->state);
             if (!*state) st = fmi2Error;
         } else {
-            py.PyErr_Clear();
-            if (blob) py.Py_DecRef(blob);
+            free(bytes);
             if (st <= fmi2Warning) st = fmi2Error;
         }
     }
@@ -1603,8 +1840,7 @@ static fmi2Status set_fmu_state(void *c, const char *fn, void *state)
     if (!s) {
         st = fmi2Error;
     } else {
-        py.Py_IncRef(s->blob);
-        st = call(in, "set_state", py.Py_BuildValue("(N)", s->blob), NULL);
+        st = model_set_state(in, s->bytes, s->len);
         next = s->state;
     }
     END
@@ -1625,7 +1861,7 @@ static fmi2Status free_fmu_state(void *c, const char *fn, void **state)
                     *p = s->next;
                     break;
                 }
-            py.Py_DecRef(s->blob);
+            free(s->bytes);
             free(s);
             *state = NULL;
         }
@@ -1641,7 +1877,7 @@ static fmi2Status serialized_size(void *c, const char *fn, void *state, size_t *
     if (!s)
         st = fmi2Error;
     else
-        *size = STATE_HEADER + (size_t)py.PyBytes_Size(s->blob);
+        *size = STATE_HEADER + s->len;
     END
 }
 
@@ -1649,7 +1885,7 @@ static fmi2Status serialize_state(void *c, const char *fn, void *state, unsigned
 {
     BEGIN(fn, M_LIVE)
     FmuState *s = known_state(in, fn, state);
-    size_t need = s ? STATE_HEADER + (size_t)py.PyBytes_Size(s->blob) : 0;
+    size_t need = s ? STATE_HEADER + s->len : 0;
     if (!s || is_null(in, fn, out, "serializedState")) {
         st = fmi2Error;
     } else if (need > size) {
@@ -1660,7 +1896,7 @@ static fmi2Status serialize_state(void *c, const char *fn, void *state, unsigned
         memcpy(out, STATE_MAGIC, 4);
         out[4] = 1; /* the format's version */
         out[5] = (unsigned char)s->state;
-        memcpy(out + STATE_HEADER, py.PyBytes_AsString(s->blob), need - STATE_HEADER);
+        memcpy(out + STATE_HEADER, s->bytes, s->len);
     }
     END
 }
@@ -1683,13 +1919,14 @@ static fmi2Status deserialize_state(void *c, const char *fn, const unsigned char
         st = fmi2Error;
     } else {
         /* the slave's bytes are checked when the state is set (fmi2SetFMUstate): a broken state fails there */
-        PyObject *blob = py.PyBytes_FromStringAndSize((const char *)data + STATE_HEADER, (Py_ssize_t)(size - STATE_HEADER));
-        if (!blob) {
-            py.PyErr_Clear();
+        size_t len = size - STATE_HEADER;
+        unsigned char *bytes = malloc(len ? len : 1);
+        if (!bytes) {
             st = fmi2Error;
         } else {
+            memcpy(bytes, data + STATE_HEADER, len);
             if (*state && !find_state(in, *state)) *state = NULL; /* an output: a new state */
-            keep_state(in, state, blob, data[5]);
+            keep_state(in, state, bytes, len, data[5]);
             if (!*state) st = fmi2Error;
         }
     }
@@ -1767,7 +2004,7 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noSet
                   "must be finite and the step > 0", t, h);
         st = fmi2Error;
     } else {
-        st = call_fast(in, FAST_DO_STEP, py.PyFloat_FromDouble(t), py.PyFloat_FromDouble(h), 2, NULL);
+        st = model_do_step(in, t, h);
         next = st == fmi2Discard ? S_STEP_FAILED : S_STEP_COMPLETE;
     }
     END
@@ -1821,4 +2058,5 @@ ME_STUB(fmi2GetContinuousStates, (fmi2Component c, fmi2Real x[], size_t n), (voi
 ME_STUB(fmi2GetNominalsOfContinuousStates, (fmi2Component c, fmi2Real x[], size_t n), (void)x; (void)n)
 
 /* FMI 3.0: the same instances, state machine, checks and slave, with FMI 3.0's signatures */
+#include "remote.c"
 #include "fmi3_python.c"

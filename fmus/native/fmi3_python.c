@@ -25,13 +25,14 @@
  * time (Float64, after the declared ones) can be read, never set.
  */
 
-#define BEGIN3(FN, MASK)                                  \
-    PyGILState_STATE gil;                                 \
-    Instance *in = enter_call(instance, FN, MASK, &gil);  \
-    if (!in) return fmi3Error;                            \
-    fmi2Status st = fmi2OK;                               \
+#define BEGIN3(FN, MASK)                                              \
+    int lock;                                                         \
+    fmi2Status refused;                                               \
+    Instance *in = enter_call(instance, FN, MASK, &lock, &refused);   \
+    if (!in) return (fmi3Status)refused;                              \
+    fmi2Status st = fmi2OK;                                           \
     int next = 0;
-#define END3 return (fmi3Status)leave_call(in, gil, st, next);
+#define END3 return (fmi3Status)leave_call(in, lock, st, next);
 
 const char *fmi3GetVersion(void) { return fmi3Version; }
 
@@ -147,10 +148,10 @@ fmi3Status fmi3EnterInitializationMode(fmi3Instance instance, fmi3Boolean tolera
                   "the stop time, when defined, finite and not before it", startTime, stop);
         st = fmi2Error;
     } else {
-        st = call(in, "setup_experiment", py.Py_BuildValue("(idd id)", toleranceDefined ? 1 : 0, tolerance, startTime,
-                                                           stopTimeDefined ? 1 : 0, stopTime), NULL);
+        const double a[5] = {toleranceDefined ? 1 : 0, tolerance, startTime, stopTimeDefined ? 1 : 0, stopTime};
+        st = model_simple(in, OP_SETUP, a);
         if (st <= fmi2Warning) {
-            fmi2Status s2 = call(in, "enter_initialization_mode", py.Py_BuildValue("()"), NULL);
+            fmi2Status s2 = model_simple(in, OP_ENTER_INIT, NULL);
             if (s2 > st) st = s2;
         }
         next = S_INIT;
@@ -161,7 +162,7 @@ fmi3Status fmi3EnterInitializationMode(fmi3Instance instance, fmi3Boolean tolera
 fmi3Status fmi3ExitInitializationMode(fmi3Instance instance)
 {
     BEGIN3("fmi3ExitInitializationMode", S_INIT)
-    st = call(in, "exit_initialization_mode", py.Py_BuildValue("()"), NULL);
+    st = model_simple(in, OP_EXIT_INIT, NULL);
     next = in->event_mode_used ? S_EVENT : S_STEP_COMPLETE;
     END3
 }
@@ -213,7 +214,7 @@ fmi3Status fmi3EnterStepMode(fmi3Instance instance)
 fmi3Status fmi3Terminate(fmi3Instance instance)
 {
     BEGIN3("fmi3Terminate", S_STEP_COMPLETE | S_STEP_FAILED | S_EVENT)
-    st = call(in, "terminate", py.Py_BuildValue("()"), NULL);
+    st = model_simple(in, OP_TERMINATE, NULL);
     next = S_TERMINATED;
     END3
 }
@@ -221,7 +222,7 @@ fmi3Status fmi3Terminate(fmi3Instance instance)
 fmi3Status fmi3Reset(fmi3Instance instance)
 {
     BEGIN3("fmi3Reset", M_LIVE)
-    st = call(in, "reset", py.Py_BuildValue("()"), NULL);
+    st = model_simple(in, OP_RESET, NULL);
     next = S_INSTANTIATED;
     END3
 }
@@ -247,7 +248,7 @@ fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 t, fmi3Float64 h, fmi3B
                       "must be finite and the step > 0", t, h);
             st = fmi2Error;
         } else {
-            st = call_fast(in, FAST_DO_STEP, py.PyFloat_FromDouble(t), py.PyFloat_FromDouble(h), 2, NULL);
+            st = model_do_step(in, t, h);
             next = st == fmi2Discard ? S_STEP_FAILED : S_STEP_COMPLETE;
             if (st <= fmi2Warning) *lastSuccessfulTime = t + h;
         }
@@ -266,54 +267,34 @@ static int scalar_values(Instance *in, const char *fn, size_t nvr, size_t nValue
     return 0;
 }
 
-#define GETTER3(FN, NAME, TYPE, CTYPE, CONVERT)                                                                  \
+#define GETTER3(FN, TYPE, CTYPE)                                                                                 \
     fmi3Status FN(fmi3Instance instance, const fmi3ValueReference vr[], size_t n, CTYPE value[], size_t nValues) \
     {                                                                                                            \
         BEGIN3(#FN, M_GET)                                                                                       \
-        PyObject *l = NULL;                                                                                      \
         if (scalar_values(in, #FN, n, nValues, &st) && values_call(in, #FN, vr, n, value, TYPE, 0, &st))          \
-            st = get_values(in, NAME, vr, n, &l);                                                                \
-        if (l) {                                                                                                 \
-            for (size_t i = 0; i < n; ++i) {                                                                     \
-                PyObject *x = py.PyList_GetItem(l, (Py_ssize_t)i);                                              \
-                CONVERT;                                                                                         \
-            }                                                                                                    \
-            st = conversion_status(in, st);                                                                      \
-            if (TYPE == 'S' && st <= fmi2Warning) {                                                             \
-                if (in->held) py.Py_DecRef(in->held);                                                            \
-                in->held = l; /* the strings stay valid until the next fmi3GetString */                           \
-            } else {                                                                                             \
-                py.Py_DecRef(l);                                                                                 \
-            }                                                                                                    \
-        }                                                                                                        \
+            st = model_get(in, TYPE, vr, n, (void *)value, (int)sizeof(CTYPE));                                  \
         END3                                                                                                     \
     }
 
-GETTER3(fmi3GetFloat64, "get_real", 'R', fmi3Float64, value[i] = py.PyFloat_AsDouble(x))
-GETTER3(fmi3GetInt32, "get_integer", 'I', fmi3Int32, value[i] = (fmi3Int32)py.PyLong_AsLong(x))
-GETTER3(fmi3GetBoolean, "get_boolean", 'B', fmi3Boolean, value[i] = py.PyObject_IsTrue(x) > 0)
-GETTER3(fmi3GetString, "get_string", 'S', fmi3String, value[i] = py.PyUnicode_AsUTF8(x))
+GETTER3(fmi3GetFloat64, 'R', fmi3Float64)
+GETTER3(fmi3GetInt32, 'I', fmi3Int32)
+GETTER3(fmi3GetBoolean, 'B', fmi3Boolean)
+GETTER3(fmi3GetString, 'S', fmi3String)
 
-#define SETTER3(FN, NAME, TYPE, CTYPE, MAKE)                                                                     \
+#define SETTER3(FN, TYPE, CTYPE)                                                                                 \
     fmi3Status FN(fmi3Instance instance, const fmi3ValueReference vr[], size_t n, const CTYPE value[],           \
                   size_t nValues)                                                                                \
     {                                                                                                            \
         BEGIN3(#FN, M_SET)                                                                                       \
-        if (scalar_values(in, #FN, n, nValues, &st) && values_call(in, #FN, vr, n, value, TYPE, 1, &st)) {        \
-            PyObject *vals = py.PyList_New((Py_ssize_t)n);                                                       \
-            for (size_t i = 0; vals && i < n; ++i) py.PyList_SetItem(vals, (Py_ssize_t)i, MAKE(value[i]));       \
-            if (TYPE == 'R')                                                                                     \
-                st = call_fast(in, FAST_SET_REAL, vr_tuple(in, vr, n), vals, 2, NULL);                           \
-            else                                                                                                 \
-                st = call(in, NAME, vals ? py.Py_BuildValue("(NN)", vr_list(vr, n), vals) : NULL, NULL);         \
-        }                                                                                                        \
+        if (scalar_values(in, #FN, n, nValues, &st) && values_call(in, #FN, vr, n, value, TYPE, 1, &st))          \
+            st = model_set(in, TYPE, vr, n, (const void *)value, (int)sizeof(CTYPE));                            \
         END3                                                                                                     \
     }
 
-SETTER3(fmi3SetFloat64, "set_real", 'R', fmi3Float64, MK_REAL)
-SETTER3(fmi3SetInt32, "set_integer", 'I', fmi3Int32, MK_INT)
-SETTER3(fmi3SetBoolean, "set_boolean", 'B', fmi3Boolean, MK_BOOL)
-SETTER3(fmi3SetString, "set_string", 'S', fmi3String, MK_STR)
+SETTER3(fmi3SetFloat64, 'R', fmi3Float64)
+SETTER3(fmi3SetInt32, 'I', fmi3Int32)
+SETTER3(fmi3SetBoolean, 'B', fmi3Boolean)
+SETTER3(fmi3SetString, 'S', fmi3String)
 
 /* The types no variable of this FMU has: the value references are checked (nValueReferences = 0 is fmi3OK, any
  * value reference is refused naming the variable's own type), nothing else can happen. */

@@ -15,7 +15,11 @@
 #include <stdio.h>
 
 /* Internal to the one translation unit: nothing but the FMI functions is exported. */
+#if defined(__GNUC__)
+#define PLAT_API static __attribute__((unused)) /* the FMU binary and the model process use different parts */
+#else
 #define PLAT_API static
+#endif
 
 /* A loaded shared library (libpython, python3XX.dll). */
 typedef void *plat_lib;
@@ -71,6 +75,34 @@ PLAT_API void plat_pin_self(void);
 /* Environment variables: a malloc'ed copy of the value or NULL; set (value NULL: unset). */
 PLAT_API char *plat_getenv(const char *name);
 PLAT_API void plat_setenv(const char *name, const char *value);
+
+/* The model process (fmus/native/remote.c, docs/export.md#modes) ------------------------------------ */
+/* The wall clock, in seconds (monotonic). */
+PLAT_API double plat_now(void);
+/* A recursive lock, process-wide: the calls of isolated instances hold it. */
+PLAT_API void plat_mutex_lock(void);
+PLAT_API void plat_mutex_unlock(void);
+/* Wake the process waiting on word (in shared memory); wait at most ms while *word == old. */
+PLAT_API void plat_wake(volatile unsigned *word);
+PLAT_API void plat_wait(volatile unsigned *word, unsigned old, int ms);
+/* This binary's own path (malloc'ed), or NULL. */
+PLAT_API char *plat_self_path(void);
+/* A model process: the program exe, started with a channel of size bytes of shared memory, mapped here at
+ * *mem, which it finds from its command line (plat_channel_open). It ends when this process ends, however that
+ * ends; header_len bytes of header are the channel's first, before it starts. When it ends, the word at wake_offset in the channel is changed and woken. NULL with the reason. */
+typedef struct plat_proc plat_proc;
+PLAT_API plat_proc *plat_proc_start(const char *exe, size_t size, const void *header, size_t header_len,
+                                    void **mem, size_t wake_offset, char *err, size_t errlen);
+PLAT_API int plat_proc_pid(plat_proc *p);
+/* 1 when it has ended, with how in why ("was killed by signal 9 (SIGKILL)"), else 0. */
+PLAT_API int plat_proc_ended(plat_proc *p, char *why, size_t n);
+PLAT_API void plat_proc_kill(plat_proc *p);
+/* Wait at most ms for it to end, kill it if it has not, and release it and the channel. */
+PLAT_API void plat_proc_close(plat_proc *p, int ms);
+/* In the model process: the channel its command line names (size in *size), or NULL with the reason. */
+PLAT_API void *plat_channel_open(const char *arg, size_t *size, char *err, size_t errlen);
+/* In the model process: 1 when the process that started it (pid parent) is gone. */
+PLAT_API int plat_parent_gone(int parent);
 
 /* The path separator of PATH lists, and of file paths. */
 #ifdef _WIN32

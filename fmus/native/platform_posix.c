@@ -192,3 +192,266 @@ PLAT_API void plat_sleep_ms(int ms)
     while (nanosleep(&ts, &ts) != 0 && errno == EINTR) {
     }
 }
+
+/* The model process (remote.c) ------------------------------------------------------------------------- */
+#include <pthread.h>
+#include <sys/mman.h>
+#include <sys/prctl.h>
+#include <sys/syscall.h>
+
+PLAT_API double plat_now(void) { return now_s(); }
+
+static pthread_mutex_t calls_mutex;
+static pthread_once_t calls_once = PTHREAD_ONCE_INIT;
+
+static void calls_mutex_init(void)
+{
+    pthread_mutexattr_t a;
+    pthread_mutexattr_init(&a);
+    pthread_mutexattr_settype(&a, PTHREAD_MUTEX_RECURSIVE);
+    pthread_mutex_init(&calls_mutex, &a);
+    pthread_mutexattr_destroy(&a);
+}
+
+PLAT_API void plat_mutex_lock(void)
+{
+    pthread_once(&calls_once, calls_mutex_init);
+    pthread_mutex_lock(&calls_mutex);
+}
+
+PLAT_API void plat_mutex_unlock(void) { pthread_mutex_unlock(&calls_mutex); }
+
+/* futex(2) on a word of the shared mapping (not FUTEX_PRIVATE: the two processes share it) */
+PLAT_API void plat_wake(volatile unsigned *word) { syscall(SYS_futex, (unsigned *)word, 1 /* FUTEX_WAKE */, 1, NULL, NULL, 0); }
+
+PLAT_API void plat_wait(volatile unsigned *word, unsigned old, int ms)
+{
+    struct timespec ts = {ms / 1000, (long)(ms % 1000) * 1000000L};
+    syscall(SYS_futex, (unsigned *)word, 0 /* FUTEX_WAIT */, old, &ts, NULL, 0);
+}
+
+PLAT_API char *plat_self_path(void)
+{
+    Dl_info info;
+    if (dladdr((void *)&plat_self_path, &info) && info.dli_fname && info.dli_fname[0] == '/') return strdup(info.dli_fname);
+    char buf[4096];
+    ssize_t n = readlink("/proc/self/exe", buf, sizeof buf - 1); /* the model process itself */
+    if (n <= 0) return NULL;
+    buf[n] = 0;
+    return strdup(buf);
+}
+
+/*
+ * The model process is started, and waited for, by a thread of this binary that lives exactly as long as
+ * the process: PR_SET_PDEATHSIG kills the model process when the thread that started it ends, which is
+ * when this process ends, however it ends (SIGKILL included). The channel is a memfd (no name in
+ * /dev/shm, nothing to remove), inherited as the model process's file descriptor 3.
+ */
+struct plat_proc {
+    pthread_t thread;
+    pthread_mutex_t m;
+    pthread_cond_t cv;
+    int started;  /* 1: running; -1: could not start (why) */
+    int ended;    /* the process ended (why) */
+    pid_t pid;
+    int fd;
+    void *mem;
+    size_t size;
+    volatile unsigned *wake; /* woken when the process ends */
+    char exe[4096];
+    char why[512];
+};
+
+static void describe_end(int status, char *why, size_t n)
+{
+    if (WIFSIGNALED(status)) {
+        int s = WTERMSIG(status);
+        const char *name = s == SIGKILL ? " (SIGKILL)" : s == SIGSEGV ? " (SIGSEGV)" : s == SIGABRT ? " (SIGABRT)"
+                           : s == SIGTERM ? " (SIGTERM)" : s == SIGBUS ? " (SIGBUS)" : s == SIGFPE ? " (SIGFPE)"
+                           : s == SIGILL ? " (SIGILL)" : s == SIGINT ? " (SIGINT)" : "";
+        snprintf(why, n, "was killed by signal %d%s", s, name);
+    } else {
+        snprintf(why, n, "exited with status %d", WIFEXITED(status) ? WEXITSTATUS(status) : -1);
+    }
+}
+
+static void *proc_thread(void *arg)
+{
+    plat_proc *p = arg;
+    sigset_t all;
+    sigfillset(&all);
+    pthread_sigmask(SIG_BLOCK, &all, NULL); /* the host's signals are not this thread's */
+    int errpipe[2];
+    pid_t parent = getpid();
+    char fdarg[16];
+    snprintf(fdarg, sizeof fdarg, "%d", 3);
+    /* a binary without the executable bit (zipfile does not keep it) runs through the dynamic loader */
+    int direct = access(p->exe, X_OK) == 0;
+    char *argv_direct[] = {p->exe, "--model-process", fdarg, NULL};
+    char *argv_loader[] = {"/lib64/ld-linux-x86-64.so.2", p->exe, "--model-process", fdarg, NULL};
+    char **argv = direct ? argv_direct : argv_loader;
+    int rc = pipe(errpipe);
+    if (rc == 0) {
+        fcntl(errpipe[0], F_SETFD, FD_CLOEXEC);
+        fcntl(errpipe[1], F_SETFD, FD_CLOEXEC);
+    }
+    pid_t pid = rc == 0 ? fork() : -1;
+    if (pid == 0) { /* the child: async-signal-safe calls only */
+        prctl(PR_SET_PDEATHSIG, SIGKILL);
+        if (getppid() != parent) _exit(127); /* the host ended meanwhile */
+        int e = 0;
+        if (p->fd != 3) {
+            if (dup2(p->fd, 3) < 0) e = errno;
+        } else {
+            fcntl(3, F_SETFD, 0);
+        }
+        if (errpipe[1] == 3 || errpipe[0] == 3) e = EBADF;
+        signal(SIGINT, SIG_IGN); /* Ctrl-C is the host's to handle: it frees the instances, or ends */
+        signal(SIGPIPE, SIG_DFL);
+        sigset_t none;
+        sigemptyset(&none);
+        sigprocmask(SIG_SETMASK, &none, NULL);
+        for (int fd = 4; fd < 1024; ++fd) /* nothing else of the host's: its sockets, its pipes */
+            if (fd != errpipe[1]) close(fd);
+        if (!e) execve(argv[0], argv, environ);
+        if (!e) e = errno;
+        ssize_t w = write(errpipe[1], &e, sizeof e);
+        (void)w;
+        _exit(127);
+    }
+    int err = pid < 0 ? errno : 0;
+    if (rc == 0) close(errpipe[1]);
+    if (pid > 0 && rc == 0) {
+        int e = 0;
+        ssize_t k;
+        while ((k = read(errpipe[0], &e, sizeof e)) < 0 && errno == EINTR) {
+        }
+        if (k == (ssize_t)sizeof e) err = e; /* exec failed */
+    }
+    if (rc == 0) close(errpipe[0]);
+    pthread_mutex_lock(&p->m);
+    if (err) {
+        snprintf(p->why, sizeof p->why, "cannot run %s: %s", argv[0], strerror(err));
+        p->started = -1;
+    } else {
+        p->pid = pid;
+        p->started = 1;
+    }
+    pthread_cond_broadcast(&p->cv);
+    pthread_mutex_unlock(&p->m);
+    if (pid <= 0) return NULL;
+    int status = 0;
+    while (waitpid(pid, &status, 0) < 0 && errno == EINTR) {
+    }
+    pthread_mutex_lock(&p->m);
+    if (p->started == 1) describe_end(status, p->why, sizeof p->why);
+    p->ended = 1;
+    pthread_mutex_unlock(&p->m);
+    __atomic_store_n(p->wake, *p->wake + 1000, __ATOMIC_SEQ_CST); /* any value the host does not wait for */
+    plat_wake(p->wake);
+    return NULL;
+}
+
+PLAT_API plat_proc *plat_proc_start(const char *exe, size_t size, const void *header, size_t header_len,
+                                    void **mem, size_t wake_offset, char *err, size_t errlen)
+{
+    plat_proc *p = calloc(1, sizeof *p);
+    if (!p) {
+        snprintf(err, errlen, "out of memory");
+        return NULL;
+    }
+    snprintf(p->exe, sizeof p->exe, "%s", exe);
+    p->size = size;
+    p->fd = (int)syscall(SYS_memfd_create, "rendezvous-fmu-channel", 1u /* MFD_CLOEXEC */);
+    if (p->fd < 0 || ftruncate(p->fd, (off_t)size) != 0) {
+        snprintf(err, errlen, "cannot create the shared memory: %s", strerror(errno));
+        if (p->fd >= 0) close(p->fd);
+        free(p);
+        return NULL;
+    }
+    p->mem = mmap(NULL, size, PROT_READ | PROT_WRITE, MAP_SHARED, p->fd, 0);
+    if (p->mem == MAP_FAILED) {
+        snprintf(err, errlen, "cannot map the shared memory: %s", strerror(errno));
+        close(p->fd);
+        free(p);
+        return NULL;
+    }
+    memcpy(p->mem, header, header_len); /* before the process starts: it checks the header */
+    p->wake = (volatile unsigned *)((char *)p->mem + wake_offset);
+    *mem = p->mem;
+    pthread_mutex_init(&p->m, NULL);
+    pthread_cond_init(&p->cv, NULL);
+    if (pthread_create(&p->thread, NULL, proc_thread, p) != 0) {
+        snprintf(err, errlen, "cannot start a thread: %s", strerror(errno));
+        munmap(p->mem, size);
+        close(p->fd);
+        free(p);
+        return NULL;
+    }
+    pthread_mutex_lock(&p->m);
+    while (!p->started) pthread_cond_wait(&p->cv, &p->m);
+    int ok = p->started == 1;
+    pthread_mutex_unlock(&p->m);
+    if (!ok) {
+        snprintf(err, errlen, "%s", p->why);
+        pthread_join(p->thread, NULL);
+        munmap(p->mem, size);
+        close(p->fd);
+        free(p);
+        return NULL;
+    }
+    return p;
+}
+
+PLAT_API int plat_proc_pid(plat_proc *p) { return p ? (int)p->pid : 0; }
+
+PLAT_API int plat_proc_ended(plat_proc *p, char *why, size_t n)
+{
+    pthread_mutex_lock(&p->m);
+    int ended = p->ended;
+    if (ended && why) snprintf(why, n, "%s", p->why);
+    pthread_mutex_unlock(&p->m);
+    return ended;
+}
+
+PLAT_API void plat_proc_kill(plat_proc *p)
+{
+    pthread_mutex_lock(&p->m);
+    if (!p->ended && p->pid > 0) kill(p->pid, SIGKILL);
+    pthread_mutex_unlock(&p->m);
+}
+
+PLAT_API void plat_proc_close(plat_proc *p, int ms)
+{
+    double deadline = now_s() + ms / 1000.0;
+    while (!plat_proc_ended(p, NULL, 0) && now_s() < deadline) plat_sleep_ms(1);
+    plat_proc_kill(p);
+    pthread_join(p->thread, NULL);
+    munmap(p->mem, p->size);
+    close(p->fd);
+    pthread_mutex_destroy(&p->m);
+    pthread_cond_destroy(&p->cv);
+    free(p);
+}
+
+/* In the model process: the channel on file descriptor arg ("3"). */
+PLAT_API void *plat_channel_open(const char *arg, size_t *size, char *err, size_t errlen)
+{
+    int fd = atoi(arg);
+    struct stat st;
+    if (fstat(fd, &st) != 0 || st.st_size <= 0) {
+        snprintf(err, errlen, "file descriptor %s is not the channel: %s", arg, strerror(errno));
+        return NULL;
+    }
+    void *mem = mmap(NULL, (size_t)st.st_size, PROT_READ | PROT_WRITE, MAP_SHARED, fd, 0);
+    if (mem == MAP_FAILED) {
+        snprintf(err, errlen, "cannot map the channel: %s", strerror(errno));
+        return NULL;
+    }
+    close(fd);
+    *size = (size_t)st.st_size;
+    return mem;
+}
+
+/* The model process: its parent is gone (a backstop to PR_SET_PDEATHSIG). */
+PLAT_API int plat_parent_gone(int parent) { return getppid() != (pid_t)parent; }

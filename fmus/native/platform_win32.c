@@ -548,3 +548,54 @@ PLAT_API void plat_pin_self(void)
 }
 
 PLAT_API void plat_sleep_ms(int ms) { Sleep((DWORD)ms); }
+
+/* The model process (remote.c): not available on Windows in this version. The calls' lock exists (a
+ * process-wide critical section); starting a model process fails with a reason that says so, and
+ * fmi2Instantiate reports it. */
+PLAT_API double plat_now(void) { return (double)GetTickCount64() / 1000.0; }
+
+static CRITICAL_SECTION calls_cs;
+static INIT_ONCE calls_once = INIT_ONCE_STATIC_INIT;
+
+static BOOL CALLBACK calls_cs_init(PINIT_ONCE once, PVOID param, PVOID *ctx)
+{
+    (void)once; (void)param; (void)ctx;
+    InitializeCriticalSection(&calls_cs);
+    return TRUE;
+}
+
+PLAT_API void plat_mutex_lock(void)
+{
+    InitOnceExecuteOnce(&calls_once, calls_cs_init, NULL, NULL);
+    EnterCriticalSection(&calls_cs);
+}
+
+PLAT_API void plat_mutex_unlock(void) { LeaveCriticalSection(&calls_cs); }
+
+PLAT_API void plat_wake(volatile unsigned *word) { (void)word; }
+PLAT_API void plat_wait(volatile unsigned *word, unsigned old, int ms) { (void)word; (void)old; Sleep((DWORD)ms); }
+PLAT_API char *plat_self_path(void) { return NULL; }
+
+struct plat_proc {
+    int unused;
+};
+
+PLAT_API plat_proc *plat_proc_start(const char *exe, size_t size, const void *header, size_t header_len,
+                                    void **mem, size_t wake_offset, char *err, size_t errlen)
+{
+    (void)exe; (void)size; (void)header; (void)header_len; (void)mem; (void)wake_offset;
+    snprintf(err, errlen, "a model process is not available on Windows in this version of the FMU");
+    return NULL;
+}
+
+PLAT_API int plat_proc_pid(plat_proc *p) { (void)p; return 0; }
+PLAT_API int plat_proc_ended(plat_proc *p, char *why, size_t n) { (void)p; if (why) snprintf(why, n, "ended"); return 1; }
+PLAT_API void plat_proc_kill(plat_proc *p) { (void)p; }
+PLAT_API void plat_proc_close(plat_proc *p, int ms) { (void)p; (void)ms; }
+PLAT_API void *plat_channel_open(const char *arg, size_t *size, char *err, size_t errlen)
+{
+    (void)arg; (void)size;
+    snprintf(err, errlen, "not available on Windows");
+    return NULL;
+}
+PLAT_API int plat_parent_gone(int parent) { (void)parent; return 0; }

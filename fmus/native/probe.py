@@ -69,16 +69,26 @@ def _libpython():
     return None
 
 
-def main():
+def refusal(need_libpython=True):
+    """Why this interpreter cannot run the models, in a few words, or None when it can.
+
+    The FMU binary also calls it inside a Python host (``need_libpython`` false:
+    the host's interpreter is already loaded), to decide whether the models run
+    in the host's process or in a model process of their own.
+    """
+    return _check(need_libpython)[0]
+
+
+def _check(need_libpython):
     here = "Python %d.%d.%d" % sys.version_info[:3]
     if sys.implementation.name != "cpython":
-        _refuse("%s is %s, not CPython" % (here, sys.implementation.name))
+        return "%s is %s, not CPython" % (here, sys.implementation.name), None, None
     if sys.version_info[:2] < MIN_PYTHON:
-        _refuse("%s is older than the %d.%d the models need" % ((here,) + MIN_PYTHON))
+        return "%s is older than the %d.%d the models need" % ((here,) + MIN_PYTHON), None, None
     lib = _libpython()
-    if lib is None:
-        _refuse("%s has no shared libpython (it was built without --enable-shared), so a host that is not "
-                "Python cannot load it" % here)
+    if lib is None and need_libpython:
+        return ("%s has no shared libpython (it was built without --enable-shared), so a host that is not "
+                "Python cannot load it" % here), None, None
     found = {}
     for name, least in (("numpy", MIN_NUMPY), ("scipy", MIN_SCIPY)):
         try:
@@ -86,11 +96,19 @@ def main():
             if name == "scipy":
                 __import__("scipy.linalg")
         except Exception as exc:  # ImportError, or a broken installation
-            _refuse("%s cannot import %s (%s: %s)" % (here, name, type(exc).__name__, str(exc)[:200]))
+            return "%s cannot import %s (%s: %s)" % (here, name, type(exc).__name__, str(exc)[:200]), None, None
         version = getattr(mod, "__version__", "0")
         if _version(version) < least:
-            _refuse("%s has %s %s, older than the %d.%d the models need" % ((here, name, version) + least))
+            return ("%s has %s %s, older than the %d.%d the models need" % ((here, name, version) + least),
+                    None, None)
         found[name] = version
+    return None, lib, found
+
+
+def main():
+    why, lib, found = _check(True)
+    if why:
+        _refuse(why)
     out = ["ok=1", "libpython=" + lib, "home=" + sys.base_prefix,
            "version=%d.%d" % sys.version_info[:2], "numpy=" + found["numpy"], "scipy=" + found["scipy"]]
     for p in sys.path:

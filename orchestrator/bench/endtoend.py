@@ -40,8 +40,9 @@ DURATIONS = {"paper-position": (30000.0, 6000.0), "docking-6dof": (600.0, 40.0)}
 REPEATS = (5, 3)
 
 
-def cosim(name, stop_time, fmu_dir, out_dir):
-    """Run scenario ``name`` to ``stop_time`` in this master; ``(wall_s, loop_wall_s, r (N, 3))``."""
+def cosim(name, stop_time, fmu_dir, out_dir, algorithm=None):
+    """Run scenario ``name`` to ``stop_time`` in this master (its algorithm, or ``algorithm``);
+    ``(wall_s, loop_wall_s, r (N, 3))``."""
     from orchestrator.engine import Execution, Recorder
     from orchestrator.results import compute_metrics, signals
     from orchestrator.system import load_system
@@ -50,7 +51,7 @@ def cosim(name, stop_time, fmu_dir, out_dir):
         os.makedirs(out_dir, exist_ok=True)
         wall0 = time.perf_counter()
         rec = Recorder(os.path.join(out_dir, "results.csv"))
-        res = Execution(system, stop_time=stop_time, observers=[rec]).run()
+        res = Execution(system, stop_time=stop_time, observers=[rec], algorithm=algorithm).run()
         if res.status != "completed":
             raise RuntimeError(f"co-simulation of {name}: {res.status}: {res.error}")
         cols = rec.columns()

@@ -66,6 +66,7 @@ TITLES = {
     "profile": "5. Profile: where a shipped run spends each macro step",
     "baseline": "6. Baseline: rendezvous run against commit 54d4b7d",
     "campaign": "7. Monte Carlo throughput: runs per hour on 1 and 2 workers",
+    "isolation": "8. In process against a model process of its own (RENDEZVOUS_FMU_ISOLATE=1)",
 }
 
 

@@ -18,6 +18,9 @@ Items, in order (each module's docstring says what it measures and how):
     tree against commit 54d4b7d (a ``git worktree`` of it), alternating.
 ``campaign``
     :func:`orchestrator.bench.campaign.bench_campaign`.
+``isolation``
+    :func:`orchestrator.bench.isolation.bench_isolation`: the FMUs in process against the FMUs in a model
+    process of their own (a forwarded call, and ``docking-6dof``).
 
 Every ratio in the report compares figures measured in this run, on this
 machine; none is a pass/fail test. The goals are evaluated from the rows and
@@ -38,7 +41,7 @@ import traceback
 
 from . import report
 
-ITEMS = ("sdre", "master-overhead", "end-to-end", "growth", "profile", "baseline", "campaign")
+ITEMS = ("sdre", "master-overhead", "end-to-end", "growth", "profile", "baseline", "campaign", "isolation")
 
 
 def _cpu() -> str:
@@ -112,19 +115,25 @@ def _campaign(quick, fmu_dir, log):
     return bench_campaign(quick, fmu_dir, log=log)
 
 
-RUNNERS = {"sdre": _sdre, "master-overhead": _master_overhead, "end-to-end": _endtoend, "growth": _growth,
+def _isolation(quick, fmu_dir, log):
+    from .isolation import bench_isolation
+
+    return bench_isolation(quick, fmu_dir, log=log)
+
+
+RUNNERS = {"isolation": _isolation, "sdre": _sdre, "master-overhead": _master_overhead, "end-to-end": _endtoend, "growth": _growth,
            "profile": _profile, "baseline": _baseline,
            "campaign": _campaign}
 
 
 def goals(items: dict) -> dict:
     """``{item: {goal: {"value", "goal", "met"}}}`` from the measured rows."""
-    from . import baseline, campaign, endtoend, growth, master_overhead, profile, sdre
+    from . import baseline, campaign, endtoend, growth, isolation, master_overhead, profile, sdre
 
     out = {}
     for item, mod in (("sdre", sdre), ("master-overhead", master_overhead), ("end-to-end", endtoend),
                       ("growth", growth), ("profile", profile), ("baseline", baseline),
-                      ("campaign", campaign)):
+                      ("campaign", campaign), ("isolation", isolation)):
         if items.get(item):
             out[item] = mod.goals(items[item])
     return out
