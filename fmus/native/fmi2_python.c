@@ -895,12 +895,15 @@ static void free_states(Instance *in)
 enum { MODE_NONE, MODE_LOCAL, MODE_REMOTE };
 static int g_mode = MODE_NONE;
 
-/* The lock every call on an instance holds: the GIL in process (the slave's Python code releases it while it
- * runs: the busy flag keeps one call per instance), a recursive mutex when isolated. */
+/* The lock of the live instances, their busy flags and states: the GIL in process (the slave's Python code
+ * releases it while it runs: the busy flag keeps one call per instance), a recursive mutex when isolated, which a
+ * call releases while it waits for the model process (LOCK_CHANNEL, remote.c, is held meanwhile), so that a call
+ * from another thread on the same instance is refused as in process, not kept waiting. */
+enum { LOCK_REGISTRY, LOCK_CHANNEL };
 static int lock_take(void)
 {
     if (g_mode == MODE_REMOTE) {
-        plat_mutex_lock();
+        plat_mutex_lock(LOCK_REGISTRY);
         return 0;
     }
     return (int)py.PyGILState_Ensure();
@@ -909,7 +912,7 @@ static int lock_take(void)
 static void lock_give(int token)
 {
     if (g_mode == MODE_REMOTE)
-        plat_mutex_unlock();
+        plat_mutex_unlock(LOCK_REGISTRY);
     else
         py.PyGILState_Release((PyGILState_STATE)token);
 }
@@ -969,12 +972,14 @@ static Instance *enter_call(fmi2Component c, const char *fn, int mask, int *lock
     }
     in->busy = 1;
     ++calls_in_flight;
+    if (g_mode == MODE_REMOTE) plat_mutex_unlock(LOCK_REGISTRY); /* taken again by leave_call */
     return in;
 }
 
 /* The end of every call: the state the call leads to (next, when it succeeded; 0: unchanged). */
 static fmi2Status leave_call(Instance *in, int lock, fmi2Status st, int next)
 {
+    if (g_mode == MODE_REMOTE) plat_mutex_lock(LOCK_REGISTRY);
     if (st == fmi2Fatal)
         in->state = S_FATAL;
     else if (st == fmi2Error)

@@ -79,12 +79,14 @@ PLAT_API void plat_setenv(const char *name, const char *value);
 /* The model process (fmus/native/remote.c, docs/export.md#modes) ------------------------------------ */
 /* The wall clock, in seconds (monotonic). */
 PLAT_API double plat_now(void);
-/* A recursive lock, process-wide: the calls of isolated instances hold it. */
-PLAT_API void plat_mutex_lock(void);
-PLAT_API void plat_mutex_unlock(void);
+/* Two recursive locks, process-wide (which: 0 or 1): the registry of isolated instances, and the channel. */
+PLAT_API void plat_mutex_lock(int which);
+PLAT_API void plat_mutex_unlock(int which);
 /* Wake the process waiting on word (in shared memory); wait at most ms while *word == old. */
 PLAT_API void plat_wake(volatile unsigned *word);
 PLAT_API void plat_wait(volatile unsigned *word, unsigned old, int ms);
+/* Give the core to another runnable thread, if any. */
+PLAT_API void plat_yield(void);
 /* This binary's own path (malloc'ed), or NULL. */
 PLAT_API char *plat_self_path(void);
 /* A model process: the program exe, started with a channel of size bytes of shared memory, mapped here at

@@ -195,31 +195,32 @@ PLAT_API void plat_sleep_ms(int ms)
 
 /* The model process (remote.c) ------------------------------------------------------------------------- */
 #include <pthread.h>
+#include <sched.h>
 #include <sys/mman.h>
 #include <sys/prctl.h>
 #include <sys/syscall.h>
 
 PLAT_API double plat_now(void) { return now_s(); }
 
-static pthread_mutex_t calls_mutex;
-static pthread_once_t calls_once = PTHREAD_ONCE_INIT;
+static pthread_mutex_t plat_mutexes[2];
+static pthread_once_t mutexes_once = PTHREAD_ONCE_INIT;
 
-static void calls_mutex_init(void)
+static void mutexes_init(void)
 {
     pthread_mutexattr_t a;
     pthread_mutexattr_init(&a);
     pthread_mutexattr_settype(&a, PTHREAD_MUTEX_RECURSIVE);
-    pthread_mutex_init(&calls_mutex, &a);
+    for (int i = 0; i < 2; ++i) pthread_mutex_init(&plat_mutexes[i], &a);
     pthread_mutexattr_destroy(&a);
 }
 
-PLAT_API void plat_mutex_lock(void)
+PLAT_API void plat_mutex_lock(int which)
 {
-    pthread_once(&calls_once, calls_mutex_init);
-    pthread_mutex_lock(&calls_mutex);
+    pthread_once(&mutexes_once, mutexes_init);
+    pthread_mutex_lock(&plat_mutexes[which]);
 }
 
-PLAT_API void plat_mutex_unlock(void) { pthread_mutex_unlock(&calls_mutex); }
+PLAT_API void plat_mutex_unlock(int which) { pthread_mutex_unlock(&plat_mutexes[which]); }
 
 /* futex(2) on a word of the shared mapping (not FUTEX_PRIVATE: the two processes share it) */
 PLAT_API void plat_wake(volatile unsigned *word) { syscall(SYS_futex, (unsigned *)word, 1 /* FUTEX_WAKE */, 1, NULL, NULL, 0); }
@@ -455,3 +456,5 @@ PLAT_API void *plat_channel_open(const char *arg, size_t *size, char *err, size_
 
 /* The model process: its parent is gone (a backstop to PR_SET_PDEATHSIG). */
 PLAT_API int plat_parent_gone(int parent) { return getppid() != (pid_t)parent; }
+
+PLAT_API void plat_yield(void) { sched_yield(); }

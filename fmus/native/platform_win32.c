@@ -554,23 +554,23 @@ PLAT_API void plat_sleep_ms(int ms) { Sleep((DWORD)ms); }
  * fmi2Instantiate reports it. */
 PLAT_API double plat_now(void) { return (double)GetTickCount64() / 1000.0; }
 
-static CRITICAL_SECTION calls_cs;
-static INIT_ONCE calls_once = INIT_ONCE_STATIC_INIT;
+static CRITICAL_SECTION plat_cs[2];
+static INIT_ONCE cs_once = INIT_ONCE_STATIC_INIT;
 
-static BOOL CALLBACK calls_cs_init(PINIT_ONCE once, PVOID param, PVOID *ctx)
+static BOOL CALLBACK cs_init(PINIT_ONCE once, PVOID param, PVOID *ctx)
 {
     (void)once; (void)param; (void)ctx;
-    InitializeCriticalSection(&calls_cs);
+    for (int i = 0; i < 2; ++i) InitializeCriticalSection(&plat_cs[i]);
     return TRUE;
 }
 
-PLAT_API void plat_mutex_lock(void)
+PLAT_API void plat_mutex_lock(int which)
 {
-    InitOnceExecuteOnce(&calls_once, calls_cs_init, NULL, NULL);
-    EnterCriticalSection(&calls_cs);
+    InitOnceExecuteOnce(&cs_once, cs_init, NULL, NULL);
+    EnterCriticalSection(&plat_cs[which]);
 }
 
-PLAT_API void plat_mutex_unlock(void) { LeaveCriticalSection(&calls_cs); }
+PLAT_API void plat_mutex_unlock(int which) { LeaveCriticalSection(&plat_cs[which]); }
 
 PLAT_API void plat_wake(volatile unsigned *word) { (void)word; }
 PLAT_API void plat_wait(volatile unsigned *word, unsigned old, int ms) { (void)word; (void)old; Sleep((DWORD)ms); }
@@ -599,3 +599,5 @@ PLAT_API void *plat_channel_open(const char *arg, size_t *size, char *err, size_
     return NULL;
 }
 PLAT_API int plat_parent_gone(int parent) { (void)parent; return 0; }
+
+PLAT_API void plat_yield(void) { SwitchToThread(); }

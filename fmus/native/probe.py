@@ -90,14 +90,23 @@ def _check(need_libpython):
         return ("%s has no shared libpython (it was built without --enable-shared), so a host that is not "
                 "Python cannot load it" % here), None, None
     found = {}
+    # the model process (fmus/native/remote.c) asks for the installed versions only: it imports numpy and scipy
+    # itself right after, and the import would cost a second time (0.4 s at each start)
+    versions_only = os.environ.get("RENDEZVOUS_FMU_PROBE") == "versions"
     for name, least in (("numpy", MIN_NUMPY), ("scipy", MIN_SCIPY)):
         try:
-            mod = __import__(name)
-            if name == "scipy":
-                __import__("scipy.linalg")
+            if versions_only:
+                import importlib.metadata
+                version = importlib.metadata.version(name)
+            else:
+                mod = __import__(name)
+                if name == "scipy":
+                    __import__("scipy.linalg")
+                version = getattr(mod, "__version__", "0")
         except Exception as exc:  # ImportError, or a broken installation
+            if versions_only:
+                return "%s has no %s installed" % (here, name), None, None
             return "%s cannot import %s (%s: %s)" % (here, name, type(exc).__name__, str(exc)[:200]), None, None
-        version = getattr(mod, "__version__", "0")
         if _version(version) < least:
             return ("%s has %s %s, older than the %d.%d the models need" % ((here, name, version) + least),
                     None, None)

@@ -33,8 +33,37 @@
 #define CHAN_MAGIC 0x52445643u /* "RDVC" */
 #define CHAN_VERSION 1u
 #define CHAN_SIZE ((size_t)64 << 20) /* virtual: the pages a call touches are the only ones used */
-#define SPIN_HOST_US 100   /* how long the host spins for an answer before it sleeps */
-#define SPIN_SERVER_US 100 /* how long the model process spins for the next request before it sleeps */
+/* How long each side waits on the CPU before it sleeps in the kernel (futex), first spinning, then yielding the
+ * core at each turn (the "bench: isolation" item measured the choice, docs/export.md): the host for an answer
+ * (it has nothing else to do), the model process for the next request (one step of a master's loop sends a few
+ * to each FMU back to back; between steps, other FMUs work, and an idle model process must leave them the cores). */
+#define SPIN_PAUSE_US 5
+#define SPIN_HOST_US 200
+#define SPIN_SERVER_US 200
+/* RENDEZVOUS_FMU_SPIN_US="<host>,<server>[,<pause>]" replaces the two (and how long of each is spent spinning
+ * before the yields): for a machine with cores to spare (docs/export.md) */
+#define ENV_SPIN "RENDEZVOUS_FMU_SPIN_US"
+
+static double pause_us = SPIN_PAUSE_US;
+static double spin_us(int server)
+{
+    static double host_us = -1, server_us = -1;
+    if (host_us < 0) {
+        host_us = SPIN_HOST_US;
+        server_us = SPIN_SERVER_US;
+        char *v = plat_getenv(ENV_SPIN);
+        if (v) {
+            char *comma = strchr(v, ',');
+            double h = atof(v), s = comma ? atof(comma + 1) : h;
+            char *c2 = comma ? strchr(comma + 1, ',') : NULL;
+            if (c2) pause_us = atof(c2 + 1);
+            if (h >= 0 && h <= 1e6) host_us = h;
+            if (s >= 0 && s <= 1e6) server_us = s;
+            free(v);
+        }
+    }
+    return server ? server_us : host_us;
+}
 
 typedef struct {
     unsigned magic, version;
@@ -132,17 +161,21 @@ static void cpu_relax(void)
 #endif
 }
 
-/* Spin at most us microseconds while *word == old: the new value (or old). */
-static unsigned spin_while(volatile unsigned *word, unsigned old, double us)
+/* Wait at most us microseconds while *word == old, without sleeping in the kernel: the new value (or old). First
+ * pause-spin (the other side runs on another core and answers within microseconds), then yield the core at each
+ * turn (it may run on this very core: the scheduler puts a woken process beside its waker). */
+static unsigned spin_while(volatile unsigned *word, unsigned old, double us, double pause_us)
 {
-    double until = plat_now() + us * 1e-6;
+    double start = plat_now(), spin_until = start + pause_us * 1e-6, until = start + us * 1e-6;
     for (;;) {
         for (int i = 0; i < 64; ++i) {
             unsigned v = __atomic_load_n(word, __ATOMIC_ACQUIRE);
             if (v != old) return v;
             cpu_relax();
         }
-        if (plat_now() > until) return old;
+        double now = plat_now();
+        if (now > until) return old;
+        if (now > spin_until) plat_yield();
     }
 }
 
@@ -174,20 +207,25 @@ static double call_timeout_s(void)
 /* The model process of in has ended (or in belongs to one that has): 1 after logging it (fmi2Fatal). */
 static int remote_dead(Instance *in, const char *fn)
 {
+    plat_mutex_lock(LOCK_CHANNEL);
     if (in->gen == g_gen && g_proc && !g_gone[0]) {
         char why[512];
-        if (!plat_proc_ended(g_proc, why, sizeof why)) return 0;
+        if (!plat_proc_ended(g_proc, why, sizeof why)) {
+            plat_mutex_unlock(LOCK_CHANNEL);
+            return 0;
+        }
         snprintf(g_gone, sizeof g_gone, "the model process (pid %d) %s", plat_proc_pid(g_proc), why);
     }
     host_logf(in, fmi2Fatal, "%s: %s; this instance can no longer be used (free it; a new instance starts a new "
               "model process)", fn, in->gen == g_gen && g_gone[0] ? g_gone : "its model process has ended");
+    plat_mutex_unlock(LOCK_CHANNEL);
     return 1;
 }
 
 /* Wait for answer seq: 1, or 0 with the reason in why (the process ended, or timed out and was killed). */
 static int wait_answer(unsigned seq, char *why, size_t n)
 {
-    if (spin_while(&g_chan->rep, seq - 1, SPIN_HOST_US) == seq) return 1;
+    if (spin_while(&g_chan->rep, seq - 1, spin_us(0), pause_us) == seq) return 1;
     double t0 = plat_now(), limit = call_timeout_s();
     __atomic_store_n(&g_chan->host_sleeps, 1, __ATOMIC_SEQ_CST);
     for (;;) {
@@ -327,6 +365,8 @@ static int ensure_model_process(char *why, size_t n)
 /* The last instance is gone: end the model process (it answers, then exits). */
 static void end_model_process(void)
 {
+
+
     if (!g_proc) return;
     if (!g_gone[0] && !plat_proc_ended(g_proc, NULL, 0)) { /* it exits after its answer: not waited for here */
         Msg m = request(R_EXIT, NULL);
@@ -340,7 +380,7 @@ static void end_model_process(void)
     g_chan = NULL;
 }
 
-static int remote_create(Instance *in, const char *resources, int visible, char *why, size_t whylen)
+static int remote_create_locked(Instance *in, const char *resources, int visible, char *why, size_t whylen)
 {
     if (!ensure_model_process(why, whylen)) return 0;
     in->gen = g_gen;
@@ -378,7 +418,7 @@ static int remote_create(Instance *in, const char *resources, int visible, char 
     return 1;
 }
 
-static void remote_release(Instance *in)
+static void remote_release_locked(Instance *in)
 {
     if (!in->rid) return;
     if (in->gen == g_gen && g_proc && !g_gone[0]) {
@@ -389,7 +429,7 @@ static void remote_release(Instance *in)
     if (in->gen == g_gen && --g_instances == 0) end_model_process();
 }
 
-static fmi2Status remote_simple(Instance *in, int op, const double a5[5])
+static fmi2Status remote_simple_locked(Instance *in, int op, const double a5[5])
 {
     static const char *const FN2[N_SIMPLE] = {"", "fmi2SetupExperiment", "fmi2EnterInitializationMode",
                                               "fmi2ExitInitializationMode", "fmi2Terminate", "fmi2Reset"};
@@ -399,7 +439,7 @@ static fmi2Status remote_simple(Instance *in, int op, const double a5[5])
     return exchange(in, FN2[op], &m, &a);
 }
 
-static fmi2Status remote_do_step(Instance *in, double t, double h)
+static fmi2Status remote_do_step_locked(Instance *in, double t, double h)
 {
     Msg m = request(R_STEP, in), a;
     put_f64(&m, t);
@@ -407,7 +447,7 @@ static fmi2Status remote_do_step(Instance *in, double t, double h)
     return exchange(in, in->v3 ? "fmi3DoStep" : "fmi2DoStep", &m, &a);
 }
 
-static fmi2Status remote_get(Instance *in, char type, const fmi2ValueReference vr[], size_t n, void *out, int bsize)
+static fmi2Status remote_get_locked(Instance *in, char type, const fmi2ValueReference vr[], size_t n, void *out, int bsize)
 {
     const char *fn = type == 'R' ? "fmi2GetReal" : type == 'I' ? "fmi2GetInteger" : type == 'B' ? "fmi2GetBoolean"
                                                                                                : "fmi2GetString";
@@ -458,7 +498,7 @@ static fmi2Status remote_get(Instance *in, char type, const fmi2ValueReference v
     return st;
 }
 
-static fmi2Status remote_set(Instance *in, char type, const fmi2ValueReference vr[], size_t n, const void *values,
+static fmi2Status remote_set_locked(Instance *in, char type, const fmi2ValueReference vr[], size_t n, const void *values,
                              int bsize)
 {
     const char *fn = type == 'R' ? "fmi2SetReal" : type == 'I' ? "fmi2SetInteger" : type == 'B' ? "fmi2SetBoolean"
@@ -475,7 +515,7 @@ static fmi2Status remote_set(Instance *in, char type, const fmi2ValueReference v
     return exchange(in, fn, &m, &a);
 }
 
-static fmi2Status remote_get_state(Instance *in, unsigned char **bytes, size_t *len)
+static fmi2Status remote_get_state_locked(Instance *in, unsigned char **bytes, size_t *len)
 {
     Msg m = request(R_GET_STATE, in), a;
     *bytes = NULL;
@@ -491,12 +531,78 @@ static fmi2Status remote_get_state(Instance *in, unsigned char **bytes, size_t *
     return st;
 }
 
-static fmi2Status remote_set_state(Instance *in, const unsigned char *bytes, size_t len)
+static fmi2Status remote_set_state_locked(Instance *in, const unsigned char *bytes, size_t len)
 {
     Msg m = request(R_SET_STATE, in), a;
     put_u64(&m, len);
     put(&m, bytes, len);
     return exchange(in, "fmi2SetFMUstate", &m, &a);
+}
+
+
+/* The channel is one thread's at a time (LOCK_CHANNEL): from the request to the last byte of the answer read. */
+static int remote_create(Instance *in, const char *resources, int visible, char *why, size_t whylen)
+{
+    plat_mutex_lock(LOCK_CHANNEL);
+    int r = remote_create_locked(in, resources, visible, why, whylen);
+    plat_mutex_unlock(LOCK_CHANNEL);
+    return r;
+}
+
+static void remote_release(Instance *in)
+{
+    plat_mutex_lock(LOCK_CHANNEL);
+    remote_release_locked(in);
+    plat_mutex_unlock(LOCK_CHANNEL);
+}
+
+static fmi2Status remote_simple(Instance *in, int op, const double a5[5])
+{
+    plat_mutex_lock(LOCK_CHANNEL);
+    fmi2Status r = remote_simple_locked(in, op, a5);
+    plat_mutex_unlock(LOCK_CHANNEL);
+    return r;
+}
+
+static fmi2Status remote_do_step(Instance *in, double t, double h)
+{
+    plat_mutex_lock(LOCK_CHANNEL);
+    fmi2Status r = remote_do_step_locked(in, t, h);
+    plat_mutex_unlock(LOCK_CHANNEL);
+    return r;
+}
+
+static fmi2Status remote_get(Instance *in, char type, const fmi2ValueReference vr[], size_t n, void *out, int bsize)
+{
+    plat_mutex_lock(LOCK_CHANNEL);
+    fmi2Status r = remote_get_locked(in, type, vr, n, out, bsize);
+    plat_mutex_unlock(LOCK_CHANNEL);
+    return r;
+}
+
+static fmi2Status remote_set(Instance *in, char type, const fmi2ValueReference vr[], size_t n, const void *values,
+                             int bsize)
+{
+    plat_mutex_lock(LOCK_CHANNEL);
+    fmi2Status r = remote_set_locked(in, type, vr, n, values, bsize);
+    plat_mutex_unlock(LOCK_CHANNEL);
+    return r;
+}
+
+static fmi2Status remote_get_state(Instance *in, unsigned char **bytes, size_t *len)
+{
+    plat_mutex_lock(LOCK_CHANNEL);
+    fmi2Status r = remote_get_state_locked(in, bytes, len);
+    plat_mutex_unlock(LOCK_CHANNEL);
+    return r;
+}
+
+static fmi2Status remote_set_state(Instance *in, const unsigned char *bytes, size_t len)
+{
+    plat_mutex_lock(LOCK_CHANNEL);
+    fmi2Status r = remote_set_state_locked(in, bytes, len);
+    plat_mutex_unlock(LOCK_CHANNEL);
+    return r;
 }
 
 /* The probe (resources/probe_python.py) run in the host's own interpreter: 0 when it can run the models,
@@ -852,9 +958,10 @@ int main(int argc, char **argv)
         return 2;
     }
     g_mode = MODE_LOCAL;
+    plat_setenv("RENDEZVOUS_FMU_PROBE", "versions"); /* probe_python.py: the versions, not the imports (done here) */
     unsigned seen = 0; /* the header's: the first request may be there before this process looks */
     for (;;) {
-        unsigned seq = spin_while(&ch->req, seen, SPIN_SERVER_US);
+        unsigned seq = spin_while(&ch->req, seen, spin_us(1), pause_us);
         if (seq == seen) {
             __atomic_store_n(&ch->server_sleeps, 1, __ATOMIC_SEQ_CST);
             while ((seq = __atomic_load_n(&ch->req, __ATOMIC_SEQ_CST)) == seen) {

@@ -163,3 +163,22 @@ def test_wrong_call3(shipped_results, case):
 @pytest.mark.parametrize("case", CASES)
 def test_wrong_call3_under_sanitizers(sanitized_results, case):
     check(sanitized_results[case], sanitizers=True)
+
+
+@pytest.fixture(scope="module")
+def isolated_results(shipped, fmus):
+    """The battery with the FMU forced out of process (RENDEZVOUS_FMU_ISOLATE=1): the same statuses and lines."""
+    return run_all(*shipped, fmus, {"RENDEZVOUS_FMU_ISOLATE": "1", "CYCLES": "15"})
+
+
+@pytest.mark.parametrize("case", CASES)
+def test_wrong_call3_out_of_process(isolated_results, shipped_results, case):
+    check(isolated_results[case])
+    # the same but for addresses, and the memory figure of instantiate_free_cycles (fewer cycles here: see CYCLES)
+    out, ref = (re.sub(r"rss grew by .*", "rss grew", re.sub(r"0x[0-9a-f]+", "0x?", r[case][2]))
+                for r in (isolated_results, shipped_results))
+    if case in ("instantiate_free_cycles", "threads"):  # the same lines, other times (cycles, the threads' race)
+        out, ref = ("\n".join(dict.fromkeys(re.sub(r"reads: \d+ ok, \d+ refused|retried \d+ calls", "(counts)", text).splitlines()))
+                    for text in (out, ref))
+    assert out == ref, f"{case}: out of process, the host saw other statuses or lines\n" \
+        f"--- in process\n{ref}\n--- out of process\n{out}"

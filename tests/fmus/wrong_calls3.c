@@ -1199,9 +1199,11 @@ int main(int argc, char **argv)
     }
     /* -- lifetime and threads ------------------------------------------------------------------------- */
     CASE("instantiate_free_cycles") {
-        for (int i = 0; i < 20; ++i) FreeInstance(make("warm"));
+        /* CYCLES: fewer out of process, where every cycle starts a model process (0.4 s) */
+        int cycles = getenv("CYCLES") ? atoi(getenv("CYCLES")) : 300;
+        for (int i = 0; i < 20 && i < cycles; ++i) FreeInstance(make("warm"));
         long before = rss_kb();
-        for (int i = 0; i < 300; ++i) {
+        for (int i = 0; i < cycles; ++i) {
             c = make_with("cycle", (fmi3Boolean)(i & 1), fmi3False);
             EXPECT(Enter(c, fmi3False, 0.0, 0.0, fmi3False, 0.0), OK, NULL);
             EXPECT(Exit(c), OK, NULL);
@@ -1210,7 +1212,7 @@ int main(int argc, char **argv)
             FreeInstance(c);
         }
         long grown = rss_kb() - before;
-        printf("rss grew by %ld kB over 300 cycles\n", grown);
+        printf("rss grew by %ld kB over %d cycles\n", grown, cycles);
         /* under AddressSanitizer freed memory is held in quarantine: no bound there (RSS_UNBOUNDED) */
         EXPECT(grown < 8192 || getenv("RSS_UNBOUNDED") != NULL, 1, NULL);
     }
