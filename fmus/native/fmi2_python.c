@@ -958,7 +958,7 @@ static Instance *enter_call(fmi2Component c, const char *fn, int mask, int *lock
         lock_give(*lock);
         return NULL;
     }
-    if (in->rid && in->state != S_FATAL && remote_dead(in, fn)) { /* logged: every call is fmi2Fatal from now on */
+    if (in->rid && remote_dead(in, fn)) { /* logged: every call is fmi2Fatal from now on, fmi2FreeInstance aside */
         in->state = S_FATAL;
         *refused = fmi2Fatal;
         lock_give(*lock);

@@ -645,7 +645,7 @@ static int host_python_refusal(const char *resources, char *out, size_t n, char 
 }
 
 #define FIXES                                                                                                      \
-    "Fixes: install them in that environment (pip install \"numpy>=1.26\" \"scipy>=1.11\"); or use a standalone FMU " \
+    "Fixes: install numpy and scipy there (%s -m pip install \"numpy>=1.26\" \"scipy>=1.11\"); or use a standalone FMU " \
     "(rendezvous build --standalone), which carries its own Python; or run the model in a process of its own: "     \
     ENV_ISOLATE "=1, with " ENV_PYTHON " set to a CPython 3.11 or newer that has numpy and scipy (a default FMU "     \
     "needs one; a standalone FMU uses its own)."
@@ -688,7 +688,7 @@ static int decide_mode(Instance *tmp, const char *resources, char *why, size_t w
         free(env);
         if (forbid) {
             snprintf(why, whylen, "the model cannot run in this host's Python, %s: %s; and %s=0 forbids a model process "
-                     "of its own. " FIXES, exe, reason, ENV_ISOLATE);
+                     "of its own. " FIXES, exe, reason, ENV_ISOLATE, exe);
             return 0;
         }
         char msg[4600];

@@ -8,7 +8,8 @@
     tmpfs over the interpreters' prefixes, pyenv and the system's ``lib/python*``; ``/dev/null``
     over every ``libpython*.so*`` and ``python*`` executable), after proving Python is gone and the
     default plant FMU cannot start there, the standalone FMUs (``build_all(standalone=True)``)
-    give in the C host exactly the numbers the default FMUs give through fmpy outside.
+    give in the C host exactly the numbers the default FMUs give through fmpy outside; also forced out of
+    process (``RENDEZVOUS_FMU_ISOLATE=1``: the model processes run the FMUs' own runtimes).
 (c) Ecos' C++ program ``ecos simulate`` on a packed SSP of the standalone FMUs inside the
     namespace writes the same CSV as on the default FMUs outside; on the default FMUs there, its stderr
     says why they cannot start (Ecos hides FMU log lines below its debug level).
@@ -174,6 +175,20 @@ def test_standalone_fmus_run_in_a_c_host_on_a_machine_without_python(host, refer
         t = time.perf_counter()
         cmd = " ".join(shlex.quote(str(x)) for x in (host, "--system", sa_desc[case]))
         r = hosts.in_namespace(dirs, files, "exec " + cmd, env=env)
+        took = time.perf_counter() - t
+        assert r.returncode == 0, r.stderr[-3000:]
+        cmp = hosts.compare(reference[case][1], r.stdout)
+        say(f"   {case}: {cmp['rows']} rows x {cmp['columns']} columns, {took:.1f} s: "
+            + ("bitwise identical" if cmp["identical"] else f"DIFFERENT: {cmp}"))
+        assert cmp["identical"], cmp
+
+    # 4. the same, every standalone FMU forced out of process (RENDEZVOUS_FMU_ISOLATE=1): the C host's calls go to
+    #    model processes, which run the FMUs' own runtimes
+    say("", "== the same, every standalone FMU out of process (RENDEZVOUS_FMU_ISOLATE=1)")
+    for case in CASES:
+        t = time.perf_counter()
+        cmd = " ".join(shlex.quote(str(x)) for x in (host, "--system", sa_desc[case]))
+        r = hosts.in_namespace(dirs, files, "exec " + cmd, env={**env, "RENDEZVOUS_FMU_ISOLATE": "1"})
         took = time.perf_counter() - t
         assert r.returncode == 0, r.stderr[-3000:]
         cmp = hosts.compare(reference[case][1], r.stdout)

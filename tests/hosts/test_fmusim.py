@@ -80,3 +80,29 @@ def test_fmusim_with_a_stale_model_description_is_refused_with_the_reason(fmusim
     text = r.stdout + r.stderr
     assert r.returncode != 0, text
     assert "the GUID given, {11111111-2222-5333-8444-555555555555}, is not this FMU's GUID, " + guid in text, text
+
+
+def test_fmusim_runs_the_plant_out_of_process_with_the_same_bytes(fmusim, fmu_dir, tmp_path):
+    """RENDEZVOUS_FMU_ISOLATE=1: fmusim's calls go to a model process; its CSV is byte for byte the in-process one.
+    The same FMU without its model process's program fails, naming it: the isolated path is the one taken."""
+    import zipfile
+
+    fmu = fmu_dir / "RelativeMotionPlant.fmu"
+    texts = {}
+    for mode, env in (("in", {}), ("out", {"RENDEZVOUS_FMU_ISOLATE": "1"})):
+        out = tmp_path / f"{mode}.csv"
+        r = subprocess.run([str(fmusim), "--interface-type", "cs", "--stop-time", "600", "--output-interval", "60",
+                            "--output-file", str(out), str(fmu)], capture_output=True, text=True,
+                           env={"PATH": "/usr/bin:/bin", **env}, timeout=300, cwd=tmp_path)
+        assert r.returncode == 0, r.stdout + r.stderr
+        texts[mode] = out.read_bytes()
+    assert texts["in"] == texts["out"]
+    crippled = tmp_path / "RelativeMotionPlant.fmu"
+    with zipfile.ZipFile(fmu) as a, zipfile.ZipFile(crippled, "w") as b:
+        for info in a.infolist():
+            if not info.filename.endswith("/rendezvous-model-process"):
+                b.writestr(info, a.read(info))
+    r = subprocess.run([str(fmusim), "--interface-type", "cs", "--stop-time", "60", "--output-file",
+                        str(tmp_path / "x.csv"), str(crippled)], capture_output=True, text=True,
+                       env={"PATH": "/usr/bin:/bin", "RENDEZVOUS_FMU_ISOLATE": "1"}, timeout=300, cwd=tmp_path)
+    assert r.returncode != 0 and "rendezvous-model-process is missing" in r.stdout + r.stderr, r.stdout + r.stderr
