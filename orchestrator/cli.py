@@ -189,7 +189,8 @@ def _parser() -> argparse.ArgumentParser:
     bn.add_argument("--quick", action="store_true", help="shorter runs, fewer repeats (a minute or two)")
     bn.add_argument("--out", default=os.path.join("bench", "results"), help="output folder (default bench/results)")
     bn.add_argument("--item", action="append", default=None,
-                    choices=["sdre", "master-overhead", "end-to-end", "growth", "profile", "baseline", "campaign"],
+                    choices=["sdre", "master-overhead", "end-to-end", "growth", "profile", "baseline", "campaign",
+                             "isolation"],
                     help="run only this item (repeatable; default: all)")
     bn.add_argument("--fmu-dir", default="build/fmus", help=FMU_DIR_HELP)
     from .campaign import add_parser as _montecarlo_parser

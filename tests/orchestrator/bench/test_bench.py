@@ -55,6 +55,10 @@ def test_runner_writes_every_item_and_peer(fmu_dir, tmp_path, monkeypatch):
                                                 "repeat": 1, "repeat_trivial": 1})
     monkeypatch.setitem(campaign.SIZES, "quick", {"runs": 3, "repeat": 1, "stop_time": {
         "paper-attitude-thrusters": 0.4, "paper-position": 30.0}})
+    from orchestrator.bench import isolation
+
+    monkeypatch.setattr(isolation, "DURATION", (0.4, 0.4))
+    monkeypatch.setattr(isolation, "CALLS", (200, 200))
     import orchestrator.bench.sdre
 
     monkeypatch.setattr(orchestrator.bench.sdre, "bench_sdre", lambda quick=False, *a, **kw: [
@@ -81,6 +85,9 @@ def test_runner_writes_every_item_and_peer(fmu_dir, tmp_path, monkeypatch):
     assert len(cases) == 4  # duration x2, chasers, trivial pairs
     assert {g for gs in saved["goals"].values() for g in gs} >= {"within 10 % of the raw-ctypes floor",
                                                                   "faster than every peer"}
+    iso = {r["case"]: r for r in saved["items"]["isolation"]}
+    assert set(iso) == {"fmi2GetReal(3)", "docking-6dof (gauss-seidel)", "docking-6dof (jacobi)"}
+    assert iso["fmi2GetReal(3)"]["isolated_us"] > 0 and iso["docking-6dof (jacobi)"]["isolated_s"] > 0
     assert "## Goals" in md
 
 
