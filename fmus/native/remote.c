@@ -34,12 +34,13 @@
 #define CHAN_VERSION 1u
 #define CHAN_SIZE ((size_t)64 << 20) /* virtual: the pages a call touches are the only ones used */
 /* How long each side waits on the CPU before it sleeps in the kernel (futex), first spinning, then yielding the
- * core at each turn (the "bench: isolation" item measured the choice, docs/export.md): the host for an answer
- * (it has nothing else to do), the model process for the next request (one step of a master's loop sends a few
- * to each FMU back to back; between steps, other FMUs work, and an idle model process must leave them the cores). */
+ * core at each turn (measured with rendezvous run docking-6dof, docs/export.md): the host for an answer (it has
+ * nothing else to do: 500 us covers most steps), the model process for the next request (20 us: a master sends a
+ * few to each FMU back to back; between them, other FMUs work, and an idle model process must leave them the
+ * cores: 200 us there made docking-6dof 25 % slower on 2 cores). */
 #define SPIN_PAUSE_US 5
-#define SPIN_HOST_US 200
-#define SPIN_SERVER_US 200
+#define SPIN_HOST_US 500
+#define SPIN_SERVER_US 20
 /* RENDEZVOUS_FMU_SPIN_US="<host>,<server>[,<pause>]" replaces the two (and how long of each is spent spinning
  * before the yields): for a machine with cores to spare (docs/export.md) */
 #define ENV_SPIN "RENDEZVOUS_FMU_SPIN_US"

@@ -38,7 +38,7 @@ GOAL_CALL_US = 5.0
 GOAL_RATIO = 1.5
 ENV = "RENDEZVOUS_FMU_ISOLATE"
 #: simulated duration of docking-6dof [s] (full, quick), runs of each (full, quick)
-DURATION = (200.0, 20.0)
+DURATION = (600.0, 20.0)
 REPEATS = (3, 2)
 CALLS = (20000, 5000)
 
