@@ -181,14 +181,24 @@ def isolated_results(shipped, fmus):
     return run_all(*shipped, fmus, {"RENDEZVOUS_FMU_ISOLATE": "1", "CYCLES": "15"})
 
 
+#: cases whose threads race on purpose (a call refused while another thread's step is in progress): out of
+#: process the timing differs (each step is a round trip to the model process), so only a crash or a hang fails
+#: them here; in process they are checked in full (test_wrong_call)
+RACES = ("threads", "two_threads", "free_during_a_call")
+
+
 @pytest.mark.parametrize("case", CASES)
 def test_wrong_call_out_of_process(isolated_results, shipped_results, case):
+    if case in RACES:
+        _, code, out, err = isolated_results[case]
+        assert code != "timeout" and isinstance(code, int) and code >= 0, \
+            f"{case}: exit {code}\n{out[-3000:]}\n{err[-3000:]}"
+        return
     check(isolated_results[case])
     # the same but for addresses, and the memory figure of instantiate_free_cycles (fewer cycles here: see CYCLES)
     out, ref = (re.sub(r"rss grew by .*", "rss grew", re.sub(r"0x[0-9a-f]+", "0x?", r[case][2]))
                 for r in (isolated_results, shipped_results))
-    if case in ("instantiate_free_cycles", "threads"):  # the same lines, other times (cycles, the threads' race)
-        out, ref = ("\n".join(dict.fromkeys(re.sub(r"reads: \d+ ok, \d+ refused|retried \d+ calls", "(counts)", text).splitlines()))
-                    for text in (out, ref))
+    if case == "instantiate_free_cycles":  # the same lines, fewer times
+        out, ref = ("\n".join(dict.fromkeys(text.splitlines())) for text in (out, ref))
     assert out == ref, f"{case}: out of process, the host saw other statuses or lines\n" \
         f"--- in process\n{ref}\n--- out of process\n{out}"
