@@ -1,11 +1,20 @@
 """The relocatable CPython runtime carried by standalone FMUs (``resources/python/``).
 
 A standalone FMU runs in an FMI host that is not Python (a C program that
-``dlopen``\\ s the FMU binary) on a Linux x86_64 machine without any Python:
-it carries the build interpreter's shared libpython, the part of the
-standard library the models use, and the *same installed builds* of numpy
-and scipy as the build environment (their files are copied, so results are
-bitwise identical).
+``dlopen``\\ s the FMU binary), or out of process in a Python host that
+cannot serve it, on a Linux x86_64 machine without any Python: it carries a
+shared libpython, the part of the standard library the models use, and the
+*same installed builds* of numpy and scipy as the build environment (their
+files are copied, so results are bitwise identical).
+
+Which interpreter it carries (:func:`base`, ``RENDEZVOUS_STANDALONE_PYTHON``):
+by default the *portable* CPython 3.11 that :mod:`fmus.cpython` builds from
+source with zig for glibc 2.28 and x86-64-v2 (once per machine, cached).
+numpy's and scipy's wheels are manylinux2014 (glibc 2.17), so the whole
+runtime then needs at most glibc 2.28: RHEL 8 and 9, Ubuntu 20.04, Debian 10
+and 11 and newer. ``build-env`` carries the build environment's own
+interpreter instead (the runtime then needs the build machine's glibc; for a
+machine where the portable one cannot be built).
 
 Layout (arcnames relative to the FMU root; the C binary relies on it)
 ---------------------------------------------------------------------
@@ -15,18 +24,20 @@ Layout (arcnames relative to the FMU root; the C binary relies on it)
     ``glibc`` (highest ``GLIBC_`` symbol version any bundled ELF file needs),
     ``glibcxx`` (same for libstdc++), ``cpu`` (numpy's CPU baseline),
     ``numpy``, ``scipy`` (versions), ``needs`` (the system libraries the
-    bundle expects: glibc's, libstdc++, libgcc_s, libz).
+    bundle expects: glibc's, libstdc++, libgcc_s, libz), ``interpreter``
+    (``portable`` or ``build-env``, see :func:`base`).
 ``resources/python/lib/libpython3.11.so.1.0``
-    The build interpreter's libpython (its RUNPATH rewritten to ``$ORIGIN``).
+    The carried interpreter's libpython (a RUNPATH, if it has one, rewritten to ``$ORIGIN``).
 ``resources/python/lib/python3.11/``
     The pure-Python standard library subset (``.py`` sources; ``os.py`` is
     getpath's landmark), ``LICENSE.txt``, the build configuration
     ``_sysconfigdata_*.py`` with the build machine's paths replaced by
-    neutral ones, and ``lib-dynload/``: the extension modules used (their
-    RUNPATH rewritten to ``$ORIGIN/../..``, i.e. ``resources/python/lib``,
-    where the two non-system libraries they need, libffi for ``_ctypes``
-    (scipy imports ctypes) and libuuid for ``_uuid`` (pythonfmu calls
-    ``uuid1()`` per instance), are carried). A folder rather than
+    neutral ones, and ``lib-dynload/``: the extension modules used. The
+    portable CPython links libffi (``_ctypes``; scipy imports ctypes),
+    libuuid (``_uuid``; pythonfmu calls ``uuid1()`` per instance) and zlib
+    statically into them; carried from a ``build-env`` interpreter, their
+    RUNPATH is rewritten to ``$ORIGIN/../..``, i.e. ``resources/python/lib``,
+    where the non-system libraries they need are carried. A folder rather than
     ``python311.zip``: same size in the FMU, and Python can cache the
     bytecode next to the sources when the FMU's folder is writable (from a
     zip, the ~100 modules are compiled again at every start: +1.3 s).
@@ -118,6 +129,8 @@ import sys
 import sysconfig
 import zlib
 from pathlib import Path
+
+from .build import BuildError
 
 PREFIX = "resources/python/"
 VERSION = f"{sys.version_info.major}.{sys.version_info.minor}"
@@ -552,28 +565,84 @@ def _glibc_key(version: str):
 
 
 # -- what is carried -------------------------------------------------------------------------------
-def _stdlib_dir() -> Path:
-    return Path(sysconfig.get_path("stdlib", vars={"installed_base": sys.base_prefix,
-                                                   "base": sys.base_prefix})).resolve()
+#: ``RENDEZVOUS_STANDALONE_PYTHON``: which interpreter's libpython, standard
+#: library and extension modules the runtime carries. ``portable`` (the
+#: default): the CPython that :mod:`fmus.cpython` builds with zig for glibc
+#: 2.28 (built once per machine). ``build-env``: the build environment's own
+#: interpreter (the runtime then needs the build machine's glibc; the fallback
+#: where the portable one cannot be built).
+BASES = ("portable", "build-env")
 
 
-def libpython_path() -> Path:
-    """The build interpreter's shared libpython (sysconfig ``LIBDIR``/``INSTSONAME``)."""
-    libdir = sysconfig.get_config_var("LIBDIR") or os.path.join(sys.base_prefix, "lib")
-    soname = sysconfig.get_config_var("INSTSONAME") or f"libpython{VERSION}.so.1.0"
-    p = Path(libdir) / soname
-    if not p.is_file() or not sysconfig.get_config_var("Py_ENABLE_SHARED"):
-        raise RuntimeError(f"the build interpreter has no shared libpython ({p}): a standalone FMU needs a "
-                           "Python built with --enable-shared")
-    return p
+class StandaloneBuildError(BuildError):
+    """The standalone runtime cannot be made (the message names the cause and the fix)."""
+
+
+class _Base:
+    """The interpreter whose libpython, standard library and extension modules are carried."""
+
+    def __init__(self, kind: str, prefix: Path, executable: Path, version: str, subs: list):
+        self.kind, self.prefix, self.executable, self.version = kind, prefix, executable, version
+        self.stdlib = prefix / "lib" / f"python{VERSION}"
+        self.libpython = prefix / "lib" / f"libpython{VERSION}.so.1.0"
+        self._subs = subs  # (build-machine path, neutral path) replaced in _sysconfigdata
+
+    def sanitised_sysconfigdata(self, text: str) -> str:
+        """The build configuration with the build machine's paths replaced by neutral ones."""
+        for old, new in sorted(self._subs, key=lambda s: -len(s[0])):
+            text = text.replace(old, new)
+        return text
+
+
+@functools.lru_cache(maxsize=None)
+def base(kind: str | None = None) -> _Base:
+    """The interpreter the runtime is made of (``kind``: one of :data:`BASES`; default from the environment).
+
+    Raises
+    ------
+    StandaloneBuildError
+        An unknown kind, a build environment that is not Python 3.11, or a
+        portable CPython that could not be built (with the cause and the fixes).
+    """
+    kind = kind or os.environ.get("RENDEZVOUS_STANDALONE_PYTHON") or "portable"
+    if kind not in BASES:
+        raise StandaloneBuildError(f"RENDEZVOUS_STANDALONE_PYTHON={kind!r}: must be one of {', '.join(BASES)}")
+    if kind == "build-env":
+        bp = Path(sys.base_prefix)
+        lib = Path(sysconfig.get_config_var("LIBDIR") or bp / "lib") / (
+            sysconfig.get_config_var("INSTSONAME") or f"libpython{VERSION}.so.1.0")
+        if not lib.is_file() or not sysconfig.get_config_var("Py_ENABLE_SHARED"):
+            raise StandaloneBuildError(f"the build interpreter has no shared libpython ({lib}): a standalone FMU "
+                                       "made from it needs a Python built with --enable-shared")
+        subs = [(v, "/build/Python") for v in (sysconfig.get_config_var("abs_builddir"),
+                                               sysconfig.get_config_var("abs_srcdir")) if v and len(v) > 1]
+        subs += [(p, "/usr/local") for p in {sys.base_prefix, sys.base_exec_prefix, str(bp.resolve())}]
+        exe = next((Path(c) for c in (getattr(sys, "_base_executable", None), bp / "bin" / f"python{VERSION}")
+                    if c and Path(c).is_file() and Path(c).resolve().is_relative_to(bp.resolve())),
+                   bp / "bin" / f"python{VERSION}")
+        b = _Base(kind, lib.parent.parent, exe, ".".join(map(str, sys.version_info[:3])), subs)
+        b.libpython = lib
+        b.stdlib = Path(sysconfig.get_path("stdlib", vars={"installed_base": sys.base_prefix,
+                                                             "base": sys.base_prefix})).resolve()
+        return b
+    if sys.version_info[:2] != (3, 11):
+        raise StandaloneBuildError(
+            f"a standalone FMU carries the build environment's numpy and scipy, built for its Python "
+            f"{VERSION}; the portable CPython is 3.11: build standalone FMUs from a Python 3.11 environment, "
+            "or set RENDEZVOUS_STANDALONE_PYTHON=build-env")
+    from . import cpython  # noqa: PLC0415
+    try:
+        prefix = cpython.ensure()
+    except cpython.CPythonBuildError as exc:
+        raise StandaloneBuildError(f"the portable CPython for the standalone runtime could not be built: {exc}. "
+                                   "To carry the build environment's own interpreter instead (the FMU then needs "
+                                   "this machine's glibc), set RENDEZVOUS_STANDALONE_PYTHON=build-env") from exc
+    return _Base(kind, prefix, prefix / "bin" / f"python{VERSION}", cpython.PYTHON_VERSION, [])
 
 
 def base_executable() -> Path:
-    """The build interpreter's executable (not the venv's link): ``<base_prefix>/bin/python3.x``."""
-    for cand in (getattr(sys, "_base_executable", None), Path(sys.base_prefix) / "bin" / f"python{VERSION}"):
-        if cand and Path(cand).is_file() and Path(cand).resolve().is_relative_to(Path(sys.base_prefix).resolve()):
-            return Path(cand)
-    return Path(sys.base_prefix) / "bin" / f"python{VERSION}"
+    """The executable of the interpreter the runtime is made of (:func:`base`)."""
+    return base().executable
 
 
 def _walk(root: Path):
@@ -629,20 +698,6 @@ def _dist_info(site: Path, pkg: str, version: str) -> dict:
     return out
 
 
-def _sanitised_sysconfigdata(text: str) -> str:
-    """The build configuration with the build machine's paths replaced by neutral ones."""
-    subs = []
-    for var, neutral in (("abs_builddir", "/build/Python"), ("abs_srcdir", "/build/Python")):
-        v = sysconfig.get_config_var(var)
-        if v and len(v) > 1:
-            subs.append((v, neutral))
-    for prefix in {sys.base_prefix, sys.base_exec_prefix, str(Path(sys.base_prefix).resolve())}:
-        subs.append((prefix, "/usr/local"))
-    for old, new in sorted(subs, key=lambda s: -len(s[0])):
-        text = text.replace(old, new)
-    return text
-
-
 def _deflated_size(data: bytes) -> int:
     c = zlib.compressobj(6, zlib.DEFLATED, -15)  # what zipfile's ZIP_DEFLATED writes
     return len(c.compress(data)) + len(c.flush())
@@ -657,8 +712,9 @@ def _build():
         p = sysconfig.get_paths()[key]
         if p not in paths:
             paths.append(p)
-    trace = run_trace(sys.executable, paths)
-    stdlib = _stdlib_dir()
+    b = base()
+    trace = run_trace(b.executable, paths)
+    stdlib = b.stdlib
     dynload = stdlib / "lib-dynload"
     modules = trace["modules"]
     loaded = {str(Path(p).resolve()) for p in trace["maps"]}
@@ -673,7 +729,7 @@ def _build():
         parts[arc] = part
 
     # libpython, found from the dynamic loader's point of view through $ORIGIN
-    lib = libpython_path()
+    lib = b.libpython
     add(f"lib/{lib.name}", _relocated(lib.read_bytes(), "$ORIGIN"), "libpython")
 
     # the standard library
@@ -696,7 +752,7 @@ def _build():
         elif (stdlib / f"{top}.py").is_file():
             data = (stdlib / f"{top}.py").read_bytes()
             if top.startswith("_sysconfigdata_"):
-                data = _sanitised_sysconfigdata(data.decode()).encode()
+                data = b.sanitised_sysconfigdata(data.decode()).encode()
             add(f"{_STDLIB_ARC}/{top}.py", data, "stdlib")
             n_pure += 1
     if (stdlib / "LICENSE.txt").is_file():
@@ -725,9 +781,10 @@ def _build():
 
     info = _elf_summary(files)
     fields = {
-        "libpython": f"lib/{lib.name}", "version": VERSION, "python": ".".join(map(str, sys.version_info[:3])),
+        "libpython": f"lib/{lib.name}", "version": VERSION, "python": b.version,
         "glibc": info["glibc"], "glibcxx": info["glibcxx"], "cpu": ",".join(trace["cpu_baseline"]),
         "numpy": trace["numpy"], "scipy": trace["scipy"], "needs": ",".join(info["needs"]),
+        "interpreter": b.kind,
     }
     text = "".join(f"{k}={v}\n" for k, v in fields.items())
     add("runtime.txt", text.encode(), "runtime.txt")

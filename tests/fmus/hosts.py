@@ -30,15 +30,20 @@ TYPES = {"Real": "real", "Integer": "integer", "Enumeration": "integer", "Boolea
 
 
 # -- the C host --------------------------------------------------------------------------------------
-def compile_host(out: Path, src: Path = HOST_SRC, libs=("-ldl",)) -> Path | None:
-    """Compile a test host (default ``native_host.c``) to ``out``; None when there is no C compiler."""
+def compile_host(out: Path, src: Path = HOST_SRC, libs=("-ldl",), cc=None) -> Path | None:
+    """Compile a test host (default ``native_host.c``) to ``out``; None when there is no C compiler.
+
+    ``cc``: the compiler command (a list; default the machine's ``cc``, ``gcc`` or ``clang``).
+    """
     import fmpy
 
-    cc = shutil.which("cc") or shutil.which("gcc") or shutil.which("clang")
     if cc is None:
-        return None
+        found = shutil.which("cc") or shutil.which("gcc") or shutil.which("clang")
+        if found is None:
+            return None
+        cc = [found]
     headers = os.path.join(os.path.dirname(fmpy.__file__), "c-code")
-    subprocess.run([cc, "-std=c99", "-O2", "-Wall", "-I", headers, str(src), "-o", str(out), *libs],
+    subprocess.run([*cc, "-std=c99", "-O2", "-Wall", "-I", headers, str(src), "-o", str(out), *libs],
                    check=True, capture_output=True, text=True)
     return Path(out)
 
@@ -509,3 +514,64 @@ def parse_proof(stdout) -> dict:
         elif key == "end":
             out["end"] = True
     return out
+
+
+# -- an older glibc: Debian 11's, run through its own dynamic loader ----------------------------------------
+#: Debian 11 (bullseye) packages: glibc 2.31, and the GCC runtime and zlib the manylinux wheels of numpy and
+#: scipy expect from the system; {pool path: sha256}.
+DEBIAN11 = {
+    "g/glibc/libc6_2.31-13+deb11u11_amd64.deb": "05f7264da867b37f4c5ce49266b558ea1e81e05a9464f623152fca70f3550282",
+    "g/gcc-10/libstdc++6_10.2.1-6_amd64.deb": "5c155c58935870bf3b4bfe769116841c0d286a74f59eccfd5645693ac23f06b1",
+    "g/gcc-10/libgcc-s1_10.2.1-6_amd64.deb": "e478f2709d8474165bb664de42e16950c391f30eaa55bc9b3573281d83a29daf",
+    "z/zlib/zlib1g_1.2.11.dfsg-2+deb11u2_amd64.deb": "03d2ab2174af76df6f517b854b77460fbdafc3dac0dca979317da67538159a3e",
+}
+
+
+def _deb_data(deb: bytes):
+    """The ``data.tar.*`` member of a ``.deb`` (an ar archive), as a tarfile."""
+    import io
+    import tarfile
+    if not deb.startswith(b"!<arch>\n"):
+        raise ValueError("not an ar archive")
+    pos = 8
+    while pos + 60 <= len(deb):
+        name, size = deb[pos:pos + 16].decode().strip().rstrip("/"), int(deb[pos + 48:pos + 58].decode().strip())
+        body = deb[pos + 60:pos + 60 + size]
+        if name.startswith("data.tar"):
+            return tarfile.open(fileobj=io.BytesIO(body))
+        pos += 60 + size + (size & 1)
+    raise ValueError("no data.tar member")
+
+
+def debian11_root(out: Path) -> tuple[Path | None, str]:
+    """Debian 11's glibc 2.31 (libc6, libstdc++6, libgcc-s1, zlib1g) extracted under ``out``: ``(root, why)``.
+
+    The packages are fetched once from deb.debian.org (checked by sha256) into
+    ``~/.cache/rendezvous-fmu/debian11/``; ``root`` is None (and ``why`` says why) when they cannot be had.
+    """
+    import hashlib
+    import urllib.request
+    cache = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "rendezvous-fmu" / "debian11"
+    cache.mkdir(parents=True, exist_ok=True)
+    root = out / "debian11"
+    for pool, want in DEBIAN11.items():
+        f = cache / pool.rsplit("/", 1)[-1]
+        if not f.is_file() or hashlib.sha256(f.read_bytes()).hexdigest() != want:
+            url = "http://deb.debian.org/debian/pool/main/" + pool.replace("+", "%2B")
+            try:
+                with urllib.request.urlopen(url, timeout=60) as r:
+                    data = r.read()
+            except OSError as exc:
+                return None, f"cannot fetch {url}: {exc}"
+            if hashlib.sha256(data).hexdigest() != want:
+                return None, f"{url}: unexpected sha256"
+            f.write_bytes(data)
+        with _deb_data(f.read_bytes()) as tf:
+            tf.extractall(root, filter="tar")
+    return root, ""
+
+
+def debian11_runner(root: Path, extra_libs=()) -> list[str]:
+    """The command prefix that runs a program on Debian 11's glibc (its loader, its libraries first)."""
+    libs = [root / "lib/x86_64-linux-gnu", root / "usr/lib/x86_64-linux-gnu", *extra_libs]
+    return [str(root / "lib/x86_64-linux-gnu/ld-linux-x86-64.so.2"), "--library-path", ":".join(map(str, libs))]

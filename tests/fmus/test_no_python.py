@@ -25,6 +25,7 @@ Run with ``-s`` to see the report (what was hidden, the proof, the sizes, the co
 import os
 import re
 import shlex
+import shutil
 import subprocess
 import sys
 import time
@@ -461,3 +462,97 @@ def test_standalone_fmi3_plant_runs_without_python_in_fmusim_and_in_our_c_host( 
     say(f"   native_host3 ({took:.1f} s), vs fmusim17's rows: {same_bytes(want, r2.stdout)}")
     assert text == plant3_reference
     assert r2.stdout == want
+
+
+GLIBC_BASELINE = (2, 28)
+
+
+def _readelf_glibc(path: Path) -> set:
+    """The ``GLIBC_x.y`` versions ``path`` needs, read by binutils' ``readelf -V`` (not by our own ELF reader)."""
+    out = subprocess.run(["readelf", "-V", "-W", str(path)], capture_output=True, text=True, check=True).stdout
+    # only the version-needs section (.gnu.version_r): a library's own definitions are not needs
+    needs = out.split(".gnu.version_r", 1)[1] if ".gnu.version_r" in out else ""
+    return set(re.findall(r"Name: GLIBC_(2\.[0-9.]+)", needs))
+
+
+def test_every_elf_file_of_a_standalone_fmu_needs_at_most_glibc_2_28_and_x86_64_v2(standalone, tmp_path):
+    """Issue 26, section 4: the binary, the model process, libpython, every extension module and every bundled
+    library of every standalone FMU needs at most GLIBC_2.28 (RHEL 8's); the ELF files we compile ourselves
+    (the FMU binary, the model process, the portable CPython's libpython and lib-dynload) use no instruction
+    above x86-64-v2 (numpy's and scipy's libraries dispatch by CPU at run time; their baseline is runtime.txt's
+    ``cpu``)."""
+    if not (shutil.which("readelf") and shutil.which("objdump")):
+        pytest.skip("binutils' readelf and objdump are needed (Debian: apt-get install binutils)")
+    from fmus import cpython
+    key = lambda v: tuple(int(x) for x in v.split("."))  # noqa: E731
+    worst, checked, over, above = {}, 0, [], []
+    for n in FMUS:
+        with zipfile.ZipFile(standalone[0] / f"{n}.fmu") as z:
+            fields = dict(ln.split("=", 1) for ln in z.read("resources/python/runtime.txt").decode().splitlines())
+            assert fields["interpreter"] == "portable", fields
+            for info in z.infolist():
+                data = z.read(info)
+                if data[:4] != b"\x7fELF":
+                    continue
+                f = tmp_path / n / info.filename
+                f.parent.mkdir(parents=True, exist_ok=True)
+                f.write_bytes(data)
+                checked += 1
+                versions = _readelf_glibc(f)
+                top = max(versions, key=key, default="0")
+                if versions and key(top) > GLIBC_BASELINE:
+                    over.append(f"{n}.fmu:{info.filename} needs GLIBC_{top}")
+                worst[info.filename] = top
+                ours = (info.filename.startswith("binaries/") or "/lib-dynload/" in info.filename
+                        or info.filename.endswith("/libpython3.11.so.1.0"))
+                if ours and n == next(iter(FMUS)):  # the same bytes in every FMU: disassemble once
+                    hits = cpython.above_v2(f)
+                    if hits:
+                        above.append(f"{info.filename}: {len(hits)} instructions above x86-64-v2, e.g. {hits[:3]}")
+    overall = max(worst.values(), key=key)
+    say("", f"== ELF files of the standalone FMUs: {checked} checked; the highest GLIBC_ needed: {overall} "
+            f"({', '.join(sorted(a for a, v in worst.items() if v == overall))[:300]})")
+    assert checked > 5 * 40 and not over, over
+    assert not above, above
+    assert "resources/python/lib/libpython3.11.so.1.0" in worst
+
+
+@pytest.mark.slow
+def test_standalone_fmus_run_on_debian_11s_glibc_2_31_with_bitwise_results(reference, standalone, work):
+    """Issue 26, section 4, run rather than read: Debian 11's glibc 2.31 (and its libstdc++ and libgcc_s), through
+    its own dynamic loader, runs the C host (compiled with zig against glibc 2.17) on the standalone FMUs, with
+    every number bitwise that of the default FMUs through fmpy on this machine. The negative control: the build
+    environment's own interpreter does not start there (it needs this machine's newer glibc)."""
+    from fmus import standalone as sa
+    from fmus.build import zig_cc
+
+    root, why = hosts.debian11_root(work)
+    if root is None:
+        pytest.skip(f"Debian 11's glibc is not available here: {why}")
+    run11 = hosts.debian11_runner(root)
+    host = hosts.compile_host(work / "native_host-glibc2.17", cc=zig_cc("x86_64-linux-gnu.2.17"))
+    env = {"PATH": "/usr/bin:/bin", "HOME": str(work), "LC_ALL": "C"}
+
+    # the loader set-up really gives glibc 2.31: the portable CPython says so when run through it
+    portable = sa.base("portable")
+    r = subprocess.run(run11 + [str(portable.executable), "-S", "-E", "-c",
+                                "import os; print(os.confstr('CS_GNU_LIBC_VERSION'))"],
+                       capture_output=True, text=True, env=env, timeout=60)
+    assert r.returncode == 0 and r.stdout.strip() == "glibc 2.31", (r.stdout, r.stderr)
+    # the negative control: the build environment's interpreter cannot start on it
+    build_env = sa.base("build-env")
+    r = subprocess.run(run11 + [str(build_env.executable), "-S", "-E", "-c", "pass"], capture_output=True,
+                       text=True, env={**env, "LD_LIBRARY_PATH": str(build_env.libpython.parent)}, timeout=60)
+    say("", "== Debian 11's glibc 2.31", f"   the build environment's interpreter there: exit status {r.returncode}: "
+        + (r.stderr.strip().splitlines() or [""])[-1][:200])
+    assert r.returncode != 0 and "GLIBC_2.3" in r.stderr, r.stderr
+
+    for case in CASES:
+        t = time.perf_counter()
+        r = hosts.run_c(host, standalone[1][case], prefix=run11, env=env)
+        took = time.perf_counter() - t
+        assert r.returncode == 0, r.stderr[-3000:]
+        cmp = hosts.compare(reference[case][1], r.stdout)
+        say(f"   standalone {case} in the C host on glibc 2.31: {cmp['rows']} rows x {cmp['columns']} columns, "
+            f"{took:.1f} s: " + ("bitwise identical" if cmp["identical"] else f"DIFFERENT: {cmp}"))
+        assert cmp["identical"], cmp

@@ -14,6 +14,7 @@ import re
 import shutil
 import subprocess
 import sys
+import sysconfig
 import textwrap
 from pathlib import Path
 
@@ -64,7 +65,25 @@ def clean_env(home, **extra):
 
 
 def reference_trace():
+    """The trace of the interpreter the runtime is made of (the portable CPython), outside the bundle."""
     return sa._build()[1]["trace"]
+
+
+@pytest.fixture(scope="module")
+def build_env_trace():
+    """The same trace run by the build environment's own interpreter (``sys.executable``, the venv)."""
+    paths = [str(ROOT)] + list(dict.fromkeys(sysconfig.get_paths()[k] for k in ("purelib", "platlib")))
+    return sa.run_trace(sys.executable, paths)
+
+
+def test_the_carried_interpreter_computes_bitwise_what_the_build_environment_computes(build_env_trace):
+    """The portable CPython (3.11.2, compiled with zig) on the build environment's numpy and scipy gives
+    every value of every FMU call of the trace bitwise as the build environment's own CPython does."""
+    ref = reference_trace()
+    assert sa.base().executable != Path(sys.executable)
+    assert ref["statuses"] == build_env_trace["statuses"]
+    assert ref["digest"] == build_env_trace["digest"]
+    assert ref["numpy_file"] == build_env_trace["numpy_file"]  # the same numpy files, another interpreter
 
 
 def check_isolated(trace, root, home, allow=()):
@@ -298,7 +317,10 @@ def test_runtime_txt_fields(files):
     f = fields_of(files)
     assert f == sa.runtime_fields()
     assert f["libpython"] == "lib/libpython3.11.so.1.0" and sa.PREFIX + f["libpython"] in files
-    assert f["version"] == "3.11" and f["python"] == ".".join(map(str, sys.version_info[:3]))
+    carried = subprocess.run([str(sa.base_executable()), "-S", "-E", "-c", "import platform; print(platform.python_version())"],
+                             capture_output=True, text=True, check=True).stdout.strip()
+    assert f["version"] == "3.11" and f["python"] == carried == sa.base().version
+    assert f["interpreter"] == sa.base().kind
     assert f["numpy"] == np.__version__ and f["scipy"] == scipy.__version__
     # glibc: a plausible version, not above the running system's, and the maximum over the ELF files
     assert re.fullmatch(r"2\.\d+", f["glibc"])
@@ -326,7 +348,10 @@ def test_glibc_field_agrees_with_readelf(files, tmp_path):
     out = subprocess.run([readelf, "-V", "-d", str(lib)], capture_output=True, text=True, check=True).stdout
     got = max(re.findall(r"GLIBC_(2\.\d+)", out), key=sa._glibc_key)
     assert sa._glibc_key(got) <= sa._glibc_key(fields_of(files)["glibc"])
-    assert "Library runpath: [$ORIGIN]" in out
+    # a libpython with a RUNPATH (a build-env interpreter's) has it rewritten to the bundle's lib folder;
+    # the portable CPython's needs only glibc and has none
+    runpath = re.findall(r"Library runpath: \[([^\]]*)\]", out)
+    assert runpath in ([], ["$ORIGIN"]), runpath
 
 
 def test_size_fits_the_fmu_budget():
