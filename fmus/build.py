@@ -190,6 +190,8 @@ def fmu_binary(platform: str, model_process: bool = False) -> bytes:
         for name, data in sources.items():
             (Path(d) / name).write_bytes(data)
         kind = ["-DRENDEZVOUS_MODEL_PROCESS"] if model_process else ["-shared"]
+        # the build's identity: copies of one build in a host share a model process (remote.c, Shared)
+        kind.append(f'-DRENDEZVOUS_BUILD_ID="{digest.hexdigest()[:32]}"')
         cmd = cc + ["-std=c99", "-O2"] + kind + ["-s", "-Wall", "-I", ".", "fmi2_python.c", "-o", out] + flags
         r = subprocess.run(cmd, capture_output=True, text=True, cwd=d)
         if r.returncode != 0:
@@ -322,10 +324,15 @@ def requirements_html(standalone: bool) -> str:
              "every call; <code>RENDEZVOUS_FMU_ISOLATE=0</code> forbids that. See the project's "
              "<code>docs/export.md</code>.</p>")
     if standalone:
-        return ("<h2>What it needs</h2><p>Nothing beyond the FMU: it carries its own CPython, numpy and scipy in "
-                "<code>resources/python/</code> (<code>needsExecutionTool=\"false\"</code>); "
-                "<code>resources/python/runtime.txt</code> names the versions and the system libraries it expects. "
-                "It runs on Linux x86_64; on Windows it needs a Python as the default FMU does.</p>" + modes)
+        from .standalone import runtime_fields
+
+        f = runtime_fields()
+        return ("<h2>What it needs</h2><p>Nothing beyond the FMU: it carries its own CPython " + f["python"]
+                + ", numpy " + f["numpy"] + " and scipy " + f["scipy"] + " in "
+                "<code>resources/python/</code> (<code>needsExecutionTool=\"false\"</code>). "
+                "It runs on Linux x86_64 with glibc " + f["glibc"] + " or newer and a CPU with numpy's baseline ("
+                + f["cpu"] + "); <code>resources/python/runtime.txt</code> names the system libraries it expects. "
+                "On Windows it needs a Python as the default FMU does.</p>" + modes)
     return ("<h2>What it needs</h2><p>A CPython " + py + " or newer with numpy &gt;= " + np_ + " and scipy &gt;= "
             + sp + " where it runs (<code>needsExecutionTool=\"true\"</code>): the binary looks for one in this order: "
             "<code>RENDEZVOUS_FMU_PYTHON</code> (an executable, or a virtual environment's folder), the interpreter "

@@ -361,6 +361,7 @@ PLAT_API plat_proc *plat_proc_start(const char *exe, size_t size, const void *he
         snprintf(err, errlen, "out of memory");
         return NULL;
     }
+    plat_pin_self(); /* the thread that waits for the process runs this library's code: never unload it */
     snprintf(p->exe, sizeof p->exe, "%s", exe);
     p->size = size;
     p->fd = (int)syscall(SYS_memfd_create, "rendezvous-fmu-channel", 1u /* MFD_CLOEXEC */);

@@ -7,9 +7,10 @@
  * When the instances of this binary are isolated (decide_mode: the host's own Python cannot run the models,
  * or RENDEZVOUS_FMU_ISOLATE=1), the FMI layer stays here: the state machine, every argument check, the log
  * lines, the FMU states and their serialisation. What reaches the model (fmi2_python.c's model_ functions:
- * create, the five simple calls, get, set, step, get and set the slave's state, free) is forwarded to one
- * model process per loaded binary, which runs the same local_ functions on the same Python slave, in the
- * interpreter that the search order finds (RENDEZVOUS_FMU_PYTHON, the FMU's own runtime, the recorded
+ * create, the five simple calls, get, set, step, get and set the slave's state, free) is forwarded to a
+ * model process, shared by the loaded copies of this build that would run the same interpreter (Shared, below;
+ * RENDEZVOUS_FMU_ISOLATE=fmu: one per copy), which runs the same local_ functions on the same Python slaves, in
+ * the interpreter that the search order finds (RENDEZVOUS_FMU_PYTHON, the FMU's own runtime, the recorded
  * interpreter, PATH), never the host's.
  *
  * Framing (after FMPy's remoting and libcosim's proxy-fmu, but over shared memory rather than a socket): one
@@ -186,14 +187,46 @@ static size_t elem_size(char t, int bsize) { return t == 'R' ? 8 : t == 'I' ? 4 
 #ifndef RENDEZVOUS_MODEL_PROCESS
 /* The host's side ========================================================================================= */
 
-static Chan *g_chan = NULL;
-static plat_proc *g_proc = NULL;
-static unsigned g_gen = 0;       /* the model processes started, the current one's number */
-static unsigned g_next_rid = 0;
-static int g_instances = 0;      /* instances in the current model process */
-static int g_exchanging = 0;     /* a call is on the channel (a logger that calls back is refused) */
-static char g_gone[600] = "";    /* how the current model process ended, once it has */
-static char g_exe[4200] = "";
+/* One model process per host process and FMU build: the loaded copies of this binary (one per FMU: the plant's,
+ * the controller's, ...) that would start model processes on the same interpreter share the first one's
+ * (its Shared record: the channel, the process, the instance numbers, the channel's lock). A master then talks to
+ * one process that stays awake between its calls, rather than waking one of several at each call (docs/export.md:
+ * docking-6dof, three FMUs, 1.98x in-process wall time with a process per FMU). RENDEZVOUS_FMU_ISOLATE=fmu keeps a
+ * process per FMU. The copies find each other by an exported function (rendezvous_fmu_shared_v1), and share only
+ * when they are the same build (RENDEZVOUS_BUILD_ID, a digest of these sources) and would run the same
+ * interpreter (the same resources/python/runtime.txt and resources/python.txt). */
+#ifndef RENDEZVOUS_BUILD_ID
+#define RENDEZVOUS_BUILD_ID "dev"
+#endif
+#define SHARED_MAGIC 0x52445653u /* "RDVS" */
+typedef struct Shared {
+    unsigned magic;
+    char build[64];
+    char key[2400];        /* what the interpreter of a model process started from this binary depends on */
+    int root;              /* this record serves as a model process's; other copies may use it */
+    Chan *chan;
+    plat_proc *proc;
+    unsigned gen;          /* the model processes started, the current one's number */
+    unsigned next_rid;
+    int instances;         /* instances in the current model process, of every copy that uses this record */
+    int exchanging;        /* a call is on the channel (a logger that calls back is refused) */
+    char gone[600];        /* how the current model process ended, once it has */
+    char exe[4200];
+    void (*lock)(void);    /* the channel's lock: the owner's LOCK_CHANNEL */
+    void (*unlock)(void);
+} Shared;
+static void own_lock(void) { plat_mutex_lock(LOCK_CHANNEL); }
+static void own_unlock(void) { plat_mutex_unlock(LOCK_CHANNEL); }
+static Shared g_own = {SHARED_MAGIC, RENDEZVOUS_BUILD_ID, "", 0, NULL, NULL, 0, 0, 0, 0, "", "", own_lock, own_unlock};
+static Shared *S = &g_own; /* the record this copy's instances use: its own, or another copy's (chosen once) */
+#define g_chan (S->chan)
+#define g_proc (S->proc)
+#define g_gen (S->gen)
+#define g_next_rid (S->next_rid)
+#define g_instances (S->instances)
+#define g_exchanging (S->exchanging)
+#define g_gone (S->gone)
+#define g_exe (S->exe)
 
 static void collect_log(fmi2Status st, const char *cat, const char *msg) { (void)st; (void)cat; (void)msg; }
 
@@ -208,18 +241,18 @@ static double call_timeout_s(void)
 /* The model process of in has ended (or in belongs to one that has): 1 after logging it (fmi2Fatal). */
 static int remote_dead(Instance *in, const char *fn)
 {
-    plat_mutex_lock(LOCK_CHANNEL);
+    S->lock();
     if (in->gen == g_gen && g_proc && !g_gone[0]) {
         char why[512];
         if (!plat_proc_ended(g_proc, why, sizeof why)) {
-            plat_mutex_unlock(LOCK_CHANNEL);
+            S->unlock();
             return 0;
         }
         snprintf(g_gone, sizeof g_gone, "the model process (pid %d) %s", plat_proc_pid(g_proc), why);
     }
     host_logf(in, fmi2Fatal, "%s: %s; this instance can no longer be used (free it; a new instance starts a new "
               "model process)", fn, in->gen == g_gen && g_gone[0] ? g_gone : "its model process has ended");
-    plat_mutex_unlock(LOCK_CHANNEL);
+    S->unlock();
     return 1;
 }
 
@@ -541,68 +574,152 @@ static fmi2Status remote_set_state_locked(Instance *in, const unsigned char *byt
 }
 
 
-/* The channel is one thread's at a time (LOCK_CHANNEL): from the request to the last byte of the answer read. */
+/* Sharing a model process (see Shared) ---------------------------------------------------------------------- */
+static int g_share = 1;  /* RENDEZVOUS_FMU_ISOLATE=fmu: 0 */
+static int g_chosen = 0; /* S is chosen (at this copy's first forwarded instantiation) */
+
+#ifndef _WIN32
+#include <link.h>
+
+/* Another loaded copy's record, found by this name (a function: dlsym finds it in a library loaded RTLD_LOCAL). */
+__attribute__((visibility("default"))) void *rendezvous_fmu_shared_v1(void) { return &g_own; }
+
+typedef struct {
+    char names[64][1024];
+    int n;
+} Loaded;
+
+/* The loaded FMU binaries (an FMU's binary lies in its binaries/<platform>/ folder). */
+static int list_loaded(struct dl_phdr_info *info, size_t size, void *data)
+{
+    (void)size;
+    Loaded *l = data;
+    const char *name = info->dlpi_name;
+    if (name && name[0] == '/' && strstr(name, "/binaries/") && l->n < 64 && strlen(name) < sizeof l->names[0])
+        snprintf(l->names[l->n++], sizeof l->names[0], "%s", name);
+    return 0;
+}
+
+/* The record of another loaded copy of this build that serves model processes for the same interpreter (key), or
+ * NULL. The copy found is pinned (never unloaded): its record and its lock outlive its own instances. */
+static Shared *find_peer(const char *key)
+{
+    static Loaded l; /* under the registry lock: one thread at a time */
+    l.n = 0;
+    dl_iterate_phdr(list_loaded, &l); /* names first: dlopen is not called under the loader's list lock */
+    for (int i = 0; i < l.n; ++i) {
+        void *h = dlopen(l.names[i], RTLD_LAZY | RTLD_NOLOAD);
+        if (!h) continue;
+        void *(*f)(void) = (void *(*)(void))dlsym(h, "rendezvous_fmu_shared_v1");
+        Shared *s = f ? (Shared *)f() : NULL;
+        if (s && s != &g_own && s->magic == SHARED_MAGIC && __atomic_load_n(&s->root, __ATOMIC_ACQUIRE) &&
+            strcmp(s->build, g_own.build) == 0 && strcmp(s->key, key) == 0 &&
+            dlopen(l.names[i], RTLD_NOW | RTLD_NOLOAD | RTLD_NODELETE)) {
+            dlclose(h);
+            return s;
+        }
+        dlclose(h);
+    }
+    return NULL;
+}
+#else
+static Shared *find_peer(const char *key) { (void)key; return NULL; }
+#endif
+
+/* The first bytes of resources/<file> (empty when it does not exist). */
+static void read_resource(const char *resources, const char *file, char *out, size_t n)
+{
+    char path[4200];
+    snprintf(path, sizeof path, "%s" PLAT_DIR_SEP "%s", resources, file);
+    out[0] = 0;
+    FILE *f = fopen(path, "rb");
+    if (!f) return;
+    size_t k = fread(out, 1, n - 1, f);
+    out[k] = 0;
+    fclose(f);
+}
+
+/* S, once per copy: another copy's record when one serves the same interpreter, else this copy's own. */
+static void choose_shared(const char *resources)
+{
+    if (g_chosen) return;
+    g_chosen = 1;
+    char runtime[1100], hint[1100];
+    read_resource(resources, "python" PLAT_DIR_SEP "runtime.txt", runtime, sizeof runtime);
+    read_resource(resources, "python.txt", hint, sizeof hint);
+    snprintf(g_own.key, sizeof g_own.key, "runtime.txt:%s\npython.txt:%s", runtime, hint);
+    Shared *peer = g_share ? find_peer(g_own.key) : NULL;
+    if (peer) {
+        S = peer;
+        return;
+    }
+    S = &g_own;
+    if (g_share) __atomic_store_n(&g_own.root, 1, __ATOMIC_RELEASE);
+}
+
+/* The channel is one thread's at a time (S->lock): from the request to the last byte of the answer read. */
 static int remote_create(Instance *in, const char *resources, int visible, char *why, size_t whylen)
 {
-    plat_mutex_lock(LOCK_CHANNEL);
+    choose_shared(resources);
+    S->lock();
     int r = remote_create_locked(in, resources, visible, why, whylen);
-    plat_mutex_unlock(LOCK_CHANNEL);
+    S->unlock();
     return r;
 }
 
 static void remote_release(Instance *in)
 {
-    plat_mutex_lock(LOCK_CHANNEL);
+    S->lock();
     remote_release_locked(in);
-    plat_mutex_unlock(LOCK_CHANNEL);
+    S->unlock();
 }
 
 static fmi2Status remote_simple(Instance *in, int op, const double a5[5])
 {
-    plat_mutex_lock(LOCK_CHANNEL);
+    S->lock();
     fmi2Status r = remote_simple_locked(in, op, a5);
-    plat_mutex_unlock(LOCK_CHANNEL);
+    S->unlock();
     return r;
 }
 
 static fmi2Status remote_do_step(Instance *in, double t, double h)
 {
-    plat_mutex_lock(LOCK_CHANNEL);
+    S->lock();
     fmi2Status r = remote_do_step_locked(in, t, h);
-    plat_mutex_unlock(LOCK_CHANNEL);
+    S->unlock();
     return r;
 }
 
 static fmi2Status remote_get(Instance *in, char type, const fmi2ValueReference vr[], size_t n, void *out, int bsize)
 {
-    plat_mutex_lock(LOCK_CHANNEL);
+    S->lock();
     fmi2Status r = remote_get_locked(in, type, vr, n, out, bsize);
-    plat_mutex_unlock(LOCK_CHANNEL);
+    S->unlock();
     return r;
 }
 
 static fmi2Status remote_set(Instance *in, char type, const fmi2ValueReference vr[], size_t n, const void *values,
                              int bsize)
 {
-    plat_mutex_lock(LOCK_CHANNEL);
+    S->lock();
     fmi2Status r = remote_set_locked(in, type, vr, n, values, bsize);
-    plat_mutex_unlock(LOCK_CHANNEL);
+    S->unlock();
     return r;
 }
 
 static fmi2Status remote_get_state(Instance *in, unsigned char **bytes, size_t *len)
 {
-    plat_mutex_lock(LOCK_CHANNEL);
+    S->lock();
     fmi2Status r = remote_get_state_locked(in, bytes, len);
-    plat_mutex_unlock(LOCK_CHANNEL);
+    S->unlock();
     return r;
 }
 
 static fmi2Status remote_set_state(Instance *in, const unsigned char *bytes, size_t len)
 {
-    plat_mutex_lock(LOCK_CHANNEL);
+    S->lock();
     fmi2Status r = remote_set_state_locked(in, bytes, len);
-    plat_mutex_unlock(LOCK_CHANNEL);
+    S->unlock();
     return r;
 }
 
@@ -655,14 +772,16 @@ static int host_python_refusal(const char *resources, char *out, size_t n, char 
 static int decide_mode(Instance *tmp, const char *resources, char *why, size_t whylen)
 {
     char *iso = plat_getenv(ENV_ISOLATE);
-    int force = iso && strcmp(iso, "1") == 0, forbid = iso && strcmp(iso, "0") == 0;
+    int per_fmu = iso && strcmp(iso, "fmu") == 0;
+    int force = iso && (strcmp(iso, "1") == 0 || per_fmu), forbid = iso && strcmp(iso, "0") == 0;
     if (iso && *iso && !force && !forbid) {
         char msg[600];
-        snprintf(msg, sizeof msg, "%s=%s is neither 0 nor 1: ignored (1 runs the model in a process of its own, 0 in "
-                 "the host's process)", ENV_ISOLATE, iso);
+        snprintf(msg, sizeof msg, "%s=%s is not 0, 1 or fmu: ignored (1 runs the model in a process of its own, shared "
+                 "by the FMUs of this build; fmu, in one per FMU; 0 in the host's process)", ENV_ISOLATE, iso);
         host_log(tmp, fmi2Warning, "logStatusWarning", msg);
     }
     free(iso);
+    g_share = !per_fmu;
     if (force) {
         g_mode = MODE_REMOTE;
         return 1;

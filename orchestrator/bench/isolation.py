@@ -14,11 +14,12 @@ binary), so one process measures both modes, alternately:
 ``docking-6dof``
     :func:`orchestrator.bench.endtoend.cosim` (what ``rendezvous run
     docking-6dof --no-plots`` does after loading) with every FMU in process, and
-    with every FMU isolated, alternating; Gauss-Seidel, and Jacobi, whose steps
-    could in principle overlap across the model processes (this master calls
-    them one after the other: the row shows what isolation costs it). The goal:
-    isolated at most 1.5x the in-process wall time (Gauss-Seidel, the paired
-    ratio's median).
+    with every FMU isolated, alternating: in the one model process the three FMUs
+    share (``RENDEZVOUS_FMU_ISOLATE=1``, the default), and in a model process
+    each (``=fmu``); Gauss-Seidel, and Jacobi, whose steps could in principle
+    overlap across model processes (this master calls them one after the other).
+    The goal: isolated at most 1.5x the in-process wall time (Gauss-Seidel, one
+    model process, the paired ratio's median).
 
 Every figure compares runs made in this process, one after the other; none is
 a pass/fail test.
@@ -43,11 +44,18 @@ REPEATS = (3, 2)
 CALLS = (20000, 5000)
 
 
+#: The isolated variants measured: (algorithm, RENDEZVOUS_FMU_ISOLATE, the row's impl).
+VARIANTS = (("gauss-seidel", "1", "every FMU, one model process"),
+            ("gauss-seidel", "fmu", "every FMU, a model process each"),
+            ("jacobi", "1", "every FMU, one model process"))
+
+
 @contextlib.contextmanager
-def isolated(on: bool):
-    """``RENDEZVOUS_FMU_ISOLATE`` set to 1 (``on``) or 0 for the instantiations inside."""
+def isolated(on):
+    """``RENDEZVOUS_FMU_ISOLATE`` set for the instantiations inside: ``on`` a value ("1", "fmu"), True ("1") or
+    False ("0")."""
     old = os.environ.get(ENV)
-    os.environ[ENV] = "1" if on else "0"
+    os.environ[ENV] = on if isinstance(on, str) else ("1" if on else "0")
     try:
         yield
     finally:
@@ -125,18 +133,18 @@ def bench_isolation(quick: bool = False, fmu_dir="build/fmus", work_dir=None, lo
                      "isolated_us": best["iso"] * 1e6, "overhead_us": (best["iso"] - best["in"]) * 1e6})
         T = DURATION[1 if quick else 0]
         reps = REPEATS[1 if quick else 0]
-        for algorithm in ("gauss-seidel", "jacobi"):
+        for algorithm, mode, impl in VARIANTS:
             walls = {False: [], True: []}
             for i in range(reps):
                 for iso in ((False, True) if i % 2 == 0 else (True, False)):
                     log(f"bench: isolation, docking-6dof ({algorithm}, {T:g} s), run {i + 1}/{reps}: "
-                        f"{'isolated' if iso else 'in process'}")
-                    with isolated(iso):
+                        f"{impl if iso else 'in process'}")
+                    with isolated(mode if iso else False):
                         w, _, _ = cosim("docking-6dof", T, fmu_dir, os.path.join(work_dir, "run"),
                                         algorithm=algorithm)
                     walls[iso].append(w)
             pairs = sorted(b / a for a, b in zip(walls[False], walls[True]))
-            rows.append({"item": ITEM, "case": f"docking-6dof ({algorithm})", "impl": "every FMU", "simulated_s": T,
+            rows.append({"item": ITEM, "case": f"docking-6dof ({algorithm})", "impl": impl, "simulated_s": T,
                          "in_process_s": min(walls[False]), "isolated_s": min(walls[True]),
                          "ratio": min(walls[True]) / min(walls[False]), "ratio_paired": pairs[len(pairs) // 2],
                          "repeats": reps})
@@ -156,7 +164,7 @@ def goals(rows) -> dict:
             v = r["overhead_us"]
             out[f"a forwarded fmi2GetReal of 3 values costs at most {GOAL_CALL_US:g} us more"] = {
                 "value": v, "goal": f"<= {GOAL_CALL_US:g} us", "met": v <= GOAL_CALL_US}
-        elif r["case"] == "docking-6dof (gauss-seidel)":
+        elif r["case"] == "docking-6dof (gauss-seidel)" and r["impl"] == VARIANTS[0][2]:
             v = r["ratio_paired"]
             out[f"docking-6dof isolated within {GOAL_RATIO}x of in process"] = {
                 "value": v, "goal": f"<= {GOAL_RATIO}", "met": v <= GOAL_RATIO}

@@ -368,6 +368,87 @@ def test_the_last_free_instance_ends_the_model_process(fmu_dir):
     assert gone([int(x) for x in lines["MODEL"]], within=1.0)
 
 
+SHARED = textwrap.dedent("""
+    import os, sys, time
+    from fmpy import read_model_description, extract
+    from fmpy.fmi2 import FMU2Slave
+    mode, fmus = sys.argv[1], sys.argv[2:]
+    def children():
+        out = []
+        for d in os.listdir("/proc"):
+            if d.isdigit():
+                try:
+                    stat = open(f"/proc/{d}/stat").read()
+                    if int(stat.rsplit(")", 1)[1].split()[1]) == os.getpid() and \\
+                            b"--model-process" in open(f"/proc/{d}/cmdline", "rb").read():
+                        out.append(int(d))
+                except OSError:
+                    pass
+        return sorted(out)
+    slaves = []
+    for fmu in fmus:  # each FMU extracted on its own: its own copy of the binary
+        md = read_model_description(fmu)
+        s = FMU2Slave(guid=md.guid, unzipDirectory=extract(fmu), modelIdentifier=md.coSimulation.modelIdentifier,
+                      instanceName=md.coSimulation.modelIdentifier)
+        s.instantiate(loggingOn=False)
+        s.setupExperiment(startTime=0.0)
+        s.enterInitializationMode()
+        s.exitInitializationMode()
+        slaves.append(s)
+    print("MODEL", *children(), flush=True)
+    for s in slaves:
+        s.doStep(0.0, 1.0)
+    if mode == "kill":
+        os.kill(children()[0], 9)
+        for s in slaves:
+            try:
+                s.doStep(1.0, 1.0)
+                print("doStep ok", flush=True)
+            except Exception as e:
+                print("doStep failed with status", getattr(e, "status", "?"), flush=True)
+    else:
+        slaves[0].terminate()
+        slaves[0].freeInstance()
+        print("FIRST-FREED", *children(), flush=True)
+        slaves[1].doStep(1.0, 1.0)
+        print("STEPPED", flush=True)
+    for s in slaves[1 if mode != "kill" else 0:]:
+        s.freeInstance()
+    time.sleep(0.5)
+    print("AFTER", *children(), flush=True)
+""")
+
+
+@pytest.mark.parametrize("isolate, processes", [("1", 1), ("fmu", 2)])
+def test_the_fmus_of_one_build_share_one_model_process_unless_told_otherwise(fmu_dir, isolate, processes):
+    """RENDEZVOUS_FMU_ISOLATE=1: the plant's and the controller's copies of the binary run their instances in one
+    model process (the one the first started), which outlives the first FMU's last instance and ends with the
+    last one of all; =fmu: a process per FMU."""
+    clean = {k: v for k, v in os.environ.items() if not k.startswith("RENDEZVOUS_FMU")}
+    fmus = [str(fmu_dir / "RelativeMotionPlant.fmu"), str(fmu_dir / "SDREController.fmu")]
+    r = subprocess.run([sys.executable, "-c", SHARED, "free", *fmus], capture_output=True, text=True, timeout=180,
+                       env={**clean, "RENDEZVOUS_FMU_ISOLATE": isolate})
+    assert r.returncode == 0, r.stdout + r.stderr
+    lines = {ln.split()[0]: ln.split()[1:] for ln in r.stdout.splitlines() if ln.split()}
+    say(f"[c] RENDEZVOUS_FMU_ISOLATE={isolate}, plant and controller: model processes {lines['MODEL']}; after the "
+        f"plant's free: {lines['FIRST-FREED']}; after the last free: {lines['AFTER']}")
+    assert len(lines["MODEL"]) == processes, r.stdout
+    assert len(lines["FIRST-FREED"]) == 1, r.stdout  # shared: it lives on for the controller; else the controller's
+    assert "STEPPED" in lines and lines["AFTER"] == [], r.stdout
+    assert gone([int(x) for x in lines["MODEL"]], within=1.0)
+
+
+def test_a_shared_model_process_killed_fails_every_fmu_in_it_and_the_host_lives_on(fmu_dir):
+    clean = {k: v for k, v in os.environ.items() if not k.startswith("RENDEZVOUS_FMU")}
+    fmus = [str(fmu_dir / "RelativeMotionPlant.fmu"), str(fmu_dir / "SDREController.fmu")]
+    r = subprocess.run([sys.executable, "-c", SHARED, "kill", *fmus], capture_output=True, text=True, timeout=180,
+                       env={**clean, "RENDEZVOUS_FMU_ISOLATE": "1", "FMPY_LOGGING": "1"})
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert r.stdout.count("doStep failed with status 4") == 2, r.stdout  # fmi2Fatal, for both FMUs
+    assert "AFTER\n" in r.stdout or r.stdout.rstrip().endswith("AFTER"), r.stdout
+    assert "was killed by signal 9 (SIGKILL)" in r.stdout + r.stderr
+
+
 # -- (d) the master ------------------------------------------------------------------------------------
 #: every shipped scenario, stopped early: {scenario: stop time [s]}
 MASTER_RUNS = {"paper-position": 600.0, "paper-attitude-thrusters": 5.0, "paper-attitude-hr0610": 5.0,
@@ -419,7 +500,7 @@ def test_needs_execution_tool_is_false_only_for_a_standalone_fmu(fmu_dir, fmu3_d
         doc = _doc(fmu)
         assert "What it needs" in doc and "RENDEZVOUS_FMU_ISOLATE" in doc
         if standalone:
-            assert "carries its own CPython, numpy and scipy" in doc
+            assert "carries its own CPython 3.11" in doc and "with glibc 2.28 or newer" in doc
         else:
             assert "A CPython 3.11 or newer with numpy &gt;= 1.26 and scipy &gt;= 1.11" in doc
     # the flag is part of the GUID: a standalone FMU's differs from the default one's

@@ -5,6 +5,7 @@ import json
 import math
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -45,10 +46,15 @@ def test_goal_from_the_paired_ratio():
     assert list(g.values()) == [{"value": 3.5, "goal": ">= 3", "met": True}]
 
 
-def test_against_head_both_sides_run_and_the_worktree_is_removed():
-    before = _worktrees()
+def test_against_head_both_sides_run_and_the_worktree_is_removed(monkeypatch):
+    made = []  # this call's temporary folder (another test's bench may have a worktree of its own meanwhile)
+    real = baseline.tempfile.mkdtemp
+    monkeypatch.setattr(baseline.tempfile, "mkdtemp", lambda *a, **kw: made.append(real(*a, **kw)) or made[-1])
     rows = baseline.bench_baseline(scenarios={"paper-position": 20.0}, repeat=1, rev="HEAD")
-    assert _worktrees() == before
+    mine = [m for m in made if "rdv_bench_baseline_" in m]
+    assert len(mine) == 1, made
+    assert not [w for w in _worktrees() if w.startswith(mine[0])], _worktrees()
+    assert not Path(mine[0]).exists()
     by = {r["impl"]: r for r in rows}
     assert set(by) == {"HEAD", "this tree"}
     tree = by["this tree"]

@@ -85,9 +85,13 @@ def test_runner_writes_every_item_and_peer(fmu_dir, tmp_path, monkeypatch):
     assert len(cases) == 4  # duration x2, chasers, trivial pairs
     assert {g for gs in saved["goals"].values() for g in gs} >= {"within 10 % of the raw-ctypes floor",
                                                                   "faster than every peer"}
-    iso = {r["case"]: r for r in saved["items"]["isolation"]}
-    assert set(iso) == {"fmi2GetReal(3)", "docking-6dof (gauss-seidel)", "docking-6dof (jacobi)"}
-    assert iso["fmi2GetReal(3)"]["isolated_us"] > 0 and iso["docking-6dof (jacobi)"]["isolated_s"] > 0
+    iso = {(r["case"], r["impl"]): r for r in saved["items"]["isolation"]}
+    one, each = "every FMU, one model process", "every FMU, a model process each"
+    assert set(iso) == {("fmi2GetReal(3)", "forwarded call"), ("docking-6dof (gauss-seidel)", one),
+                        ("docking-6dof (gauss-seidel)", each), ("docking-6dof (jacobi)", one)}
+    assert iso[("fmi2GetReal(3)", "forwarded call")]["isolated_us"] > 0
+    assert all(r["isolated_s"] > 0 and r["in_process_s"] > 0 for r in saved["items"]["isolation"] if "ratio" in r)
+    assert any("docking-6dof isolated" in g for gs in saved["goals"].values() for g in gs)
     assert "## Goals" in md
 
 
