@@ -100,7 +100,7 @@ NATIVE_SRC = NATIVE_DIR / "fmi2_python.c"
 NATIVE_SOURCES = (NATIVE_SRC, NATIVE_DIR / "fmi3_python.c", NATIVE_DIR / "remote.c", NATIVE_DIR / "platform.h",
                   NATIVE_DIR / "platform_posix.c", NATIVE_DIR / "platform_win32.c")
 #: The model process's program, beside the FMU binary (fmus/native/remote.c): the same sources compiled with
-#: RENDEZVOUS_MODEL_PROCESS into an executable. Linux only (on Windows the FMU runs in process).
+#: RENDEZVOUS_MODEL_PROCESS into an executable (``.exe`` on Windows).
 MODEL_PROCESS = "rendezvous-model-process"
 #: The standard FMI headers the binary is compiled against (fmpy's copies: FMI 2.0.4 and FMI 3.0).
 FMI_HEADERS = ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h",
@@ -226,8 +226,9 @@ def _binaries(model_identifier: str, fmi_version: int = 2) -> dict:
     (FMI 2.0: linux64, win64; FMI 3.0: x86_64-linux, x86_64-windows)."""
     files = {f"binaries/{platform if fmi_version == 2 else PLATFORMS3[platform]}/{model_identifier}{suffix}":
              fmu_binary(platform) for platform, (_, suffix, _) in TARGETS.items()}
-    folder = "linux64" if fmi_version == 2 else PLATFORMS3["linux64"]
-    files[f"binaries/{folder}/{MODEL_PROCESS}"] = fmu_binary("linux64", model_process=True)
+    for platform, name in (("linux64", MODEL_PROCESS), ("win64", MODEL_PROCESS + ".exe")):
+        folder = platform if fmi_version == 2 else PLATFORMS3[platform]
+        files[f"binaries/{folder}/{name}"] = fmu_binary(platform, model_process=True)
     return files
 
 
@@ -320,8 +321,9 @@ def requirements_html(standalone: bool) -> str:
     py, np_, sp = (".".join(map(str, v)) for v in (MIN_PYTHON, MIN_NUMPY, MIN_SCIPY))
     modes = ("<p>In a Python host (fmpy, ...) whose own Python cannot run the model, and wherever "
              "<code>RENDEZVOUS_FMU_ISOLATE=1</code> is set, the model runs in a process of its own "
-             "(<code>binaries/&lt;platform&gt;/rendezvous-model-process</code>, Linux), to which the binary forwards "
-             "every call; <code>RENDEZVOUS_FMU_ISOLATE=0</code> forbids that. See the project's "
+             "(<code>binaries/&lt;platform&gt;/rendezvous-model-process</code>, <code>.exe</code> on Windows; one "
+             "for the FMUs of one build, <code>RENDEZVOUS_FMU_ISOLATE=fmu</code>: one per FMU), to which the binary "
+             "forwards every call; <code>RENDEZVOUS_FMU_ISOLATE=0</code> forbids that. See the project's "
              "<code>docs/export.md</code>.</p>")
     if standalone:
         from .standalone import runtime_fields

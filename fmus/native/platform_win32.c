@@ -549,18 +549,35 @@ PLAT_API void plat_pin_self(void)
 
 PLAT_API void plat_sleep_ms(int ms) { Sleep((DWORD)ms); }
 
-/* The model process (remote.c): not available on Windows in this version. The calls' lock exists (a
- * process-wide critical section); starting a model process fails with a reason that says so, and
- * fmi2Instantiate reports it. */
-PLAT_API double plat_now(void) { return (double)GetTickCount64() / 1000.0; }
+/* The model process (remote.c, docs/export.md "In process and out of process") ------------------------------
+ *
+ * The channel is an unnamed file mapping, inherited by the model process (its handle on the command line). The
+ * futex words of the channel become named auto-reset events, one per word, named after the channel (the host's
+ * process id and a counter) and the word's offset: plat_wake sets the word's event, plat_wait waits on it while
+ * the word still holds the old value (a wake-up that comes first leaves the event set: none is lost; one left
+ * over only makes a wait return early, and every caller waits in a loop).
+ *
+ * The model process is in a job object with JOB_OBJECT_LIMIT_KILL_ON_JOB_CLOSE, whose only handle is the host's:
+ * when the host ends, however it ends (TerminateProcess included), the system closes that handle and ends the
+ * model process. It is in a process group of its own, so a Ctrl+C in the host's console is the host's to handle.
+ * A thread of this binary waits for it and wakes the host when it ends.
+ */
+PLAT_API double plat_now(void)
+{
+    static LARGE_INTEGER f;
+    LARGE_INTEGER c;
+    if (!f.QuadPart) QueryPerformanceFrequency(&f);
+    QueryPerformanceCounter(&c);
+    return (double)c.QuadPart / (double)f.QuadPart;
+}
 
-static CRITICAL_SECTION plat_cs[2];
+static CRITICAL_SECTION plat_cs[3]; /* 0, 1: plat_mutex_lock's; 2: the channels' table */
 static INIT_ONCE cs_once = INIT_ONCE_STATIC_INIT;
 
 static BOOL CALLBACK cs_init(PINIT_ONCE once, PVOID param, PVOID *ctx)
 {
     (void)once; (void)param; (void)ctx;
-    for (int i = 0; i < 2; ++i) InitializeCriticalSection(&plat_cs[i]);
+    for (int i = 0; i < 3; ++i) InitializeCriticalSection(&plat_cs[i]);
     return TRUE;
 }
 
@@ -572,32 +589,338 @@ PLAT_API void plat_mutex_lock(int which)
 
 PLAT_API void plat_mutex_unlock(int which) { LeaveCriticalSection(&plat_cs[which]); }
 
-PLAT_API void plat_wake(volatile unsigned *word) { (void)word; }
-PLAT_API void plat_wait(volatile unsigned *word, unsigned old, int ms) { (void)word; (void)old; Sleep((DWORD)ms); }
-PLAT_API char *plat_self_path(void) { return NULL; }
+/* The channels mapped in this process, and the events of their words. */
+#define MAX_CHANNELS 64
+#define MAX_WORDS 4
+typedef struct {
+    char *base;
+    size_t size;
+    char id[64];
+    size_t offset[MAX_WORDS];
+    HANDLE event[MAX_WORDS];
+} WinChannel;
+static WinChannel channels[MAX_CHANNELS];
+
+static void channel_add(void *base, size_t size, const char *id)
+{
+    plat_mutex_lock(2);
+    for (int i = 0; i < MAX_CHANNELS; ++i)
+        if (!channels[i].base) {
+            memset(&channels[i], 0, sizeof channels[i]);
+            channels[i].base = base;
+            channels[i].size = size;
+            snprintf(channels[i].id, sizeof channels[i].id, "%s", id);
+            break;
+        }
+    plat_mutex_unlock(2);
+}
+
+static void channel_remove(void *base)
+{
+    plat_mutex_lock(2);
+    for (int i = 0; i < MAX_CHANNELS; ++i)
+        if (channels[i].base == base) {
+            for (int k = 0; k < MAX_WORDS; ++k)
+                if (channels[i].event[k]) CloseHandle(channels[i].event[k]);
+            memset(&channels[i], 0, sizeof channels[i]);
+        }
+    plat_mutex_unlock(2);
+}
+
+/* The event of word (created, or opened when the other process created it first), or NULL. */
+static HANDLE word_event(volatile unsigned *word)
+{
+    HANDLE h = NULL;
+    plat_mutex_lock(2);
+    for (int i = 0; i < MAX_CHANNELS && !h; ++i) {
+        WinChannel *c = &channels[i];
+        if (!c->base || (char *)word < c->base || (char *)word >= c->base + c->size) continue;
+        size_t off = (size_t)((char *)word - c->base);
+        int k = 0;
+        while (k < MAX_WORDS && c->event[k] && c->offset[k] != off) ++k;
+        if (k == MAX_WORDS) break;
+        if (!c->event[k]) {
+            wchar_t name[128];
+            swprintf(name, 128, L"Local\\rendezvous-fmu-%hs-%zu", c->id, off);
+            c->event[k] = CreateEventW(NULL, FALSE, FALSE, name);
+            c->offset[k] = off;
+        }
+        h = c->event[k];
+    }
+    plat_mutex_unlock(2);
+    return h;
+}
+
+PLAT_API void plat_wake(volatile unsigned *word)
+{
+    HANDLE h = word_event(word);
+    if (h) SetEvent(h);
+}
+
+PLAT_API void plat_wait(volatile unsigned *word, unsigned old, int ms)
+{
+    HANDLE h = word_event(word);
+    if (__atomic_load_n(word, __ATOMIC_SEQ_CST) != old) return;
+    if (h)
+        WaitForSingleObject(h, (DWORD)ms);
+    else
+        Sleep(1);
+}
+
+PLAT_API char *plat_self_path(void)
+{
+    HMODULE h = NULL;
+    if (!GetModuleHandleExW(GET_MODULE_HANDLE_EX_FLAG_FROM_ADDRESS | GET_MODULE_HANDLE_EX_FLAG_UNCHANGED_REFCOUNT,
+                            (LPCWSTR)(void *)&plat_self_path, &h))
+        return NULL;
+    wchar_t buf[4096];
+    DWORD n = GetModuleFileNameW(h, buf, 4096);
+    if (n == 0 || n >= 4096) return NULL;
+    return u8_of(buf);
+}
 
 struct plat_proc {
-    int unused;
+    HANDLE process, job, map, waiter;
+    DWORD pid;
+    int ended;
+    void *mem;
+    size_t size;
+    volatile unsigned *wake; /* woken when the process ends */
+    char why[512];
+    CRITICAL_SECTION cs;
 };
+
+/* How a process with this exit code ended. */
+static void describe_exit(DWORD code, char *why, size_t n)
+{
+    const char *what = code == 0xC0000005u ? "an access violation" : code == 0xC00000FDu ? "a stack overflow"
+                       : code == 0xC0000409u ? "a failed security check (abort)" : code == 0xC000001Du
+                       ? "an illegal instruction" : code == 0xC0000094u ? "an integer division by zero" : NULL;
+    if (what)
+        snprintf(why, n, "crashed with %s (exception 0x%08lX)", what, (unsigned long)code);
+    else if (code == 137)
+        snprintf(why, n, "was terminated (exit code 137)");
+    else
+        snprintf(why, n, "exited with status %lu", (unsigned long)code);
+}
+
+static DWORD WINAPI proc_waiter(LPVOID arg)
+{
+    plat_proc *p = arg;
+    WaitForSingleObject(p->process, INFINITE);
+    DWORD code = 0;
+    GetExitCodeProcess(p->process, &code);
+    EnterCriticalSection(&p->cs);
+    describe_exit(code, p->why, sizeof p->why);
+    p->ended = 1;
+    LeaveCriticalSection(&p->cs);
+    __atomic_store_n(p->wake, *p->wake + 1000, __ATOMIC_SEQ_CST); /* any value the host does not wait for */
+    plat_wake(p->wake);
+    return 0;
+}
+
+/* An inheritable duplicate of this process's standard handle std, or NULL. */
+static HANDLE inheritable_std(DWORD std)
+{
+    HANDLE h = GetStdHandle(std), d = NULL;
+    if (!h || h == INVALID_HANDLE_VALUE) return NULL;
+    if (!DuplicateHandle(GetCurrentProcess(), h, GetCurrentProcess(), &d, 0, TRUE, DUPLICATE_SAME_ACCESS)) return NULL;
+    return d;
+}
 
 PLAT_API plat_proc *plat_proc_start(const char *exe, size_t size, const void *header, size_t header_len,
                                     void **mem, size_t wake_offset, char *err, size_t errlen)
 {
-    (void)exe; (void)size; (void)header; (void)header_len; (void)mem; (void)wake_offset;
-    snprintf(err, errlen, "a model process is not available on Windows in this version of the FMU");
+    static volatile LONG counter = 0;
+    plat_proc *p = calloc(1, sizeof *p);
+    wchar_t *wexe = w_of(exe);
+    if (!p || !wexe) {
+        free(p);
+        free(wexe);
+        snprintf(err, errlen, "out of memory");
+        return NULL;
+    }
+    plat_pin_self(); /* the thread that waits for the process runs this library's code: never unload it */
+    InitializeCriticalSection(&p->cs);
+    p->size = size;
+    SECURITY_ATTRIBUTES sa = {sizeof sa, NULL, TRUE};
+    p->map = CreateFileMappingW(INVALID_HANDLE_VALUE, &sa, PAGE_READWRITE, (DWORD)((unsigned long long)size >> 32),
+                                (DWORD)(size & 0xFFFFFFFFu), NULL);
+    p->mem = p->map ? MapViewOfFile(p->map, FILE_MAP_ALL_ACCESS, 0, 0, size) : NULL;
+    if (!p->mem) {
+        win_error(err, errlen, "cannot create the shared memory: ", GetLastError());
+        goto fail;
+    }
+    memcpy(p->mem, header, header_len); /* before the process starts: it checks the header */
+    p->wake = (volatile unsigned *)((char *)p->mem + wake_offset);
+    char id[64];
+    snprintf(id, sizeof id, "%lu-%ld", (unsigned long)GetCurrentProcessId(), (long)InterlockedIncrement(&counter));
+    channel_add(p->mem, size, id);
+
+    p->job = CreateJobObjectW(NULL, NULL);
+    JOBOBJECT_EXTENDED_LIMIT_INFORMATION li;
+    memset(&li, 0, sizeof li);
+    li.BasicLimitInformation.LimitFlags = JOB_OBJECT_LIMIT_KILL_ON_JOB_CLOSE;
+    if (!p->job || !SetInformationJobObject(p->job, JobObjectExtendedLimitInformation, &li, sizeof li)) {
+        win_error(err, errlen, "cannot create the job object that ends the model process with this one: ",
+                  GetLastError());
+        goto fail;
+    }
+
+    /* "<exe>" --model-process <mapping>:<size>:<id>:<this process's id> */
+    size_t cl = wcslen(wexe) * 2 + 200;
+    wchar_t *cmd = malloc(cl * sizeof *cmd);
+    if (!cmd) {
+        snprintf(err, errlen, "out of memory");
+        goto fail;
+    }
+    wchar_t *o = append_quoted(cmd, wexe);
+    swprintf(o, cl - (size_t)(o - cmd), L" --model-process %llu:%llu:%hs:%lu", (unsigned long long)(ULONG_PTR)p->map,
+             (unsigned long long)size, id, (unsigned long)GetCurrentProcessId());
+
+    HANDLE inherit[3] = {p->map, inheritable_std(STD_OUTPUT_HANDLE), inheritable_std(STD_ERROR_HANDLE)};
+    DWORD ninherit = 1;
+    if (inherit[1]) inherit[ninherit++] = inherit[1];
+    if (inherit[2]) inherit[ninherit++] = inherit[2];
+    SIZE_T asz = 0;
+    InitializeProcThreadAttributeList(NULL, 1, 0, &asz);
+    LPPROC_THREAD_ATTRIBUTE_LIST attrs = malloc(asz);
+    STARTUPINFOEXW si;
+    memset(&si, 0, sizeof si);
+    si.StartupInfo.cb = sizeof si;
+    si.StartupInfo.dwFlags = STARTF_USESTDHANDLES;
+    si.StartupInfo.hStdInput = NULL;
+    si.StartupInfo.hStdOutput = inherit[1];
+    si.StartupInfo.hStdError = inherit[2];
+    PROCESS_INFORMATION pi;
+    memset(&pi, 0, sizeof pi);
+    BOOL ok = attrs && InitializeProcThreadAttributeList(attrs, 1, 0, &asz) &&
+              UpdateProcThreadAttribute(attrs, 0, PROC_THREAD_ATTRIBUTE_HANDLE_LIST, inherit, ninherit * sizeof(HANDLE),
+                                        NULL, NULL);
+    si.lpAttributeList = attrs;
+    DWORD flags = EXTENDED_STARTUPINFO_PRESENT | CREATE_SUSPENDED | CREATE_NEW_PROCESS_GROUP | CREATE_NO_WINDOW |
+                  CREATE_UNICODE_ENVIRONMENT;
+    DWORD e = 0;
+    if (ok && !CreateProcessW(wexe, cmd, NULL, NULL, TRUE, flags, NULL, NULL, &si.StartupInfo, &pi)) e = GetLastError();
+    if (!ok && !e) e = GetLastError();
+    if (attrs) {
+        DeleteProcThreadAttributeList(attrs);
+        free(attrs);
+    }
+    for (DWORD i = 1; i < ninherit; ++i) CloseHandle(inherit[i]);
+    free(cmd);
+    if (e) {
+        char what[600];
+        snprintf(what, sizeof what, "cannot run %s: ", exe);
+        win_error(err, errlen, what, e);
+        goto fail;
+    }
+    if (!AssignProcessToJobObject(p->job, pi.hProcess)) {
+        win_error(err, errlen, "cannot put the model process in the job object that ends it with this process: ",
+                  GetLastError());
+        TerminateProcess(pi.hProcess, 137);
+        CloseHandle(pi.hThread);
+        CloseHandle(pi.hProcess);
+        goto fail;
+    }
+    ResumeThread(pi.hThread);
+    CloseHandle(pi.hThread);
+    p->process = pi.hProcess;
+    p->pid = pi.dwProcessId;
+    p->waiter = CreateThread(NULL, 0, proc_waiter, p, 0, NULL);
+    if (!p->waiter) {
+        win_error(err, errlen, "cannot start a thread: ", GetLastError());
+        TerminateProcess(p->process, 137);
+        WaitForSingleObject(p->process, 5000);
+        CloseHandle(p->process);
+        p->process = NULL;
+        goto fail;
+    }
+    *mem = p->mem;
+    free(wexe);
+    return p;
+fail:
+    if (p->mem) {
+        channel_remove(p->mem);
+        UnmapViewOfFile(p->mem);
+    }
+    if (p->map) CloseHandle(p->map);
+    if (p->job) CloseHandle(p->job);
+    DeleteCriticalSection(&p->cs);
+    free(p);
+    free(wexe);
     return NULL;
 }
 
-PLAT_API int plat_proc_pid(plat_proc *p) { (void)p; return 0; }
-PLAT_API int plat_proc_ended(plat_proc *p, char *why, size_t n) { (void)p; if (why) snprintf(why, n, "ended"); return 1; }
-PLAT_API void plat_proc_kill(plat_proc *p) { (void)p; }
-PLAT_API void plat_proc_close(plat_proc *p, int ms) { (void)p; (void)ms; }
+PLAT_API int plat_proc_pid(plat_proc *p) { return p ? (int)p->pid : 0; }
+
+PLAT_API int plat_proc_ended(plat_proc *p, char *why, size_t n)
+{
+    EnterCriticalSection(&p->cs);
+    int ended = p->ended;
+    if (ended && why) snprintf(why, n, "%s", p->why);
+    LeaveCriticalSection(&p->cs);
+    return ended;
+}
+
+PLAT_API void plat_proc_kill(plat_proc *p)
+{
+    EnterCriticalSection(&p->cs);
+    if (!p->ended && p->process) TerminateProcess(p->process, 137);
+    LeaveCriticalSection(&p->cs);
+}
+
+PLAT_API void plat_proc_close(plat_proc *p, int ms)
+{
+    if (WaitForSingleObject(p->process, (DWORD)ms) != WAIT_OBJECT_0) TerminateProcess(p->process, 137);
+    WaitForSingleObject(p->waiter, INFINITE);
+    CloseHandle(p->waiter);
+    CloseHandle(p->process);
+    CloseHandle(p->job);
+    channel_remove(p->mem);
+    UnmapViewOfFile(p->mem);
+    CloseHandle(p->map);
+    DeleteCriticalSection(&p->cs);
+    free(p);
+}
+
+static DWORD model_parent = 0;
+
+/* In the model process: the channel its command line names ("<mapping>:<size>:<id>:<parent>"). */
 PLAT_API void *plat_channel_open(const char *arg, size_t *size, char *err, size_t errlen)
 {
-    (void)arg; (void)size;
-    snprintf(err, errlen, "not available on Windows");
-    return NULL;
+    unsigned long long handle = 0, sz = 0;
+    unsigned long parent = 0;
+    char id[64] = "";
+    if (sscanf(arg, "%llu:%llu:%63[^:]:%lu", &handle, &sz, id, &parent) != 4 || !sz) {
+        snprintf(err, errlen, "%s does not name a channel", arg);
+        return NULL;
+    }
+    void *mem = MapViewOfFile((HANDLE)(ULONG_PTR)handle, FILE_MAP_ALL_ACCESS, 0, 0, (SIZE_T)sz);
+    if (!mem) {
+        win_error(err, errlen, "cannot map the channel: ", GetLastError());
+        return NULL;
+    }
+    CloseHandle((HANDLE)(ULONG_PTR)handle);
+    channel_add(mem, (size_t)sz, id);
+    model_parent = (DWORD)parent;
+    *size = (size_t)sz;
+    return mem;
 }
-PLAT_API int plat_parent_gone(int parent) { (void)parent; return 0; }
+
+/* The model process: the process that started it is gone (a backstop to the job object). */
+PLAT_API int plat_parent_gone(int parent)
+{
+    static HANDLE h = NULL;
+    static int opened = 0;
+    DWORD pid = parent ? (DWORD)parent : model_parent;
+    if (!pid) return 0;
+    if (!opened) {
+        opened = 1;
+        h = OpenProcess(SYNCHRONIZE, FALSE, pid);
+        if (!h) return GetLastError() == ERROR_INVALID_PARAMETER; /* no such process: it is gone already */
+    }
+    return h && WaitForSingleObject(h, 0) == WAIT_OBJECT_0;
+}
 
 PLAT_API void plat_yield(void) { SwitchToThread(); }

@@ -359,7 +359,11 @@ static int model_process_path(char *why, size_t n)
     if (!slash || (bslash && bslash > slash)) slash = bslash;
 #endif
     if (slash) *slash = 0;
+#ifdef _WIN32
+    snprintf(g_exe, sizeof g_exe, "%s" PLAT_DIR_SEP "%s.exe", slash ? self : ".", MODEL_PROCESS);
+#else
     snprintf(g_exe, sizeof g_exe, "%s" PLAT_DIR_SEP "%s", slash ? self : ".", MODEL_PROCESS);
+#endif
     free(self);
     if (!plat_is_file(g_exe)) {
         snprintf(why, n, "%s is missing: this FMU cannot run its model in a process of its own (build it again with "
@@ -623,7 +627,27 @@ static Shared *find_peer(const char *key)
     return NULL;
 }
 #else
-static Shared *find_peer(const char *key) { (void)key; return NULL; }
+/* Another loaded copy's record, found by this name (GetProcAddress on every module of the process). */
+__declspec(dllexport) void *rendezvous_fmu_shared_v1(void) { return &g_own; }
+
+static Shared *find_peer(const char *key)
+{
+    HMODULE mods[1024];
+    DWORD need = 0;
+    if (!K32EnumProcessModules(GetCurrentProcess(), mods, sizeof mods, &need)) return NULL;
+    DWORD n = need / sizeof mods[0];
+    for (DWORD i = 0; i < n && i < 1024; ++i) {
+        void *(*f)(void) = (void *(*)(void))(void *)GetProcAddress(mods[i], "rendezvous_fmu_shared_v1");
+        Shared *s = f ? (Shared *)f() : NULL;
+        HMODULE pinned;
+        if (s && s != &g_own && s->magic == SHARED_MAGIC && __atomic_load_n(&s->root, __ATOMIC_ACQUIRE) &&
+            strcmp(s->build, g_own.build) == 0 && strcmp(s->key, key) == 0 &&
+            GetModuleHandleExW(GET_MODULE_HANDLE_EX_FLAG_FROM_ADDRESS | GET_MODULE_HANDLE_EX_FLAG_PIN,
+                               (LPCWSTR)(void *)f, &pinned))
+            return s;
+    }
+    return NULL;
+}
 #endif
 
 /* The first bytes of resources/<file> (empty when it does not exist). */

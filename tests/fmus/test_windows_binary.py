@@ -93,7 +93,8 @@ def test_exports_every_fmi2_and_fmi3_function_and_nothing_else(fmu_dir):
     # canSerializeFMUstate are true), and the Model-Exchange ones as stubs: some loaders bind all;
     # the same binary is the FMI 3.0 FMUs' (fmi3_python.c), with the whole FMI 3.0 API
     got = exports(pe(dll(fmu_dir, NAMES[0])))
-    assert got == fmi2_header_functions() | fmi3_header_functions()
+    # and the one function by which the FMUs of one build find each other's model process (remote.c, Shared)
+    assert got == fmi2_header_functions() | fmi3_header_functions() | {"rendezvous_fmu_shared_v1"}
     md = zipfile.ZipFile(fmu_dir / f"{NAMES[0]}.fmu").read("modelDescription.xml").decode()
     assert 'canGetAndSetFMUstate="true"' in md and 'canSerializeFMUstate="true"' in md
     for fn in ("fmi2GetFMUstate", "fmi2SetFMUstate", "fmi2FreeFMUstate", "fmi2SerializedFMUstateSize",
@@ -106,8 +107,22 @@ def test_exports_the_same_functions_as_the_linux_binary(fmu_dir, tmp_path):
     so = tmp_path / "model.so"
     so.write_bytes(archive_member(fmu_dir, NAMES[0], "linux64/{name}.so"))
     out = subprocess.run(["nm", "-D", "--defined-only", str(so)], capture_output=True, text=True, check=True).stdout
-    linux = {line.split()[-1] for line in out.splitlines() if line.split() and line.split()[-1].startswith("fmi")}
+    linux = {line.split()[-1] for line in out.splitlines()
+             if line.split() and line.split()[-1].startswith(("fmi", "rendezvous_"))}
     assert exports(pe(dll(fmu_dir, NAMES[0]))) == linux
+
+
+def test_the_model_process_is_a_64_bit_console_program_on_system_dlls_alone(fmu_dir):
+    """binaries/win64/rendezvous-model-process.exe (out of process on Windows): an x86-64 executable, not a DLL,
+    importing nothing but KERNEL32 and the Universal CRT."""
+    data = archive_member(fmu_dir, NAMES[0], "win64/" + build.MODEL_PROCESS + ".exe")
+    p = pe(data)
+    assert p.FILE_HEADER.Machine == 0x8664 and not p.FILE_HEADER.Characteristics & 0x2000  # IMAGE_FILE_DLL
+    assert p.OPTIONAL_HEADER.Subsystem == 3  # IMAGE_SUBSYSTEM_WINDOWS_CUI
+    deps = imports(p)
+    assert not {d for d in deps if d not in SYSTEM_DLLS and not d.startswith("api-ms-win-crt-")}, deps
+    assert "MapViewOfFile" in deps["kernel32.dll"] and "WaitForSingleObject" in deps["kernel32.dll"]
+    assert "AssignProcessToJobObject" in imports(pe(dll(fmu_dir, NAMES[0])))["kernel32.dll"]  # the host's side
 
 
 def test_imports_only_system_dlls(fmu_dir):
@@ -235,7 +250,16 @@ static void say(const char *what, const wchar_t *name)
     printf("FAKEPY %s %ls=%s\n", what, name, u);
 }
 X int Py_IsInitialized(void) { return inited; }
-X void Py_InitializeEx(int s) { (void)s; inited = 1; say("init", L"PYTHONHOME"); say("init", L"OPENBLAS_NUM_THREADS"); fflush(stdout); }
+X void Py_InitializeEx(int s)
+{
+    (void)s;
+    inited = 1;
+    say("init", L"PYTHONHOME");
+    say("init", L"OPENBLAS_NUM_THREADS");
+    printf("FAKEPY init pid=%lu\n", (unsigned long)GetCurrentProcessId());
+    fflush(stdout);
+    if (getenv("FAKE_SLEEP")) Sleep((DWORD)atoi(getenv("FAKE_SLEEP")) * 1000); /* a model process that stays */
+}
 X void *PyEval_SaveThread(void) { return dummy; }
 X int PyGILState_Ensure(void) { return 1; }
 X void PyGILState_Release(int s) { (void)s; }
@@ -276,6 +300,7 @@ X void PyErr_Print(void) { printf("FAKEPY PyErr_Print\n"); }
 X void PyErr_Clear(void) {}
 X int PyErr_ExceptionMatches(void *e) { (void)e; return 0; }
 X void *PyExc_KeyboardInterrupt = 0;
+X void *PyExc_SystemExit = 0;
 X void Py_IncRef(void *o) { (void)o; }
 X void Py_DecRef(void *o) { (void)o; }
 """
@@ -359,12 +384,18 @@ def test_wine_python_library_sees_the_home_the_binary_sets(wine_box):
 
 
 @needs_wine
-def test_wine_uses_the_hosts_python_library(wine_box):
+def test_wine_a_preloaded_python_library_nobody_started_is_started_with_the_probed_home(wine_box):
+    """A host that has a python3XX.dll loaded but not initialised (not a Python host): started bare it would
+    find neither its standard library nor numpy, so the binary finds an interpreter as in any host, and starts
+    the library the probe names (the one loaded) with the probe's home."""
     d, _, _ = wine_box
     out = run_host(wine_box, preload=d / "python312.dll")
     assert "preloaded=1" in out
-    assert "no usable Python" not in out and "FAKEPY import" in out, out
-    assert "FAKEPY init PYTHONHOME=(unset)" in out  # the host's Python, started as it is
+    assert "no usable Python for this FMU" in out and "instance=NULL" in out, out  # nothing found: not used bare
+    out = run_host(wine_box, preload=d / "python312.dll", RENDEZVOUS_FMU_PYTHON=win_path(d / "python.exe"),
+                   FAKE_MODE="ok", FAKE_LIB=win_path(d / "python312.dll"))
+    assert "preloaded=1" in out and "FAKEPY import" in out, out
+    assert "FAKEPY init PYTHONHOME=C:\\fake home\\\u00e9t\u00e9" in out, out
 
 
 @needs_wine
@@ -376,3 +407,74 @@ def test_wine_resources_in_a_folder_with_a_non_ascii_name(wine_box):
     out = run_host((d, env, other), RENDEZVOUS_FMU_PYTHON=win_path(d / "python.exe"), FAKE_MODE="ok",
                    FAKE_LIB=win_path(d / "python312.dll"))
     assert "FAKEPY import" in out and "slaveclass.txt missing" not in out, out
+
+
+# -- out of process on Windows: the model process, its channel and its job object (under wine) ----------------
+@needs_wine
+def test_wine_out_of_process_the_model_process_runs_the_python_and_answers(wine_box):
+    """RENDEZVOUS_FMU_ISOLATE=1: the binary starts binaries/win64/rendezvous-model-process.exe, which finds the
+    (fake) Python by the search order and tries to create the slave there; its answer, the failure with the
+    reason, comes back over the channel (file mapping, named events) into the host's logger. The host's own
+    process never starts a Python."""
+    d, _, fmu = wine_box
+    module = (fmu / "resources" / "slavemodule.txt").read_text().strip()
+    out = run_host(wine_box, RENDEZVOUS_FMU_ISOLATE="1", RENDEZVOUS_FMU_PYTHON=win_path(d / "python.exe"),
+                   FAKE_MODE="ok", FAKE_LIB=win_path(d / "python312.dll"))
+    assert f"FAKEPY import {module}" in out, out  # in the model process: its output is the host's
+    log = [ln for ln in out.splitlines() if ln.startswith("LOG ")]
+    assert any("in the model process" in ln and "rendezvous-model-process.exe" in ln and "could not create" in ln
+               for ln in log), out
+    assert "instance=NULL" in out and "host PYTHONHOME after=(unset)" in out
+    pids = re.findall(r"FAKEPY init pid=(\d+)", out)
+    assert len(pids) == 1, out
+
+
+def _wine_processes(name) -> list[int]:
+    """The Unix pids of the wine processes running a program called name."""
+    out = []
+    for e in os.listdir("/proc"):
+        if e.isdigit():
+            try:
+                cmd = open(f"/proc/{e}/cmdline", "rb").read().decode("utf-8", "replace")
+            except OSError:
+                continue
+            if name in cmd:
+                out.append(int(e))
+    return out
+
+
+@needs_wine
+def test_wine_the_model_process_ends_with_the_host_killed(wine_box):
+    """The job object (JOB_OBJECT_LIMIT_KILL_ON_JOB_CLOSE): the host killed while the model process is busy
+    (the fake Python sleeps in its initialisation) leaves no model process."""
+    import time
+
+    d, env, fmu = wine_box
+    args = [WINE, str(d / "host.exe"), win_path(fmu / "binaries" / "win64" / f"{NAMES[0]}.dll"),
+            file_uri(fmu / "resources")]
+    guid = re.search(r' guid="([^"]+)"', (fmu / "modelDescription.xml").read_text()).group(1)
+    before = set(_wine_processes("rendezvous-model-process.exe"))
+    p = subprocess.Popen(args, env={**env, "FMU_GUID": guid, "RENDEZVOUS_FMU_ISOLATE": "1",
+                                    "RENDEZVOUS_FMU_PYTHON": win_path(d / "python.exe"), "FAKE_MODE": "ok",
+                                    "FAKE_LIB": win_path(d / "python312.dll"), "FAKE_SLEEP": "120"},
+                         stdout=subprocess.PIPE, stderr=subprocess.DEVNULL)
+    try:
+        deadline, model = time.monotonic() + 120, []
+        while time.monotonic() < deadline and not model:
+            model = sorted(set(_wine_processes("rendezvous-model-process.exe")) - before)
+            time.sleep(0.2)
+        assert model, "the model process never started"
+        time.sleep(2.0)  # it is in the fake Python's initialisation now
+        hosts = [q for q in _wine_processes("host.exe") if q not in model]
+        assert hosts, "the host is not found"
+        for q in hosts:
+            os.kill(q, 9)
+        deadline = time.monotonic() + 30
+        while time.monotonic() < deadline and set(model) & set(_wine_processes("rendezvous-model-process.exe")):
+            time.sleep(0.2)
+        left = set(model) & set(_wine_processes("rendezvous-model-process.exe"))
+        assert not left, f"the model process {sorted(left)} outlived the host"
+    finally:
+        p.kill()
+        p.wait(timeout=30)
+
