@@ -272,10 +272,27 @@ static void *wide(plat_lib h, const char *text)
  * and no Python found through PATH: CPython derives its prefix from the program name, and an
  * embedded interpreter's default name, python3, would otherwise be looked up on PATH).
  */
+/* Set when the interpreter found needs a libpython other than the one already in the process, which nobody
+ * started: two CPython runtimes cannot share a process (extension modules bind to whichever came first), so the
+ * first instantiation runs its model in a process of its own instead (instantiate). */
+static char g_conflict[2400] = "";
+
 static int start_python(const char *lib, const char *home, const char *program, const char *paths, int isolated,
                         char *err, size_t errlen)
 {
     char why[1024] = "";
+#ifndef RENDEZVOUS_MODEL_PROCESS
+    plat_lib present = plat_host_python();
+    char *have = present ? plat_lib_file(present, "Py_IsInitialized") : NULL;
+    if (have && !plat_same_file(have, lib)) {
+        snprintf(g_conflict, sizeof g_conflict, "this process already has %s loaded, and the interpreter found needs "
+                 "%s: two Python runtimes cannot share one process", have, lib);
+        snprintf(err, errlen, "%s", g_conflict);
+        free(have);
+        return 0;
+    }
+    free(have);
+#endif
     plat_lib h = plat_lib_open(lib, why, sizeof why);
     if (!h) {
         snprintf(err, errlen, "cannot load %s: %s", lib, why);
@@ -1495,6 +1512,7 @@ static PyObject *create_slave(const char *resources, const char *instanceName, f
  * folder (malloc'ed; freed here). The new live instance, or NULL after instantiate_failed. */
 static int decide_mode(Instance *tmp, const char *resources, char *why, size_t whylen);
 static int remote_create(Instance *in, const char *resources, int visible, char *why, size_t whylen);
+static int conflict_goes_remote(Instance *tmp, char *why);
 
 static Instance *instantiate(Instance *tmp, const char *token, char *resources, int visible, int loggingOn)
 {
@@ -1526,7 +1544,7 @@ static Instance *instantiate(Instance *tmp, const char *token, char *resources, 
     }
     if (g_mode == MODE_LOCAL) {
         why[0] = 0;
-        if (!ensure_python(resources, why, sizeof why)) {
+        if (!ensure_python(resources, why, sizeof why) && !(g_conflict[0] && conflict_goes_remote(tmp, why))) {
             instantiate_failed(tmp, why);
             free(resources);
             return NULL;

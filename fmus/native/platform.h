@@ -45,6 +45,12 @@ PLAT_API plat_lib plat_host_python(void);
 PLAT_API int plat_run(const char *exe, const char *arg, char *out, size_t outlen, int timeout_s, char *err,
              size_t errlen);
 
+/* The file of the loaded library lib (the one that defines sym), as a malloc'ed string, or NULL. */
+PLAT_API char *plat_lib_file(plat_lib lib, const char *sym);
+
+/* 1 if paths a and b name the same existing file (links followed), else 0. */
+PLAT_API int plat_same_file(const char *a, const char *b);
+
 /* 1 if path is an existing regular file (following links), else 0. */
 PLAT_API int plat_is_file(const char *path);
 

@@ -36,11 +36,39 @@ PLAT_API plat_lib plat_host_python(void)
     return NULL;
 }
 
+PLAT_API char *plat_lib_file(plat_lib lib, const char *sym)
+{
+    void *addr = lib ? dlsym(lib, sym) : NULL;
+    Dl_info info;
+    if (!addr || !dladdr(addr, &info) || !info.dli_fname || !info.dli_fname[0]) return NULL;
+    return strdup(info.dli_fname);
+}
+
+PLAT_API int plat_same_file(const char *a, const char *b)
+{
+    struct stat sa, sb;
+    return a && b && stat(a, &sa) == 0 && stat(b, &sb) == 0 && sa.st_dev == sb.st_dev && sa.st_ino == sb.st_ino;
+}
+
 static double now_s(void)
 {
     struct timespec ts;
     clock_gettime(CLOCK_MONOTONIC, &ts);
     return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}
+
+/* This process's environment without an LD_PRELOAD of a libpython (a host's old recipe for embedding), for the
+ * programs this binary starts (the probe, the model process): each loads the interpreter it is, and a preloaded
+ * other one would take its place (the probe would report the preloaded version) or conflict with it. A malloc'ed
+ * array of the environment's own strings, or NULL. */
+static char **child_environment(void)
+{
+    size_t n = 0;
+    while (environ[n]) ++n;
+    char **envp = calloc(n + 1, sizeof *envp);
+    for (size_t i = 0, k = 0; envp && i < n; ++i)
+        if (!(strncmp(environ[i], "LD_PRELOAD=", 11) == 0 && strstr(environ[i], "libpython"))) envp[k++] = environ[i];
+    return envp;
 }
 
 PLAT_API int plat_run(const char *exe, const char *arg, char *out, size_t outlen, int timeout_s, char *err,
@@ -60,7 +88,9 @@ PLAT_API int plat_run(const char *exe, const char *arg, char *out, size_t outlen
     posix_spawn_file_actions_addclose(&fa, fd[1]);
     char *argv[] = {(char *)exe, (char *)arg, NULL};
     pid_t pid;
-    int rc = posix_spawn(&pid, exe, &fa, NULL, argv, environ);
+    char **envp = child_environment();
+    int rc = envp ? posix_spawn(&pid, exe, &fa, NULL, argv, envp) : ENOMEM;
+    free(envp);
     posix_spawn_file_actions_destroy(&fa);
     close(fd[1]);
     if (rc != 0) {
@@ -291,7 +321,8 @@ static void *proc_thread(void *arg)
     char *argv_direct[] = {p->exe, "--model-process", fdarg, NULL};
     char *argv_loader[] = {"/lib64/ld-linux-x86-64.so.2", p->exe, "--model-process", fdarg, NULL};
     char **argv = direct ? argv_direct : argv_loader;
-    int rc = pipe(errpipe);
+    char **envp = child_environment(); /* before fork: the child may only call async-signal-safe functions */
+    int rc = envp ? pipe(errpipe) : -1;
     if (rc == 0) {
         fcntl(errpipe[0], F_SETFD, FD_CLOEXEC);
         fcntl(errpipe[1], F_SETFD, FD_CLOEXEC);
@@ -314,7 +345,7 @@ static void *proc_thread(void *arg)
         sigprocmask(SIG_SETMASK, &none, NULL);
         for (int fd = 4; fd < 1024; ++fd) /* nothing else of the host's: its sockets, its pipes */
             if (fd != errpipe[1]) close(fd);
-        if (!e) execve(argv[0], argv, environ);
+        if (!e) execve(argv[0], argv, envp);
         if (!e) e = errno;
         ssize_t w = write(errpipe[1], &e, sizeof e);
         (void)w;
@@ -330,6 +361,8 @@ static void *proc_thread(void *arg)
         if (k == (ssize_t)sizeof e) err = e; /* exec failed */
     }
     if (rc == 0) close(errpipe[0]);
+    free(envp); /* the child has its copy (or the exec failed) */
+    if (!envp) err = ENOMEM;
     pthread_mutex_lock(&p->m);
     if (err) {
         snprintf(p->why, sizeof p->why, "cannot run %s: %s", argv[0], strerror(err));

@@ -123,6 +123,34 @@ PLAT_API plat_lib plat_lib_open(const char *path, char *err, size_t errlen)
     return (plat_lib)h;
 }
 
+PLAT_API char *plat_lib_file(plat_lib lib, const char *sym)
+{
+    (void)sym;
+    wchar_t buf[4096];
+    DWORD n = lib ? GetModuleFileNameW((HMODULE)lib, buf, 4096) : 0;
+    return n && n < 4096 ? u8_of(buf) : NULL;
+}
+
+/* The volume and file index of path, for plat_same_file: 1, or 0 when it cannot be opened. */
+static int file_id(const char *path, BY_HANDLE_FILE_INFORMATION *info)
+{
+    wchar_t *w = w_of(path);
+    HANDLE h = w ? CreateFileW(w, 0, FILE_SHARE_READ | FILE_SHARE_WRITE | FILE_SHARE_DELETE, NULL, OPEN_EXISTING,
+                               FILE_FLAG_BACKUP_SEMANTICS, NULL) : INVALID_HANDLE_VALUE;
+    free(w);
+    if (h == INVALID_HANDLE_VALUE) return 0;
+    BOOL ok = GetFileInformationByHandle(h, info);
+    CloseHandle(h);
+    return ok != 0;
+}
+
+PLAT_API int plat_same_file(const char *a, const char *b)
+{
+    BY_HANDLE_FILE_INFORMATION x, y;
+    return a && b && file_id(a, &x) && file_id(b, &y) && x.dwVolumeSerialNumber == y.dwVolumeSerialNumber &&
+           x.nFileIndexHigh == y.nFileIndexHigh && x.nFileIndexLow == y.nFileIndexLow;
+}
+
 PLAT_API void *plat_lib_sym(plat_lib lib, const char *name)
 {
     if (!lib) return NULL;

@@ -846,6 +846,31 @@ static int decide_mode(Instance *tmp, const char *resources, char *why, size_t w
     return 1;
 }
 
+/* The first instantiation found that its interpreter's libpython conflicts with one already in the process
+ * (g_conflict): 1 when its model runs in a model process instead (g_mode set, a warning logged, why emptied), or 0
+ * with why explaining (RENDEZVOUS_FMU_ISOLATE=0 forbids it, or an instance already runs here). */
+static int conflict_goes_remote(Instance *tmp, char *why)
+{
+    char *iso = plat_getenv(ENV_ISOLATE);
+    int forbid = iso && strcmp(iso, "0") == 0;
+    free(iso);
+    if (py_loaded || live_instances) return 0; /* not the first: the process already runs models here */
+    if (forbid) {
+        snprintf(why, 16384, "the model cannot run in this process: %s; and %s=0 forbids a model process of its own. "
+                 "Fixes: unset %s, or leave the other libpython out of this process (LD_PRELOAD, the host's own "
+                 "linking), or set %s to an interpreter that uses the libpython already loaded",
+                 g_conflict, ENV_ISOLATE, ENV_ISOLATE, ENV_PYTHON);
+        return 0;
+    }
+    char msg[3000];
+    snprintf(msg, sizeof msg, "%s; the model runs in a process of its own instead (a model process; %s=0 forbids it)",
+             g_conflict, ENV_ISOLATE);
+    host_log(tmp, fmi2Warning, "logStatusWarning", msg);
+    g_mode = MODE_REMOTE;
+    why[0] = 0;
+    return 1;
+}
+
 #else
 /* The model process ========================================================================================= */
 
@@ -874,6 +899,7 @@ static void collect_log(fmi2Status st, const char *cat, const char *msg)
 }
 
 static int remote_dead(Instance *in, const char *fn) { (void)in; (void)fn; return 0; }
+static int conflict_goes_remote(Instance *tmp, char *why) { (void)tmp; (void)why; return 0; }
 static int decide_mode(Instance *tmp, const char *resources, char *why, size_t whylen)
 {
     (void)tmp; (void)resources; (void)why; (void)whylen;

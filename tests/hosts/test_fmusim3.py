@@ -307,3 +307,43 @@ def test_a_preloaded_libpython_is_started_with_its_home_and_paths(fmusim, fmu_di
     assert r.returncode == 0, (r.stdout + r.stderr)[-3000:]
     say("", f"== fmusim17, LD_PRELOAD={lib}, FMI {version}.0 plant: {result(plant2['17'], out.read_text())}")
     assert out.read_text() == plant2["17"]
+
+
+def _other_libpython() -> str:
+    """A shared libpython of another CPython than the tests' (a pyenv build of another minor version), or ""."""
+    import glob
+    import sys
+
+    for lib in sorted(glob.glob(str(Path.home() / ".pyenv/versions/3.*/lib/libpython3.*.so.1.0"))):
+        if f"libpython{sys.version_info.major}.{sys.version_info.minor}." not in lib:
+            return lib
+    return ""
+
+
+@pytest.mark.parametrize("isolate", ["", "0"])
+def test_a_preloaded_other_libpython_sends_the_model_to_a_process_of_its_own(fmusim, fmu_dir, plant2, tmp_path,  # noqa: F811
+                                                                             isolate):
+    """``LD_PRELOAD`` of *another* CPython's libpython (3.12 in a host whose FMU finds 3.11): two runtimes cannot
+    share a process, so the first instantiation runs the model out of process, and the run is the one without the
+    preload, byte for byte; with ``RENDEZVOUS_FMU_ISOLATE=0`` the instantiation fails and says why."""
+    lib = _other_libpython()
+    if not lib:
+        pytest.skip("no shared libpython of another CPython version on this machine (pyenv)")
+    out = tmp_path / "preload-other.csv"
+    env = dict(ENV, LD_PRELOAD=lib, **({"RENDEZVOUS_FMU_ISOLATE": isolate} if isolate else {}))
+    r = subprocess.run([str(fmusim), "--interface-type", "cs", "--stop-time", repr(PLANT_STOP), "--output-interval",
+                        repr(PLANT_INTERVAL), "--output-file", str(out),
+                        str(fmu_dir / "RelativeMotionPlant.fmu")], capture_output=True, text=True, env=env,
+                       timeout=300, cwd=tmp_path)
+    text = r.stdout + r.stderr
+    assert f"this process already has {lib} loaded" in text or f"already has {Path(lib).resolve()} loaded" in text, text[-3000:]
+    assert "two Python runtimes cannot share one process" in text
+    if isolate == "0":
+        assert r.returncode != 0 and "RENDEZVOUS_FMU_ISOLATE=0 forbids a model process" in text, text[-3000:]
+        return
+    assert r.returncode == 0, text[-3000:]
+    assert "the model runs in a process of its own instead" in text
+    say("", f"== fmusim17, LD_PRELOAD={lib} (another CPython), FMI 2.0 plant, out of process: "
+            f"{result(plant2['17'], out.read_text())}")
+    assert out.read_text() == plant2["17"]
+
