@@ -96,7 +96,8 @@ class System:
             from . import archive
 
             if self._tmp is None:
-                self._tmp = tempfile.mkdtemp(prefix=f"rdv_system_{os.getpid()}_", dir=self.work_dir)
+                with deferred():  # made and owned at once: an interrupt cannot fall between
+                    self._tmp = tempfile.mkdtemp(prefix=f"rdv_system_{os.getpid()}_", dir=self.work_dir)
             d = os.path.join(self._tmp, f"{len(self._unzipped)}")
             try:
                 archive.extract(self.spec.components[component].source, d, what=f"FMU of component {component!r}")
@@ -119,6 +120,13 @@ class System:
 
     def __exit__(self, *exc):
         self.close()
+
+    def __del__(self):
+        # a last resort, for an interrupt between load_system's return and the caller's `with`
+        try:
+            self.close()
+        except Exception:  # noqa: BLE001 (at interpreter exit the modules may be gone)
+            pass
 
 
 def read_spec(system: str, strict=True) -> SystemSpec:
@@ -213,8 +221,10 @@ def load_system(system, sets=(), replaces=(), fmu_dir=DEFAULT_FMU_DIR, log=None,
         With every problem found, from all the steps together; nothing is left behind.
     """
     log = log or (lambda m: print(m, file=sys.stderr))
-    spec = read_spec(system, strict=False)
+    spec = None
     try:
+        with deferred():  # so that an interrupt cannot fall between the reading and spec: it comes after
+            spec = read_spec(system, strict=False)
         problems = list(spec.problems)  # the description's own, reported with the FMUs' (all together)
         settings = parse_settings(sets, problems)
         resolve_sources(spec, fmu_dir, log, fmi_version)
@@ -240,7 +250,8 @@ def load_system(system, sets=(), replaces=(), fmu_dir=DEFAULT_FMU_DIR, log=None,
         if problems:
             raise SystemSpecError(group_indexed(problems))  # a vector's elements reported once, as a range
     except BaseException:
-        spec.cleanup()
+        if spec is not None:
+            spec.cleanup()
         raise
     if not allow_mismatch:
         for m in checked.mismatches:

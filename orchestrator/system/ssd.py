@@ -194,8 +194,11 @@ def read_system(path, strict=True) -> SystemSpec:
             raise SystemSpecError([f"{path}: not an SSP archive (not a zip file)"])
         from ..interrupts import remove_tree
 
+        from ..interrupts import deferred
+
         try:
-            extracted = tempfile.mkdtemp(prefix=f"rdv_ssp_{os.getpid()}_")
+            with deferred():  # the folder is made and known at once: an interrupt cannot come between
+                extracted = tempfile.mkdtemp(prefix=f"rdv_ssp_{os.getpid()}_")
             archive.extract(path, extracted, what="SSP archive")  # vetted whole before anything is written
         except archive.ArchiveError as exc:
             remove_tree(extracted)
