@@ -30,12 +30,14 @@ runs on any newer glibc.
 Cache: the result is installed into ``<cache>/cpython/<key>/prefix``, where
 ``<cache>`` is ``$RENDEZVOUS_FMU_CACHE`` or ``$XDG_CACHE_HOME/rendezvous-fmu``
 (default ``~/.cache/rendezvous-fmu``) and the key is a digest of the source
-files' sha256, the zig version, the flags and this file's own bytes (any
-change to the recipe rebuilds). Building takes about four minutes on two
-cores, once per machine; a cache hit takes a fraction of a second. The build
-runs in ``<cache>/cpython/build`` (a fixed path, under a file lock, removed
-afterwards) with its paths mapped by ``-ffile-prefix-map`` and a fixed
-``SOURCE_DATE_EPOCH``: two builds give byte-identical trees.
+files' sha256, the zig version, the flags and this file's code (any change to
+the recipe's code rebuilds; its documentation does not). Building takes 2 to 3
+minutes on two cores (measured: 146 s on a fresh machine, zig's cache empty),
+once per machine; a cache hit takes a fraction of a second. The build runs in a
+folder ``<cache>/cpython/build-*`` of its own (under a file lock, removed
+afterwards) with its paths mapped by ``-ffile-prefix-map`` and replaced in the
+installed text files, and a fixed ``SOURCE_DATE_EPOCH``: two builds give
+byte-identical trees, wherever they ran.
 
 Environment:
 
@@ -54,6 +56,7 @@ Command line: ``python -m fmus.cpython [--force] [--jobs N] [--check]`` builds
 from __future__ import annotations
 
 import argparse
+import concurrent.futures
 import contextlib
 import fcntl
 import hashlib
@@ -65,6 +68,7 @@ import shutil
 import subprocess
 import sys
 import tarfile
+import tempfile
 import time
 import urllib.request
 from pathlib import Path
@@ -557,8 +561,22 @@ def _key_data() -> dict:
     return {
         "sources": digests, "zig": zig_version(zig_exe()), "target": TARGET, "cpu": CPU, "opt": OPT,
         "prefix": PREFIX, "source_date_epoch": SOURCE_DATE_EPOCH, "not_built": NOT_BUILT,
-        "recipe": hashlib.sha256(Path(__file__).read_bytes()).hexdigest(),
+        "recipe": _recipe_digest(),
     }
+
+
+def _recipe_digest(source: str | None = None) -> str:
+    """A digest of this file's code (or of ``source``): its syntax tree without docstrings (comments are not
+    in it), so that editing the documentation does not rebuild, and any change to what the build does does."""
+    import ast  # noqa: PLC0415
+
+    tree = ast.parse(Path(__file__).read_text() if source is None else source)
+    for node in ast.walk(tree):
+        body = getattr(node, "body", None)
+        if isinstance(body, list) and body and isinstance(body[0], ast.Expr) and \
+                isinstance(getattr(body[0], "value", None), ast.Constant) and isinstance(body[0].value.value, str):
+            node.body = body[1:] or [ast.Pass()]
+    return hashlib.sha256(ast.dump(tree).encode()).hexdigest()
 
 
 @contextlib.contextmanager
@@ -580,8 +598,8 @@ def _locked(path: Path):
 def ensure(jobs: int | None = None, force: bool = False) -> Path:
     """The prefix of the portable CPython (``bin/python3.11``, ``lib/libpython3.11.so.1.0``, ``lib/python3.11/``).
 
-    Built on first use (about four minutes on two cores, with progress lines
-    on stderr), then taken from the cache.
+    Built on first use (2 to 3 minutes on two cores, with progress lines on
+    stderr), then taken from the cache.
 
     Parameters
     ----------
@@ -596,37 +614,51 @@ def ensure(jobs: int | None = None, force: bool = False) -> Path:
         A source could not be fetched, a step failed (with the end of its log),
         or the result needs more than ``GLIBC_2.28``.
     """
-    if not sys.platform.startswith("linux"):
-        raise CPythonBuildError("the portable CPython is built on Linux x86_64 only")
-    key_data = _key_data()
-    key = hashlib.sha256(json.dumps(key_data, sort_keys=True).encode()).hexdigest()[:20]
-    root = cache_root() / "cpython"
-    out = root / key
+    root, out, key, key_data = _where()
     prefix = out / "prefix"
-
-    def complete():  # BUILD.json is written last; a cache someone emptied by hand is built again
-        return (out / "BUILD.json").is_file() and all(
-            (prefix / f).is_file() for f in ("bin/python3.11", "lib/libpython3.11.so.1.0", "lib/python3.11/os.py"))
-
-    if complete() and not force:
+    if _complete(out) and not force:
         return prefix
     with _locked(root / ".lock"):
-        if complete() and not force:
+        if _complete(out) and not force:
             return prefix  # built by whoever held the lock
         _build(root, out, key, key_data, jobs or os.cpu_count() or 2)
     return prefix
 
 
+def _where() -> tuple[Path, Path, str, dict]:
+    """``(root, out, key, key_data)``: the cache's cpython folder, this recipe's folder in it, and its key."""
+    if not sys.platform.startswith("linux"):
+        raise CPythonBuildError("the portable CPython is built on Linux x86_64 only")
+    key_data = _key_data()
+    key = hashlib.sha256(json.dumps(key_data, sort_keys=True).encode()).hexdigest()[:20]
+    root = cache_root() / "cpython"
+    return root, root / key, key, key_data
+
+
+def _complete(out: Path) -> bool:
+    """BUILD.json is written last; a cache someone emptied by hand is built again."""
+    prefix = out / "prefix"
+    return (out / "BUILD.json").is_file() and all(
+        (prefix / f).is_file() for f in ("bin/python3.11", "lib/libpython3.11.so.1.0", "lib/python3.11/os.py"))
+
+
+def is_built() -> bool:
+    """Whether the cache already holds the portable CPython of this recipe (:func:`ensure` would not build)."""
+    return _complete(_where()[1])
+
+
 def _build(root: Path, out: Path, key: str, key_data: dict, jobs: int) -> None:
     t_start = time.monotonic()
     log(f"building CPython {PYTHON_VERSION} for glibc {GLIBC} with zig, once per machine "
-        f"(about 4 minutes on 2 cores), into {out}")
+        f"(2 to 3 minutes on 2 cores), into {out}")
     fetch_sources(root / "src")
     src = root / "src"
     prefix = out / "prefix"
-    build = root / "build"  # fixed path: reproducible bytes wherever the cache is
-    if build.exists():
-        shutil.rmtree(build)
+    # a folder of its own (the bytes do not depend on its path: -ffile-prefix-map, neutralise_paths); the
+    # folders of earlier builds that were stopped go, as far as they can (a stopped build's make may still run)
+    for old in root.glob("build*"):
+        shutil.rmtree(old, ignore_errors=True)
+    build = Path(tempfile.mkdtemp(prefix="build-", dir=root))
     work, deps, logs = build / "w", build / "deps", build / "logs"
     for p in (work, deps, logs):
         p.mkdir(parents=True)
@@ -634,11 +666,18 @@ def _build(root: Path, out: Path, key: str, key_data: dict, jobs: int) -> None:
     env = base_env(build, deps, tools)
 
     timings = {}
-    for name, step in (("zlib", build_zlib), ("libffi", build_libffi), ("libuuid", build_libuuid)):
+    # the three libraries at once (their configure scripts run one test at a time): about 30 s less on 2 cores
+    log("zlib, libffi and libuuid (static), side by side")
+
+    def dep(name, step):
         t0 = time.monotonic()
-        log(f"{name} (static)")
-        step(src, work, deps, env, jobs, logs)
+        step(src, work, deps, env, 1, logs)
         timings[name] = time.monotonic() - t0
+
+    with concurrent.futures.ThreadPoolExecutor(3) as pool:
+        for f in [pool.submit(dep, n, s) for n, s in (("zlib", build_zlib), ("libffi", build_libffi),
+                                                       ("libuuid", build_libuuid))]:
+            f.result()  # the first failure, with its log's end
 
     t0 = time.monotonic()
     d = prepare_cpython(src, work, logs)

@@ -62,3 +62,14 @@ def test_rendezvous_build_standalone_says_what_is_wrong_with_the_interpreter_cho
     assert r.returncode == 1 and "Traceback" not in r.stderr, r.stderr
     assert "RENDEZVOUS_STANDALONE_PYTHON='pyenv': must be one of portable, build-env" in r.stderr
     assert not list(tmp_path.iterdir())
+
+
+def test_the_cache_key_follows_the_recipes_code_not_its_documentation():
+    source = open(cpython.__file__).read()
+    assert cpython._recipe_digest() == cpython._recipe_digest(source)
+    doc = source.replace('"""A portable CPython 3.11 for the standalone runtime', '"""Another first line', 1)
+    comment = source.replace("# the three libraries at once", "# the three libraries together", 1)
+    assert doc != source and comment != source
+    assert cpython._recipe_digest(doc) == cpython._recipe_digest(source) == cpython._recipe_digest(comment)
+    code = source.replace('OPT = "-O3"', 'OPT = "-O2"', 1)
+    assert code != source and cpython._recipe_digest(code) != cpython._recipe_digest(source)
