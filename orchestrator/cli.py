@@ -227,14 +227,8 @@ def _cmd_run(args) -> int:
     out = run_system(args.system, args.out, args.stop_time, args.step, args.algorithm, args.set, args.replace,
                      fmu_dir, progress=not args.quiet, plots=not args.no_plots, allow_mismatch=args.allow_mismatch,
                      stop_when_docked=args.stop_when_docked, decimation=args.decimation, logging_on=args.debug,
-                     fmi_version=version)
+                     fmi_version=version, formats=formats, command=["rendezvous", *sys.argv[1:]])
     res = out.result
-    if "mat" in formats and len(out.columns["time"]):
-        from .results.matfile import write_mat
-
-        mat = os.path.join(out.out_dir, "results.mat")
-        write_mat(out.columns, mat)
-        out.files.insert(2, mat)
     print(f"{out.spec.name}: {out.spec.description}")
     print(f"{res.status}: {res.steps} macro steps to t = {res.end_time:g} s in {res.wall_time_s:.2f} s wall time "
           f"({'order ' + ' -> '.join(res.order)})")

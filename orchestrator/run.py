@@ -32,12 +32,14 @@ class RunOutput:
 def run_system(system, out_dir=None, stop_time=None, step=None, algorithm=None, sets=(), replaces=(),
                fmu_dir=DEFAULT_FMU_DIR, progress=True, plots=True, stop_when_docked=False, decimation=1,
                record=None, logging_on=False, log=None, allow_mismatch=False, write_csv=True,
-               fmi_version=None) -> RunOutput:
-    """Run a system end to end and write ``results.csv``, ``metrics.json`` and plots into ``out_dir``.
+               fmi_version=None, formats=("csv",), command=None) -> RunOutput:
+    """Run a system end to end and write ``results.csv``, ``metrics.json``, plots and the run record into ``out_dir``.
 
     ``write_csv=False`` keeps the recorded values in memory only (:attr:`RunOutput.columns`; a Monte Carlo
     run, whose folder is removed, needs no file). ``fmi_version`` (2 or 3): the version of this project's FMUs
     the system uses, built into ``fmu_dir`` when missing (:func:`orchestrator.system.load_system`).
+    ``formats``: ``"csv"`` and/or ``"mat"`` (``results.mat``); ``command``: the command line, for the record
+    (:mod:`orchestrator.results.record`).
 
     Raises
     ------
@@ -47,18 +49,27 @@ def run_system(system, out_dir=None, stop_time=None, step=None, algorithm=None, 
     log = log or (lambda m: print(m, file=sys.stderr))
     with load_system(system, sets, replaces, fmu_dir, log, allow_mismatch=allow_mismatch,
                      fmi_version=fmi_version) as loaded:
+        replaced = dict(r.split("=", 1) for r in replaces if "=" in r)
         return execute(loaded, out_dir, stop_time, step, algorithm, progress, plots, stop_when_docked, decimation,
-                       record, logging_on, write_csv)
+                       record, logging_on, write_csv, formats=formats, command=command,
+                       replaced={k.strip(): v.strip() for k, v in replaced.items()})
 
 
 def execute(system, out_dir=None, stop_time=None, step=None, algorithm=None, progress=True, plots=True,
-            stop_when_docked=False, decimation=1, record=None, logging_on=False, write_csv=True) -> RunOutput:
-    """Run a loaded system and write its results into ``out_dir`` (default ``results/<system name>``)."""
+            stop_when_docked=False, decimation=1, record=None, logging_on=False, write_csv=True,
+            formats=("csv",), command=None, replaced=None) -> RunOutput:
+    """Run a loaded system and write its results into ``out_dir`` (default ``results/<system name>``).
+
+    The files, in this order: ``results.csv`` (as the run goes), ``results.mat`` (``"mat"`` in ``formats``),
+    ``metrics.json``, the plots, and last the run record ``run.json``
+    (:func:`orchestrator.results.record.run_record`, with ``command`` and ``replaced``), which lists them all.
+    """
     from models.metrics import METRIC_DOCS
 
     from .engine import Execution, ProgressObserver, Recorder
     from .results import compute_metrics, docked_condition, loops, run_plots
     from .results.docking import monitor_for
+    from .results.record import RECORD, now_utc, run_record
 
     spec = system.spec
     docked = docked_condition() if stop_when_docked else None
@@ -71,9 +82,12 @@ def execute(system, out_dir=None, stop_time=None, step=None, algorithm=None, pro
     os.makedirs(out_dir, exist_ok=True)
     csv_path = os.path.join(out_dir, "results.csv")
     metrics_path = os.path.join(out_dir, "metrics.json")
-    for p in (csv_path, metrics_path):  # never leave old results looking like this run's
+    mat_path = os.path.join(out_dir, "results.mat")
+    record_path = os.path.join(out_dir, RECORD)
+    for p in (csv_path, metrics_path, record_path):  # never leave old results looking like this run's
         if os.path.exists(p):
             os.remove(p)
+    started = now_utc()
     rec = Recorder(csv_path if write_csv else None, record, decimation)
     ex.observers.append(rec)
     if progress:
@@ -92,12 +106,23 @@ def execute(system, out_dir=None, stop_time=None, step=None, algorithm=None, pro
                "wall_time_s": res.wall_time_s, "docked_at_s": (docked or monitor).time if (docked or monitor) else None,
                "docked_when": "range < 0.05 m and relative speed < 0.001 m/s", "metrics": metrics,
                "definitions": METRIC_DOCS}
+        if write_csv and "mat" in formats and len(cols["time"]):
+            from .results.matfile import write_mat
+
+            write_mat(cols, mat_path)
+            files.append(mat_path)
         _write_json(metrics_path, doc)
         files.append(metrics_path)
         if plots and len(cols["time"]) > 1 and res.status != "interrupted":
             files += run_plots(cols, closed, out_dir)
     except KeyboardInterrupt:
         res.status, res.error = "interrupted", f"interrupted at t = {res.end_time!r} s, while writing the results"
+    if write_csv:  # the record, last and whole, whatever ended the run
+        from .interrupts import deferred
+
+        with deferred():
+            _write_json(record_path, run_record(system, ex, res, out_dir, files, started, command, replaced))
+        files.append(record_path)
     return RunOutput(spec, res, metrics, files, out_dir, cols, (docked or monitor).time if (docked or monitor) else None)
 
 

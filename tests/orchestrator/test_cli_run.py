@@ -156,7 +156,7 @@ def test_run_plots(gs_run):
 def test_no_plots(fmu_dir, tmp_path):
     p = attitude_run(fmu_dir, tmp_path, stop=0.5)
     assert p.returncode == 0, p.stderr
-    assert sorted(x.name for x in tmp_path.iterdir()) == ["metrics.json", "results.csv"]
+    assert sorted(x.name for x in tmp_path.iterdir()) == ["metrics.json", "results.csv", "run.json"]
 
 
 def test_rerun_replaces_old_results(fmu_dir, tmp_path):
@@ -588,8 +588,8 @@ def test_plots_drawn_later_and_results_for_matlab(fmu_dir, tmp_path):
     p = cli("run", "paper-attitude-hr12", "--stop-time", "4", "--no-plots", "--format", "csv,mat", "--out", out,
             "--quiet", fmu_dir=fmu_dir)
     assert p.returncode == 0, p.stderr
-    assert not list(out.glob("*.png")) and f"results: {out}/results.csv, {out}/metrics.json, {out}/results.mat\n" \
-        in p.stdout
+    assert not list(out.glob("*.png")) and \
+        f"results: {out}/results.csv, {out}/results.mat, {out}/metrics.json, {out}/run.json\n" in p.stdout
     header, cols = read_csv(out / "results.csv")
     mat = scipy.io.loadmat(out / "results.mat", squeeze_me=True)
     names = {str(k): str(v) for k, v in zip(mat["fmi_names"].dtype.names, mat["fmi_names"].item())}

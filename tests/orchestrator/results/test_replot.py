@@ -126,10 +126,10 @@ def _python_blocks():
 BLOCKS = _python_blocks()
 
 
-def test_the_doc_has_the_numpy_pandas_mat_metrics_and_replot_examples():
-    assert len(BLOCKS) == 5
+def test_the_doc_has_the_numpy_pandas_mat_metrics_record_and_replot_examples():
+    assert len(BLOCKS) == 6
     assert "np.loadtxt" in BLOCKS[0] and "pd.read_csv" in BLOCKS[1] and "write_mat" in BLOCKS[2]
-    assert "metrics.json" in BLOCKS[3] and "plot_results" in BLOCKS[4]
+    assert "metrics.json" in BLOCKS[3] and "run.json" in BLOCKS[4] and "plot_results" in BLOCKS[5]
     assert "```matlab" in open(DOC).read()
 
 
