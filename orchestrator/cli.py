@@ -116,7 +116,11 @@ def _parser() -> argparse.ArgumentParser:
                        description="Co-simulate a system with this project's master and write results.csv, "
                                    "metrics.json and plots.")
     _system_options(r)
-    r.add_argument("--out", default=None, help="output folder (default results/SYSTEM)")
+    r.add_argument("--out", default=None, help="output folder (default results/SYSTEM); a run there before is "
+                   "replaced: the files its run.json lists are removed first, and a folder holding other files is "
+                   "refused (see --force)")
+    r.add_argument("--force", action="store_true",
+                   help="run into an --out folder that holds files no earlier run there wrote (they are kept)")
     r.add_argument("--stop-time", type=_positive("--stop-time"), default=None, help="stop time [s]")
     r.add_argument("--step", type=_positive("--step"), default=None, help="communication step [s]")
     r.add_argument("--algorithm", choices=["gauss-seidel", "jacobi"], default=None,
@@ -227,7 +231,8 @@ def _cmd_run(args) -> int:
     out = run_system(args.system, args.out, args.stop_time, args.step, args.algorithm, args.set, args.replace,
                      fmu_dir, progress=not args.quiet, plots=not args.no_plots, allow_mismatch=args.allow_mismatch,
                      stop_when_docked=args.stop_when_docked, decimation=args.decimation, logging_on=args.debug,
-                     fmi_version=version, formats=formats, command=["rendezvous", *sys.argv[1:]])
+                     fmi_version=version, formats=formats, command=["rendezvous", *sys.argv[1:]],
+                     replace_previous=True, force=args.force)
     res = out.result
     print(f"{out.spec.name}: {out.spec.description}")
     print(f"{res.status}: {res.steps} macro steps to t = {res.end_time:g} s in {res.wall_time_s:.2f} s wall time "

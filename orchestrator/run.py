@@ -32,14 +32,15 @@ class RunOutput:
 def run_system(system, out_dir=None, stop_time=None, step=None, algorithm=None, sets=(), replaces=(),
                fmu_dir=DEFAULT_FMU_DIR, progress=True, plots=True, stop_when_docked=False, decimation=1,
                record=None, logging_on=False, log=None, allow_mismatch=False, write_csv=True,
-               fmi_version=None, formats=("csv",), command=None) -> RunOutput:
+               fmi_version=None, formats=("csv",), command=None, replace_previous=False, force=False) -> RunOutput:
     """Run a system end to end and write ``results.csv``, ``metrics.json``, plots and the run record into ``out_dir``.
 
     ``write_csv=False`` keeps the recorded values in memory only (:attr:`RunOutput.columns`; a Monte Carlo
     run, whose folder is removed, needs no file). ``fmi_version`` (2 or 3): the version of this project's FMUs
     the system uses, built into ``fmu_dir`` when missing (:func:`orchestrator.system.load_system`).
     ``formats``: ``"csv"`` and/or ``"mat"`` (``results.mat``); ``command``: the command line, for the record
-    (:mod:`orchestrator.results.record`).
+    (:mod:`orchestrator.results.record`). ``replace_previous`` (``rendezvous run``): see :func:`clear_previous`,
+    with ``force``.
 
     Raises
     ------
@@ -52,12 +53,14 @@ def run_system(system, out_dir=None, stop_time=None, step=None, algorithm=None, 
         replaced = dict(r.split("=", 1) for r in replaces if "=" in r)
         return execute(loaded, out_dir, stop_time, step, algorithm, progress, plots, stop_when_docked, decimation,
                        record, logging_on, write_csv, formats=formats, command=command,
-                       replaced={k.strip(): v.strip() for k, v in replaced.items()})
+                       replaced={k.strip(): v.strip() for k, v in replaced.items()},
+                       replace_previous=replace_previous, force=force, log=log)
 
 
 def execute(system, out_dir=None, stop_time=None, step=None, algorithm=None, progress=True, plots=True,
             stop_when_docked=False, decimation=1, record=None, logging_on=False, write_csv=True,
-            formats=("csv",), command=None, replaced=None) -> RunOutput:
+            formats=("csv",), command=None, replaced=None, replace_previous=False, force=False,
+            log=None) -> RunOutput:
     """Run a loaded system and write its results into ``out_dir`` (default ``results/<system name>``).
 
     The files, in this order: ``results.csv`` (as the run goes), ``results.mat`` (``"mat"`` in ``formats``),
@@ -80,6 +83,8 @@ def execute(system, out_dir=None, stop_time=None, step=None, algorithm=None, pro
     if os.path.exists(out_dir) and not os.path.isdir(out_dir):
         raise SystemSpecError([f"--out {out_dir}: exists and is not a folder"])
     os.makedirs(out_dir, exist_ok=True)
+    if replace_previous:
+        clear_previous(out_dir, force, log or (lambda m: print(m, file=sys.stderr)))
     csv_path = os.path.join(out_dir, "results.csv")
     metrics_path = os.path.join(out_dir, "metrics.json")
     mat_path = os.path.join(out_dir, "results.mat")
@@ -124,6 +129,48 @@ def execute(system, out_dir=None, stop_time=None, step=None, algorithm=None, pro
             _write_json(record_path, run_record(system, ex, res, out_dir, files, started, command, replaced))
         files.append(record_path)
     return RunOutput(spec, res, metrics, files, out_dir, cols, (docked or monitor).time if (docked or monitor) else None)
+
+
+def clear_previous(out_dir, force=False, log=print):
+    """Make ``out_dir`` ready for a new run: remove the files the run before wrote there, as its ``run.json`` lists
+    them, and nothing else.
+
+    Raises
+    ------
+    SystemSpecError
+        When the folder holds anything that no ``run.json`` there lists (another run's files from before
+        records, a user's own files, an unreadable record), naming them; unless ``force``, which keeps them and
+        says so.
+    """
+    from .results.record import RECORD
+
+    listed, why = [], ""
+    record = os.path.join(out_dir, RECORD)
+    if os.path.isfile(record):
+        try:
+            with open(record) as fh:
+                files = json.load(fh).get("files", [])
+            listed = [f for f in files if isinstance(f, str) and f and os.path.basename(f) == f and f not in ".."]
+        except (OSError, ValueError, AttributeError) as exc:
+            why = f" ({RECORD} cannot be read: {exc})"
+    present = sorted(os.listdir(out_dir))
+    unknown = [f for f in present if f not in listed]
+    if unknown and not force:
+        shown = ", ".join(unknown[:8]) + (f" and {len(unknown) - 8} more" if len(unknown) > 8 else "")
+        raise SystemSpecError([f"--out {out_dir}: holds files that no earlier run there wrote{why}: {shown}. "
+                               "Choose another --out, remove them, or pass --force to run there anyway (they "
+                               "are kept, but for those named as this run's files)"])
+    removed = []
+    for f in listed:
+        p = os.path.join(out_dir, f)
+        if os.path.isfile(p) and not os.path.islink(p):
+            os.remove(p)
+            removed.append(f)
+    if removed:
+        log(f"rendezvous: removed the previous run's files from {out_dir}: {', '.join(removed)}")
+    if unknown:
+        log(f"rendezvous: --force: kept files that no earlier run in {out_dir} wrote: {', '.join(unknown)} (one "
+            "named as a file this run writes, results.csv say, is replaced)")
 
 
 def _write_json(path, doc):

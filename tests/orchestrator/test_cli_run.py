@@ -159,12 +159,33 @@ def test_no_plots(fmu_dir, tmp_path):
     assert sorted(x.name for x in tmp_path.iterdir()) == ["metrics.json", "results.csv", "run.json"]
 
 
-def test_rerun_replaces_old_results(fmu_dir, tmp_path):
-    (tmp_path / "results.csv").write_text("time,old\n0,1\n")
+def test_a_folder_with_files_of_unknown_origin_is_refused_unless_forced(fmu_dir, tmp_path):
+    (tmp_path / "results.csv").write_text("time,old\n0,1\n")  # no run.json says which run wrote it
     p = attitude_run(fmu_dir, tmp_path, stop=0.3)
+    assert p.returncode == 2 and "Traceback" not in p.stderr, p.stderr
+    assert f"--out {tmp_path}: holds files that no earlier run there wrote: results.csv" in p.stderr
+    assert (tmp_path / "results.csv").read_text() == "time,old\n0,1\n"  # untouched
+    p = attitude_run(fmu_dir, tmp_path, "--force", stop=0.3)
     assert p.returncode == 0, p.stderr
+    assert "--force: kept files that no earlier run" in p.stderr
     header, col = read_csv(tmp_path / "results.csv")
     assert "old" not in header and col["time"][-1] == pytest.approx(0.3, abs=1e-12)
+
+
+def test_a_rerun_removes_the_files_of_the_run_before_and_says_so(fmu_dir, tmp_path):
+    """The stale-file case of issue 27: a csv,mat run with plots, then a 1 s run without them into the same
+    folder. Before run records, the old results.mat (and the plots) stayed beside the new results.csv."""
+    p = attitude_run(fmu_dir, tmp_path, "--format", "csv,mat", stop=0.3, plots=True)
+    assert p.returncode == 0, p.stderr
+    first = sorted(x.name for x in tmp_path.iterdir())
+    assert "results.mat" in first and any(n.endswith(".png") for n in first)
+    p = attitude_run(fmu_dir, tmp_path, stop=0.2)
+    assert p.returncode == 0, p.stderr
+    assert sorted(x.name for x in tmp_path.iterdir()) == ["metrics.json", "results.csv", "run.json"]
+    said = re.search(r"removed the previous run's files from \S+: (.*)", p.stderr)
+    assert said and set(said.group(1).split(", ")) == set(first), p.stderr
+    (tmp_path / "notes.txt").write_text("mine")  # never removed: no run wrote it
+    assert attitude_run(fmu_dir, tmp_path, stop=0.2).returncode == 2 and (tmp_path / "notes.txt").exists()
 
 
 def test_jacobi_is_different_but_close(gs_run, fmu_dir, tmp_path):
