@@ -12,7 +12,7 @@ import threading
 import time
 from dataclasses import dataclass, field
 
-from ..interrupts import Interrupts
+from ..interrupts import Interrupts, deferred, remove_tree
 from .common import BLAS_ENV, CAMPAIGN_FILE, DEFAULT_RUN_TIMEOUT, RUNS_FILE, CampaignError, metric_names
 from .plan import plan_campaign
 from .summary import summarize, write_outputs
@@ -233,12 +233,17 @@ def _run_dask(plan, jobs, on_row, execution, workers, scheduler, log):
             import tempfile
 
             # the workers' scratch space in a folder of this campaign's own, removed with the cluster
-            scratch = tempfile.mkdtemp(prefix=f"rdv_dask_{os.getpid()}_")
+            with deferred():  # made and owned at once: an interrupt cannot fall between
+                scratch = tempfile.mkdtemp(prefix=f"rdv_dask_{os.getpid()}_")
             with dask.config.set({"distributed.scheduler.allowed-failures": 0,
                                   "temporary-directory": scratch}):
                 cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                                        dashboard_address=None, silence_logs=logging.CRITICAL, env=dict(BLAS_ENV),
                                        local_directory=scratch)
+        except BaseException:  # an interrupt while the cluster starts: its scratch folder goes too
+            if scratch is not None:
+                remove_tree(scratch)
+            raise
         finally:
             if main:
                 signal.signal(signal.SIGINT, old)
@@ -340,9 +345,7 @@ def _run_dask(plan, jobs, on_row, execution, workers, scheduler, log):
                 for i in execution.worker_info.values():  # after an interrupt: what local workers left
                     _remove_leftovers(plan.sha256, i["pid"])
             if scratch is not None:
-                import shutil
-
-                shutil.rmtree(scratch, ignore_errors=True)
+                remove_tree(scratch)
             quiet.__exit__()
 
 

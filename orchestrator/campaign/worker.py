@@ -14,7 +14,7 @@ import tempfile
 import threading
 import time
 
-from ..interrupts import remove_tree
+from ..interrupts import deferred, remove_tree
 from ..system.spec import SystemSpecError
 from .common import SYSTEM_FILE
 
@@ -160,7 +160,8 @@ def run_one(task: dict, system) -> dict:
         path = d = None
         try:
             path = _system_file(system, task["sha256"])
-            d = tempfile.mkdtemp(prefix=f"rdv_mc_run_{os.getpid()}_")
+            with deferred():  # made and owned at once: an interrupt cannot fall between (the finally removes it)
+                d = tempfile.mkdtemp(prefix=f"rdv_mc_run_{os.getpid()}_")
             try:
                 with dog:
                     r = run_system(path, out_dir=d, stop_time=task["stop_time"], step=task["step"],
