@@ -77,7 +77,8 @@ REPLACE_HELP = "replace a component's FMU: a path to an .fmu, or one of this pro
 FMI_VERSION_HELP = ("this project's FMUs as FMI 2.0 (2, the default) or FMI 3.0 (3) co-simulation units: built "
                     "into --fmu-dir when missing or older than their sources (a system's FMUs of its own are used "
                     "as they are)")
-SYSTEM_HELP = "scenario name (see 'rendezvous scenarios') or path to an .ssd or .ssp"
+SYSTEM_HELP = ("scenario name (see 'rendezvous scenarios'), path to an .ssd or .ssp, or a results folder that "
+               "rendezvous run wrote (its run.json: the system as run, its FMUs found by sha256)")
 
 
 def _system_options(p, system_help=SYSTEM_HELP):
@@ -121,6 +122,8 @@ def _parser() -> argparse.ArgumentParser:
                    "refused (see --force)")
     r.add_argument("--force", action="store_true",
                    help="run into an --out folder that holds files no earlier run there wrote (they are kept)")
+    r.add_argument("--copy-fmus", action="store_true",
+                   help="copy the FMUs into OUT/fmus: the folder reproduces itself anywhere (rendezvous run OUT)")
     r.add_argument("--stop-time", type=_positive("--stop-time"), default=None, help="stop time [s]")
     r.add_argument("--step", type=_positive("--step"), default=None, help="communication step [s]")
     r.add_argument("--algorithm", choices=["gauss-seidel", "jacobi"], default=None,
@@ -231,8 +234,9 @@ def _cmd_run(args) -> int:
     out = run_system(args.system, args.out, args.stop_time, args.step, args.algorithm, args.set, args.replace,
                      fmu_dir, progress=not args.quiet, plots=not args.no_plots, allow_mismatch=args.allow_mismatch,
                      stop_when_docked=args.stop_when_docked, decimation=args.decimation, logging_on=args.debug,
-                     fmi_version=version, formats=formats, command=["rendezvous", *sys.argv[1:]],
-                     replace_previous=True, force=args.force)
+                     fmi_version=version, formats=["csv"] + [f for f in formats if f != "csv"],
+                     command=["rendezvous", *sys.argv[1:]], replace_previous=True, force=args.force,
+                     copy_fmus=args.copy_fmus)
     res = out.result
     print(f"{out.spec.name}: {out.spec.description}")
     print(f"{res.status}: {res.steps} macro steps to t = {res.end_time:g} s in {res.wall_time_s:.2f} s wall time "
@@ -244,7 +248,14 @@ def _cmd_run(args) -> int:
     elif args.stop_when_docked:
         print("not docked by the end of the run (range < 0.05 m and relative speed < 1 mm/s never held)")
     pngs = [f for f in out.files if f.endswith(".png")]
-    print("results: " + ", ".join(f for f in out.files if f not in pngs) + (f", {len(pngs)} plots" if pngs else ""))
+    described = [f for f in out.files if os.path.basename(f) in ("system.ssd", "parameters.ssv", "run.json")]
+    print("results: " + ", ".join(f for f in out.files if f not in pngs and f not in described)
+          + (f", {len(pngs)} plots" if pngs else ""))
+    if described:
+        print(f"record: {', '.join(os.path.basename(f) for f in described)} in {out.out_dir} "
+              f"(rendezvous run {out.out_dir} runs it again)")
+    for e in res.observer_errors:
+        print(f"rendezvous: error: {e}", file=sys.stderr)
     if res.status == "failed":
         print(f"rendezvous: error: the run failed: {res.error}", file=sys.stderr)
         if os.path.exists(out.files[0]):
@@ -257,6 +268,8 @@ def _cmd_run(args) -> int:
         print(f"rendezvous: {res.error}; " + (f"results so far in {out.out_dir}" if rows else "nothing recorded yet"),
               file=sys.stderr)
         return interrupts.exit_status()
+    if out.errors:  # an output could not be written (each said as it happened): the run is complete, not its files
+        return 1
     return 0
 
 
@@ -275,9 +288,12 @@ def _cmd_validate(args) -> int:
     from .system import load_system
     from .system.spec import summarise_names
 
+    from .results.reproduce import load_arguments
+
     fmu_dir, version = _system_args(args)
-    with load_system(args.system, args.set, args.replace, fmu_dir, allow_mismatch=args.allow_mismatch,
-                     fmi_version=version) as system:
+    path, sources = load_arguments(args.system, fmu_dir)
+    with load_system(path, args.set, args.replace, fmu_dir, allow_mismatch=args.allow_mismatch,
+                     fmi_version=version, sources=sources) as system:
         spec = system.spec
         params = (f", {len(summarise_names(spec.parameters))} system parameters connected {len(spec.parameter_connections)} "
                   "times" if spec.parameters else "")
@@ -291,8 +307,11 @@ def _cmd_pack(args) -> int:
 
     if not args.out.endswith(".ssp"):
         raise UsageError(f"--out {args.out!r}: the file name must end in .ssp")
+    from .results.reproduce import load_arguments
+
     fmu_dir, version = _system_args(args)
-    print(f"wrote {pack(args.system, args.out, fmu_dir, args.set, args.replace, allow_mismatch=args.allow_mismatch, fmi_version=version)}")
+    path, sources = load_arguments(args.system, fmu_dir)
+    print(f"wrote {pack(path, args.out, fmu_dir, args.set, args.replace, allow_mismatch=args.allow_mismatch, fmi_version=version, sources=sources)}")
     return 0
 
 

@@ -85,6 +85,22 @@ def deferred():
             raise KeyboardInterrupt
 
 
+def hold():
+    """Begin a block that an interrupt must not split (a :func:`deferred` without the context manager's cost,
+    for a loop); end it with :func:`release`, in a ``finally``."""
+    global _deferring
+    _deferring += 1
+
+
+def release():
+    """End a :func:`hold` block: an interrupt that came meanwhile is raised now."""
+    global _deferring, _pending
+    _deferring -= 1
+    if not _deferring and _pending:
+        _pending = False
+        raise KeyboardInterrupt
+
+
 def remove_tree(path):
     """``shutil.rmtree(path, ignore_errors=True)``, whole even if the user interrupts meanwhile."""
     import shutil

@@ -1,11 +1,17 @@
-"""``rendezvous run``: from a system name or file to results on disk.
+"""From a system (a name, a file, or a results folder to reproduce) to results: the one results pipeline.
 
-The pipeline: load (:func:`orchestrator.system.load_system`: read, replace,
-set, validate, type the values), execute (:class:`orchestrator.engine.Execution`
-with a recorder, a progress bar and, if asked, the docking stop condition),
-then the results (:mod:`orchestrator.results`: metrics and plots) into
-``results.csv``, ``metrics.json`` and PNG files. The loaded system owns every
-temporary folder and is closed on every path.
+:func:`run` is the one place that wires a system to an execution and the
+execution to the sinks (:mod:`orchestrator.results.sinks`), for every command
+that runs a co-simulation (``run``, each campaign run, ``report``'s runs) from
+one :class:`RunSettings`: load (:func:`orchestrator.system.load_system`: read,
+replace, set, validate, type the values), execute
+(:class:`orchestrator.engine.Execution` with the recorder, a progress bar and,
+if asked, the docking stop condition), then the after-run sinks: ``results.mat``,
+the plots, and last ``metrics.json`` and the run record ``run.json``. A run
+without an output folder keeps its columns in memory only (a campaign's run).
+``rendezvous monolithic`` feeds its columns to the same sinks
+(:func:`write_results`). The loaded system owns every temporary folder and is
+closed on every path.
 """
 
 from __future__ import annotations
@@ -13,9 +19,61 @@ from __future__ import annotations
 import json
 import os
 import sys
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
 
 from .system import DEFAULT_FMU_DIR, SystemSpec, SystemSpecError, load_system
+
+
+@dataclass(frozen=True)
+class RunSettings:
+    """Everything a run is asked, resolved once (the CLI's options, a campaign's task, a report's case).
+
+    ``system``: a name, an ``.ssd``/``.ssp`` file, or a results folder (its ``run.json``: see
+    :mod:`orchestrator.results.reproduce`). ``out_dir``: the results folder (default ``results/<system>``);
+    ``None`` with ``files=False``: nothing written, the columns in memory. ``formats``: the file sinks
+    (``csv``, ``mat``: :data:`orchestrator.results.sinks.FORMATS`). ``command``: the command line for the record.
+    ``replace_previous``: clear what the previous run in ``out_dir`` wrote (:func:`clear_previous`), refusing
+    unknown files unless ``force``. ``copy_fmus``: copy the FMUs into ``out_dir/fmus`` (a folder that
+    reproduces itself anywhere).
+    """
+
+    system: object = None
+    out_dir: str | None = None
+    stop_time: float | None = None
+    step: float | None = None
+    algorithm: str | None = None
+    sets: tuple = ()
+    replaces: tuple = ()
+    fmu_dir: str = DEFAULT_FMU_DIR
+    fmi_version: int | None = None
+    allow_mismatch: bool = False
+    progress: bool = True
+    plots: bool = True
+    stop_when_docked: bool = False
+    decimation: int = 1
+    record: tuple | None = None  # the outputs to record (None: all)
+    logging_on: bool = False
+    files: bool = True
+    formats: tuple = ("csv",)
+    command: tuple | None = None
+    replace_previous: bool = False
+    force: bool = False
+    copy_fmus: bool = False
+    reproduces: str | None = None  # the results folder whose run.json this run reproduces
+    sources: tuple = ()  # ((component, FMU path), ...): where a reproduction found the recorded FMUs
+    log: object = field(default=None, compare=False)
+
+    def logger(self):
+        return self.log or (lambda m: print(m, file=sys.stderr))
+
+    def replaced(self) -> dict:
+        """``{component: --replace argument}``."""
+        out = {}
+        for r in self.replaces:
+            if "=" in r:
+                k, v = r.split("=", 1)
+                out[k.strip()] = v.strip()
+        return out
 
 
 @dataclass
@@ -24,111 +82,170 @@ class RunOutput:
     result: object
     metrics: dict
     files: list
-    out_dir: str
+    out_dir: str | None
     columns: dict
     docked_at_s: float | None = None
+    record: dict | None = None
+    errors: list = field(default_factory=list)  # the outputs that could not be written (sinks that failed)
+
+
+def run(settings: RunSettings) -> RunOutput:
+    """Load ``settings.system``, run it and write its results (:class:`RunSettings`).
+
+    Raises
+    ------
+    SystemSpecError
+        On bad input (every problem listed), before any FMU is stepped; also for a results folder that
+        cannot be reproduced (its record names what is missing).
+    """
+    from .results import reproduce
+
+    settings = reproduce.resolve(settings)  # a results folder: its system, values and settings
+    log = settings.logger()
+    with load_system(settings.system, settings.sets, settings.replaces, settings.fmu_dir, log,
+                     allow_mismatch=settings.allow_mismatch, fmi_version=settings.fmi_version,
+                     sources=dict(settings.sources)) as loaded:
+        return execute(loaded, settings)
 
 
 def run_system(system, out_dir=None, stop_time=None, step=None, algorithm=None, sets=(), replaces=(),
                fmu_dir=DEFAULT_FMU_DIR, progress=True, plots=True, stop_when_docked=False, decimation=1,
                record=None, logging_on=False, log=None, allow_mismatch=False, write_csv=True,
-               fmi_version=None, formats=("csv",), command=None, replace_previous=False, force=False) -> RunOutput:
-    """Run a system end to end and write ``results.csv``, ``metrics.json``, plots and the run record into ``out_dir``.
-
-    ``write_csv=False`` keeps the recorded values in memory only (:attr:`RunOutput.columns`; a Monte Carlo
-    run, whose folder is removed, needs no file). ``fmi_version`` (2 or 3): the version of this project's FMUs
-    the system uses, built into ``fmu_dir`` when missing (:func:`orchestrator.system.load_system`).
-    ``formats``: ``"csv"`` and/or ``"mat"`` (``results.mat``); ``command``: the command line, for the record
-    (:mod:`orchestrator.results.record`). ``replace_previous`` (``rendezvous run``): see :func:`clear_previous`,
-    with ``force``.
-
-    Raises
-    ------
-    SystemSpecError
-        On bad input (every problem listed), before any FMU is stepped.
-    """
-    log = log or (lambda m: print(m, file=sys.stderr))
-    with load_system(system, sets, replaces, fmu_dir, log, allow_mismatch=allow_mismatch,
-                     fmi_version=fmi_version) as loaded:
-        replaced = dict(r.split("=", 1) for r in replaces if "=" in r)
-        return execute(loaded, out_dir, stop_time, step, algorithm, progress, plots, stop_when_docked, decimation,
-                       record, logging_on, write_csv, formats=formats, command=command,
-                       replaced={k.strip(): v.strip() for k, v in replaced.items()},
-                       replace_previous=replace_previous, force=force, log=log)
+               fmi_version=None, formats=("csv",), command=None, replace_previous=False, force=False,
+               copy_fmus=False) -> RunOutput:
+    """:func:`run` with the settings as keywords (``write_csv=False``: nothing written, columns in memory)."""
+    return run(RunSettings(
+        system=system, out_dir=out_dir if write_csv else None, stop_time=stop_time, step=step, algorithm=algorithm,
+        sets=tuple(sets), replaces=tuple(replaces), fmu_dir=fmu_dir, fmi_version=fmi_version,
+        allow_mismatch=allow_mismatch, progress=progress, plots=plots, stop_when_docked=stop_when_docked,
+        decimation=decimation, record=tuple(record) if record is not None else None, logging_on=logging_on,
+        files=bool(write_csv), formats=tuple(formats), command=tuple(command) if command else None,
+        replace_previous=replace_previous, force=force, copy_fmus=copy_fmus, log=log))
 
 
-def execute(system, out_dir=None, stop_time=None, step=None, algorithm=None, progress=True, plots=True,
-            stop_when_docked=False, decimation=1, record=None, logging_on=False, write_csv=True,
-            formats=("csv",), command=None, replaced=None, replace_previous=False, force=False,
-            log=None) -> RunOutput:
-    """Run a loaded system and write its results into ``out_dir`` (default ``results/<system name>``).
+def execute(system, settings: RunSettings | None = None, **options) -> RunOutput:
+    """Run a loaded system and write its results (``settings``, or its fields as keywords).
 
     The files, in this order: ``results.csv`` (as the run goes), ``results.mat`` (``"mat"`` in ``formats``),
-    ``metrics.json``, the plots, and last the run record ``run.json``
-    (:func:`orchestrator.results.record.run_record`, with ``command`` and ``replaced``), which lists them all.
+    the plots, ``metrics.json``, and last the run record ``run.json``
+    (:func:`orchestrator.results.record.run_record`), which lists them all. Whatever ends the run
+    (completion, an error, an interrupt), ``metrics.json`` and ``run.json`` are written, whole, and their
+    ``end_time_s`` and ``macro_steps`` are the last row's.
     """
-    from models.metrics import METRIC_DOCS
-
-    from .engine import Execution, ProgressObserver, Recorder
-    from .results import compute_metrics, docked_condition, loops, run_plots
+    from .engine import Execution, ProgressObserver
+    from .interrupts import deferred
+    from .results import compute_metrics, docked_condition, loops
     from .results.docking import monitor_for
-    from .results.record import RECORD, now_utc, run_record
+    from .results.record import RECORD, label, now_utc, run_record
+    from .results.recorder import Recorder
+    from .results.sinks import (FORMATS, MetricsSink, Outcome, ParametersSink, PlotsSink, RecordSink, SystemSink,
+                                write_after_run)
 
+    s = replace(settings or RunSettings(), **options)
+    log = s.logger()
     spec = system.spec
-    docked = docked_condition() if stop_when_docked else None
+    docked = docked_condition() if s.stop_when_docked else None
     monitor = None if docked else monitor_for(system)  # docking measured in every run that can dock
-    ex = Execution(system, step, stop_time, algorithm, [monitor] if monitor else [], [docked] if docked else [],
-                   logging_on)
-    out_dir = out_dir or os.path.join("results", spec.name)
+    ex = Execution(system, s.step, s.stop_time, s.algorithm, [monitor] if monitor else [],
+                   [docked] if docked else [], s.logging_on)
+    out_dir = None
+    if s.files:
+        out_dir = s.out_dir or os.path.join("results", spec.name)
+        _prepare(out_dir, s, log)
+    path = (lambda name: os.path.join(out_dir, name)) if out_dir else None
+    started = now_utc()
+    rec = Recorder(path("results.csv") if out_dir and "csv" in s.formats else None,
+                   list(s.record) if s.record is not None else None, s.decimation)
+    ex.observers.append(rec)
+    if s.progress:
+        ex.observers.append(ProgressObserver(spec.name))
+    fmus = _copy_fmus(system, out_dir) if out_dir and s.copy_fmus else None
+    res = ex.run()
+    if rec.error and res.status != "failed":  # rows could not be written: the file is not the run's
+        res.status, res.error = "failed", f"results.csv is incomplete: {rec.error}"
+    cols = rec.columns()
+    replaced = s.replaced()
+    closed = loops(system)
+    found = (docked or monitor).time if (docked or monitor) else None
+
+    def record(files):
+        return run_record(system, ex, res, out_dir, files, started, s.command, replaced, fmus=fmus,
+                          settings=s)
+
+    outcome = Outcome(out_dir, cols, {}, system=system, loops=closed, files=list(rec.csv.close() if rec.csv else []),
+                      record=record if out_dir else None, errors=list(res.observer_errors))
+    try:  # an interrupt from here on keeps what is written, and still writes metrics.json and the record
+        outcome.metrics = compute_metrics(cols, closed) if len(cols["time"]) > 1 else {}
+        if out_dir:
+            outcome.label = label(record([]))
+            sinks = [FORMATS[f][0](path(FORMATS[f][1])) for f in s.formats if f != "csv"]
+            write_after_run(sinks + ([PlotsSink(out_dir)] if s.plots else []), outcome, log)
+    except KeyboardInterrupt:
+        res.status, res.error = "interrupted", f"interrupted at t = {res.end_time!r} s, while writing the results"
+    outcome.summary = _summary(spec, ex, res, found, outcome.errors)
+    if out_dir:
+        with deferred():  # last and whole, whatever ended the run
+            write_after_run([SystemSink(path("system.ssd")), ParametersSink(path("parameters.ssv")),
+                             MetricsSink(path("metrics.json")), RecordSink(path(RECORD))], outcome, log)
+    return RunOutput(spec, res, outcome.metrics, outcome.files, out_dir, cols, found,
+                     record(outcome.files) if not out_dir else None, outcome.errors)
+
+
+def _summary(spec, ex, res, docked_at, errors) -> dict:
+    """The run's facts, for ``metrics.json`` (:data:`orchestrator.results.sinks.METRICS_KEYS`)."""
+    return {"system": spec.name, "file": spec.file, "status": res.status, "error": res.error,
+            "algorithm": ex.algorithm.name, "step_s": ex.step_size, "stop_time_s": ex.stop_time,
+            "end_time_s": res.end_time, "macro_steps": res.steps, "order": res.order,
+            "wall_time_s": res.wall_time_s, "docked_at_s": docked_at, "observer_errors": list(errors)}
+
+
+def _prepare(out_dir, s: RunSettings, log):
+    """The results folder made, and emptied of the previous run's files (``replace_previous``)."""
+    from .results.record import RECORD
+
     if os.path.exists(out_dir) and not os.path.isdir(out_dir):
         raise SystemSpecError([f"--out {out_dir}: exists and is not a folder"])
     os.makedirs(out_dir, exist_ok=True)
-    if replace_previous:
-        clear_previous(out_dir, force, log or (lambda m: print(m, file=sys.stderr)))
-    csv_path = os.path.join(out_dir, "results.csv")
-    metrics_path = os.path.join(out_dir, "metrics.json")
-    mat_path = os.path.join(out_dir, "results.mat")
-    record_path = os.path.join(out_dir, RECORD)
-    for p in (csv_path, metrics_path, record_path):  # never leave old results looking like this run's
-        if os.path.exists(p):
+    if s.replace_previous:
+        clear_previous(out_dir, s.force, log)
+    for name in ("results.csv", "metrics.json", RECORD):  # never leave old results looking like this run's
+        p = os.path.join(out_dir, name)
+        if os.path.isfile(p):
             os.remove(p)
-    started = now_utc()
-    rec = Recorder(csv_path if write_csv else None, record, decimation)
-    ex.observers.append(rec)
-    if progress:
-        ex.observers.append(ProgressObserver(spec.name))
-    res = ex.run()
-    if rec.error and res.status != "failed":  # the last rows could not be written as the run ended
-        res.status, res.error = "failed", f"results.csv is incomplete: {rec.error}"
-    cols = rec.columns()
-    files, metrics = [csv_path] if write_csv else [], {}
-    try:  # an interrupt from here on keeps what is written: results.csv, then metrics.json, then the plots
-        closed = loops(system)
-        metrics = compute_metrics(cols, closed) if len(cols["time"]) > 1 else {}
-        doc = {"system": spec.name, "file": spec.file, "status": res.status, "error": res.error,
-               "algorithm": ex.algorithm.name, "step_s": ex.step_size, "stop_time_s": ex.stop_time,
-               "end_time_s": res.end_time, "macro_steps": res.steps, "order": res.order,
-               "wall_time_s": res.wall_time_s, "docked_at_s": (docked or monitor).time if (docked or monitor) else None,
-               "docked_when": "range < 0.05 m and relative speed < 0.001 m/s", "metrics": metrics,
-               "definitions": METRIC_DOCS}
-        if write_csv and "mat" in formats and len(cols["time"]):
-            from .results.matfile import write_mat
 
-            write_mat(cols, mat_path)
-            files.append(mat_path)
-        _write_json(metrics_path, doc)
-        files.append(metrics_path)
-        if plots and len(cols["time"]) > 1 and res.status != "interrupted":
-            files += run_plots(cols, closed, out_dir)
-    except KeyboardInterrupt:
-        res.status, res.error = "interrupted", f"interrupted at t = {res.end_time!r} s, while writing the results"
-    if write_csv:  # the record, last and whole, whatever ended the run
-        from .interrupts import deferred
 
-        with deferred():
-            _write_json(record_path, run_record(system, ex, res, out_dir, files, started, command, replaced))
-        files.append(record_path)
-    return RunOutput(spec, res, metrics, files, out_dir, cols, (docked or monitor).time if (docked or monitor) else None)
+def _copy_fmus(system, out_dir) -> dict:
+    """``--copy-fmus``: every component's FMU into ``out_dir/fmus`` (by its file name); ``{component: path}``."""
+    import shutil
+
+    from .results.reproduce import FMU_FOLDER
+
+    folder = os.path.join(out_dir, FMU_FOLDER)
+    os.makedirs(folder, exist_ok=True)
+    out = {}
+    for name, comp in system.spec.components.items():
+        dst = os.path.join(folder, os.path.basename(comp.source))
+        if not os.path.exists(dst) or os.path.getsize(dst) != os.path.getsize(comp.source):
+            shutil.copyfile(comp.source, dst)
+        out[name] = dst
+    return out
+
+
+def write_results(out_dir, columns, summary, metrics, loops, plots=True, label=None, log=None) -> list:
+    """Columns computed elsewhere (``rendezvous monolithic``) through the same sinks: ``results.csv``, the
+    plots, ``metrics.json`` (one schema). Returns the files written."""
+    from .results.sinks import MetricsSink, Outcome, PlotsSink, write_after_run, write_rows_csv
+
+    import numpy as np
+
+    os.makedirs(out_dir, exist_ok=True)
+    names = list(columns)
+    files = write_rows_csv(os.path.join(out_dir, "results.csv"), names,
+                           np.column_stack([np.asarray(columns[n], dtype=float) for n in names]))
+    outcome = Outcome(out_dir, columns, summary, metrics=metrics, loops=loops, label=label, files=files)
+    write_after_run(([PlotsSink(out_dir)] if plots else []) + [MetricsSink(os.path.join(out_dir, "metrics.json"))],
+                    outcome, log)
+    return outcome.files
 
 
 def clear_previous(out_dir, force=False, log=print):
@@ -143,6 +260,7 @@ def clear_previous(out_dir, force=False, log=print):
         says so.
     """
     from .results.record import RECORD
+    from .results.reproduce import FMU_FOLDER
 
     listed, why = [], ""
     record = os.path.join(out_dir, RECORD)
@@ -154,7 +272,7 @@ def clear_previous(out_dir, force=False, log=print):
         except (OSError, ValueError, AttributeError) as exc:
             why = f" ({RECORD} cannot be read: {exc})"
     present = sorted(os.listdir(out_dir))
-    unknown = [f for f in present if f not in listed]
+    unknown = [f for f in present if f not in listed and not (f == FMU_FOLDER and listed)]
     if unknown and not force:
         shown = ", ".join(unknown[:8]) + (f" and {len(unknown) - 8} more" if len(unknown) > 8 else "")
         raise SystemSpecError([f"--out {out_dir}: holds files that no earlier run there wrote{why}: {shown}. "
@@ -171,15 +289,3 @@ def clear_previous(out_dir, force=False, log=print):
     if unknown:
         log(f"rendezvous: --force: kept files that no earlier run in {out_dir} wrote: {', '.join(unknown)} (one "
             "named as a file this run writes, results.csv say, is replaced)")
-
-
-def _write_json(path, doc):
-    """Write ``doc`` to ``path`` whole or not at all (beside it, then moved into place)."""
-    tmp = path + ".tmp"
-    try:
-        with open(tmp, "w") as fh:
-            json.dump(doc, fh, indent=2)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.remove(tmp)

@@ -4,7 +4,7 @@ For each scenario, in the same process, alternately:
 
 ``co-simulation``
     The shipped SSP scenario on this project's FMUs under this master (its
-    algorithm, Gauss-Seidel), the :class:`~orchestrator.engine.Recorder`
+    algorithm, Gauss-Seidel), the :class:`~orchestrator.results.recorder.Recorder`
     writing ``results.csv`` as the run goes, then the run metrics: what
     ``rendezvous run SCENARIO --no-plots`` does after loading and validating
     the system (that part, and building the FMUs, are outside the timing).
@@ -43,7 +43,8 @@ REPEATS = (5, 3)
 def cosim(name, stop_time, fmu_dir, out_dir, algorithm=None):
     """Run scenario ``name`` to ``stop_time`` in this master (its algorithm, or ``algorithm``);
     ``(wall_s, loop_wall_s, r (N, 3))``."""
-    from orchestrator.engine import Execution, Recorder
+    from orchestrator.engine import Execution
+    from orchestrator.results.recorder import Recorder
     from orchestrator.results import compute_metrics, signals
     from orchestrator.system import load_system
 

@@ -83,7 +83,8 @@ def chasers_ssd(path, n_chasers: int, scenario="paper-position") -> str:
 
 def _run_system(ssd, stop_time, fmu_dir, out_csv):
     """Prepare outside the timing, then time the run with the Recorder writing its CSV; wall seconds."""
-    from orchestrator.engine import Execution, Recorder
+    from orchestrator.engine import Execution
+    from orchestrator.results.recorder import Recorder
     from orchestrator.system import load_system
 
     with load_system(ssd, fmu_dir=fmu_dir) as system:

@@ -8,7 +8,7 @@ Every peer runs the same system, the same two trivial C FMUs
     This project's master (:class:`orchestrator.engine.Execution`), no observer to call per step: its
     compiled macro step (raw FMI calls) run by its Python loop.
 ``ours-gauss-seidel+recorder``
-    The same with the :class:`~orchestrator.engine.Recorder` in memory (what a run records); shown, not a goal.
+    The same with the :class:`~orchestrator.results.recorder.Recorder` in memory (what a run records); shown, not a goal.
 ``raw-ctypes``
     The floor: a hand-written loop of ``fmi2SetReal``/``fmi2DoStep``/``fmi2GetReal`` through ctypes on the
     FMUs' own libraries, preallocated value-reference and value arrays, status checked, Gauss-Seidel in the
@@ -249,7 +249,8 @@ def fmpy_wrapper_pair(fmus: dict, n: int, h: float = STEP, t0: float = 0.0):
 
 def ours_pair(system, n: int, algorithm: str = "gauss-seidel", record: bool = False):
     """This project's master on the loaded trivial system; ``(wall_s, x, y)`` at the last point."""
-    from orchestrator.engine import Execution, Recorder
+    from orchestrator.engine import Execution
+    from orchestrator.results.recorder import Recorder
 
     wall0 = time.perf_counter()
     rec, last = Recorder(), _last_values_observer()
@@ -271,16 +272,19 @@ def _last_values_observer():
     from orchestrator.engine import Observer
 
     class LastValues(Observer):
-        """Reads the pair's outputs at the last communication point only.
+        """Keeps the pair's outputs as they are at the last communication point.
 
-        It overrides ``start`` and ``finish`` but not ``step``, so the master
-        does not call it per step: no per-step cost is added to the loop.
+        It overrides ``start`` and ``finish`` but not ``observe``, so the master
+        does not call it per step; both values are connected outputs, which the
+        step reads anyway: its watches add no FMI call to the loop.
         """
 
-        def finish(self, sim, status):
-            a, b = sim.instances["integrator"], sim.instances["gain"]
-            self.x = a.get_real(a.vr(["x"]))[0]
-            self.y = b.get_real(b.vr(["y"]))[0]
+        def start(self, view):
+            self._x = view.watch("integrator", "Real", [view.variable("integrator", "x").valueReference])
+            self._y = view.watch("gain", "Real", [view.variable("gain", "y").valueReference])
+
+        def finish(self, view, status):
+            self.x, self.y = float(self._x.values[0]), float(self._y.values[0])
 
     return LastValues()
 

@@ -187,9 +187,8 @@ def patched(timers: Timers):
     they are instantiated: those are timed from the end of the set-up on (and by :func:`patch_bundled`).
     """
     from orchestrator import results as results_pkg
-    from orchestrator import run as run_mod
-    from orchestrator.engine import execution, observers
-    from orchestrator.results import docking
+    from orchestrator.engine import execution
+    from orchestrator.results import docking, recorder, sinks
 
     undo = []
     done = set()
@@ -235,12 +234,12 @@ def patched(timers: Timers):
     patch(execution.Execution, "_loop", "master")
     execution.Execution._initialize = timers.wrap("set-up", initialize)
     undo.append((execution.Execution, "_initialize", orig_init))
-    patch(observers.Recorder, "observe", "recorder")
-    patch(observers.Recorder, "_write", "recorder: CSV")
-    patch(observers.Recorder, "finish", "recorder: CSV")
+    patch(recorder.Recorder, "observe", "recorder")
+    patch(sinks.CsvSink, "rows", "recorder: CSV")
+    patch(sinks.CsvSink, "close", "recorder: CSV")
     patch(docking.DockingMonitor, "observe", "docking monitor")
     patch(results_pkg, "compute_metrics", "metrics")
-    patch(run_mod, "_write_json", "metrics")
+    patch(sinks, "_write_json", "metrics")
     _patch_copy("", patch)
     timers.patch_bundled = bundled
     try:
@@ -305,7 +304,7 @@ def _run(name, stop_time, fmu_dir, out_dir):
 
     with load_system(name, fmu_dir=fmu_dir, log=lambda m: None) as system:
         t0 = time.perf_counter()
-        out = execute(system, out_dir, stop_time=stop_time, progress=False, plots=False)
+        out = execute(system, out_dir=out_dir, stop_time=stop_time, progress=False, plots=False)
         wall = time.perf_counter() - t0
     if out.result.status not in ("completed", "stopped"):
         raise RuntimeError(f"profile of {name}: {out.result.status}: {out.result.error}")

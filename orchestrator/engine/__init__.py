@@ -9,17 +9,18 @@
 :mod:`.execution`
     :class:`Execution`: initialise, the step loop on an integer counter, terminate and free;
 :mod:`.observers`
-    observers that only observe: :class:`Recorder`, :class:`ProgressObserver`;
+    observers that only observe, through a read-only :class:`~.execution.RunView`: :class:`Observer`,
+    :class:`ProgressObserver` (the recorder is :class:`orchestrator.results.recorder.Recorder`);
 :mod:`.stop`
     stop conditions: :class:`Docked`.
 """
 
 from .algorithms import ALGORITHMS, GaussSeidel, Jacobi, execution_order
-from .execution import Execution, RunResult
+from .execution import Execution, RunResult, RunView
 from .instance import FMUCallError, FMUInstance
-from .observers import Observer, ProgressObserver, Recorder
+from .observers import Observer, ProgressObserver
 from .stop import Docked, StopCondition
 
 __all__ = ["ALGORITHMS", "Docked", "Execution", "FMUCallError", "FMUInstance", "GaussSeidel", "Jacobi", "Observer",
-           "ProgressObserver", "Recorder", "RunResult", "StopCondition",
+           "ProgressObserver", "RunResult", "RunView", "StopCondition",
            "execution_order"]

@@ -56,6 +56,8 @@ class RunResult:
     wall_time_s: float
     error: str | None = None
     order: list = field(default_factory=list)
+    #: Observers that failed (raised): "<observer>: <error> (at t = ... s)" each; the run went on without them.
+    observer_errors: list = field(default_factory=list)
 
 
 @dataclass(frozen=True)
@@ -117,6 +119,70 @@ class _WatchGroup:
         return len(self.vrs) - n
 
 
+class RunView:
+    """What observers and stop conditions see of a run: the time, the names, the watched values. Read-only.
+
+    No instance, no setter, no step: an observer cannot change the simulation. From ``start`` on, it may
+    :meth:`watch` variables, whose values the execution brings up to date at every communication point.
+    """
+
+    __slots__ = ("_ex",)
+
+    def __init__(self, execution):
+        self._ex = execution
+
+    @property
+    def time(self) -> float:
+        """The current communication point [s]."""
+        return self._ex.time
+
+    @property
+    def last_step(self) -> bool:
+        """Whether this communication point is the stop time."""
+        return self._ex.last_step
+
+    @property
+    def n_steps(self) -> int:
+        """The macro steps from the start to the stop time."""
+        return self._ex.n_steps
+
+    @property
+    def t0(self) -> float:
+        return self._ex.t0
+
+    @property
+    def step_size(self) -> float:
+        return self._ex.step_size
+
+    @property
+    def stop_time(self) -> float:
+        return self._ex.stop_time
+
+    @property
+    def components(self) -> tuple:
+        """The components' names, in the system's order."""
+        return tuple(self._ex.spec.components)
+
+    def variables(self, component) -> tuple:
+        """``component``'s model variables (its model description's: name, type, causality, value reference)."""
+        return tuple(self._ex.mds[component].modelVariables)
+
+    def variable(self, component, name):
+        """One model variable of ``component``, by name (KeyError if it has none of that name)."""
+        for v in self._ex.mds[component].modelVariables:
+            if v.name == name:
+                return v
+        raise KeyError(f"{component}.{name}")
+
+    def accessor(self, component, typ) -> str:
+        """The FMI accessor that reads a variable of model-description type ``typ`` (one read per accessor)."""
+        return self._ex.instances[component].accessor(typ)
+
+    def watch(self, component, typ, vrs):
+        """See :meth:`Execution.watch`."""
+        return self._ex.watch(component, typ, vrs)
+
+
 class Execution:
     """One co-simulation run of a loaded system.
 
@@ -129,6 +195,8 @@ class Execution:
     algorithm : {"gauss-seidel", "jacobi"}, optional
         Default the system's, else Gauss-Seidel.
     observers : list of Observer
+        Each is handed a :class:`RunView`. One that raises is dropped and named in
+        :attr:`RunResult.observer_errors`; the run goes on (a stop condition decides, and may fail a run).
     stop_conditions : list of StopCondition
     logging_on : bool
         FMU debug logging (their log lines go into error messages).
@@ -198,6 +266,9 @@ class Execution:
         self.terminated_by = None  # the first component that asked to end the run (FMI 3.0 terminateSimulation)
         self.loop = None
         self._watch_groups = None  # {(component, accessor): _WatchGroup}, open while observers start
+        self.view = RunView(self)
+        self._observer_errors = []  # (observer, text)
+        self._running = []  # the observers started
 
     # -- set-up ------------------------------------------------------------------
     def _initialize(self):
@@ -279,41 +350,78 @@ class Execution:
         """Initialise, step to the stop time (or a stop condition), terminate and free every FMU."""
         wall0 = _time.perf_counter()
         status, error = "failed", None
-        self._k = 0  # the macro step reached (RunResult.steps)
+        self._k = 0  # the macro step reached (a failure's time)
+        self._seen = 0  # the last communication point the observers saw whole (RunResult.steps, end_time)
         started = []
         try:
             self._initialize()
             self._watch_groups = {}
+            self._observer_errors = []
             for ob in self.observers:
-                ob.start(self)
+                try:
+                    ob.start(self.view)
+                except SystemSpecError:  # bad input (a --record name the system has not): before any step
+                    raise
+                except Exception as exc:  # noqa: BLE001 - an observer cannot end a run
+                    self._observer_failed(ob, exc)
+                    continue
                 started.append(ob)
+            self._running = started
             for sc in self.stop_conditions:
-                sc.start(self)
+                sc.start(self.view)
             raw = self._raw_possible()
             self.loop = "compiled" if raw else "general"
             self._setup_watches(raw)
             status, error = self._loop(raw)
         except KeyboardInterrupt:
-            status, error = "interrupted", f"interrupted at t = {self.time!r} s"
+            status, error = "interrupted", f"interrupted at t = {self._seen_time()!r} s"
         except SystemSpecError:
             raise
         except Exception as exc:  # noqa: BLE001 - any FMU-side failure must still free everything
             if interrupts.requested() is not None:  # an FMU turned the user's interrupt into an FMI error
-                status, error = "interrupted", f"interrupted at t = {self.time!r} s"
+                status, error = "interrupted", f"interrupted at t = {self._seen_time()!r} s"
             elif isinstance(exc, FMUCallError):
                 status, error = "failed", str(exc)
             else:
                 status, error = "failed", f"at t = {self.time!r}: {type(exc).__name__}: {exc}"
         finally:
             with interrupts.deferred():  # an interrupt now waits until every FMU is freed
-                for ob in started:
+                failed = self._failed_observers()
+                for ob in started:  # a failed one too: it may hold a file to close
                     try:
-                        ob.finish(self, status)
-                    except Exception:
-                        pass
+                        ob.finish(self.view, status)
+                    except Exception as exc:  # noqa: BLE001 - reported, the FMUs are still freed
+                        if ob not in failed:
+                            self._observer_failed(ob, exc)
                 for inst in self.instances.values():
                     inst.free()
-        return RunResult(status, self._k, self.time, _time.perf_counter() - wall0, error, list(self.order))
+        # the run's end is the last communication point observed whole (the recorder's last row), whatever
+        # ended it: a failure in the calls of the macro step after it names its own time in the error
+        return RunResult(status, self._seen, self._seen_time(), _time.perf_counter() - wall0, error,
+                         list(self.order), [text for _, text in self._observer_errors])
+
+    def _seen_time(self) -> float:
+        return self.t0 + self._seen * self.step_size if self._seen else self.t0
+
+    def _observer_failed(self, ob, exc):
+        name = type(ob).__name__
+        self._observer_errors.append((ob, f"observer {name} failed at t = {self.time!r} s and was dropped: "
+                                          f"{type(exc).__name__}: {exc}"))
+
+    def _failed_observers(self):
+        return [ob for ob, _ in self._observer_errors]
+
+    def _observe(self, observers, k, t):
+        """Call the observers at communication point ``k``; one that raises is dropped (and named at the end)."""
+        view = self.view
+        for ob in observers:
+            try:
+                ob.observe(view, k, t)
+            except Exception as exc:  # noqa: BLE001 - an observer cannot end a run
+                self._observer_failed(ob, exc)
+        if self._observer_errors:
+            failed = self._failed_observers()
+            observers[:] = [ob for ob in observers if ob not in failed]
 
     def _raw_possible(self) -> bool:
         """Raw calls possible for every FMU (FMI 2.0 or 3.0), every connection between values of one C type."""
@@ -335,7 +443,7 @@ class Execution:
         algo = self.algorithm
         t0, H, n, tb = self.t0, self.step_size, self.n_steps, self._tb
         insts = [(self.instances[c], self.multiples[c]) for c in self.order]
-        observers = [ob for ob in self.observers if observes(ob)]
+        observers = [ob for ob in self._running if observes(ob)]
         conditions = self.stop_conditions
         period = math.lcm(*self.multiples.values())
         patterns = {}
@@ -349,11 +457,12 @@ class Execution:
         cycles = [cycle_of(r) for r in range(period)] if period <= self.MAX_PERIOD else None
         self._failed = False
         self.time, self.last_step = t0, n == 0
+        view, observe = self.view, self._observe
         self._run_calls(calls(algo.first(), 0), 0)
-        for ob in observers:
-            ob.observe(self, 0, t0)
-        if any([sc.reached(self, 0, t0) for sc in conditions]):
+        observe(observers, 0, t0)
+        if any([sc.reached(view, 0, t0) for sc in conditions]):
             return "stopped", None
+        hold, release = interrupts.hold, interrupts.release
         for k in range(n):
             self._k = k
             self.time = t = t0 + k * H
@@ -362,12 +471,19 @@ class Execution:
             for inst, m in insts:
                 if k % m == 0:
                     inst.time = t + m * H
-            self._k = k1 = k + 1
-            self.time = t = t0 + k1 * H
-            self.last_step = k1 == n
-            for ob in observers:
-                ob.observe(self, k1, t)
-            if conditions and any([sc.reached(self, k1, t) for sc in conditions]):
+            # the communication point is reached, and observed, whole: an interrupt waits until the observers
+            # have seen it, so that what the run reports (steps, end time) is what was recorded
+            hold()
+            try:
+                self._k = k1 = k + 1
+                self.time = t = t0 + k1 * H
+                self.last_step = k1 == n
+                if observers:
+                    observe(observers, k1, t)
+                self._seen = k1
+            finally:
+                release()
+            if conditions and any([sc.reached(view, k1, t) for sc in conditions]):
                 return "stopped", None
             if self.terminated_by is not None:  # after the values at the end of that step are observed
                 return "stopped", (f"component {self.terminated_by!r} asked to end the simulation "

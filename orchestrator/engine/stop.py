@@ -15,10 +15,10 @@ import math
 class StopCondition:
     """``start`` once the FMUs are initialised; ``reached`` at every communication point (from t0)."""
 
-    def start(self, execution):
+    def start(self, view):
         pass
 
-    def reached(self, execution, k: int, t: float) -> bool:
+    def reached(self, view, k: int, t: float) -> bool:
         return False
 
 
@@ -46,11 +46,11 @@ class Docked(StopCondition):
         self.names = [f"{position}[{i}]" for i in (1, 2, 3)] + [f"{velocity}[{i}]" for i in (1, 2, 3)]
         self.time = None
 
-    def start(self, execution):
-        inst = execution.instances[self.component]
-        self.watched = execution.watch(self.component, inst.variables[self.names[0]].type, inst.vr(self.names))
+    def start(self, view):
+        vs = [view.variable(self.component, n) for n in self.names]
+        self.watched = view.watch(self.component, vs[0].type, [v.valueReference for v in vs])
 
-    def reached(self, execution, k, t):
+    def reached(self, view, k, t):
         x = self.watched.values.tolist()
         if math.hypot(*x[0:3]) < self.max_range and math.hypot(*x[3:6]) < self.max_speed:
             self.time = t

@@ -18,11 +18,11 @@ class DockingMonitor(Observer):
         self.condition = docked_condition()
         self.time = None
 
-    def start(self, execution):
-        self.condition.start(execution)
+    def start(self, view):
+        self.condition.start(view)
 
-    def observe(self, execution, k, t):
-        if self.time is None and self.condition.reached(execution, k, t):
+    def observe(self, view, k, t):
+        if self.time is None and self.condition.reached(view, k, t):
             self.time = t
 
 

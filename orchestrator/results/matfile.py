@@ -92,7 +92,7 @@ def mat_variables(columns: dict) -> tuple[dict, dict]:
 
 def write_mat(columns: dict, path) -> dict:
     """Write ``columns`` (``{"time": array, "component.variable": array, ...}``, e.g.
-    :meth:`orchestrator.engine.Recorder.columns` or :func:`.replot.read_results`) as a MATLAB file.
+    :meth:`orchestrator.results.recorder.Recorder.columns` or :func:`.replot.read_results`) as a MATLAB file.
 
     Parameters
     ----------

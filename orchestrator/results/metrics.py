@@ -13,7 +13,7 @@ def compute_metrics(columns: dict, loops=None) -> dict:
     Parameters
     ----------
     columns : dict
-        ``{"time": array, "component.variable": array, ...}`` (:meth:`orchestrator.engine.Recorder.columns`).
+        ``{"time": array, "component.variable": array, ...}`` (:meth:`orchestrator.results.recorder.Recorder.columns`).
     loops : dict, optional
         :func:`~.signals.loops` of the system: which loops the controller closes, the chaser's mass and
         the target's orbit (for the metrics in target periods).

@@ -48,16 +48,22 @@ def _plt():
     return plt
 
 
-def _saver(plt, outdir, prefix, files):
-    """A function that writes a figure as ``outdir/prefix+name`` and records the path in ``files``."""
+def _saver(plt, outdir, prefix, files, label=None):
+    """A function that writes a figure as ``outdir/prefix+name`` and records the path in ``files``; ``label``
+    (the run as run: its system, replaced components, stop time; :func:`.record.label`) under each figure."""
     os.makedirs(outdir, exist_ok=True)
 
     def save(fig, name):
         p = os.path.join(outdir, prefix + name)
         fig.tight_layout()
-        fig.savefig(p, dpi=110, bbox_inches="tight", pad_inches=0.15)  # nothing cut: legends, equal axes
+        if label:
+            fig.text(0.005, -0.01, label, fontsize=7, color="0.35", ha="left", va="top")
+        from .. import interrupts
+
+        with interrupts.deferred():  # a file whole, and known, or none
+            fig.savefig(p, dpi=110, bbox_inches="tight", pad_inches=0.15)  # nothing cut: legends, equal axes
+            files.append(p)
         plt.close(fig)
-        files.append(p)
 
     return save
 
@@ -239,11 +245,11 @@ def _eci_figure(plt, t, s):
     return fig
 
 
-def position_plots(t, s, outdir, prefix="") -> list[str]:
+def position_plots(t, s, outdir, prefix="", label=None) -> list[str]:
     """Relative position, range (log), control force, 3-D relative trajectory, relative velocity, ECI trajectories."""
     plt = _plt()
     files = []
-    save = _saver(plt, outdir, prefix, files)
+    save = _saver(plt, outdir, prefix, files, label)
 
     div, unit = _length_unit(s["r"])
     xyz = [f"{a} ({n})" for a, n in zip("xyz", LVLH)]
@@ -282,12 +288,12 @@ def position_plots(t, s, outdir, prefix="") -> list[str]:
     return files
 
 
-def attitude_plots(t, s, outdir, prefix="", wheels=True) -> list[str]:
+def attitude_plots(t, s, outdir, prefix="", wheels=True, label=None) -> list[str]:
     """Quaternions, relative angular velocity, control torque (applied, and commanded when ``s`` has
     ``tau_cmd``) and wheel momentum; each with a zoom panel on a short transient (:func:`attitude_zoom`)."""
     plt = _plt()
     files = []
-    save = _saver(plt, outdir, prefix, files)
+    save = _saver(plt, outdir, prefix, files, label)
     zoom = attitude_zoom(t, s)
 
     save(_lines(plt, t, s["q"][:, 0:3], ["q1", "q2", "q3"], "quaternion [-]",
@@ -301,9 +307,9 @@ def attitude_plots(t, s, outdir, prefix="", wheels=True) -> list[str]:
     return files
 
 
-def run_plots(columns: dict, loops, out_dir, prefix="") -> list[str]:
+def run_plots(columns: dict, loops, out_dir, prefix="", label=None) -> list[str]:
     """The plots of a recorded run (:func:`position_plots` and/or :func:`attitude_plots`, for the loops it
-    closed and whose signals were recorded); returns the files written."""
+    closed and whose signals were recorded), ``label`` under each; returns the files written."""
     from .signals import CONTROLLER, closes, signals, vector
 
     s = signals(columns)
@@ -312,10 +318,10 @@ def run_plots(columns: dict, loops, out_dir, prefix="") -> list[str]:
     t = columns["time"]
     files = []
     if closes("position", loops, s) and all(s[k] is not None for k in ("r", "v", "F", "rC_eci", "rT_eci")):
-        files += position_plots(t, s, out_dir, prefix)
+        files += position_plots(t, s, out_dir, prefix, label)
     if closes("attitude", loops, s) and all(s[k] is not None for k in ("q", "w", "tau")):
         wheels = s["h_w"] is not None and bool(np.any(s["h_w"]))
         if s["h_w"] is None:
             s["h_w"] = np.zeros((len(t), 3))
-        files += attitude_plots(t, s, out_dir, prefix, wheels=wheels)
+        files += attitude_plots(t, s, out_dir, prefix, wheels=wheels, label=label)
     return files

@@ -149,7 +149,26 @@ def parameters(system) -> list[dict]:
     return out
 
 
-def run_record(system, execution, result, out_dir, files, started, command=None, replaced=None) -> dict:
+def label(record: dict) -> str:
+    """The run as run, in one line, for the plots: the system, what ``--replace`` swapped, what ``--set``
+    changed, the stop time and step as run (the system's own description says what it was made as)."""
+    parts = [record["system"]["name"]]
+    swapped = [f"{c['name']} = {os.path.basename(c['fmu'])}" for c in record["components"] if c.get("replaced")]
+    if swapped:
+        parts.append("replaced: " + ", ".join(swapped))
+    changed = [p for p in record["parameters"] if p["origin"] == "--set"]
+    if changed:
+        shown = ", ".join(f"{p['component']}.{p['variable']} = {p['value']}" for p in changed[:3])
+        parts.append("set: " + shown + (f" and {len(changed) - 3} more" if len(changed) > 3 else ""))
+    m = record["master"]
+    parts.append(f"{m['algorithm']}, step {m['step_s']:g} s, stop time {m['stop_time_s']:g} s")
+    if record.get("reproduces"):
+        parts.append(f"reproduces {record['reproduces']}")
+    return " | ".join(parts)
+
+
+def run_record(system, execution, result, out_dir, files, started, command=None, replaced=None, fmus=None,
+               settings=None) -> dict:
     """The record of one run (the module's documentation lists its fields).
 
     Parameters
@@ -170,17 +189,29 @@ def run_record(system, execution, result, out_dir, files, started, command=None,
         The command line (``sys.argv``), when the run came from the CLI.
     replaced : dict, optional
         ``{component: --replace argument}``.
+    fmus : dict, optional
+        ``{component: path}`` of the FMUs copied beside the record (``--copy-fmus``).
+    settings : orchestrator.run.RunSettings, optional
+        What the run was asked (``reproduces``: the results folder it reproduces, if any).
     """
     spec = system.spec
+    comps = components(system, dict(replaced or {}))
+    for c in comps:
+        if fmus and c["name"] in fmus:
+            c["copy"] = os.path.relpath(fmus[c["name"]], out_dir) if out_dir else fmus[c["name"]]
     return {
         "record_version": 1,
         "command": list(command) if command else None,
         "system": {"name": spec.name, "description": spec.description, "file": os.path.abspath(spec.file),
                    "sha256": sha256_of(spec.file)},
-        "components": components(system, dict(replaced or {})),
+        "components": comps,
+        "reproduces": getattr(settings, "reproduces", None),
         "parameters": parameters(system),
         "master": {"algorithm": execution.algorithm.name, "step_s": execution.step_size,
-                   "stop_time_s": execution.stop_time, "order": list(result.order or [])},
+                   "stop_time_s": execution.stop_time, "order": list(result.order or []),
+                   "stop_when_docked": bool(getattr(settings, "stop_when_docked", False)),
+                   "decimation": int(getattr(settings, "decimation", 1)),
+                   "recorded": list(settings.record) if getattr(settings, "record", None) is not None else None},
         "versions": versions(),
         "platform": platform.platform(),
         "executable": sys.executable,
@@ -190,5 +221,6 @@ def run_record(system, execution, result, out_dir, files, started, command=None,
         "error": result.error,
         "end_time_s": result.end_time,
         "macro_steps": result.steps,
-        "files": [os.path.relpath(f, out_dir) for f in files] + [RECORD],
+        "files": [os.path.relpath(f, out_dir) for f in files if os.path.basename(f) != RECORD] + [RECORD]
+        if out_dir else [],
     }

@@ -140,6 +140,9 @@ def read_spec(system: str, strict=True) -> SystemSpec:
     p = Path(system)
     if not p.exists():
         raise SystemSpecError([f"{system}: neither a scenario ({', '.join(SCENARIOS)}) nor an existing file"])
+    if p.is_dir():
+        raise SystemSpecError([f"{system}: a folder without run.json: neither a system file nor a results folder "
+                               "that rendezvous run wrote"])
     return read_system(p, strict)
 
 
@@ -195,7 +198,7 @@ def resolve_fmu_argument(text: str, fmu_dir=DEFAULT_FMU_DIR, log=None, fmi_versi
 
 
 def load_system(system, sets=(), replaces=(), fmu_dir=DEFAULT_FMU_DIR, log=None, work_dir=None,
-                allow_mismatch=False, fmi_version=None) -> System:
+                allow_mismatch=False, fmi_version=None, sources=None) -> System:
     """Load a system, apply ``--replace`` and ``--set``, find its FMUs, validate it and type its values.
 
     Parameters
@@ -214,6 +217,9 @@ def load_system(system, sets=(), replaces=(), fmu_dir=DEFAULT_FMU_DIR, log=None,
     fmi_version : {None, 2, 3}
         The FMI version of this project's FMUs the system uses (``--fmi-version``), built into ``fmu_dir``
         when missing (:func:`ensure_fmus`); None: as they are there, FMI 2.0 when missing.
+    sources : dict, optional
+        ``{component: FMU path}``: where the components' FMUs are, instead of the sources the file gives
+        (a reproduced run: the FMUs found by their recorded sha256, :mod:`orchestrator.results.reproduce`).
 
     Raises
     ------
@@ -226,6 +232,9 @@ def load_system(system, sets=(), replaces=(), fmu_dir=DEFAULT_FMU_DIR, log=None,
         with deferred():  # so that an interrupt cannot fall between the reading and spec: it comes after
             spec = read_spec(system, strict=False)
         problems = list(spec.problems)  # the description's own, reported with the FMUs' (all together)
+        for cname, path in (sources or {}).items():
+            if cname in spec.components:
+                spec.components[cname].source = str(path)
         settings = parse_settings(sets, problems)
         resolve_sources(spec, fmu_dir, log, fmi_version)
         for r in replaces:

@@ -387,7 +387,8 @@ def test_cli_run_fmi_version_3(fmu_dir, tmp_path):
 def test_the_compiled_loop_runs_fmi3_fmus_as_the_general_loop(case, fmu_dir, fmu3_dir, tmp_path):
     """FMI 3.0 FMUs (alone or beside FMI 2.0 ones) run in the master's compiled loop of raw FMI calls, and it
     records bit for bit what the general loop (one fmpy call per event) records."""
-    from orchestrator.engine import Execution, Recorder
+    from orchestrator.engine import Execution
+    from orchestrator.results.recorder import Recorder
     from orchestrator.system import load_system
 
     scenario, _, _, fmi3 = CASES[case]

@@ -82,7 +82,8 @@ def assert_bitwise(header, a, names, b):
 
 def master_rows(ssd, fmu_dir, step, n):
     """This project's master (orchestrator.engine.Execution with a Recorder) on the FMUs of ``fmu_dir``."""
-    from orchestrator.engine import Execution, Recorder
+    from orchestrator.engine import Execution
+    from orchestrator.results.recorder import Recorder
     from orchestrator.system import System, read_system, validate
 
     spec = read_system(ssd)

@@ -156,7 +156,8 @@ def test_run_plots(gs_run):
 def test_no_plots(fmu_dir, tmp_path):
     p = attitude_run(fmu_dir, tmp_path, stop=0.5)
     assert p.returncode == 0, p.stderr
-    assert sorted(x.name for x in tmp_path.iterdir()) == ["metrics.json", "results.csv", "run.json"]
+    assert sorted(x.name for x in tmp_path.iterdir()) == ["metrics.json", "parameters.ssv", "results.csv", "run.json",
+                                                        "system.ssd"]
 
 
 def test_a_folder_with_files_of_unknown_origin_is_refused_unless_forced(fmu_dir, tmp_path):
@@ -181,7 +182,8 @@ def test_a_rerun_removes_the_files_of_the_run_before_and_says_so(fmu_dir, tmp_pa
     assert "results.mat" in first and any(n.endswith(".png") for n in first)
     p = attitude_run(fmu_dir, tmp_path, stop=0.2)
     assert p.returncode == 0, p.stderr
-    assert sorted(x.name for x in tmp_path.iterdir()) == ["metrics.json", "results.csv", "run.json"]
+    assert sorted(x.name for x in tmp_path.iterdir()) == ["metrics.json", "parameters.ssv", "results.csv", "run.json",
+                                                        "system.ssd"]
     said = re.search(r"removed the previous run's files from \S+: (.*)", p.stderr)
     assert said and set(said.group(1).split(", ")) == set(first), p.stderr
     (tmp_path / "notes.txt").write_text("mine")  # never removed: no run wrote it
@@ -610,7 +612,7 @@ def test_plots_drawn_later_and_results_for_matlab(fmu_dir, tmp_path):
             "--quiet", fmu_dir=fmu_dir)
     assert p.returncode == 0, p.stderr
     assert not list(out.glob("*.png")) and \
-        f"results: {out}/results.csv, {out}/results.mat, {out}/metrics.json, {out}/run.json\n" in p.stdout
+        f"results: {out}/results.csv, {out}/results.mat, {out}/metrics.json\n" in p.stdout
     header, cols = read_csv(out / "results.csv")
     mat = scipy.io.loadmat(out / "results.mat", squeeze_me=True)
     names = {str(k): str(v) for k, v in zip(mat["fmi_names"].dtype.names, mat["fmi_names"].item())}

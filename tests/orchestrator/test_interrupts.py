@@ -77,13 +77,17 @@ def test_an_interrupt_mid_run_keeps_the_results_so_far(fmu_dir, dirs, sig):
     assert m and Path(m.group(2)) == out, err
     t_end = float(m.group(1))
     assert 0.0 < t_end < 600.0
-    last = float(rows(out)[-1].split(",")[0])
-    # every row up to the interrupt is in the file: the one at t_end too, unless it was being recorded
-    assert t_end - 0.04 - 1e-9 <= last <= t_end + 1e-9, (last, t_end)
+    table = rows(out)
+    last = float(table[-1].split(",")[0])
     import json
 
+    # every row up to the interrupt is in the file, and what the run reports is its last row: a communication
+    # point is reached and recorded whole (an interrupt in between once gave 77.12 s against a last row at 77.08)
     doc = json.loads((out / "metrics.json").read_text())
-    assert doc["status"] == "interrupted" and doc["end_time_s"] == pytest.approx(t_end)
+    record = json.loads((out / "run.json").read_text())
+    assert doc["status"] == "interrupted" and doc["end_time_s"] == t_end == last, (doc["end_time_s"], t_end, last)
+    assert doc["macro_steps"] == record["macro_steps"] == len(table) - 1
+    assert record["end_time_s"] == last
     assert list(tmp.iterdir()) == []
 
 
@@ -91,11 +95,16 @@ def test_an_interrupt_mid_run_keeps_the_results_so_far(fmu_dir, dirs, sig):
 def test_an_interrupt_while_the_results_are_written_keeps_the_run(fmu_dir, dirs, sig):
     tmp, out = dirs
     proc = start(["paper-attitude-thrusters", "--fmu-dir", str(fmu_dir), "--quiet"], tmp, out)
-    wait_for(proc, lambda: (out / "metrics.json").exists())  # the run is over; the plots are being drawn
+    wait_for(proc, lambda: any(out.glob("*.png")))  # the run is over; the plots are being drawn
     err = interrupted(proc, sig)
     assert re.search(r"rendezvous: interrupted( at t = 150\.0 s, while writing the results; results so far in "
                      + re.escape(str(out)) + r")?\n", err), err
     assert float(rows(out)[-1].split(",")[0]) == 150.0  # the whole run is kept
+    import json
+
+    doc, record = (json.loads((out / n).read_text()) for n in ("metrics.json", "run.json"))  # still written, last
+    assert doc["end_time_s"] == record["end_time_s"] == 150.0 and doc["macro_steps"] == record["macro_steps"]
+    assert set(record["files"]) == {p.name for p in out.iterdir()}
     assert list(tmp.iterdir()) == []
 
 

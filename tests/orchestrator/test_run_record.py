@@ -42,7 +42,7 @@ def test_the_record_names_the_command_the_system_and_every_file_written(run):
     assert rec["command"] == ["rendezvous", *cmd]
     assert rec["system"]["name"] == "paper-attitude-thrusters"
     assert Path(rec["system"]["file"]) == SSD and rec["system"]["sha256"] == sha256(SSD)
-    assert rec["files"] == ["results.csv", "results.mat", "metrics.json", "run.json"]
+    assert rec["files"] == ["results.csv", "results.mat", "system.ssd", "parameters.ssv", "metrics.json", "run.json"]
     assert sorted(rec["files"]) == sorted(p.name for p in out.iterdir())  # nothing more, nothing less
     assert rec["status"] == "completed" and rec["error"] is None
 
@@ -84,7 +84,8 @@ def test_every_parameter_value_with_its_origin(run):
 def test_master_settings_and_the_end_agree_with_metrics_and_results_csv(run):
     out, rec, _ = run
     metrics = json.loads((out / "metrics.json").read_text())
-    assert rec["master"] == {"algorithm": metrics["algorithm"], "step_s": 0.1, "stop_time_s": 2.0,
+    assert rec["master"] == {"stop_when_docked": False, "decimation": 1, "recorded": None,
+                             "algorithm": metrics["algorithm"], "step_s": 0.1, "stop_time_s": 2.0,
                              "order": metrics["order"]}
     with open(out / "results.csv", newline="") as fh:
         rows = list(csv.reader(fh))

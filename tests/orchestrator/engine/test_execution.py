@@ -9,7 +9,8 @@ from models import paper
 from models.constants import MU_EARTH
 from models.plant import PlantParams
 from models.sdre import SDREPositionController
-from orchestrator.engine import Execution, Observer, Recorder, execution_order
+from orchestrator.engine import Execution, Observer, execution_order
+from orchestrator.results.recorder import Recorder
 from orchestrator.engine.algorithms import AlgebraicLoopError
 from orchestrator.run import run_system
 from orchestrator.scenarios import ssd_path
@@ -122,14 +123,14 @@ def _run(system, algorithm, compiled, observers=(), sets=(), stop=0.06):
 class _Last(Observer):
     """Reads every output once the run has ended (no step(): the loop needs not call it)."""
 
-    def start(self, sim):
-        self.sim = sim
+    def start(self, view):
+        self.watches = {}
+        for n in view.components:
+            outs = [v for v in view.variables(n) if v.causality == "output"]
+            self.watches[n] = ([v.name for v in outs], view.watch(n, "Real", [v.valueReference for v in outs]))
 
-    def finish(self, sim, status):
-        self.values = {}
-        for n, inst in sim.instances.items():
-            outs = [v.name for v in sim.mds[n].modelVariables if v.causality == "output"]
-            self.values[n] = dict(zip(outs, inst.get_real(inst.vr(outs))))
+    def finish(self, view, status):
+        self.values = {n: dict(zip(names, w.values.tolist())) for n, (names, w) in self.watches.items()}
 
 
 @pytest.mark.parametrize("algorithm", ["gauss-seidel", "jacobi"])
@@ -173,20 +174,23 @@ def test_compiled_loop_fails_as_the_general_loop_fails(trivial, algorithm, compo
     assert status == "failed" and "t = 0.005" in error and end <= 0.005
     if parameter == "fail_step_at" or algorithm == "gauss-seidel":  # Jacobi's read failures carry no log
         assert "failure requested at t = 0.005" in error
-    assert all(r == results[0] for r in results), results
+    # the same failure; the run's end is the last point observed, which the compiled loop's end-of-step read
+    # (a Jacobi read failing at t = 0.005, before that point is observed) may leave one step earlier
+    assert all((r[0], r[3]) == (status, error) and r[2] in (end, end - STEP) for r in results), results
 
 
 class _Watcher(Observer):
     """Watches every output and, at every communication point, compares the watched values with a direct read."""
 
-    def start(self, sim):
-        self.sim, self.watches, self.checked = sim, [], 0
-        for n, inst in sim.instances.items():
-            vrs = [v.valueReference for v in sim.mds[n].modelVariables if v.causality == "output"]
-            self.watches.append((inst, vrs, sim.watch(n, "Real", vrs)))
-            self.watches.append((inst, vrs[::-1], sim.watch(n, "Real", vrs[::-1])))  # a second watch, reversed
+    def start(self, view):
+        self.watches, self.checked = [], 0
+        for n in view.components:
+            inst = view._ex.instances[n]  # white-box: the direct read to compare with, beside the view
+            vrs = [v.valueReference for v in view.variables(n) if v.causality == "output"]
+            self.watches.append((inst, vrs, view.watch(n, "Real", vrs)))
+            self.watches.append((inst, vrs[::-1], view.watch(n, "Real", vrs[::-1])))  # a second watch, reversed
 
-    def observe(self, sim, k, t):
+    def observe(self, view, k, t):
         for inst, vrs, w in self.watches:
             assert list(w.values) == inst.get_real(vrs), (inst.name, k)
             self.checked += 1
@@ -220,3 +224,56 @@ def test_observers_add_no_fmi_call_for_values_the_step_reads_anyway(fmu_dir):
     (step,) = [ops for end, ops in cycles if end == 1]  # one pattern: every component steps every macro step
     fmi = [op for op in step if hasattr(op, "func")]  # the raw FMI calls (functools.partial of a C function)
     assert len(fmi) == 16
+
+
+class _Failing(Observer):
+    """Raises at communication point ``at`` (``None``: in ``start``)."""
+
+    def __init__(self, at):
+        self.at, self.seen = at, 0
+
+    def start(self, view):
+        if self.at is None:
+            raise OSError("disk full")
+
+    def observe(self, view, k, t):
+        self.seen += 1
+        if k == self.at:
+            raise ValueError(f"cannot take k = {k}")
+
+
+@pytest.mark.parametrize("at", [None, 0, 7])
+def test_an_observer_that_raises_is_dropped_and_named_and_the_run_goes_on(trivial, at):
+    """An observer cannot end a run: the run completes, the recorder beside it records every point, and the
+    result names the failed observer, its error and the time."""
+    _, system, _ = trivial
+    bad, rec = _Failing(at), Recorder()
+    sim = Execution(system, STEP, 0.06, "gauss-seidel", [bad, rec])
+    res = sim.run()
+    assert (res.status, res.steps, res.error) == ("completed", 60, None)
+    assert len(rec.rows) == 61
+    assert len(res.observer_errors) == 1
+    assert "observer _Failing failed at t = " in res.observer_errors[0]
+    assert ("OSError: disk full" if at is None else f"ValueError: cannot take k = {at}") in res.observer_errors[0]
+    assert bad.seen == (0 if at is None else at + 1)  # not called again once it failed
+
+
+def test_an_observer_sees_a_read_only_view(trivial):
+    """No instance, no setter, no execution behind the observer's argument (but for its private reference)."""
+    from orchestrator.engine.execution import RunView
+
+    _, system, _ = trivial
+    seen = []
+
+    class Look(Observer):
+        def start(self, view):
+            seen.append(view)
+
+    Execution(system, STEP, 0.01, "gauss-seidel", [Look()]).run()
+    view = seen[0]
+    assert isinstance(view, RunView)
+    public = {n for n in dir(view) if not n.startswith("_")}
+    assert public == {"time", "last_step", "n_steps", "t0", "step_size", "stop_time", "components", "variables",
+                      "variable", "accessor", "watch"}
+    with pytest.raises(AttributeError):
+        view.time = 3.0

@@ -6,7 +6,8 @@ import tempfile
 import pytest
 
 from models.plant import PlantParams
-from orchestrator.engine import Execution, Recorder
+from orchestrator.engine import Execution
+from orchestrator.results.recorder import Recorder
 from orchestrator.results import loops
 from orchestrator.system import ParameterValue, SystemSpecError, load_system, pack
 from orchestrator.system import validation as validate_module

@@ -11,11 +11,11 @@ import time
 import numpy as np
 import pytest
 
-from orchestrator.engine import Recorder
-from orchestrator.engine.csvwriter import CsvWriterError, InlineWriter, ProcessWriter
+from orchestrator.results.recorder import Recorder
+from orchestrator.results.csvwriter import CsvWriterError, InlineWriter, ProcessWriter
 from orchestrator.run import run_system
 
-from .test_execution import _run, _system
+from ..engine.test_execution import _run, _system
 
 
 def test_the_writer_process_writes_what_the_run_writes_byte_for_byte(tmp_path):
@@ -74,7 +74,7 @@ def test_a_writer_that_cannot_write_is_named_with_the_file_and_the_reason(tmp_pa
 
 
 def test_a_run_whose_rows_cannot_be_written_fails_and_says_why(fmu_dir, tmp_path, monkeypatch):
-    from orchestrator.engine import csvwriter
+    from orchestrator.results import csvwriter
 
     real = csvwriter.ProcessWriter
 
@@ -82,7 +82,7 @@ def test_a_run_whose_rows_cannot_be_written_fails_and_says_why(fmu_dir, tmp_path
         def __init__(self, path, width):
             super().__init__(os.path.join(str(tmp_path), "no", "such", "folder.csv"), width)
 
-    monkeypatch.setattr("orchestrator.engine.observers.ProcessWriter", Broken)
+    monkeypatch.setattr("orchestrator.results.sinks.ProcessWriter", Broken)
     out = run_system("paper-position", out_dir=str(tmp_path / "run"), fmu_dir=str(fmu_dir),  # 3001 rows
                      progress=False, plots=False)
     assert out.result.status == "failed"
