@@ -115,13 +115,14 @@ def find_fmus(run_dir, record, fmu_dir) -> dict:
         differ = [p for p in places if os.path.basename(p) == name and os.path.isfile(p)]
         where = [os.path.join(run_dir, FMU_FOLDER)] + ([fmu_dir] if fmu_dir else []) + \
             ([c["fmu"]] if isinstance(c.get("fmu"), str) else [])
-        text = (f"{os.path.join(run_dir, RECORD)}: component {c['name']!r}: no FMU with the recorded sha256 {want} "
-                f"({name}, GUID {c.get('guid')}) in {', '.join(where)}")
-        if differ:
-            text += "; " + "; ".join(f"{p} has sha256 {digest(p)}" for p in differ) + \
-                " (rebuilt or changed since the run)"
-        problems.append(text + ". Give --fmu-dir a folder that holds it, or make the folder self-contained with "
-                               "rendezvous run ... --copy-fmus")
+        problems.append(f"component {c['name']!r}: no FMU with the recorded sha256 {want} ({name}) in "
+                        + ", ".join(where))
+        problems += [f"component {c['name']!r}: {p} has sha256 {digest(p)} (rebuilt or changed since the run)"
+                     for p in differ]
+    if problems:
+        problems = [f"{os.path.join(run_dir, RECORD)}: {p}" for p in problems]
+        problems.append("give --fmu-dir a folder that holds the FMUs the run used, or make a results folder "
+                        "self-contained with rendezvous run ... --copy-fmus")
     if problems:
         raise SystemSpecError(problems)
     return found
