@@ -149,19 +149,23 @@ class SimulationResult:
                ("F", "controller.F", 3), ("tau_cmd", "controller.tau", 3),
                ("tau", "actuator.tau", 3), ("h_w", "actuator.h_w", 3))
 
-    def to_csv(self, path):
-        """Write ``time`` and one column per recorded variable (``component.variable[i]``)."""
-        names, cols = ["time"], [self.t]
+    def columns(self) -> dict:
+        """``{"time": t, "component.variable[i]": values, ...}``: the co-simulation's column names."""
+        out = {"time": self.t}
         for key, prefix, size in self.COLUMNS:
             a = self.series[key]
             if size == 1:
-                names.append(prefix)
-                cols.append(a)
+                out[prefix] = a
             else:
                 for i in range(size):
-                    names.append(f"{prefix}[{i + 1}]")
-                    cols.append(a[:, i])
-        data = np.column_stack(cols)
+                    out[f"{prefix}[{i + 1}]"] = a[:, i]
+        return out
+
+    def to_csv(self, path):
+        """Write ``time`` and one column per recorded variable (``component.variable[i]``)."""
+        cols = self.columns()
+        names = list(cols)
+        data = np.column_stack([cols[n] for n in names])
         with open(path, "w", newline="") as fh:
             w = csv.writer(fh)
             w.writerow(names)

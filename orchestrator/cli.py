@@ -436,18 +436,18 @@ def _cmd_monolithic(args) -> int:
     os.makedirs(out, exist_ok=True)
     bar = None if args.quiet else ProgressBar(sc.name)
     res = simulate(sc, progress=bar)
-    res.to_csv(os.path.join(out, "results.csv"))
-    doc = {"scenario": sc.name, "description": sc.description, "step_s": sc.step, "stop_time_s": sc.stop_time,
-           "wall_time_s": res.wall_time_s, "metrics": res.metrics,
-           "definitions": METRIC_DOCS}
-    with open(os.path.join(out, "metrics.json"), "w") as fh:
-        json.dump(doc, fh, indent=2)
-    files = []
-    if not args.no_plots:
-        if sc.control_position:
-            files += position_plots(res.t, res.series, out)
-        if sc.control_attitude:
-            files += attitude_plots(res.t, res.series, out, wheels=sc.actuator != "thrusters")
+    from .run import write_results
+
+    columns = res.columns()
+    n = len(res.t) - 1
+    summary = {"system": sc.name, "file": None, "status": "completed", "error": None, "algorithm": "monolithic",
+               "step_s": sc.step, "stop_time_s": sc.stop_time, "end_time_s": float(res.t[-1]), "macro_steps": n,
+               "order": None, "wall_time_s": res.wall_time_s, "docked_at_s": None, "observer_errors": []}
+    written = write_results(out, columns, summary, res.metrics,
+                            {"position": sc.control_position, "attitude": sc.control_attitude},
+                            plots=not args.no_plots, label=f"{sc.name} | monolithic (no FMI), step {sc.step:g} s, "
+                                                          f"stop time {sc.stop_time:g} s")
+    files = [f for f in written if f.endswith(".png")]
     print(f"{sc.name}: {sc.description}")
     print(f"step {sc.step:g} s, {sc.stop_time:g} s simulated in {res.wall_time_s:.2f} s wall time")
     for k, v in res.metrics.items():

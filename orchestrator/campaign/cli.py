@@ -86,7 +86,7 @@ def main_montecarlo(args) -> int:
     """The ``rendezvous montecarlo`` handler: 0 when the campaign is complete (failed runs are results),
     130 when interrupted, 1 when runs are missing; bad input raises (exit status 2 in the CLI)."""
     from .execute import run_campaign
-    from .summary import _g
+    from .summary import _g, why_unsuccessful
 
     res = run_campaign(args.system, args.runs, args.seed, args.dispersion, args.out, args.workers, args.scheduler,
                        args.serial, args.stop_time, args.step, args.algorithm, args.set, args.replace, args.fmu_dir,
@@ -100,6 +100,9 @@ def main_montecarlo(args) -> int:
           + (f" ({summary['timed_out']} timed out)" if summary.get("timed_out") else "") + "; "
           f"success {summary['successes']}/{summary['finished']} = {rate}"
           + (f" (95 % interval {100 * ci[0]:.1f}-{100 * ci[1]:.1f} %)" if ci else ""))
+    why = why_unsuccessful(summary)
+    if why:
+        print(f"  {why}")
     for m in KEY_METRICS:
         s = summary["metrics"].get(m)
         if s:

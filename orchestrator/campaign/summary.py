@@ -45,6 +45,17 @@ def _kind(error: str) -> str:
     return re.sub(r"[-+]?\d+(\.\d*)?([eE][-+]?\d+)?", "#", e).strip()[:160]
 
 
+def why_unsuccessful(summary) -> str | None:
+    """One line: why runs were not successes (criteria not met, runs failed), or None at 100 %."""
+    if summary["finished"] == 0 or summary["successes"] == summary["finished"]:
+        return None
+    n = summary["finished"]
+    parts = [f"{why} in {c} of {n} runs" for why, c in summary.get("unmet_criteria", {}).items()]
+    if summary["failed"]:
+        parts.append(f"{summary['failed']} of {n} runs failed")
+    return "not successful: " + "; ".join(parts) if parts else None
+
+
 def summarize(plan, rows, execution, wall, n_new, n_resumed, complete) -> dict:
     finished = len(rows)
     completed = [r for r in rows if r["status"] == "completed"]
@@ -64,6 +75,16 @@ def summarize(plan, rows, execution, wall, n_new, n_resumed, complete) -> dict:
     kinds = {}
     for r in failed:
         kinds[_kind(r["error"])] = kinds.get(_kind(r["error"]), 0) + 1
+    unmet = {}  # why completed runs were not successes: each criterion they missed, and how often
+    for r in completed:
+        if r["success"]:
+            continue
+        for c in plan.criteria:
+            v = r.get(c.metric)
+            if not c.passes({c.metric: v}):
+                why = f"{c.metric} not reached" if v is None or (isinstance(v, float) and not math.isfinite(v)) \
+                    else f"{c.text()} not met"
+                unmet[why] = unmet.get(why, 0) + 1
     walls = [r["wall_time_s"] for r in rows if isinstance(r.get("wall_time_s"), float)]
     cpus = [r["cpu_time_s"] for r in rows if isinstance(r.get("cpu_time_s"), float)]
     return {
@@ -78,6 +99,7 @@ def summarize(plan, rows, execution, wall, n_new, n_resumed, complete) -> dict:
                                      for v in plan.dispersion.active(plan.loops)]},
         "metrics": metrics, "dispersed": dispersed,
         "failure_kinds": dict(sorted(kinds.items(), key=lambda x: -x[1])),
+        "unmet_criteria": dict(sorted(unmet.items(), key=lambda x: -x[1])),
         "failures": [{"run": r["run"], "status": r["status"], "error": r["error"]} for r in failed[:20]],
         "execution": {"mode": execution.mode, "workers": execution.workers, "address": execution.address,
                       "runs_this_session": n_new, "runs_resumed": n_resumed, "wall_time_s": wall,

@@ -14,7 +14,6 @@ import tempfile
 import threading
 import time
 
-from ..interrupts import deferred, remove_tree
 from ..system.spec import SystemSpecError
 from .common import SYSTEM_FILE
 
@@ -149,7 +148,7 @@ def run_one(task: dict, system) -> dict:
         None when the run did not get that far). ``status`` is ``interrupted`` when the run was interrupted (not a result).
     """
     from ..results.signals import riccati_fallback_steps
-    from ..run import run_system
+    from ..run import RunSettings, run
 
     limit = task.get("timeout")
     with _LOCK:
@@ -160,13 +159,11 @@ def run_one(task: dict, system) -> dict:
         path = d = None
         try:
             path = _system_file(system, task["sha256"])
-            with deferred():  # made and owned at once: an interrupt cannot fall between (the finally removes it)
-                d = tempfile.mkdtemp(prefix=f"rdv_mc_run_{os.getpid()}_")
             try:
-                with dog:
-                    r = run_system(path, out_dir=d, stop_time=task["stop_time"], step=task["step"],
-                                   algorithm=task["algorithm"], sets=task["sets"], fmu_dir=d, progress=False,
-                                   plots=False, log=lambda m: None, write_csv=False)
+                with dog:  # in memory: no results folder (the packed system holds every FMU: nothing is built)
+                    r = run(RunSettings(path, stop_time=task["stop_time"], step=task["step"],
+                                        algorithm=task["algorithm"], sets=tuple(task["sets"]), progress=False,
+                                        plots=False, files=False, log=lambda m: None))
             except RunTimeout:
                 r = None
             if dog.fired:  # whatever the run reported after the watchdog fired, it did not finish in time
@@ -187,8 +184,6 @@ def run_one(task: dict, system) -> dict:
             out["error"] = _clean(f"{type(exc).__name__}: {exc}", path, d)
         finally:
             dog.stop()
-            if d:
-                remove_tree(d)
         out["wall_time_s"] = time.perf_counter() - t0
         out["cpu_time_s"] = time.process_time() - c0
         out["worker"] = f"{_HOST}:{os.getpid()}"

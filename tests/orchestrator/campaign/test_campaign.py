@@ -490,3 +490,28 @@ def test_a_run_is_reproduced_by_its_command_without_a_mismatch_warning(serial, f
     q = subprocess.run([sys.executable, "-m", "orchestrator.cli", *[a for a in argv if a != "--allow-mismatch"]],
                        capture_output=True, text=True, timeout=600)
     assert q.returncode == 0 and "plant.chaser_mass" in q.stderr and "controller.mass" in q.stderr, q.stderr
+
+
+def test_a_campaign_below_100_percent_says_why_in_one_line(tmp_path):
+    """The criteria the completed runs missed, with their counts, and the failed runs (summarize's own counts)."""
+    from types import SimpleNamespace
+
+    from orchestrator.campaign.dispersion import Criterion
+    from orchestrator.campaign.summary import summarize, why_unsuccessful
+
+    crit = (Criterion("settling_time_s", None, 300.0, "attitude"), Criterion("max_torque_Nm", None, 2.0, None))
+    plan = SimpleNamespace(name="x", sha256="0", seed=1, runs=5, criteria=crit, stop_time=1.0, step=0.1,
+                           algorithm="gauss-seidel", user_sets=[], nominal={}, loops=None,
+                           dispersion=SimpleNamespace(source="d", description="", columns=lambda loops: [],
+                                                      active=lambda loops: []))
+    rows = [dict(run=i, status="completed", success=False, error=None, settling_time_s=None, max_torque_Nm=2.5,
+                 wall_time_s=1.0, cpu_time_s=1.0) for i in range(3)]
+    rows.append(dict(run=3, status="completed", success=True, error=None, settling_time_s=10.0, max_torque_Nm=1.0,
+                     wall_time_s=1.0, cpu_time_s=1.0))
+    rows.append(dict(run=4, status="failed", success=False, error="boom", wall_time_s=1.0, cpu_time_s=1.0))
+    execution = SimpleNamespace(mode="serial", workers=1, address=None)
+    s = summarize(plan, rows, execution, 1.0, 5, 0, True)
+    assert why_unsuccessful(s) == ("not successful: settling_time_s not reached in 3 of 5 runs; max_torque_Nm <= 2 "
+                                   "not met in 3 of 5 runs; 1 of 5 runs failed")
+    rows = [dict(r, success=True, status="completed") for r in rows[:4]]
+    assert why_unsuccessful(summarize(plan, rows, execution, 1.0, 4, 0, True)) is None
