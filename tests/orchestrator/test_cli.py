@@ -89,7 +89,11 @@ def test_monolithic_metrics_json(thrusters_run):
     m = doc["metrics"]
     assert isinstance(m, dict)
     assert m["torque_effort_Nms"] > 0
-    assert doc["scenario"] == "paper-attitude-thrusters"
+    assert doc["system"] == "paper-attitude-thrusters" and doc["algorithm"] == "monolithic"
+    from orchestrator.results.sinks import METRICS_KEYS  # the schema of rendezvous run's metrics.json
+
+    assert list(doc) == [*METRICS_KEYS, "metrics", "definitions"]
+    assert doc["end_time_s"] == 20.0 and doc["macro_steps"] == 500
     assert doc["stop_time_s"] == 20.0
     assert doc["step_s"] == 0.04
     # independent check against the CSV: rectangle (hold) rule over ||tau||
