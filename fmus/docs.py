@@ -341,6 +341,62 @@ def scenarios_section(systems) -> str:
     return "\n".join(L) + "\n"
 
 
+def replacement_ports(spec, component) -> dict:
+    """What a replacement of ``component`` in ``spec`` must have, may have, and is given (grouped names):
+    ``outputs`` ``[(port, "dst.input, ...")]`` (required: each drives an input), ``inputs`` ``[(port, "src.output")]``
+    (optional: one the new FMU lacks is left unconnected), ``parameters`` (set by the system: kept when the new FMU
+    has them, else dropped with a warning)."""
+    outs, ins = {}, {}
+    for src, out, dst, inp, _f, _o in wires(spec.connections):
+        if src == component:
+            outs.setdefault(out, []).append(f"{dst}.{inp}")
+        if dst == component:
+            ins.setdefault(inp, []).append(f"{src}.{out}")
+    spans = {}  # base name -> (first index text, last index text), in the order met
+    raw = list(spec.components[component].parameters) + [pc.variable for pc in spec.parameter_connections
+                                                         if pc.component == component]
+    for n in raw:
+        base, br, idx = n.partition("[")
+        first = spans.get(base, (idx[:-1], None))[0] if br else None
+        spans[base] = (first, idx[:-1] if br else None)
+    params = [b if a is None else (f"{b}[{a}]" if a == z else f"{b}[{a}..{z}]") for b, (a, z) in spans.items()]
+    return {"outputs": [(k, ", ".join(v)) for k, v in outs.items()],
+            "inputs": [(k, ", ".join(v)) for k, v in ins.items()], "parameters": params}
+
+
+def replacement_section(systems) -> str:
+    L = ["### Replacing a component", "",
+         "`rendezvous run <scenario> --replace COMPONENT=FMU` (and `validate`, `pack`, `montecarlo`) swaps one "
+         "component's FMU. What the new FMU needs, from the SSDs:", "",
+         "* **outputs** (required): each drives an input of another component; a replacement without one is "
+         "refused, naming the port, because the input it feeds would silently keep its start value;",
+         "* **inputs** (optional): an input the new FMU does not have is left unconnected: the connection into it "
+         "is dropped, and the run says so (`controller is now PDController.fmu; ...; it has no input r_T, omega_T: "
+         "those connections are left out`). No dummy inputs are needed;",
+         "* **parameters** (optional): the values the scenario sets (bindings, system parameters) are kept for "
+         "those the new FMU has and dropped, with a warning, for the others. When a dropped Boolean switched a "
+         "loop off (`control_position = false`), the run warns that the new FMU's outputs now drive that loop.",
+         "", "Names must match the SSD's (`r[1]`, not `r_1`); types must agree (a Real output to a Real input).", ""]
+    groups = {}
+    for sname, s in systems.items():
+        key = tuple((c, repr(replacement_ports(s, c))) for c in s.components)
+        groups.setdefault(key, []).append(sname)
+    for key, snames in groups.items():
+        s = systems[snames[0]]
+        who = "every scenario" if len(snames) == len(systems) else ", ".join(_code(x) for x in snames)
+        L += [f"In {who}:", "", "| component | outputs it must have (what each drives) | inputs it may have "
+              "(what feeds each) | parameters the scenario sets |", "| --- | --- | --- | --- |"]
+        for c in s.components:
+            p = replacement_ports(s, c)
+            L.append("| " + " | ".join([
+                f"`{c}` ({fmu_name(s.components[c])})",
+                "; ".join(f"`{k}` -> {v}" for k, v in p["outputs"]) or "none",
+                "; ".join(f"`{k}` <- {v}" for k, v in p["inputs"]) or "none",
+                ", ".join(_code(x) for x in p["parameters"]) or "none"]) + " |")
+        L.append("")
+    return "\n".join(L)
+
+
 def _edges(spec, mds):
     """The connections that order Gauss-Seidel (source output depends on its inputs) and the others,
     each as ``{(src, dst): [output, ...]}`` grouped like :func:`wires`."""
@@ -575,8 +631,8 @@ def example_section(systems) -> str:
 
 def markdown() -> str:
     systems = scenario_systems()
-    return "\n".join([HEADER, components_section(), scenarios_section(systems), master_section(systems),
-                      example_section(systems)])
+    return "\n".join([HEADER, components_section(), scenarios_section(systems), replacement_section(systems),
+                      master_section(systems), example_section(systems)])
 
 
 def main(argv=None) -> int:

@@ -247,7 +247,8 @@ def load_system(system, sets=(), replaces=(), fmu_dir=DEFAULT_FMU_DIR, log=None,
             except SystemSpecError as exc:
                 problems += exc.problems
                 continue
-            problems += replace_component(spec, cname, path, lambda m: log(f"warning: {m}"), label=fmu)
+            problems += replace_component(spec, cname, path, lambda m: log(f"warning: {m}"), label=fmu,
+                                          note=lambda m: log(f"note: {m}"))
         checked = None
         replaced = {r.split("=", 1)[0].strip() for r in replaces if "=" in r}
         try:

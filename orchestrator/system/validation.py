@@ -11,6 +11,8 @@ FMUs connect to each other and take the same SSP parameter bindings.
 
 from __future__ import annotations
 
+import os
+
 import zipfile
 from dataclasses import dataclass, field
 from types import SimpleNamespace
@@ -386,14 +388,19 @@ def _expand_vectors(settings, vars_, problems) -> list:
     return out
 
 
-def replace_component(spec: SystemSpec, name: str, source: str, warn, label=None) -> list[str]:
+def replace_component(spec: SystemSpec, name: str, source: str, warn, label=None, note=None) -> list[str]:
     """Point component ``name`` at another FMU, keeping the bindings the new FMU also has.
 
-    Bindings the new FMU lacks are listed through ``warn`` and dropped. Returns
-    the problems (an unknown component, an unreadable FMU, a connected port the
-    new FMU lacks). ``label`` is the FMU as the user wrote it, for messages.
+    Bindings the new FMU lacks are listed through ``warn`` and dropped; so are the connections into an input
+    it lacks (the input is left unconnected: a replacement needs no dummy inputs). ``note`` (default: none)
+    says, in one line, how the new FMU closes the loops: what its outputs drive, which inputs are
+    left unconnected, and, through ``warn``, a loop the shipped component had switched off (a Boolean
+    binding ``false`` the new FMU does not take) that its outputs now drive. Returns the problems (an unknown
+    component, an unreadable FMU, a connected output the new FMU lacks: the input it feeds would keep its
+    start value). ``label`` is the FMU as the user wrote it, for messages.
     """
     label = label or source
+    note = note or (lambda m: None)
     if name not in spec.components:
         return [f"--replace {name}={label}: no component {name!r} (components: {', '.join(spec.components)})"]
     old = spec.components[name]
@@ -405,6 +412,8 @@ def replace_component(spec: SystemSpec, name: str, source: str, warn, label=None
         return [problem]
     names = {v.name: v for v in md.modelVariables}
     dropped = [p for p in new.parameters if p not in names or names[p].causality != "parameter"]
+    switched_off = [p for p in dropped if old.parameters[p].type == "Boolean"
+                    and str(old.parameters[p].value).strip().lower() in ("false", "0")]
     for p in dropped:
         del new.parameters[p]
     if dropped:
@@ -417,12 +426,33 @@ def replace_component(spec: SystemSpec, name: str, source: str, warn, label=None
         warn(f"--replace {name}: the new FMU has no parameter " + ", ".join(group_indexed(pc.variable for pc in lost))
              + f" for the system parameter{'s' if len(lost) > 1 else ''} "
              + ", ".join(dict.fromkeys(pc.parameter.split("[", 1)[0] for pc in lost)) + "; not connected")
+    unconnected, drives, kept = [], [], []
     for c in spec.connections:
-        for elem, conn in ((c.start_element, c.start_connector), (c.end_element, c.end_connector)):
-            if elem == name and conn not in names:
-                problems.append(f"--replace {name}={label}: the new FMU has no port {conn!r}, "
-                                f"which the system connects ({c})")
+        if c.end_element == name and c.end_connector not in names:  # an input it has not: left unconnected
+            unconnected.append(f"{c.end_connector} <- {c.start_element}.{c.start_connector}")
+            continue
+        if c.start_element == name and c.start_connector not in names:
+            problems.append(f"--replace {name}={label}: the new FMU has no output {c.start_connector!r}, "
+                            f"which the system connects ({c}): that input would keep its start value")
+        elif c.start_element == name:
+            drives.append(f"{c.start_connector} -> {c.end_element}.{c.end_connector}")
+        kept.append(c)
+    spec.connections = kept
     spec.components[name] = new
+    if not problems:
+        shown = os.path.basename(str(label))
+        text = f"{name} is now {shown}"
+        if drives:
+            text += "; " + ", ".join(f"its output {x.replace(' -> ', ' drives ')}" for x in group_indexed(drives))
+        if unconnected:
+            text += "; it has no input " + ", ".join(x.split(" <- ")[0] for x in group_indexed(unconnected)) + \
+                    ": those connections are left out"
+        if switched_off:
+            loops = [p[len("control_"):] + " loop" if p.startswith("control_") else p for p in switched_off]
+            warn(text + f" (the shipped {name}'s {', '.join(loops)} was off in this scenario: "
+                 + ", ".join(f"{p} = false" for p in switched_off) + ", which the new FMU does not take)")
+        else:
+            note(text)
     return problems
 
 

@@ -592,13 +592,13 @@ def test_thresholds_never_reached_are_printed_as_not_reached(fmu_dir, tmp_path):
 
 
 def test_a_replacement_lacking_ports_reports_each_once_with_vectors_grouped(fmu_dir):
-    p = cli("validate", "paper-position", "--replace", "controller=ThrusterActuator", fmu_dir=fmu_dir)
+    p = cli("validate", "paper-attitude-thrusters", "--replace", "plant=ThrusterActuator", fmu_dir=fmu_dir)
     assert p.returncode == 2
     lines = [x.strip() for x in p.stderr.splitlines() if x.startswith("  ")]
     assert p.stderr.count("error: 9 problems") == 1 and len(lines) == 9, p.stderr
     assert len(set(lines)) == len(lines)
-    assert ("--replace controller=ThrusterActuator: the new FMU has no port 'q[1..4]', which the system connects "
-            "(plant.q[1..4] -> controller.q[1..4])") in lines
+    assert ("--replace plant=ThrusterActuator: the new FMU has no output 'q[1..4]', which the system connects "
+            "(plant.q[1..4] -> controller.q[1..4]): that input would keep its start value") in lines
     assert not any("has no variable" in x for x in lines)  # not a second time, from the connections' check
 
 

@@ -175,9 +175,10 @@ CASES = {
     "--replace missing FMU": Case("CLI", "a replacement FMU that does not exist",
                                   [*RUN, THR, "--replace", "controller=nosuch.fmu"],
                                   ["--replace", "'nosuch.fmu'", "neither an FMU file"]),
-    "--replace lacking a port": Case("CLI", "a replacement FMU without a port the system connects",
-                                     [*RUN, THR, "--replace", "actuator=RelativeMotionPlant"],
-                                     ["--replace actuator=RelativeMotionPlant", "no port 'tau_cmd[1..3]'"]),
+    "--replace lacking an output": Case("CLI", "a replacement FMU without an output the system connects",
+                                        [*RUN, THR, "--replace", "controller=ThrusterActuator"],
+                                        ["--replace controller=ThrusterActuator", "no output 'F[1..3]'",
+                                         "would keep its start value"]),
     "--out is a file": Case("CLI", "an output folder that is an existing file", [*RUN, THR, "--out", "{tmp}/f.txt"],
                             ["--out", "f.txt", "not a folder"], files={"f.txt": "x"}),
     # -- SSP files --------------------------------------------------------------------------------

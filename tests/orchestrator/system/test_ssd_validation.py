@@ -773,19 +773,64 @@ def test_replace_drops_bindings_that_are_not_parameters_in_the_new_fmu(thrusters
     assert len(warnings) == 1 and "tau_max" in warnings[0]
 
 
-def test_replace_by_an_fmu_lacking_a_connected_port(thrusters, fmus):
+def test_replace_by_an_fmu_lacking_a_connected_input_leaves_it_unconnected(thrusters, fmus):
     spec = thrusters()
-    pr = replace_component(spec, "actuator", fmus / "RelativeMotionPlant.fmu", lambda m: None)
-    # the plant has tau[i] and h_w[i] (inputs), but no tau_cmd[i]
-    assert len(pr) == 3, pr
-    for i in (1, 2, 3):
-        find(pr, "--replace actuator=", f"no port 'tau_cmd[{i}]'", f"controller.tau[{i}] -> actuator.tau_cmd[{i}]")
-    # and validation then finds the ports with the wrong causality, and the missing ones
+    notes = []
+    n = len(spec.connections)
+    pr = replace_component(spec, "actuator", fmus / "RelativeMotionPlant.fmu", lambda m: None, note=notes.append)
+    # the plant has tau[i] and h_w[i] (as inputs), but no input tau_cmd[i]: the three connections into it go
+    assert pr == [] and len(spec.connections) == n - 3
+    assert not [c for c in spec.connections if c.end_element == "actuator"]
+    assert notes == ["actuator is now RelativeMotionPlant.fmu; its output tau[1..3] drives plant.tau[1..3], its output "
+                     "h_w[1..3] drives plant.h_w[1..3], its output h_w[1..3] drives controller.h_w[1..3]; it has no "
+                     "input tau_cmd[1..3]: those connections are left out"]
+    # and validation then finds the ports with the wrong causality
     with pytest.raises(SystemSpecError) as ei:
         validate(spec)
-    v = problems_of(ei)
-    find(v, "the start actuator.tau[1]", "is an input, not an output")
-    find(v, "component 'actuator' has no variable 'tau_cmd[2]'")
+    find(problems_of(ei), "the start actuator.tau[1]", "is an input, not an output")
+
+
+def test_replace_by_an_fmu_lacking_a_connected_output_is_refused(thrusters, fmus):
+    """An output the system connects is required: the input it feeds would silently keep its start value."""
+    spec = thrusters()
+    pr = replace_component(spec, "plant", fmus / "ThrusterActuator.fmu", lambda m: None)
+    find(pr, "--replace plant=", "no output 'r[1]'", "plant.r[1] -> controller.r[1]", "would keep its start value")
+    assert len([p for p in pr if "no output" in p]) == len([c for c in spec.connections if c.start_element == "plant"])
+
+
+def test_a_replacement_that_closes_a_loop_the_shipped_component_had_off_says_so(thrusters, tmp_path):
+    """A PD controller (its model description, and a stand-in binary: nothing is run) in the attitude-only
+    scenario: its F drives plant.F, where the SDRE controller's position loop was off (control_position = false,
+    a binding it does not take); the inputs it lacks are left unconnected, without dummy inputs."""
+    import zipfile
+
+    vs, vr = [], 0
+    for name, causality in [(f"{x}[{i}]", "input") for x in "rv" for i in (1, 2, 3)] + \
+            [(f"{x}[{i}]", "output") for x in ("F", "tau") for i in (1, 2, 3)] + [("Kp", "parameter")]:
+        vr += 1
+        extra = ' variability="fixed" initial="exact"><Real start="1.0"/>' if causality == "parameter" else \
+            (' variability="continuous"><Real start="0.0"/>' if causality == "input" else ' variability="continuous"><Real/>')
+        vs.append(f'<ScalarVariable name="{name}" valueReference="{vr}" causality="{causality}"{extra}</ScalarVariable>')
+    outs = "".join(f'<Unknown index="{i}"/>' for i in range(7, 13))
+    md = ('<?xml version="1.0" encoding="UTF-8"?><fmiModelDescription fmiVersion="2.0" modelName="PDController" '
+          'guid="{11111111-2222-3333-4444-555555555555}"><CoSimulation modelIdentifier="PDController"/>'
+          f"<ModelVariables>{''.join(vs)}</ModelVariables><ModelStructure><Outputs>{outs}</Outputs>"
+          "</ModelStructure></fmiModelDescription>")
+    fmu = tmp_path / "PDController.fmu"
+    with zipfile.ZipFile(fmu, "w") as z:
+        z.writestr("modelDescription.xml", md)
+        z.writestr("binaries/linux64/PDController.so", b"")
+        z.writestr("binaries/win64/PDController.dll", b"")
+    spec = thrusters()
+    warnings, notes = [], []
+    assert replace_component(spec, "controller", fmu, warnings.append, note=notes.append) == []
+    assert notes == []
+    assert warnings[-1].startswith("controller is now PDController.fmu; its output F[1..3] drives plant.F[1..3], its "
+                                   "output tau[1..3] drives actuator.tau_cmd[1..3]; it has no input q[1..4], "
+                                   "w[1..3], r_T, omega_T, omegadot_T, h_w[1..3]: those connections are left out")
+    assert warnings[-1].endswith("(the shipped controller's position loop was off in this scenario: "
+                                 "control_position = false, which the new FMU does not take)")
+    validate(spec)  # valid as it is: no dummy input needed
 
 
 def test_replace_unknown_component(thrusters, fmus):
