@@ -509,7 +509,9 @@ def run_campaign(system, runs, seed, dispersion=None, out_dir=None, workers=None
         sessions = _write_campaign(plan, session if n_new[0] or not complete else None)["sessions"]
         summary = summarize(plan, rows, execution, wall, n_new[0], n_resumed, complete)
         summary["sessions"] = sessions
-        files = write_outputs(plan, rows, summary, plots)
+        # interrupted: the table and the summary, not the plots (the user wants the prompt back; the next run,
+        # which resumes anyway, draws them)
+        files = write_outputs(plan, rows, summary, plots and not interrupted)
         if lost is not None:
             raise lost
         if interrupted:
