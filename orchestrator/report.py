@@ -41,21 +41,20 @@ from orchestrator.campaign.common import DEFAULT_SEED as SEED  # noqa: E402 - on
 
 
 def _cosim(name, fmu_dir, step=None, figures=None):
-    """One co-simulation of a shipped case (in a temporary folder, removed afterwards): ``{step_s,
-    stop_time_s, status, metrics, error, figures}``; ``figures``: ``(folder, prefix)`` to draw its plots."""
-    from orchestrator.run import run_system
+    """One co-simulation of a shipped case, through the run pipeline in memory (no results folder): ``{step_s,
+    stop_time_s, status, metrics, error, figures, record}``; ``figures``: ``(folder, prefix)`` to draw its plots;
+    ``record``: what produced it (:mod:`orchestrator.results.record`: the system and its sha256, every FMU's
+    sha256 and GUID, every parameter value, the master settings, the versions)."""
+    from orchestrator.run import RunSettings, run
 
-    d = tempfile.mkdtemp(prefix="rdv_report_")
-    try:
-        out = run_system(name, out_dir=d, step=step, fmu_dir=fmu_dir, progress=False, plots=False)
-        if out.result.status == "interrupted":  # the user's interrupt ends the report, not only this run
-            raise KeyboardInterrupt
-        files = _figures(out, *figures) if figures else []
-        return {"step_s": out.spec.step, "stop_time_s": out.spec.stop_time, "status": out.result.status,
-                "metrics": out.metrics, "error": out.result.error,
-                "figures": [os.path.basename(f) for f in files]}
-    finally:
-        shutil.rmtree(d, ignore_errors=True)
+    out = run(RunSettings(name, step=step, fmu_dir=fmu_dir, progress=False, plots=False, files=False,
+                          command=("rendezvous", "report")))
+    if out.result.status == "interrupted":  # the user's interrupt ends the report, not only this run
+        raise KeyboardInterrupt
+    files = _figures(out, *figures) if figures else []
+    return {"step_s": out.spec.step if step is None else step, "stop_time_s": out.spec.stop_time,
+            "status": out.result.status, "metrics": out.metrics, "error": out.result.error,
+            "figures": [os.path.basename(f) for f in files], "record": out.record}
 
 
 def _halved(args):
@@ -243,7 +242,8 @@ def generate(out_dir="results/report", fmu_dir="build/fmus", runs=50, workers=2,
     for name in CASES:
         log(f"report: {name}")
         r = _cosim(name, fmu_dir, figures=(out_dir, PREFIX[name]))
-        summary["cases"][name] = {k: r[k] for k in ("step_s", "stop_time_s", "status", "metrics", "figures")}
+        summary["cases"][name] = {k: r[k] for k in ("step_s", "stop_time_s", "status", "metrics", "figures",
+                                                     "record")}
     # 2. convergence: the same runs at half the step
     items = [(n, summary["cases"][n]["step_s"] / 2, fmu_dir) for n in CASES]
     log("report: step-halving runs")

@@ -91,7 +91,8 @@ def main_montecarlo(args) -> int:
     res = run_campaign(args.system, args.runs, args.seed, args.dispersion, args.out, args.workers, args.scheduler,
                        args.serial, args.stop_time, args.step, args.algorithm, args.set, args.replace, args.fmu_dir,
                        progress=not args.quiet, plots=not args.no_plots, retry_failed=args.retry_failed,
-                       run_timeout=args.run_timeout, allow_mismatch=args.allow_mismatch)
+                       run_timeout=args.run_timeout, allow_mismatch=args.allow_mismatch,
+                       command=["rendezvous", *sys.argv[1:]])
     summary = res.summary
     rate = "-" if summary["success_rate"] is None else f"{100 * summary['success_rate']:.1f} %"
     ci = summary["success_rate_ci95"]

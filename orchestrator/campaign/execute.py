@@ -7,6 +7,7 @@ from __future__ import annotations
 import itertools
 import json
 import os
+import platform
 import sys
 import threading
 import time
@@ -400,14 +401,16 @@ class CampaignResult:
 def run_campaign(system, runs, seed, dispersion=None, out_dir=None, workers=None, scheduler=None, serial=False,
                  stop_time=None, step=None, algorithm=None, sets=(), replaces=(), fmu_dir="build/fmus",
                  progress=True, plots=True, retry_failed=False, log=None, run_timeout=DEFAULT_RUN_TIMEOUT,
-                 _stop_after=None, _on_result=None, allow_mismatch=False) -> CampaignResult:
+                 _stop_after=None, _on_result=None, allow_mismatch=False, command=None) -> CampaignResult:
     """Run (or resume) a campaign; see the module docstring.
 
     ``workers``: LocalCluster worker processes (default: one per core); ``scheduler``: the address of
     an existing dask scheduler; ``serial``: in this process, no dask. ``retry_failed`` runs again the
     runs recorded as failed. ``run_timeout`` [s]: a run still going after that wall time is stopped and
     recorded as ``timed out`` (None: no limit). ``_stop_after`` (tests): raise KeyboardInterrupt after that
-    many new rows. ``_on_result`` (the bench): called with each run's result as it arrives.
+    many new rows. ``_on_result`` (the bench): called with each run's result as it arrives. ``command``: the
+    command line, recorded in the session's entry of ``campaign.json`` with the versions and the platform
+    (what produced the rows; ``components`` there names each FMU's sha256 and GUID).
     """
     from ..progress import ProgressBar
 
@@ -503,9 +506,13 @@ def run_campaign(system, runs, seed, dispersion=None, out_dir=None, workers=None
             table.rewrite_sorted()
         wall = time.perf_counter() - wall0
         rows = table.values()
+        from ..results.record import versions
+
         session = {"started": started, "mode": execution.mode, "workers": execution.workers,
                    "address": execution.address, "runs": n_new[0], "wall_time_s": wall,
-                   "ended": "interrupted" if interrupted else ("complete" if complete else "incomplete")}
+                   "ended": "interrupted" if interrupted else ("complete" if complete else "incomplete"),
+                   "command": list(command) if command else None,
+                   "versions": versions(), "platform": platform.platform()}
         sessions = _write_campaign(plan, session if n_new[0] or not complete else None)["sessions"]
         summary = summarize(plan, rows, execution, wall, n_new[0], n_resumed, complete)
         summary["sessions"] = sessions
@@ -532,7 +539,7 @@ def _cores() -> int:
 def _write_campaign(plan, session=None) -> dict:
     """Write ``campaign.json`` (identity, runs, nominal values, and one entry per session); return it."""
     doc = {"identity": plan.identity, "runs": plan.runs, "system": plan.system,
-           "dispersion_source": plan.dispersion.source, "nominal": plan.nominal,
+           "components": plan.components, "dispersion_source": plan.dispersion.source, "nominal": plan.nominal,
            "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "sessions": []}
     p = os.path.join(plan.out_dir, CAMPAIGN_FILE)
     if os.path.exists(p):

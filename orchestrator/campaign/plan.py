@@ -34,6 +34,9 @@ class Plan:
     runs: int
     criteria: list = field(default_factory=list)
     identity: dict = field(default_factory=dict)
+    #: The components as every run ran them (FMU file name, sha256, GUID, FMI version, build; ``replaced``),
+    #: for ``campaign.json`` (:func:`orchestrator.results.record.components`).
+    components: list = field(default_factory=list)
 
     def task(self, run: int) -> tuple:
         """``(row, task)``: the run's dispersed values (the start of its row) and what a worker needs."""
@@ -171,6 +174,10 @@ def plan_campaign(system, runs, seed, dispersion=None, out_dir=None, stop_time=N
             disp = disp.with_vectors(_vector_elements(loaded))  # plant.r0 -> plant.r0[1..3]
             problems += [f"{v.where}: {v.names[0]!r}: a direction distribution needs a vector (or 2 names or more)"
                          for v in disp.variables if v.distribution == "direction" and len(v.names) < 2]
+            from ..results.record import components as recorded_components
+
+            replaced = {r.split("=", 1)[0].strip(): r.split("=", 1)[1].strip() for r in replaces if "=" in r}
+            comps = [dict(c, fmu=os.path.basename(c["fmu"])) for c in recorded_components(loaded, replaced)]
             loops = closed_loops(loaded)
             loops = {k: loops.get(k) for k in dsp.LOOPS}
             nominal = _nominals(disp, loops, loaded, problems)
@@ -212,7 +219,7 @@ def plan_campaign(system, runs, seed, dispersion=None, out_dir=None, stop_time=N
     if zero:
         log(f"montecarlo: note: relative dispersion of a zero nominal leaves {', '.join(zero)} at 0")
     plan = Plan(str(system), name, out_dir, ssp_path, sha, disp, loops, nominal, list(sets), columns, float(T),
-                float(H), algo, seed, runs, disp.criteria(loops), identity)
+                float(H), algo, seed, runs, disp.criteria(loops), identity, comps)
     return plan
 
 

@@ -461,6 +461,17 @@ def test_the_seed_has_a_default_and_is_printed_and_stored(fmu_dir, tmp_path):
                        stop_time=0.4, fmu_dir=fmu_dir, progress=False, plots=False, log=print)
     stored = json.loads((tmp_path / "s" / "campaign.json").read_text())
     assert stored["identity"]["seed"] == DEFAULT_SEED and res.summary["seed"] == DEFAULT_SEED
+    # what produced the rows: each FMU by its sha256 (the file's own, independently) and GUID, and per session
+    # the versions and the platform
+    import hashlib
+    import platform
+
+    for c in stored["components"]:
+        assert c["sha256"] == hashlib.sha256((Path(fmu_dir) / c["fmu"]).read_bytes()).hexdigest()
+        assert c["guid"].startswith("{")
+    assert [c["name"] for c in stored["components"]] == ["plant", "controller", "actuator"]
+    session = stored["sessions"][-1]
+    assert session["versions"]["python"] == platform.python_version() and session["platform"] == platform.platform()
 
 
 def test_a_run_is_reproduced_by_its_command_without_a_mismatch_warning(serial, fmu_dir, disp_file, tmp_path):
