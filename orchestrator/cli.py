@@ -239,6 +239,14 @@ def _cmd_run(args) -> int:
                      copy_fmus=args.copy_fmus)
     res = out.result
     print(f"{out.spec.name}: {out.spec.description}")
+    rec = out.record or {}
+    m = rec.get("master", {})
+    if rec and (any(c.get("replaced") for c in rec["components"]) or any(p["origin"] == "--set" for p in
+                rec["parameters"]) or (m.get("step_s"), m.get("stop_time_s")) != (out.spec.step, out.spec.stop_time)
+                or rec.get("reproduces")):
+        from .results.record import label
+
+        print(f"as run: {label(rec)}")  # the description says what the system was made as
     print(f"{res.status}: {res.steps} macro steps to t = {res.end_time:g} s in {res.wall_time_s:.2f} s wall time "
           f"({'order ' + ' -> '.join(res.order)})")
     _print_metrics(out.metrics)

@@ -188,7 +188,7 @@ def execute(system, settings: RunSettings | None = None, **options) -> RunOutput
             write_after_run([SystemSink(path("system.ssd")), ParametersSink(path("parameters.ssv")),
                              MetricsSink(path("metrics.json")), RecordSink(path(RECORD))], outcome, log)
     return RunOutput(spec, res, outcome.metrics, outcome.files, out_dir, cols, found,
-                     record(outcome.files) if not out_dir else None, outcome.errors)
+                     outcome.record_doc or record(outcome.files if out_dir else []), outcome.errors)
 
 
 def _summary(spec, ex, res, docked_at, errors) -> dict:

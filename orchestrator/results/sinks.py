@@ -158,6 +158,7 @@ class Outcome:
     files: list = field(default_factory=list)
     record: object = None
     errors: list = field(default_factory=list)
+    record_doc: dict | None = None  # the record as written (by RecordSink)
 
 
 def _write_json(path, doc):
@@ -252,8 +253,10 @@ class RecordSink(Sink):
     def write(self, outcome):
         if outcome.record is None:
             return []
+        doc = outcome.record([*outcome.files, self.path])
         with interrupts.deferred():  # whole, whatever ends the run
-            _write_json(self.path, outcome.record([*outcome.files, self.path]))
+            _write_json(self.path, doc)
+        outcome.record_doc = doc
         return [self.path]
 
 
