@@ -442,9 +442,12 @@ def _cmd_monolithic(args) -> int:
     if os.path.exists(out) and not os.path.isdir(out):
         raise UsageError(f"--out {out}: exists and is not a folder")
     os.makedirs(out, exist_ok=True)
-    bar = None if args.quiet else ProgressBar(sc.name)
-    res = simulate(sc, progress=bar)
+    from .results.record import monolithic_record, now_utc
     from .run import write_results
+
+    bar = None if args.quiet else ProgressBar(sc.name)
+    started = now_utc()
+    res = simulate(sc, progress=bar)
 
     columns = res.columns()
     n = len(res.t) - 1
@@ -454,14 +457,18 @@ def _cmd_monolithic(args) -> int:
     written = write_results(out, columns, summary, res.metrics,
                             {"position": sc.control_position, "attitude": sc.control_attitude},
                             plots=not args.no_plots, label=f"{sc.name} | monolithic (no FMI), step {sc.step:g} s, "
-                                                          f"stop time {sc.stop_time:g} s")
+                                                          f"stop time {sc.stop_time:g} s",
+                            record=lambda files: monolithic_record(
+                                sc, summary, out, files, started, ["rendezvous", *sys.argv[1:]],
+                                {k: f"--{k.replace('_', '-')}" for k in changes}))
     files = [f for f in written if f.endswith(".png")]
     print(f"{sc.name}: {sc.description}")
     print(f"step {sc.step:g} s, {sc.stop_time:g} s simulated in {res.wall_time_s:.2f} s wall time")
     for k, v in res.metrics.items():
         if v is not None:
             print(f"  {k:28s} {_fmt(v)}")
-    print(f"results: {os.path.join(out, 'results.csv')}, {os.path.join(out, 'metrics.json')}"
+    print(f"results: {os.path.join(out, 'results.csv')}, {os.path.join(out, 'metrics.json')}, "
+          f"{os.path.join(out, 'run.json')}"
           + (f", {len(files)} plots" if files else ""))
     return 0
 

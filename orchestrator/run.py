@@ -231,24 +231,29 @@ def _copy_fmus(system, out_dir) -> dict:
     return out
 
 
-def write_results(out_dir, columns, summary, metrics, loops, plots=True, label=None, log=None) -> list:
+def write_results(out_dir, columns, summary, metrics, loops, plots=True, label=None, log=None, record=None) -> list:
     """Columns computed elsewhere (``rendezvous monolithic``) through the same sinks: ``results.csv``, the
-    plots, ``metrics.json`` (one schema). Returns the files written."""
-    from .results.sinks import MetricsSink, Outcome, PlotsSink, write_after_run, write_rows_csv
+    plots, ``metrics.json`` (one schema) and, given ``record`` (a function of the files written), ``run.json``.
+    Returns the files written."""
+    from .results.record import RECORD
+    from .results.sinks import MetricsSink, Outcome, PlotsSink, RecordSink, write_after_run, write_rows_csv
 
     import numpy as np
 
     os.makedirs(out_dir, exist_ok=True)
+    clear_previous(out_dir, log=log or (lambda m: print(m, file=sys.stderr)), keep_unknown=True)
     names = list(columns)
     files = write_rows_csv(os.path.join(out_dir, "results.csv"), names,
                            np.column_stack([np.asarray(columns[n], dtype=float) for n in names]))
-    outcome = Outcome(out_dir, columns, summary, metrics=metrics, loops=loops, label=label, files=files)
-    write_after_run(([PlotsSink(out_dir)] if plots else []) + [MetricsSink(os.path.join(out_dir, "metrics.json"))],
+    outcome = Outcome(out_dir, columns, summary, metrics=metrics, loops=loops, label=label, files=files,
+                      record=record)
+    write_after_run(([PlotsSink(out_dir)] if plots else []) + [MetricsSink(os.path.join(out_dir, "metrics.json")),
+                                                               RecordSink(os.path.join(out_dir, RECORD))],
                     outcome, log)
     return outcome.files
 
 
-def clear_previous(out_dir, force=False, log=print):
+def clear_previous(out_dir, force=False, log=print, keep_unknown=False):
     """Make ``out_dir`` ready for a new run: remove the files the run before wrote there, as its ``run.json`` lists
     them, and nothing else.
 
@@ -257,7 +262,7 @@ def clear_previous(out_dir, force=False, log=print):
     SystemSpecError
         When the folder holds anything that no ``run.json`` there lists (another run's files from before
         records, a user's own files, an unreadable record), naming them; unless ``force``, which keeps them and
-        says so.
+        says so. ``keep_unknown`` (``rendezvous monolithic``): keep them, silently.
     """
     from .results.record import RECORD
     from .results.reproduce import FMU_FOLDER
@@ -273,7 +278,7 @@ def clear_previous(out_dir, force=False, log=print):
             why = f" ({RECORD} cannot be read: {exc})"
     present = sorted(os.listdir(out_dir))
     unknown = [f for f in present if f not in listed and not (f == FMU_FOLDER and listed)]
-    if unknown and not force:
+    if unknown and not force and not keep_unknown:
         shown = ", ".join(unknown[:8]) + (f" and {len(unknown) - 8} more" if len(unknown) > 8 else "")
         raise SystemSpecError([f"--out {out_dir}: holds files that no earlier run there wrote{why}: {shown}. "
                                "Choose another --out, remove them, or pass --force to run there anyway (they "
@@ -286,6 +291,6 @@ def clear_previous(out_dir, force=False, log=print):
             removed.append(f)
     if removed:
         log(f"rendezvous: removed the previous run's files from {out_dir}: {', '.join(removed)}")
-    if unknown:
+    if unknown and not keep_unknown:
         log(f"rendezvous: --force: kept files that no earlier run in {out_dir} wrote: {', '.join(unknown)} (one "
             "named as a file this run writes, results.csv say, is replaced)")

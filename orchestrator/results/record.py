@@ -224,3 +224,56 @@ def run_record(system, execution, result, out_dir, files, started, command=None,
         "files": [os.path.relpath(f, out_dir) for f in files if os.path.basename(f) != RECORD] + [RECORD]
         if out_dir else [],
     }
+
+
+def _flatten(obj, prefix=""):
+    """A scenario's fields as ``(name, value)``: nested dataclasses by dotted names, arrays as lists."""
+    import dataclasses
+
+    import numpy as np
+
+    out = []
+    for f in dataclasses.fields(obj):
+        v = getattr(obj, f.name)
+        name = f"{prefix}{f.name}"
+        if dataclasses.is_dataclass(v):
+            out += _flatten(v, name + ".")
+        elif isinstance(v, np.ndarray):
+            out.append((name, v.tolist()))
+        elif isinstance(v, (tuple, list)):
+            out.append((name, [x.tolist() if isinstance(x, np.ndarray) else x for x in v]))
+        elif v is None or isinstance(v, (bool, int, float, str)):
+            out.append((name, v))
+        else:
+            out.append((name, repr(v)))
+    return out
+
+
+def monolithic_record(scenario, summary, out_dir, files, started, command=None, changed=()) -> dict:
+    """The record of ``rendezvous monolithic`` (no FMI: the models in this process): the fields of
+    :func:`run_record` that apply; ``parameters`` are the scenario's values (:class:`models.closedloop.Scenario`,
+    ``origin`` ``scenario``, or the option that changed it, ``changed``: ``{field: option}``)."""
+    changed = dict(changed)
+    return {
+        "record_version": 1,
+        "command": list(command) if command else None,
+        "system": {"name": scenario.name, "description": scenario.description, "file": None, "sha256": None,
+                   "kind": "monolithic (models/closedloop.py, no FMI)"},
+        "components": [],
+        "reproduces": None,
+        "parameters": [{"component": None, "variable": n, "value": v, "type": type(v).__name__,
+                        "origin": changed.get(n, "scenario")} for n, v in _flatten(scenario)],
+        "master": {"algorithm": "monolithic", "step_s": summary["step_s"], "stop_time_s": summary["stop_time_s"],
+                   "order": None},
+        "versions": versions(),
+        "platform": platform.platform(),
+        "executable": sys.executable,
+        "started": started,
+        "ended": now_utc(),
+        "status": summary["status"],
+        "error": summary["error"],
+        "end_time_s": summary["end_time_s"],
+        "macro_steps": summary["macro_steps"],
+        "files": [os.path.relpath(f, out_dir) for f in files if os.path.basename(f) != RECORD] + [RECORD],
+    }
+

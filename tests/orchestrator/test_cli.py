@@ -94,6 +94,12 @@ def test_monolithic_metrics_json(thrusters_run):
 
     assert list(doc) == [*METRICS_KEYS, "metrics", "definitions"]
     assert doc["end_time_s"] == 20.0 and doc["macro_steps"] == 500
+    rec = json.loads((out / "run.json").read_text())  # what produced it, as for rendezvous run
+    assert rec["command"][:3] == ["rendezvous", "monolithic", "paper-attitude-thrusters"]
+    assert rec["master"] == {"algorithm": "monolithic", "step_s": 0.04, "stop_time_s": 20.0, "order": None}
+    assert {p["variable"]: p["origin"] for p in rec["parameters"]}["stop_time"] == "--stop-time"
+    assert set(rec["files"]) == {p.name for p in out.iterdir()} and rec["files"][-1] == "run.json"
+    assert rec["versions"]["numpy"] == np.__version__ and rec["end_time_s"] == 20.0
     assert doc["stop_time_s"] == 20.0
     assert doc["step_s"] == 0.04
     # independent check against the CSV: rectangle (hold) rule over ||tau||
