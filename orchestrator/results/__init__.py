@@ -1,4 +1,4 @@
-"""A run's results: its signals by meaning, its metrics and its plots.
+"""A run's results: its signals by meaning, its metrics, its plots, and every file a run writes.
 
 :mod:`.signals`
     the only place that knows the standard components' names (``plant``, ``controller``, ``actuator``) and
@@ -6,7 +6,17 @@
 :mod:`.metrics`
     :func:`compute_metrics` from recorded columns;
 :mod:`.plots`
-    the paper's figures for a run (:func:`run_plots`).
+    the paper's figures for a run (:func:`run_plots`);
+:mod:`.recorder`
+    the observer that reads the outputs at every communication point and hands the rows to the sinks;
+:mod:`.sinks`
+    every output of a run, one sink each behind one interface: the columns in memory, ``results.csv``
+    (:mod:`.csvwriter`), ``results.mat`` (:mod:`.matfile`), the plots, ``system.ssd``, ``parameters.ssv``,
+    ``metrics.json`` and the run record ``run.json`` (:mod:`.record`);
+:mod:`.reproduce`
+    a results folder run again from its record (``rendezvous run RUN_DIR``);
+:mod:`.replot`
+    a run's plots drawn again from its files (``rendezvous plot``).
 """
 
 from .metrics import compute_metrics
