@@ -91,10 +91,15 @@ def test_a_users_own_fmu_replaces_our_controller(fmu_dir, tmp_path):
     assert pd.result.status == "completed", pd.result.error
     # the SDRE controller's bindings the user's FMU lacks are named and dropped, and so are the connections
     # from the system parameters to the variables it lacks (its own model of the chaser)
-    assert len(warnings) == 2, warnings
+    assert len(warnings) == 3, warnings
     assert "control_position" in warnings[0] and "control_attitude" in warnings[0]
     assert "no parameter mass, I_C[1,1..3,3], mu for the system parameters chaser_mass, chaser_inertia, mu" \
         in warnings[1]
+    # and it closes the force loop, which the SDRE controller had off in this attitude-only scenario: said
+    assert warnings[2] == ("warning: controller is now PDAttitudeController.fmu; its output F[1..3] drives "
+                           "plant.F[1..3], its output tau[1..3] drives actuator.tau_cmd[1..3] (the shipped "
+                           "controller's position loop was off in this scenario: control_position = false, which "
+                           "the new FMU does not take)"), warnings[2]
     sdre = run(tmp_path, "paper-attitude-thrusters", "sdre", fmu_dir=str(fmu_dir))
     w = np.column_stack([pd.columns[f"plant.w[{i}]"] for i in (1, 2, 3)])
     q = np.column_stack([pd.columns[f"plant.q[{i}]"] for i in (1, 2, 3)])
