@@ -213,12 +213,12 @@ def test_a_report_case_runs_in_memory_and_records_what_produced_it(fmu_dir, tmp_
     import tempfile
 
     monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
-    r = report._cosim("paper-attitude-thrusters", str(fmu_dir), step=0.08)
+    r = report._cosim("paper-attitude-thrusters", str(fmu_dir), step=0.3)
     rec = r["record"]
     ssd = Path(report.__file__).parent / "scenarios" / "paper-attitude-thrusters.ssd"
     assert rec["system"]["sha256"] == hashlib.sha256(ssd.read_bytes()).hexdigest()
     assert rec["command"] == ["rendezvous", "report"] and rec["files"] == []
     for c in rec["components"]:
         assert c["sha256"] == hashlib.sha256(Path(c["fmu"]).read_bytes()).hexdigest()
-    assert rec["master"]["step_s"] == 0.08 and rec["macro_steps"] == 1875 and r["status"] == "completed"
+    assert rec["master"]["step_s"] == 0.3 and rec["macro_steps"] == 500 and r["status"] == "completed"
     assert not [p for p in tmp_path.iterdir() if not p.name.startswith("rdv_system_")]  # no results folder made

@@ -105,7 +105,7 @@ def test_versions_platform_and_times(run):
     assert rec["platform"] and rec["started"] <= rec["ended"] and rec["started"].endswith("+00:00")
 
 
-def test_the_run_as_run_labels_the_plots_and_the_summary_line(run, fmu_dir, tmp_path):
+def test_the_run_as_run_labels_the_plots_and_the_summary_line(run, fmu_dir, tmp_path, capsys):
     """The plots' label and the CLI's "as run:" line come from the record: the component as replaced, the value
     as set, the stop time as run (not the system's description, which says 150 s and the SDRE controller)."""
     from orchestrator.results.record import label
@@ -114,10 +114,12 @@ def test_the_run_as_run_labels_the_plots_and_the_summary_line(run, fmu_dir, tmp_
     text = label(rec)
     assert text.startswith("paper-attitude-thrusters | replaced: controller = LQRController.fmu | set: ")
     assert "plant.chaser_mass = 1100" in text and text.endswith("step 0.1 s, stop time 2 s")
-    r = subprocess.run([sys.executable, "-m", "orchestrator.cli", "run", str(out), "--out", str(tmp_path / "again"),
-                        "--quiet", "--no-plots", "--fmu-dir", str(fmu_dir)], cwd=ROOT, capture_output=True,
-                       text=True, timeout=300, env=dict(os.environ, MPLBACKEND="Agg"))
-    assert r.returncode == 0, r.stderr
+    from orchestrator.cli import main
+
+    capsys.readouterr()
+    assert main(["run", str(out), "--out", str(tmp_path / "again"), "--quiet", "--no-plots", "--fmu-dir",
+                 str(fmu_dir)]) == 0
+    stdout = capsys.readouterr().out
     # a reproduction says which folder it ran again (its values come from that folder's system.ssd)
     assert re.search(rf"^as run: paper-attitude-thrusters \| .*stop time 2 s \| reproduces {re.escape(str(out))}$",
-                     r.stdout, flags=re.M), r.stdout
+                     stdout, flags=re.M), stdout
