@@ -26,6 +26,7 @@ from .integrate import DormandPrince
 from .errors import ParameterError
 from .metrics import compute_metrics
 from .plant import PlantParams, RelativeMotionPlant
+from .timegrid import number_of_steps
 from .sdre import SDREAttitudeController, SDREPositionController
 from .wheels import ReactionWheelAssembly, ThrusterActuator, WheelParams, preset
 
@@ -84,7 +85,8 @@ class Scenario:
 def scenarios() -> dict:
     """The paper's four cases (section 7) and the 6-DOF docking case, keyed by scenario name.
 
-    The same cases as the shipped SSP scenarios (:mod:`orchestrator.scenarios`).
+    The one definition of the shipped cases: the SSP scenarios (:mod:`orchestrator.scenarios`) are
+    generated from these.
     """
     att = dict(stop_time=paper.ATTITUDE_STOP_TIME, step=paper.ATTITUDE_STEP,
                control_position=False, control_attitude=True)
@@ -112,10 +114,6 @@ def scenarios() -> dict:
             control_position=True, control_attitude=True, actuator="HR0610", tau_max=paper.TAU_MAX_HR0610,
             Q_pos=np.diag([1.0] * 3 + [10.0] * 3), R_pos=10.0 * np.eye(3)),
     }
-
-
-#: Former name.
-paper_scenarios = scenarios
 
 
 @dataclass
@@ -171,37 +169,6 @@ class SimulationResult:
             w.writerow(names)
             for row in data:
                 w.writerow([repr(float(x)) for x in row])
-
-
-#: Largest number of macro steps a run may have.
-MAX_STEPS = 50_000_000
-
-
-def number_of_steps(stop_time: float, step: float) -> int:
-    """The number of macro steps ``n`` with ``n * step == stop_time``.
-
-    Raises
-    ------
-    ParameterError
-        If either is not a finite positive number, the stop time is not a
-        whole number of steps (to 1e-9 relative), or the run would have more
-        than :data:`MAX_STEPS` steps.
-    """
-    if not (isinstance(step, (int, float)) and math.isfinite(step) and step > 0):
-        raise ParameterError("step", step, "must be a finite number > 0")
-    if not (isinstance(stop_time, (int, float)) and math.isfinite(stop_time) and stop_time > 0):
-        raise ParameterError("stop_time", stop_time, "must be a finite number > 0")
-    ratio = stop_time / step
-    if ratio > MAX_STEPS:
-        raise ParameterError("step", step, f"gives {ratio:.3g} steps for stop_time {stop_time!r}; "
-                             f"at most {MAX_STEPS} are allowed")
-    n = int(round(ratio))
-    if n < 1:
-        raise ParameterError("step", step, f"is longer than the run (stop_time {stop_time!r})")
-    if abs(n * step - stop_time) > 1e-9 * stop_time:
-        raise ParameterError("stop_time", stop_time, f"is not a whole number of steps of {step!r} s "
-                             f"(nearest: {n * step!r} s)")
-    return n
 
 
 def _actuator(sc: Scenario):

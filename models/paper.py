@@ -53,13 +53,27 @@ DISTURBANCE_FORCE = 1e-4
 DISTURBANCE_TORQUE = 1e-4
 UNCERTAINTY = 0.1
 
-#: Values the paper reports (section 7), for comparison.
+#: Values the paper reports (section 7), by shipped scenario: (metric key of
+#: :func:`models.metrics.compute_metrics`, the paper's value, unit, what it is). ``rendezvous report``
+#: compares its runs with these.
 REPORTED = {
-    "position": {"time_to_rendezvous_s": 20235.0, "target_periods": 1.79,
-                 "force_effort": 3716.0, "max_force_N": 3390.0},
-    "attitude-thrusters": {"settling_time_s": 45.0, "max_torque_Nm": 2.8, "torque_effort": 7.417},
-    "attitude-hr0610": {"torque_effort": 7.334},
-    "attitude-hr12": {"torque_effort": 12.2377},
+    "paper-position": [
+        ("time_to_1m_s", 20235.0, "s", "rendezvous time; ours: first time the range is below 1 m (interpolated)"),
+        ("target_periods_at_1m", 1.79, "-", "rendezvous time / target period (12 479 s here)"),
+        ("force_effort_kNs", 3716.0, "kN.s", "integral of norm(F) dt / 1000 (the paper prints kJ)"),
+        ("max_force_N", 3390.0, "N", "maximum over time of norm(F)"),
+    ],
+    "paper-attitude-thrusters": [
+        ("settling_time_s", 45.0, "s", "last time any of q1..q3, w1..w3 is outside 2 % of its peak"),
+        ("max_torque_Nm", 2.8, "N.m", "maximum over time of norm(tau)"),
+        ("torque_effort_Nms", 7.417, "N.m.s", "integral of norm(tau) dt (the paper prints J)"),
+    ],
+    "paper-attitude-hr0610": [
+        ("torque_effort_Nms", 7.334, "N.m.s", "integral of norm(tau) dt (the paper prints N.m)"),
+    ],
+    "paper-attitude-hr12": [
+        ("torque_effort_Nms", 12.2377, "N.m.s", "integral of norm(tau) dt (the paper prints J)"),
+    ],
 }
 
 

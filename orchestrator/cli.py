@@ -431,7 +431,7 @@ def _cmd_monolithic(args) -> int:
     sc = sc.with_(**changes)
     from models.errors import ParameterError
 
-    from .timegrid import number_of_steps
+    from models.timegrid import number_of_steps
 
     try:
         number_of_steps(sc.stop_time, sc.step)

@@ -50,7 +50,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .system.ssd import PARAMETER_SET_NAME
-from .timegrid import number_of_steps
+from models.timegrid import number_of_steps
 
 TOOLS = ("libcosim", "ecos", "ecos-cli", "fmpy")
 

@@ -184,27 +184,6 @@ def errata():
 # ----------------------------------------------------------------------------
 # The report
 # ----------------------------------------------------------------------------
-PAPER_VALUES = {
-    "paper-position": [
-        ("time_to_1m_s", 20235.0, "s", "rendezvous time; ours: first time the range is below 1 m (interpolated)"),
-        ("target_periods_at_1m", 1.79, "-", "rendezvous time / target period (12 479 s here)"),
-        ("force_effort_kNs", 3716.0, "kN.s", "integral of norm(F) dt / 1000 (the paper prints kJ)"),
-        ("max_force_N", 3390.0, "N", "maximum over time of norm(F)"),
-    ],
-    "paper-attitude-thrusters": [
-        ("settling_time_s", 45.0, "s", "last time any of q1..q3, w1..w3 is outside 2 % of its peak"),
-        ("max_torque_Nm", 2.8, "N.m", "maximum over time of norm(tau)"),
-        ("torque_effort_Nms", 7.417, "N.m.s", "integral of norm(tau) dt (the paper prints J)"),
-    ],
-    "paper-attitude-hr0610": [
-        ("torque_effort_Nms", 7.334, "N.m.s", "integral of norm(tau) dt (the paper prints N.m)"),
-    ],
-    "paper-attitude-hr12": [
-        ("torque_effort_Nms", 12.2377, "N.m.s", "integral of norm(tau) dt (the paper prints J)"),
-    ],
-}
-
-
 def verdict(ours, theirs):
     if ours is None:
         return "not reached", None
@@ -380,7 +359,7 @@ def markdown(S) -> str:
          "of `rendezvous montecarlo`; the sensitivity sweeps use the monolithic loop of `models/`, which gives "
          "the same numbers (`tests/system`).", ""]
     L += ["## Results against the paper", ""]
-    for name, rows in PAPER_VALUES.items():
+    for name, rows in paper.REPORTED.items():
         m = c[name]["metrics"]
         L += [f"### {name} (communication step {c[name]['step_s']:g} s, {c[name]['stop_time_s']:g} s)", "",
               "| quantity | paper | ours | difference | verdict | definition used |",

@@ -1,5 +1,8 @@
 """The shipped scenarios: the paper's four cases and a 6-DOF docking, as SSP system descriptions.
 
+Each case is defined once, in :func:`models.closedloop.scenarios` (the monolithic runs use it);
+:func:`fmu_settings` turns it into the FMUs and parameter values of its system.
+
 The SSD files in ``orchestrator/scenarios/`` are data, generated from the
 definitions here by ``python -m orchestrator.scenarios`` (a test checks they
 are up to date). In every scenario the components are named ``plant``,
@@ -12,11 +15,14 @@ folder (building it when it is missing or older than its sources).
 from __future__ import annotations
 
 import sys
-from dataclasses import dataclass, field
+from dataclasses import fields
 from pathlib import Path
 
-from models import paper
+import numpy as np
+
+from models import closedloop, paper
 from models.constants import MU_EARTH
+from models.plant import PlantParams
 
 DIR = Path(__file__).resolve().parent / "scenarios"
 
@@ -53,51 +59,74 @@ SYSTEM_PARAMETERS = (
 )
 
 
-@dataclass
-class ScenarioDef:
-    name: str
-    description: str
-    stop_time: float
-    step: float
-    controller: dict
-    actuator_fmu: str = "ThrusterActuator"
-    actuator: dict = field(default_factory=dict)
-    plant: dict = field(default_factory=dict)
-    controller_fmu: str = "SDREController"
-    rates: dict = field(default_factory=dict)
+#: The shipped scenarios: :func:`models.closedloop.scenarios`, the one definition of each case. The
+#: monolithic runs use it as it is; the SSD files are written from it by :func:`write`.
+SCENARIOS = closedloop.scenarios()
 
 
-_ATT_ONLY = {"control_position": (B, False), "control_attitude": (B, True)}
+def _weights(name: str, matrix, sizes: tuple) -> tuple:
+    """The scalar weights of a block-diagonal weight matrix (one scalar per block of ``sizes``)."""
+    m = np.asarray(matrix, dtype=float)
+    values, k = [], 0
+    for n in sizes:
+        block = m[k:k + n, k:k + n]
+        values.append(float(block[0, 0]))
+        k += n
+    expected = np.diag(np.repeat(values, sizes))
+    if m.shape != expected.shape or not np.array_equal(m, expected):
+        raise ValueError(f"scenario weight {name} is not diagonal with one value per block {sizes}: "
+                         "the SDREController FMU cannot express it")
+    return tuple(values)
 
-SCENARIOS = {s.name: s for s in (
-    ScenarioDef("paper-position",
-                "relative position, Table 1 start, elliptic 500 x 10000 km target orbit, 30000 s (Figs. 2-6)",
-                paper.POSITION_STOP_TIME, paper.POSITION_STEP,
-                {"control_position": (B, True), "control_attitude": (B, False)}),
-    ScenarioDef("paper-attitude-thrusters",
-                "relative attitude with ideal thrusters, Table 2 start, Q = 1000 I, R = 0.1 I (Figs. 7-9)",
-                paper.ATTITUDE_STOP_TIME, paper.ATTITUDE_STEP, dict(_ATT_ONLY)),
-    ScenarioDef("paper-attitude-hr0610",
-                "relative attitude with HR0610 wheels (5 N.m), Q = 1000 I, R = 0.1 I (Figs. 10-13)",
-                paper.ATTITUDE_STOP_TIME, paper.ATTITUDE_STEP,
-                dict(_ATT_ONLY, wheels=(B, True), tau_max=(R, paper.TAU_MAX_HR0610)),
-                "ReactionWheelActuator", {"preset": ("String", "HR0610")}),
-    ScenarioDef("paper-attitude-hr12",
-                "relative attitude with HR12 wheels (0.2 N.m), Q = 100 I, R = 0.1 I (Figs. 14-17)",
-                paper.ATTITUDE_STOP_TIME, paper.ATTITUDE_STEP,
-                dict(_ATT_ONLY, wheels=(B, True), tau_max=(R, paper.TAU_MAX_HR12), Q_q=(R, paper.Q_ATT_HR12),
-                     Q_w=(R, paper.Q_ATT_HR12)),
-                "ReactionWheelActuator", {"preset": ("String", "HR12")}),
-    ScenarioDef("docking-6dof",
-                "final approach and docking from 60 m: position and attitude together, SDRE + HR0610 wheels, "
-                "close-range position weights Q_r = 1, Q_v = 10, R_F = 10, 600 s",
-                600.0, paper.ATTITUDE_STEP,
-                {"control_position": (B, True), "control_attitude": (B, True), "wheels": (B, True),
-                 "tau_max": (R, paper.TAU_MAX_HR0610), "Q_r": (R, 1.0), "Q_v": (R, 10.0), "R_F": (R, 10.0)},
-                "ReactionWheelActuator", {"preset": ("String", "HR0610")},
-                {f"r0[{i + 1}]": (R, x) for i, x in enumerate((30.0, -50.0, 10.0))}
-                | {f"v0[{i + 1}]": (R, 0.0) for i in range(3)}),
-)}
+
+def fmu_settings(sc: closedloop.Scenario) -> dict:
+    """The FMUs and the parameter values that run scenario ``sc`` as a co-simulation.
+
+    Only values that differ from the FMUs' own start values are given, in a fixed order.
+
+    Returns
+    -------
+    dict
+        component name -> ``(FMU name, {variable: (type, value)})``.
+
+    Raises
+    ------
+    ValueError
+        If the scenario uses a setting the FMUs have no parameter for.
+    """
+    base = closedloop.Scenario("", "")
+    for name in ("F_max", "F_dist", "tau_dist", "controller_mass", "controller_inertia", "riccati_method",
+                 "wheels"):
+        if getattr(sc, name) != getattr(base, name):
+            raise ValueError(f"scenario {sc.name}: {name} = {getattr(sc, name)!r} has no FMU parameter here")
+    plant = {}
+    for f in fields(PlantParams):
+        if not f.init:
+            continue
+        value, default = getattr(sc.plant, f.name), getattr(base.plant, f.name)
+        if np.array_equal(np.asarray(value, dtype=float), np.asarray(default, dtype=float)):
+            continue
+        a = np.asarray(value)
+        t = I_ if f.name == "translation_model" else R
+        for idx in np.ndindex(*a.shape):
+            suffix = f"[{','.join(str(i + 1) for i in idx)}]" if a.shape else ""
+            plant[f"{f.name}{suffix}"] = (t, a[idx].item())
+    wheels = sc.actuator != "thrusters"
+    controller = {"control_position": (B, sc.control_position), "control_attitude": (B, sc.control_attitude)}
+    if wheels:
+        controller["wheels"] = (B, True)
+    if sc.tau_max:
+        controller["tau_max"] = (R, float(sc.tau_max))
+    for names, value, default, sizes in ((("Q_r", "Q_v"), sc.Q_pos, base.Q_pos, (3, 3)),
+                                         (("R_F",), sc.R_pos, base.R_pos, (3,)),
+                                         (("Q_q", "Q_w"), sc.Q_att, base.Q_att, (3, 3)),
+                                         (("R_tau",), sc.R_att, base.R_att, (3,))):
+        for n, v, d in zip(names, _weights(names[0], value, sizes), _weights(names[0], default, sizes)):
+            if v != d:
+                controller[n] = (R, v)
+    actuator = ("ReactionWheelActuator", {"preset": ("String", sc.actuator)}) if wheels else ("ThrusterActuator", {})
+    return {"plant": ("RelativeMotionPlant", plant), "controller": ("SDREController", controller),
+            "actuator": actuator}
 
 
 def ssd_path(name: str) -> Path:
@@ -109,9 +138,7 @@ def write(name: str, directory: Path = DIR) -> Path:
     from .system.ssd import write_ssd
 
     s = SCENARIOS[name]
-    comps = [("plant", "resources/RelativeMotionPlant.fmu", s.plant, s.rates.get("plant", 1)),
-             ("controller", f"resources/{s.controller_fmu}.fmu", s.controller, s.rates.get("controller", 1)),
-             ("actuator", f"resources/{s.actuator_fmu}.fmu", s.actuator, s.rates.get("actuator", 1))]
+    comps = [(c, f"resources/{fmu}.fmu", values, 1) for c, (fmu, values) in fmu_settings(s).items()]
     kinds = {}
     for a, b, c, d in CONNECTIONS:
         kinds[(a, b)] = ("output", "Real")

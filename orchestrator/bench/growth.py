@@ -60,18 +60,18 @@ def chasers_ssd(path, n_chasers: int, scenario="paper-position") -> str:
     relative position; everything else is the scenario's.
     """
     from models import paper
-    from orchestrator.scenarios import CONNECTIONS, SCENARIOS
+    from orchestrator.scenarios import CONNECTIONS, SCENARIOS, fmu_settings
     from orchestrator.system import write_ssd
 
     s = SCENARIOS[scenario]
+    fmus = fmu_settings(s)
     comps, conns, kinds = [], [], {}
     for i in range(1, n_chasers + 1):
         names = {"plant": f"plant_{i}", "controller": f"controller_{i}", "actuator": f"actuator_{i}"}
         r0 = [x * (1.0 - 0.1 * (i - 1)) for x in paper.TABLE1_R0]
-        plant = dict(s.plant) | {f"r0[{j + 1}]": ("Real", x) for j, x in enumerate(r0)}
-        comps += [(names["plant"], "resources/RelativeMotionPlant.fmu", plant, 1),
-                  (names["controller"], f"resources/{s.controller_fmu}.fmu", s.controller, 1),
-                  (names["actuator"], f"resources/{s.actuator_fmu}.fmu", s.actuator, 1)]
+        values = {c: dict(v) for c, (_, v) in fmus.items()}
+        values["plant"] |= {f"r0[{j + 1}]": ("Real", x) for j, x in enumerate(r0)}
+        comps += [(names[c], f"resources/{fmu}.fmu", values[c], 1) for c, (fmu, _) in fmus.items()]
         for a, b, c, d in CONNECTIONS:
             conns.append((names[a], b, names[c], d))
             kinds[(names[a], b)] = ("output", "Real")

@@ -221,7 +221,7 @@ class Execution:
 
     def __init__(self, system, step=None, stop_time=None, algorithm=None, observers=(), stop_conditions=(),
                  logging_on=False):
-        from ..timegrid import number_of_steps
+        from models.timegrid import number_of_steps
 
         spec = system.spec
         self.system, self.spec, self.mds = system, spec, system.model_descriptions

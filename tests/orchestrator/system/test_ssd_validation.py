@@ -906,3 +906,34 @@ def test_convert_bad(typ, text, words):
         convert(_Var(typ), text, "WHERE")
     msg = str(ei.value)
     assert msg.startswith("WHERE: ") and repr(text) in msg and words in msg
+
+
+@pytest.mark.parametrize("name", list(EXPECTED))
+def test_shipped_ssd_is_the_generated_one(name, tmp_path):
+    """The committed SSD is what ``orchestrator.scenarios.write`` makes of the one definition of the case."""
+    from orchestrator.scenarios import write
+
+    assert write(name, tmp_path).read_bytes() == ssd_path(name).read_bytes(), \
+        f"{ssd_path(name)} is stale: run python -m orchestrator.scenarios"
+
+
+def test_fmu_settings_follow_the_monolithic_definition():
+    from models.closedloop import scenarios
+    from orchestrator.scenarios import fmu_settings
+
+    sc = scenarios()["paper-attitude-hr12"].with_(tau_max=0.1)
+    s = fmu_settings(sc)
+    assert s["controller"][1]["tau_max"] == ("Real", 0.1)
+    assert s["controller"][1]["Q_q"] == ("Real", 100.0) and "Q_r" not in s["controller"][1]
+    assert s["actuator"] == ("ReactionWheelActuator", {"preset": ("String", "HR12")})
+
+
+def test_fmu_settings_refuse_what_the_fmus_cannot_express():
+    import numpy as np
+    from models.closedloop import scenarios
+    from orchestrator.scenarios import fmu_settings
+
+    with pytest.raises(ValueError, match="Q_r.*not diagonal with one value per block"):
+        fmu_settings(scenarios()["docking-6dof"].with_(Q_pos=np.diag([1.0, 2.0, 1.0, 10, 10, 10])))
+    with pytest.raises(ValueError, match="F_max = 3.0 has no FMU parameter"):
+        fmu_settings(scenarios()["docking-6dof"].with_(F_max=3.0))

@@ -90,12 +90,12 @@ def _system(path, fmu_dir, plant_binding=None, system_value="950", connections="
     res.mkdir(exist_ok=True)
     for n in ("RelativeMotionPlant", "SDREController", "ThrusterActuator"):
         shutil.copy(fmu_dir / f"{n}.fmu", res / f"{n}.fmu")
-    from orchestrator.scenarios import CONNECTIONS, SCENARIOS
+    from orchestrator.scenarios import CONNECTIONS, SCENARIOS, fmu_settings
 
-    s = SCENARIOS["paper-position"]
+    controller = fmu_settings(SCENARIOS["paper-position"])["controller"][1]
     plant = {} if plant_binding is None else {"chaser_mass": ("Real", plant_binding)}
     comps = [("plant", "resources/RelativeMotionPlant.fmu", plant, 1),
-             ("controller", "resources/SDREController.fmu", dict(s.controller, mass=("Real", 990.0)), 1),
+             ("controller", "resources/SDREController.fmu", dict(controller, mass=("Real", 990.0)), 1),
              ("actuator", "resources/ThrusterActuator.fmu", {}, 1)]
     pc = [("m", "plant", "chaser_mass"), ("m", "controller", "mass")]
     if factor is not None:

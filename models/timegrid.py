@@ -1,20 +1,20 @@
 """The co-simulation's time grid: ``t_k = t0 + k h`` from an integer counter.
 
-The master steps every component on this grid and never accumulates its time
-(``t += h`` would drift by one rounding per step); the CLI checks a run's
-``--stop-time``/``--step`` against it before anything runs, and the other FMI
-tools of :mod:`orchestrator.interop` are run for the same number of steps.
-The monolithic baseline (:mod:`models.closedloop`) keeps its own copy of the
-same rule: the models import nothing from the orchestrator.
+One rule for every run: the monolithic baseline (:mod:`models.closedloop`), the
+co-simulation master (which steps every component on this grid and never
+accumulates its time: ``t += h`` would drift by one rounding per step), the
+CLI's check of a run's ``--stop-time``/``--step`` before anything runs, and
+the other FMI tools of :mod:`orchestrator.interop`, run for the same number
+of steps.
 """
 
 from __future__ import annotations
 
 import math
 
-from models.errors import ParameterError
+from .errors import ParameterError
 
-#: Largest number of macro steps a run may have (the same as :data:`models.closedloop.MAX_STEPS`).
+#: Largest number of macro steps a run may have.
 MAX_STEPS = 50_000_000
 
 
