@@ -40,9 +40,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .quaternion import cross, dcm, xi
-
-N_STATE = 10
+from .quaternion import dcm
 
 
 def pack_state(q, w, wT=(0.0, 0.0, 0.0)) -> np.ndarray:

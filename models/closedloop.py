@@ -15,7 +15,6 @@ Timing, as in a co-simulation with communication step ``h``:
 from __future__ import annotations
 
 import csv
-import math
 import time as _time
 from dataclasses import dataclass, field, replace
 
@@ -23,7 +22,6 @@ import numpy as np
 
 from . import paper
 from .integrate import DormandPrince
-from .errors import ParameterError
 from .metrics import compute_metrics
 from .plant import PlantParams, RelativeMotionPlant
 from .timegrid import number_of_steps

@@ -6,7 +6,6 @@ Wanner, *Solving ODEs I*, II.4). It is deterministic (same inputs, same
 steps), carries its last accepted step size from one call to the next (part
 of a component's state), and always lands exactly on the requested end time,
 so that a communication step of any length is integrated to tolerance.
-:func:`rk4` is a classical fixed-step Runge-Kutta for simple uses.
 
 Bounded work: :meth:`DormandPrince.integrate` takes at most ``max_steps``
 substeps (accepted or rejected) per call, and calls an optional ``check`` on
@@ -38,15 +37,6 @@ _A = (
 )
 _B = (35 / 384, 0.0, 500 / 1113, 125 / 192, -2187 / 6784, 11 / 84, 0.0)
 _E = (71 / 57600, 0.0, -71 / 16695, 71 / 1920, -17253 / 339200, 22 / 525, -1 / 40)
-
-
-def rk4(f, t: float, y: np.ndarray, h: float) -> np.ndarray:
-    """One classical Runge-Kutta step of ``y' = f(t, y)``."""
-    k1 = f(t, y)
-    k2 = f(t + 0.5 * h, y + 0.5 * h * k1)
-    k3 = f(t + 0.5 * h, y + 0.5 * h * k2)
-    k4 = f(t + h, y + h * k3)
-    return y + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
 
 
 def _sum(a) -> float:

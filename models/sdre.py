@@ -9,7 +9,7 @@ With the default ``method="auto"`` the equation is solved warm
 steps' solutions, accepted at the cold solver's residual bound and with a
 certificate that the solution is the stabilising one, else the cold solve
 from the Hamiltonian's stable invariant subspace (eqs. 60-61,
-:func:`models.riccati.solve_care`), counted in ``n_warm_fallback``. The
+:func:`models.riccati.solve_care`), counted in ``WarmRiccati.n_fallback``. The
 explicit methods (``"eigen"``, ``"schur"``) solve cold at every step. The
 warm-start memory is part of :meth:`_SDREBase.get_state` (the FMU state).
 
@@ -231,11 +231,6 @@ class _SDREBase:
         if over:
             self.n_over_10x += 1
         return _result(u, u_raw, ok, sat, over)
-
-    @property
-    def n_warm_fallback(self) -> int:
-        """Warm starts not accepted, each followed by a cold solve (:attr:`models.riccati.WarmRiccati.n_fallback`)."""
-        return 0 if self.riccati is None else self.riccati.n_fallback
 
     def get_state(self):
         """Everything that determines future outputs, as JSON-serialisable data (for the FMU state):

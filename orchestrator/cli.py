@@ -38,32 +38,13 @@ Imports are lazy per subcommand so ``--help`` is instant.
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import sys
 
-# One BLAS thread: every matrix here is small (6 x 6 to 12 x 12), and OpenBLAS's worker threads only
-# contend for the cores (on a loaded 2-core machine the docking run was 5x slower with them). Set
-# before numpy is first imported; a value already in the environment wins.
-for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
-    os.environ.setdefault(_var, "1")
-
-
-class UsageError(Exception):
-    """Bad command-line input (exit status 2)."""
-
-
-def _positive(name):
-    def conv(s):
-        try:
-            v = float(s)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{name} must be a number, got {s!r}") from None
-        if not (v > 0 and v < float("inf")):
-            raise argparse.ArgumentTypeError(f"{name} must be a finite number > 0, got {s!r}")
-        return v
-
-    return conv
+# one BLAS thread: the package sets it (orchestrator/__init__.py) before numpy is imported
+from .cliargs import ALGORITHM_CHOICES, integer, positive as _positive
+from .errors import RendezvousError, UsageError
+from .files import output_folder
 
 
 FMU_DIR_HELP = "where this project's FMUs are built, and rebuilt when older than their sources (default build/fmus)"
@@ -126,7 +107,7 @@ def _parser() -> argparse.ArgumentParser:
                    help="copy the FMUs into OUT/fmus: the folder reproduces itself anywhere (rendezvous run OUT)")
     r.add_argument("--stop-time", type=_positive("--stop-time"), default=None, help="stop time [s]")
     r.add_argument("--step", type=_positive("--step"), default=None, help="communication step [s]")
-    r.add_argument("--algorithm", choices=["gauss-seidel", "jacobi"], default=None,
+    r.add_argument("--algorithm", choices=ALGORITHM_CHOICES, default=None,
                    help="master algorithm (default: the system's, else gauss-seidel)")
     r.add_argument("--stop-when-docked", action="store_true",
                    help="stop once range < 0.05 m and relative speed < 1 mm/s")
@@ -167,8 +148,8 @@ def _parser() -> argparse.ArgumentParser:
     rp.add_argument("--out", default=os.path.join("results", "report"),
                     help="output folder (default results/report; --out docs/results regenerates the committed "
                          "report)")
-    rp.add_argument("--runs", type=int, default=50, help="robustness runs per case (default 50)")
-    rp.add_argument("--workers", type=int, default=2, help="worker processes (default 2)")
+    rp.add_argument("--runs", type=integer("--runs", 1), default=50, help="robustness runs per case (default 50)")
+    rp.add_argument("--workers", type=integer("--workers", 1), default=2, help="worker processes (default 2)")
     rp.add_argument("--quick", action="store_true", help="fewer robustness runs, no sensitivity sweeps")
     rp.add_argument("--fmu-dir", default="build/fmus", help=FMU_DIR_HELP)
     b = sub.add_parser("build", help="build the FMUs (FMI 2.0 co-simulation; --fmi-version 3 for FMI 3.0)",
@@ -282,12 +263,9 @@ def _cmd_run(args) -> int:
 
 
 def _cmd_plot(args) -> int:
-    from .results.replot import ResultsFileError, plot_results
+    from .results.replot import plot_results
 
-    try:
-        files = plot_results(args.results, args.out)
-    except ResultsFileError as exc:
-        raise UsageError(str(exc)) from None
+    files = plot_results(args.results, args.out)  # a ResultsFileError is bad input (exit status 2)
     print(f"wrote {len(files)} plots: " + ", ".join(files))
     return 0
 
@@ -362,8 +340,6 @@ def _cmd_montecarlo(args) -> int:
 def _cmd_report(args) -> int:
     from .report import generate
 
-    if args.runs < 1 or args.workers < 1:
-        raise UsageError("--runs and --workers must be integers >= 1")
     generate(args.out, args.fmu_dir, args.runs, args.workers, args.quick,
              log=lambda m: print(m, file=sys.stderr))
     print(f"wrote {os.path.join(args.out, 'README.md')} and {os.path.join(args.out, 'summary.json')}")
@@ -414,9 +390,7 @@ def _fmt(v):
 
 def _cmd_monolithic(args) -> int:
     from models.closedloop import scenarios, simulate
-    from models.metrics import METRIC_DOCS
 
-    from .results import attitude_plots, position_plots
     from .progress import ProgressBar
 
     scenarios = scenarios()
@@ -439,9 +413,7 @@ def _cmd_monolithic(args) -> int:
         opt = {"step": "--step", "stop_time": "--stop-time"}[exc.name]
         raise UsageError(f"{opt} {exc.value!r} {exc.reason}") from None
     out = args.out or os.path.join("results", "monolithic", sc.name)
-    if os.path.exists(out) and not os.path.isdir(out):
-        raise UsageError(f"--out {out}: exists and is not a folder")
-    os.makedirs(out, exist_ok=True)
+    output_folder(out)
     from .results.record import monolithic_record, now_utc
     from .run import write_results
 
@@ -474,8 +446,7 @@ def _cmd_monolithic(args) -> int:
 
 
 def _cmd_bench(args) -> int:
-    if os.path.exists(args.out) and not os.path.isdir(args.out):
-        raise UsageError(f"--out {args.out}: exists and is not a folder")
+    output_folder(args.out)
     from .bench import runner  # only here: nothing else in the product imports the bench
 
     doc = runner.run_bench(args.quick, args.out, args.fmu_dir, args.item, log=lambda m: print(m, file=sys.stderr))
@@ -521,20 +492,15 @@ def _main(argv) -> int:
         from .system import SystemSpecError
         from .system.parameters import shorten
 
-        if isinstance(exc, UsageError):
-            print(f"rendezvous: error: {exc}", file=sys.stderr)
-            return 2
-        if isinstance(exc, SystemSpecError):
-            n = len(exc.problems)
-            print(f"rendezvous: error: {n} problem{'s' if n > 1 else ''}:", file=sys.stderr)
-            for p in exc.problems:
-                print(f"  {p}", file=sys.stderr)
-            return 2
-        from .system.archive import LimitsError
-
-        if isinstance(exc, LimitsError):  # a RENDEZVOUS_MAX_* variable with a bad value
-            print(f"rendezvous: error: {exc}", file=sys.stderr)
-            return 2
+        if isinstance(exc, RendezvousError):  # ours: its problems, and its exit status
+            if isinstance(exc, SystemSpecError) or len(exc.problems) > 1:
+                n = len(exc.problems)
+                print(f"rendezvous: error: {n} problem{'s' if n > 1 else ''}:", file=sys.stderr)
+                for p in exc.problems:
+                    print(f"  {p}", file=sys.stderr)
+            else:
+                print(f"rendezvous: error: {exc}", file=sys.stderr)
+            return exc.exit_status
         if isinstance(exc, OSError) and exc.filename:  # a path the user gave: which, and why
             where = f"{exc.filename} -> {exc.filename2}" if exc.filename2 else str(exc.filename)
             print(f"rendezvous: error: {shorten(where)}: {exc.strerror or exc}", file=sys.stderr)

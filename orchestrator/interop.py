@@ -52,14 +52,17 @@ import numpy as np
 from .system.ssd import PARAMETER_SET_NAME
 from models.timegrid import number_of_steps
 
+from .errors import RendezvousError
+from .files import replacing
+
 TOOLS = ("libcosim", "ecos", "ecos-cli", "fmpy")
 
 
-class ToolUnavailableError(RuntimeError):
+class ToolUnavailableError(RendezvousError, RuntimeError):
     """A tool is not installed here (the message says how to install it)."""
 
 
-class ToolRunError(RuntimeError):
+class ToolRunError(RendezvousError, RuntimeError):
     """A tool failed while loading or running the archive (the message has its own words)."""
 
 
@@ -267,10 +270,9 @@ def ecos_executable() -> str:
     dst = os.path.join(dst_dir, "ecos")
     if not (os.path.isfile(dst) and os.path.getsize(dst) == os.path.getsize(src) and os.access(dst, os.X_OK)):
         os.makedirs(dst_dir, exist_ok=True)
-        tmp = f"{dst}.{os.getpid()}.tmp"
-        shutil.copyfile(src, tmp)
-        os.chmod(tmp, os.stat(tmp).st_mode | stat.S_IXUSR | stat.S_IXGRP | stat.S_IXOTH)
-        os.replace(tmp, dst)
+        with replacing(dst) as tmp:
+            shutil.copyfile(src, tmp)
+            os.chmod(tmp, os.stat(tmp).st_mode | stat.S_IXUSR | stat.S_IXGRP | stat.S_IXOTH)
     return dst
 
 
@@ -392,11 +394,6 @@ def compare(reference: dict, other: dict, variables, step, ahead=()) -> dict:
             scale = float(np.max(np.abs(a)))
             out[v] = {"max_abs": d, "scale": scale, "max_rel": d / scale if scale > 0 else d}
     return out
-
-
-def python_info() -> str:
-    """The Python the FMUs were built against (what a non-Python host must provide)."""
-    return f"{sys.version.split()[0]} at {sys.base_prefix}"
 
 
 # -- the cross-check: pack, run here (Jacobi and Gauss-Seidel) and in each tool, compare ---------------

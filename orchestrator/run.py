@@ -21,7 +21,9 @@ import os
 import sys
 from dataclasses import dataclass, field, replace
 
-from .system import DEFAULT_FMU_DIR, SystemSpec, SystemSpecError, load_system
+from .errors import UsageError
+from .files import output_folder
+from .system import DEFAULT_FMU_DIR, SystemSpec, load_system
 
 
 @dataclass(frozen=True)
@@ -51,7 +53,6 @@ class RunSettings:
     plots: bool = True
     stop_when_docked: bool = False
     decimation: int = 1
-    record: tuple | None = None  # the outputs to record (None: all)
     logging_on: bool = False
     files: bool = True
     formats: tuple = ("csv",)
@@ -94,9 +95,10 @@ def run(settings: RunSettings) -> RunOutput:
 
     Raises
     ------
-    SystemSpecError
-        On bad input (every problem listed), before any FMU is stepped; also for a results folder that
-        cannot be reproduced (its record names what is missing).
+    InputError
+        On bad input, before any FMU is stepped: a :class:`~orchestrator.system.SystemSpecError` lists every
+        problem of the system (also for a results folder that cannot be reproduced: its record names what is
+        missing); a :class:`~orchestrator.errors.UsageError`, an ``--out`` that cannot be used.
     """
     from .results import reproduce
 
@@ -110,7 +112,7 @@ def run(settings: RunSettings) -> RunOutput:
 
 def run_system(system, out_dir=None, stop_time=None, step=None, algorithm=None, sets=(), replaces=(),
                fmu_dir=DEFAULT_FMU_DIR, progress=True, plots=True, stop_when_docked=False, decimation=1,
-               record=None, logging_on=False, log=None, allow_mismatch=False, write_csv=True,
+               logging_on=False, log=None, allow_mismatch=False, write_csv=True,
                fmi_version=None, formats=("csv",), command=None, replace_previous=False, force=False,
                copy_fmus=False) -> RunOutput:
     """:func:`run` with the settings as keywords (``write_csv=False``: nothing written, columns in memory)."""
@@ -118,7 +120,7 @@ def run_system(system, out_dir=None, stop_time=None, step=None, algorithm=None, 
         system=system, out_dir=out_dir if write_csv else None, stop_time=stop_time, step=step, algorithm=algorithm,
         sets=tuple(sets), replaces=tuple(replaces), fmu_dir=fmu_dir, fmi_version=fmi_version,
         allow_mismatch=allow_mismatch, progress=progress, plots=plots, stop_when_docked=stop_when_docked,
-        decimation=decimation, record=tuple(record) if record is not None else None, logging_on=logging_on,
+        decimation=decimation, logging_on=logging_on,
         files=bool(write_csv), formats=tuple(formats), command=tuple(command) if command else None,
         replace_previous=replace_previous, force=force, copy_fmus=copy_fmus, log=log))
 
@@ -154,8 +156,7 @@ def execute(system, settings: RunSettings | None = None, **options) -> RunOutput
         _prepare(out_dir, s, log)
     path = (lambda name: os.path.join(out_dir, name)) if out_dir else None
     started = now_utc()
-    rec = Recorder(path("results.csv") if out_dir and "csv" in s.formats else None,
-                   list(s.record) if s.record is not None else None, s.decimation)
+    rec = Recorder(path("results.csv") if out_dir and "csv" in s.formats else None, s.decimation)
     ex.observers.append(rec)
     if s.progress:
         ex.observers.append(ProgressObserver(spec.name))
@@ -203,9 +204,7 @@ def _prepare(out_dir, s: RunSettings, log):
     """The results folder made, and emptied of the previous run's files (``replace_previous``)."""
     from .results.record import RECORD
 
-    if os.path.exists(out_dir) and not os.path.isdir(out_dir):
-        raise SystemSpecError([f"--out {out_dir}: exists and is not a folder"])
-    os.makedirs(out_dir, exist_ok=True)
+    output_folder(out_dir)
     if s.replace_previous:
         clear_previous(out_dir, s.force, log)
     for name in ("results.csv", "metrics.json", RECORD):  # never leave old results looking like this run's
@@ -259,7 +258,7 @@ def clear_previous(out_dir, force=False, log=print, keep_unknown=False):
 
     Raises
     ------
-    SystemSpecError
+    UsageError
         When the folder holds anything that no ``run.json`` there lists (another run's files from before
         records, a user's own files, an unreadable record), naming them; unless ``force``, which keeps them and
         says so. ``keep_unknown`` (``rendezvous monolithic``): keep them, silently.
@@ -280,9 +279,9 @@ def clear_previous(out_dir, force=False, log=print, keep_unknown=False):
     unknown = [f for f in present if f not in listed and not (f == FMU_FOLDER and listed)]
     if unknown and not force and not keep_unknown:
         shown = ", ".join(unknown[:8]) + (f" and {len(unknown) - 8} more" if len(unknown) > 8 else "")
-        raise SystemSpecError([f"--out {out_dir}: holds files that no earlier run there wrote{why}: {shown}. "
-                               "Choose another --out, remove them, or pass --force to run there anyway (they "
-                               "are kept, but for those named as this run's files)"])
+        raise UsageError(f"--out {out_dir}: holds files that no earlier run there wrote{why}: {shown}. "
+                         "Choose another --out, remove them, or pass --force to run there anyway (they "
+                         "are kept, but for those named as this run's files)")
     removed = []
     for f in listed:
         p = os.path.join(out_dir, f)

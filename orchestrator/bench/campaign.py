@@ -106,17 +106,24 @@ def campaign(name, runs, workers, out_dir, stop_time=None, fmu_dir="build/fmus",
     its throughput and set-up figures (see the module docstring)."""
     from orchestrator.campaign import run_campaign
     from orchestrator.campaign.common import DEFAULT_SEED
+    from orchestrator.campaign.plan import Plan
 
     arrivals = []  # (perf_counter, result) as results reach the client
 
-    def on_result(res):
-        arrivals.append((time.perf_counter(), res))
+    finish_row = Plan.finish_row
+
+    def arrived(plan, row, result):  # every result reaches the client through Plan.finish_row, as it arrives
+        arrivals.append((time.perf_counter(), result))
+        return finish_row(plan, row, result)
 
     busy0, own0, self0 = _cpu_busy_s(), _own_cpu_s(), time.process_time()
     t0 = time.perf_counter()
-    res = run_campaign(name, runs, DEFAULT_SEED if seed is None else seed, None, out_dir, workers=workers,
-                       stop_time=stop_time, fmu_dir=fmu_dir, progress=False, plots=False, log=lambda m: None,
-                       _on_result=on_result)
+    Plan.finish_row = arrived  # the bench's own probe, for this call only
+    try:
+        res = run_campaign(name, runs, DEFAULT_SEED if seed is None else seed, None, out_dir, workers=workers,
+                           stop_time=stop_time, fmu_dir=fmu_dir, progress=False, plots=False, log=lambda m: None)
+    finally:
+        Plan.finish_row = finish_row
     total = time.perf_counter() - t0
     busy1, own1, self1 = _cpu_busy_s(), _own_cpu_s(), time.process_time()
     if not res.complete:

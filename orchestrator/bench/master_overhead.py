@@ -47,6 +47,7 @@ import time
 from pathlib import Path
 
 from .trivial import STEP, build_trivial, pair_ssd
+from ..errors import RendezvousError
 
 ITEM = "master-overhead"
 GOAL_FLOOR_RATIO = 1.10
@@ -58,7 +59,7 @@ SIZES = {"quick": {"target_s": 0.1, "repeat": 9, "calibration_steps": 2000, "min
                   "max_steps": 10_000_000}}
 
 
-class BenchRunError(RuntimeError):
+class BenchRunError(RendezvousError, RuntimeError):
     """A peer did not complete its run."""
 
 

@@ -31,6 +31,8 @@ import zipfile
 from pathlib import Path
 
 from orchestrator.system.ssd import write_ssd
+from ..errors import RendezvousError
+from ..files import replacing
 
 SOURCE = Path(__file__).resolve().parent / "trivial_fmu.c"
 
@@ -48,7 +50,7 @@ MODELS = {
 STEP = 1e-3
 
 
-class TrivialBuildError(RuntimeError):
+class TrivialBuildError(RendezvousError, RuntimeError):
     """The trivial FMUs could not be compiled (the message has the compiler's output)."""
 
 
@@ -119,15 +121,13 @@ def build_trivial(out_dir) -> dict:
         with tempfile.TemporaryDirectory(prefix="rdv_trivial_") as d:
             so = Path(d) / f"{name}.so"
             _compile(name, so)
-            tmp = path.with_suffix(".fmu.tmp")
-            with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as z:
+            with replacing(path) as tmp, zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as z:
                 z.writestr("modelDescription.xml", md)
                 info = zipfile.ZipInfo(f"binaries/linux64/{name}.so", date_time=(1980, 1, 1, 0, 0, 0))
                 info.compress_type = zipfile.ZIP_DEFLATED
                 info.external_attr = 0o755 << 16
                 z.writestr(info, so.read_bytes())
                 z.comment = key
-            os.replace(tmp, path)
         paths[name] = str(path)
     return paths
 

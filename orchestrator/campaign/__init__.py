@@ -56,7 +56,8 @@ Modules
 
 from __future__ import annotations
 
-from .common import (BLAS_ENV, CAMPAIGN_FILE, EXECUTION_COLUMNS, KEY_METRICS, RUNS_FILE, SUMMARY_JSON,
+from .. import BLAS_ENV
+from .common import (CAMPAIGN_FILE, EXECUTION_COLUMNS, KEY_METRICS, RUNS_FILE, SUMMARY_JSON,
                      SUMMARY_MD, SYSTEM_FILE, CampaignError, metric_names)
 
 # The rest is imported when first used (PEP 562): every `rendezvous` command builds its parser with

@@ -1,38 +1,12 @@
-"""The ``rendezvous montecarlo`` arguments and handler (also ``python -m orchestrator.campaign``)."""
+"""The ``rendezvous montecarlo`` arguments and handler."""
 
 from __future__ import annotations
 
 import argparse
 import sys
 
-from ..system.spec import SystemSpecError
+from ..cliargs import ALGORITHM_CHOICES, integer as _int, positive as _positive
 from .common import DEFAULT_RUN_TIMEOUT, DEFAULT_SEED, KEY_METRICS, RUNS_FILE, SUMMARY_JSON, SUMMARY_MD
-
-
-def _positive(name):
-    def conv(s):
-        try:
-            v = float(s)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{name} must be a number, got {s!r}") from None
-        if not (0 < v < float("inf")):
-            raise argparse.ArgumentTypeError(f"{name} must be a finite number > 0, got {s!r}")
-        return v
-
-    return conv
-
-
-def _int(name, low):
-    def conv(s):
-        try:
-            v = int(s)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{name} must be an integer, got {s!r}") from None
-        if v < low:
-            raise argparse.ArgumentTypeError(f"{name} must be >= {low}, got {s!r}")
-        return v
-
-    return conv
 
 
 def add_arguments(p: argparse.ArgumentParser):
@@ -52,7 +26,7 @@ def add_arguments(p: argparse.ArgumentParser):
     p.add_argument("--out", default=None, metavar="DIR", help="output folder (default results/montecarlo/SYSTEM)")
     p.add_argument("--stop-time", type=_positive("--stop-time"), default=None, help="stop time of each run [s]")
     p.add_argument("--step", type=_positive("--step"), default=None, help="communication step [s]")
-    p.add_argument("--algorithm", choices=["gauss-seidel", "jacobi"], default=None, help="master algorithm")
+    p.add_argument("--algorithm", choices=ALGORITHM_CHOICES, default=None, help="master algorithm")
     p.add_argument("--set", action="append", default=[], metavar="[COMPONENT.]NAME=VALUE",
                    help="a value for every run (the nominal of a relative dispersion; repeatable): NAME=VALUE a "
                         "system parameter and every variable connected to it, COMPONENT.VARIABLE=VALUE one "
@@ -124,29 +98,3 @@ def main_montecarlo(args) -> int:
 
         return interrupts.exit_status()
     return 0 if res.complete else 1
-
-
-def _cli_main(argv=None) -> int:
-    p = add_arguments(argparse.ArgumentParser(prog="python -m orchestrator.campaign",
-                                              description="Monte Carlo dispersion campaign on dask.distributed"))
-    p.add_argument("--debug", action="store_true", help="show Python tracebacks on errors")
-    args = p.parse_args(argv)
-    from .. import interrupts
-
-    try:
-        with interrupts.Interrupts():
-            return main_montecarlo(args)
-    except KeyboardInterrupt:
-        print("montecarlo: interrupted", file=sys.stderr)
-        return interrupts.exit_status()
-    except Exception as exc:  # noqa: BLE001 - as the rendezvous CLI: one line per problem
-        if args.debug:
-            raise
-        if isinstance(exc, SystemSpecError):
-            print(f"montecarlo: error: {len(exc.problems)} problem{'s' if len(exc.problems) > 1 else ''}:",
-                  file=sys.stderr)
-            for x in exc.problems:
-                print(f"  {x}", file=sys.stderr)
-            return 2
-        print(f"montecarlo: error: {type(exc).__name__}: {exc}", file=sys.stderr)
-        return 1

@@ -1,16 +1,9 @@
-"""What the campaign modules share: the BLAS environment, the output file names, the table's fixed columns,
-:class:`CampaignError` and the metric names."""
+"""What the campaign modules share: the output file names, the table's fixed columns, :class:`CampaignError`
+and the metric names. (One BLAS thread, in this process and, inherited, in the workers: :data:`orchestrator.BLAS_ENV`.)"""
 
 from __future__ import annotations
 
-import os
-
-# One BLAS thread (as the CLI): set before numpy is imported, in this process and, inherited, in the workers.
-BLAS_ENV = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
-for _var, _val in BLAS_ENV.items():
-    os.environ.setdefault(_var, _val)
-
-from ..system.spec import SystemSpecError  # noqa: E402
+from ..system.spec import SystemSpecError
 
 RUNS_FILE = "runs.csv"
 CAMPAIGN_FILE = "campaign.json"

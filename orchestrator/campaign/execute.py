@@ -14,11 +14,14 @@ import time
 from dataclasses import dataclass, field
 
 from ..interrupts import Interrupts, deferred, remove_tree
-from .common import BLAS_ENV, CAMPAIGN_FILE, DEFAULT_RUN_TIMEOUT, RUNS_FILE, CampaignError, metric_names
+from .. import BLAS_ENV
+from .common import CAMPAIGN_FILE, DEFAULT_RUN_TIMEOUT, RUNS_FILE, CampaignError, metric_names
 from .plan import plan_campaign
 from .summary import summarize, write_outputs
 from .table import RunTable
 from .worker import _clean, _probe, _remove_dead_leftovers, _remove_leftovers, run_one
+from ..errors import RendezvousError
+from ..files import output_folder, write_replacing
 
 
 @dataclass
@@ -30,8 +33,6 @@ class Execution:
     #: ``time.perf_counter()`` at ``start`` (the call), ``planned`` (system packed and checked) and ``ready``
     #: (the executor can take runs: cluster started or connected, workers probed, the system sent to them)
     times: dict = field(default_factory=dict)
-    #: called with each run's result (``run_one``'s dict) as it arrives, before its row is written (the bench)
-    on_result: object = None
 
 
 #: ``--scheduler``: at most this many runs submitted and unfinished per worker thread (at least MIN_IN_FLIGHT), so
@@ -50,8 +51,6 @@ def _run_serial(plan, jobs, on_row, execution):
         res = run_one(task, plan.ssp_path)
         if res["status"] == "interrupted":
             raise KeyboardInterrupt
-        if execution.on_result:
-            execution.on_result(res)
         on_row(plan.finish_row(row, res))
 
 
@@ -59,7 +58,7 @@ def _run_serial(plan, jobs, on_row, execution):
 CONNECT_TIMEOUT = 20.0
 
 
-class ClusterError(RuntimeError):
+class ClusterError(RendezvousError, RuntimeError):
     """The dask cluster cannot run the campaign: its scheduler is unreachable, a worker lacks this project (or has
     another version of it), the connection was lost. The runs already in the table stay; the CLI says it in one
     line, with exit status 1."""
@@ -325,8 +324,6 @@ def _run_dask(plan, jobs, on_row, execution, workers, scheduler, log):
                     f.release()
                     if res["status"] == "interrupted":  # a worker got the terminal's SIGINT: not a result
                         continue
-                    if execution.on_result:
-                        execution.on_result(res)
                     on_row(plan.finish_row(row, res))
         except (CommClosedError, FuturesCancelledError) as exc:  # the scheduler went away (while this client talked
             # to it, or cancelling the runs in flight)
@@ -401,14 +398,13 @@ class CampaignResult:
 def run_campaign(system, runs, seed, dispersion=None, out_dir=None, workers=None, scheduler=None, serial=False,
                  stop_time=None, step=None, algorithm=None, sets=(), replaces=(), fmu_dir="build/fmus",
                  progress=True, plots=True, retry_failed=False, log=None, run_timeout=DEFAULT_RUN_TIMEOUT,
-                 _stop_after=None, _on_result=None, allow_mismatch=False, command=None) -> CampaignResult:
+                 allow_mismatch=False, command=None) -> CampaignResult:
     """Run (or resume) a campaign; see the module docstring.
 
     ``workers``: LocalCluster worker processes (default: one per core); ``scheduler``: the address of
     an existing dask scheduler; ``serial``: in this process, no dask. ``retry_failed`` runs again the
     runs recorded as failed. ``run_timeout`` [s]: a run still going after that wall time is stopped and
-    recorded as ``timed out`` (None: no limit). ``_stop_after`` (tests): raise KeyboardInterrupt after that
-    many new rows. ``_on_result`` (the bench): called with each run's result as it arrives. ``command``: the
+    recorded as ``timed out`` (None: no limit). ``command``: the
     command line, recorded in the session's entry of ``campaign.json`` with the versions and the platform
     (what produced the rows; ``components`` there names each FMU's sha256 and GUID).
     """
@@ -426,9 +422,7 @@ def run_campaign(system, runs, seed, dispersion=None, out_dir=None, workers=None
     wall0 = time.perf_counter()
     started = time.strftime("%Y-%m-%dT%H:%M:%S%z")
     out_dir = out_dir or os.path.join("results", "montecarlo", os.path.splitext(os.path.basename(str(system)))[0])
-    if os.path.exists(out_dir) and not os.path.isdir(out_dir):
-        raise CampaignError([f"--out {out_dir}: exists and is not a folder"])
-    os.makedirs(out_dir, exist_ok=True)
+    output_folder(out_dir)
     with _Lock(out_dir):
         plan = plan_campaign(system, runs, seed, dispersion, out_dir, stop_time, step, algorithm, sets, replaces,
                              fmu_dir, log, allow_mismatch=allow_mismatch)
@@ -450,7 +444,7 @@ def run_campaign(system, runs, seed, dispersion=None, out_dir=None, workers=None
         n_resumed = len(done)  # every done run is < runs (checked above)
         n_todo = runs - n_resumed
         execution = Execution("serial" if serial else ("scheduler" if scheduler else "local-cluster"),
-                              times={"start": wall0, "planned": t_planned}, on_result=_on_result)
+                              times={"start": wall0, "planned": t_planned})
         if not serial and not scheduler:
             workers = min(workers or _cores(), max(1, n_todo))
         how = {"serial": "in this process", "scheduler": f"on the dask cluster at {scheduler}",
@@ -473,8 +467,6 @@ def run_campaign(system, runs, seed, dispersion=None, out_dir=None, workers=None
             n_new[0] += 1
             if bar:
                 bar(len(table.rows), runs)
-            if _stop_after is not None and n_new[0] >= _stop_after:
-                raise KeyboardInterrupt
 
         try:
             with Interrupts():
@@ -549,7 +541,5 @@ def _write_campaign(plan, session=None) -> dict:
         doc["sessions"] = old.get("sessions", [])
     if session:
         doc["sessions"].append(session)
-    with open(p + ".tmp", "w") as fh:
-        json.dump(doc, fh, indent=2, allow_nan=True)
-    os.replace(p + ".tmp", p)
+    write_replacing(p, json.dumps(doc, indent=2, allow_nan=True))
     return doc

@@ -13,6 +13,7 @@ from ..system.spec import SystemSpecError
 from .common import (CAMPAIGN_FILE, FORMAT, META_COLUMNS, SYSTEM_FILE, TAIL_COLUMNS, CampaignError,
                      metric_names)
 from .table import _cell
+from ..files import output_folder
 
 
 @dataclass
@@ -158,9 +159,7 @@ def plan_campaign(system, runs, seed, dispersion=None, out_dir=None, stop_time=N
     disp = dispersion if isinstance(dispersion, dsp.Dispersion) else (
         dsp.default() if dispersion is None else dsp.load(dispersion))
     out_dir = out_dir or os.path.join("results", "montecarlo", os.path.splitext(os.path.basename(str(system)))[0])
-    if os.path.exists(out_dir) and not os.path.isdir(out_dir):
-        raise CampaignError([f"--out {out_dir}: exists and is not a folder"])
-    os.makedirs(out_dir, exist_ok=True)
+    output_folder(out_dir)
     ssp_path = os.path.join(out_dir, SYSTEM_FILE)
     tmp = os.path.join(out_dir, f".system.{os.getpid()}.tmp.ssp")
     try:

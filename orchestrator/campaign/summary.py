@@ -10,6 +10,7 @@ import re
 
 from .common import KEY_METRICS, PERCENTILES, SUMMARY_JSON, SUMMARY_MD, SYSTEM_FILE, metric_names
 from .table import _cell
+from ..files import write_replacing
 
 
 def wilson(k: int, n: int, z: float = 1.959963984540054):
@@ -292,9 +293,5 @@ def write_outputs(plan, rows, summary, plots=True) -> list:
     files = []
     for name, text in ((SUMMARY_JSON, json.dumps(summary, indent=2, allow_nan=True)),
                        (SUMMARY_MD, markdown(plan, summary, rows, summary["figures"]))):
-        p = os.path.join(out, name)
-        with open(p + ".tmp", "w") as fh:
-            fh.write(text)
-        os.replace(p + ".tmp", p)
-        files.append(p)
+        files.append(write_replacing(os.path.join(out, name), text))
     return files + figs

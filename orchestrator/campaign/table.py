@@ -7,6 +7,7 @@ import csv
 import os
 
 from .common import CampaignError
+from ..files import replacing
 
 
 def _cell(v) -> str:
@@ -112,15 +113,13 @@ class RunTable:
 
     def rewrite_sorted(self):
         """Rewrite the file sorted by run (atomically)."""
-        tmp = self.path + ".tmp"
-        with open(tmp, "w", newline="", encoding="utf-8") as fh:
+        with replacing(self.path) as tmp, open(tmp, "w", newline="", encoding="utf-8") as fh:
             w = csv.writer(fh, lineterminator="\n")
             w.writerow(self.columns)
             for run in sorted(self.rows):
                 w.writerow([self.rows[run][c] for c in self.columns])
             fh.flush()
             os.fsync(fh.fileno())
-        os.replace(tmp, self.path)
 
     def values(self) -> list:
         """The rows as values, sorted by run."""

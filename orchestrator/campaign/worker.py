@@ -16,6 +16,8 @@ import time
 
 from ..system.spec import SystemSpecError
 from .common import SYSTEM_FILE
+from ..errors import RendezvousError
+from ..files import write_replacing
 
 
 _CACHE = {}  # sha256 -> path of the system archive in this process
@@ -24,7 +26,7 @@ _LOCK = threading.Lock()  # one run at a time per process (pythonfmu FMUs share 
 _HOST = platform.node()
 
 
-class SystemMissing(RuntimeError):
+class SystemMissing(RendezvousError, RuntimeError):
     """A dask worker without the campaign's system (its upload plugin did not reach the worker)."""
 
 
@@ -45,9 +47,7 @@ def _system_file(system, sha256, user=None) -> str:
             raise SystemMissing(f"the system (sha256 {sha256[:12]}) was not uploaded to this dask worker "
                                 f"({_HOST}:{os.getpid()}): its upload plugin did not run here")
         p = _cached_path(sha256, os.getpid())
-        with open(p + ".tmp", "wb") as fh:
-            fh.write(system)
-        os.replace(p + ".tmp", p)
+        write_replacing(p, system)
         _CACHE[sha256] = p
     if user is not None:
         _USERS.setdefault(sha256, set()).add(user)

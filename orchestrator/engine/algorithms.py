@@ -23,9 +23,10 @@ An algorithm only says which FMI calls make a macro step, as events of
 from __future__ import annotations
 
 from .links import Read, Step, Transfer, Write
+from ..errors import InputError
 
 
-class AlgebraicLoopError(ValueError):
+class AlgebraicLoopError(InputError, ValueError):
     """Gauss-Seidel found a cycle of direct-feedthrough connections; ``components`` are those on it."""
 
     def __init__(self, components):

@@ -32,6 +32,7 @@ from fmpy.fmi3 import FMU3Slave
 
 from ..system import archive, xmlsafe
 from ..system.spec import FMI3_BASE_TYPES, base_type
+from ..errors import RendezvousError
 
 STATUS = {0: "ok", 1: "warning", 2: "discard", 3: "error", 4: "fatal", 5: "pending"}
 
@@ -47,7 +48,7 @@ RAW_CTYPES = {"Real": ctypes.c_double, "Integer": ctypes.c_int, "Enumeration": c
 RAW_CTYPES3 = {"Float64": ctypes.c_double, "Int32": ctypes.c_int32, "Boolean": ctypes.c_bool}
 
 
-class FMUCallError(RuntimeError):
+class FMUCallError(RendezvousError, RuntimeError):
     """An FMI call failed: names the instance, the call, the simulation time and the FMU's log."""
 
     def __init__(self, instance, call, status, time=None, log=()):
@@ -180,14 +181,6 @@ class FMUInstance:
         if typ not in self._setters:
             self.accessor(typ)  # raises the TypeError naming the type
         self._setters[typ](vrs, values)
-
-    def get_string(self, vrs) -> list:
-        """String values (``str``) of the variables ``vrs``."""
-        return self.get_values("String", vrs)
-
-    def set_string(self, vrs, values):
-        """Set the String variables ``vrs`` to ``values`` (``str``)."""
-        self.set_values("String", vrs, values)
 
     def _call_name(self, kind, typ):
         return f"{self.fmi}{kind}{self.accessor(typ)}"

@@ -20,6 +20,7 @@ import os
 import re
 
 import numpy as np
+from ..files import replacing
 
 #: MATLAB's ``namelengthmax``.
 MAX_NAME = 63
@@ -113,15 +114,9 @@ def write_mat(columns: dict, path) -> dict:
     if os.path.isdir(path):
         path = os.path.join(path, RESULTS_MAT)
     variables, fmi = mat_variables(columns)
-    tmp = path + ".tmp"
-    try:
-        with open(tmp, "wb") as fh:
-            savemat(fh, {**variables, FMI_NAMES: dict(fmi)}, long_field_names=True, oned_as="column",
-                    do_compression=True)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.remove(tmp)
+    with replacing(path) as tmp, open(tmp, "wb") as fh:
+        savemat(fh, {**variables, FMI_NAMES: dict(fmi)}, long_field_names=True, oned_as="column",
+                do_compression=True)
     return fmi
 
 

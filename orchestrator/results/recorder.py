@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..engine.observers import Observer
-from ..system.spec import SystemSpecError, base_type
+from ..system.spec import base_type
 from .csvwriter import PROCESS_ROWS
 from .sinks import CsvSink, MemorySink
 
@@ -23,7 +23,7 @@ def column_kind(typ):
 
 
 class Recorder(Observer):
-    """Records outputs (all by default, or a selection) every ``decimation`` macro steps.
+    """Records every output every ``decimation`` macro steps.
 
     Each row is read by the execution (:meth:`~orchestrator.engine.RunView.watch`: one read per component and
     FMI accessor, shared with the read of its connected outputs) and copied into a block of ``flush_every``
@@ -35,12 +35,11 @@ class Recorder(Observer):
     :func:`orchestrator.run.run` reports it at the end.
     """
 
-    def __init__(self, path=None, variables=None, decimation=1, flush_every=200, process_rows=PROCESS_ROWS,
+    def __init__(self, path=None, decimation=1, flush_every=200, process_rows=PROCESS_ROWS,
                  sinks=()):
         if decimation < 1:
             raise ValueError(f"decimation = {decimation!r}: must be an integer >= 1")
         self.path = path
-        self.selection = variables
         self.decimation = int(decimation)
         self.flush_every = max(1, int(flush_every))
         self.names = []
@@ -61,8 +60,6 @@ class Recorder(Observer):
         col = 1
         for cname in view.components:
             outs = [v for v in view.variables(cname) if v.causality == "output"]
-            if self.selection is not None:
-                outs = [v for v in outs if f"{cname}.{v.name}" in self.selection]
             # Real (FMI 3.0 Float64, ...) columns, then Boolean, then Integer and Enumeration ones; one read
             # per FMI accessor (FMI 2.0: getReal, getBoolean, getInteger)
             for kind in ("Real", "Boolean", "Integer"):
@@ -75,10 +72,6 @@ class Recorder(Observer):
                     groups.append((view.watch(cname, vs[0].type, vrs), kind == "Boolean", col, col + len(vrs)))
                     names += [f"{cname}.{v.name}" for v in vs]
                     col += len(vrs)
-        if self.selection is not None:
-            missing = sorted(set(self.selection) - set(names))
-            if missing:
-                raise SystemSpecError([f"--record: no output {m!r}" for m in missing])
         self.groups = groups
         self.names = names
         self._width = len(names) + 1

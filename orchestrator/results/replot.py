@@ -13,6 +13,7 @@ import os
 import warnings
 
 import numpy as np
+from ..errors import InputError
 
 #: The results file of a run folder (:func:`orchestrator.run.execute`).
 RESULTS_CSV = "results.csv"
@@ -20,13 +21,13 @@ RESULTS_CSV = "results.csv"
 METRICS_JSON = "metrics.json"
 
 
-class ResultsFileError(Exception):
+class ResultsFileError(InputError):
     """A results file that cannot be read or plotted; the message names the file (:attr:`path`)."""
 
     def __init__(self, path, problem):
         self.path = str(path)
         self.problem = problem
-        super().__init__(f"{self.path}: {problem}")
+        super().__init__(f"{self.path}: {problem}", file=self.path)
 
 
 def results_path(source) -> str:

@@ -145,8 +145,6 @@ def resolve(settings):
                    stop_time=settings.stop_time if settings.stop_time is not None else m["stop_time_s"],
                    stop_when_docked=settings.stop_when_docked or bool(m.get("stop_when_docked")),
                    decimation=settings.decimation if settings.decimation != 1 else int(m.get("decimation") or 1),
-                   record=settings.record if settings.record is not None else (
-                       tuple(m["recorded"]) if isinstance(m.get("recorded"), list) else None),
                    reproduces=os.path.abspath(run_dir))
 
 

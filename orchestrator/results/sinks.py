@@ -29,6 +29,8 @@ import numpy as np
 
 from .. import interrupts
 from .csvwriter import PROCESS_ROWS, CsvWriterError, InlineWriter, ProcessWriter
+from ..errors import RendezvousError
+from ..files import replacing, write_replacing
 
 
 class Sink:
@@ -56,7 +58,7 @@ class Sink:
         return []
 
 
-class SinkError(Exception):
+class SinkError(RendezvousError):
     """A sink could not write its output (it names its file and the reason)."""
 
 
@@ -163,14 +165,7 @@ class Outcome:
 
 def _write_json(path, doc):
     """Write ``doc`` to ``path`` whole or not at all (beside it, then moved into place)."""
-    tmp = path + ".tmp"
-    try:
-        with open(tmp, "w") as fh:
-            json.dump(doc, fh, indent=2)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.remove(tmp)
+    write_replacing(path, json.dumps(doc, indent=2))
 
 
 class MatSink(Sink):
@@ -274,13 +269,8 @@ class SystemSink(Sink):
         from ..system.pack import write_system_ssd
         from .reproduce import FMU_FOLDER
 
-        tmp = self.path + ".tmp"
-        try:
+        with replacing(self.path) as tmp:
             write_system_ssd(outcome.system, tmp, FMU_FOLDER)
-            os.replace(tmp, self.path)
-        finally:
-            if os.path.exists(tmp):
-                os.remove(tmp)
         return [self.path]
 
 
@@ -312,13 +302,8 @@ class ParametersSink(Sink):
             e = etree.SubElement(pars, ssv + "Parameter", name=f"{p['component']}.{p['variable']}",
                                  description=f"from {p['origin']}")
             etree.SubElement(e, ssv + typ, value=_fmt_value(typ, p["value"]))
-        tmp = self.path + ".tmp"
-        try:
+        with replacing(self.path) as tmp:
             etree.ElementTree(root).write(tmp, xml_declaration=True, encoding="UTF-8", pretty_print=True)
-            os.replace(tmp, self.path)
-        finally:
-            if os.path.exists(tmp):
-                os.remove(tmp)
         return [self.path]
 
 

@@ -89,6 +89,7 @@ import tempfile
 import zipfile
 import zlib
 from dataclasses import dataclass, field
+from ..errors import InputError
 
 KiB, MiB, GiB, TiB = 1 << 10, 1 << 20, 1 << 30, 1 << 40
 
@@ -113,7 +114,7 @@ _SIZE = re.compile(r"^\s*(\d+(?:\.\d*)?|\.\d+)\s*(?:([KMGT])(?:i?B)?|B)?\s*$", r
 _UNITS = {None: 1, "K": KiB, "M": MiB, "G": GiB, "T": TiB}
 
 
-class ArchiveError(ValueError):
+class ArchiveError(InputError, ValueError):
     """An archive refused: corrupt, an unsafe member, or a limit exceeded.
 
     Attributes
@@ -129,14 +130,14 @@ class ArchiveError(ValueError):
     """
 
     def __init__(self, message, archive=None, member=None, limit=None, value=None, maximum=None):
-        super().__init__(message)
+        super().__init__(str(message), file=archive)
         self.archive, self.member, self.limit, self.value, self.maximum = archive, member, limit, value, maximum
 
     def __reduce__(self):  # keep the attributes across processes (pickle)
         return type(self), (str(self), self.archive, self.member, self.limit, self.value, self.maximum)
 
 
-class LimitsError(ValueError):
+class LimitsError(InputError, ValueError):
     """An environment variable of the limits does not hold a valid value."""
 
 

@@ -12,7 +12,6 @@ interrupt, leaves them behind.
 from __future__ import annotations
 
 import os
-import shutil
 import sys
 import tempfile
 from pathlib import Path

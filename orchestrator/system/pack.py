@@ -6,9 +6,9 @@ import os
 import tempfile
 import zipfile
 
+from ..errors import UsageError
 from .spec import base_type
 from .loading import DEFAULT_FMU_DIR, load_system
-from .spec import SystemSpecError
 from .ssd import write_ssd
 
 
@@ -26,10 +26,10 @@ def write_ssp(system, out_file) -> str:
     out_file = str(out_file)
     parent = os.path.dirname(os.path.abspath(out_file))
     if os.path.isdir(out_file):
-        raise SystemSpecError([f"--out {out_file}: is a folder; give the archive's file name (NAME.ssp)"])
+        raise UsageError(f"--out {out_file}: is a folder; give the archive's file name (NAME.ssp)")
     for d in _parents(parent):
         if os.path.exists(d) and not os.path.isdir(d):
-            raise SystemSpecError([f"--out {out_file}: {d} exists and is not a folder"])
+            raise UsageError(f"--out {out_file}: {d} exists and is not a folder")
     with tempfile.TemporaryDirectory(prefix="rdv_pack_") as d:
         ssd = os.path.join(d, "SystemStructure.ssd")
         files = write_system_ssd(system, ssd, "resources")

@@ -4,6 +4,8 @@ every problem found in it."""
 
 from __future__ import annotations
 
+from ..errors import InputError
+
 from dataclasses import dataclass, field
 
 #: FMI 3.0 types -> the FMI 2.0 (and SSP) type their values are exchanged as.
@@ -75,16 +77,8 @@ def summarise_names(names) -> list:
     return [b if r is None else (f"{b}[{r[0]}]" if r[0] == r[1] else f"{b}[{r[0]}..{r[1]}]") for b, r in out.items()]
 
 
-class SystemSpecError(Exception):
+class SystemSpecError(InputError):
     """The system description is invalid; ``problems`` lists every problem found (one line each)."""
-
-    #: The longest problem line kept (a line that quotes a huge user value is cut, its length said).
-    MAX_LINE = 600
-
-    def __init__(self, problems):
-        self.problems = [p if len(p) <= self.MAX_LINE else f"{p[:self.MAX_LINE]}... ({len(p)} characters)"
-                         for p in map(str, problems)]
-        super().__init__("\n".join(self.problems))
 
 
 @dataclass

@@ -34,6 +34,7 @@ import zipfile
 from lxml import etree
 
 from .archive import ENV_MAX_XML_BYTES, Limits, format_bytes, read_member, shorten
+from ..errors import InputError
 
 #: The installed lxml version and the libxml2 it is compiled against.
 LXML_VERSION = etree.LXML_VERSION
@@ -43,7 +44,7 @@ MODEL_DESCRIPTION = "modelDescription.xml"
 BUILD_DESCRIPTION = "sources/buildDescription.xml"
 
 
-class UnsafeXMLError(ValueError):
+class UnsafeXMLError(InputError, ValueError):
     """An XML document refused: it has a DOCTYPE, or it is too large.
 
     Attributes
@@ -55,7 +56,7 @@ class UnsafeXMLError(ValueError):
     """
 
     def __init__(self, display, reason):
-        super().__init__(f"{shorten(display)}: {reason}")
+        super().__init__(f"{shorten(display)}: {reason}", file=str(display))
         self.display, self.reason = display, reason
 
     def __reduce__(self):  # picklable (across processes) although __init__ takes two arguments

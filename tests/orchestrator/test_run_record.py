@@ -85,7 +85,7 @@ def test_every_parameter_value_with_its_origin(run):
 def test_master_settings_and_the_end_agree_with_metrics_and_results_csv(run):
     out, rec, _ = run
     metrics = json.loads((out / "metrics.json").read_text())
-    assert rec["master"] == {"stop_when_docked": False, "decimation": 1, "recorded": None,
+    assert rec["master"] == {"stop_when_docked": False, "decimation": 1,
                              "algorithm": metrics["algorithm"], "step_s": 0.1, "stop_time_s": 2.0,
                              "order": metrics["order"]}
     with open(out / "results.csv", newline="") as fh:

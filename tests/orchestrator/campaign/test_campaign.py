@@ -260,7 +260,7 @@ def test_killed_campaign_resumes_to_the_same_table(serial, fmu_dir, disp_file, t
     from distributed import LocalCluster
 
     out = tmp_path / "killed"
-    cmd = [sys.executable, "-m", "orchestrator.campaign", *_argv(out, fmu_dir, disp_file, "--workers", "2")]
+    cmd = [sys.executable, "-m", "orchestrator.cli", "montecarlo", *_argv(out, fmu_dir, disp_file, "--workers", "2")]
     import tempfile
 
     tmp = Path(tempfile.gettempdir())
@@ -300,10 +300,21 @@ def test_killed_campaign_resumes_to_the_same_table(serial, fmu_dir, disp_file, t
     assert s["execution"]["runs_resumed"] == n and s["execution"]["runs_this_session"] == RUNS - n
 
 
-def test_interrupt_then_resume_then_extend(serial, fmu_dir, disp_file, tmp_path):
+def test_interrupt_then_resume_then_extend(serial, fmu_dir, disp_file, tmp_path, monkeypatch):
     out = tmp_path / "interrupted"
+    from orchestrator.campaign.table import RunTable as Table
+
+    append = Table.append
+
+    def append_then_interrupt(table, row):  # Ctrl-C once the fourth row is written
+        append(table, row)
+        if len(table.rows) == 4:
+            raise KeyboardInterrupt
+
+    monkeypatch.setattr(Table, "append", append_then_interrupt)
     res = run_campaign(SYSTEM, RUNS, SEED, str(disp_file), out, serial=True, stop_time=float(STOP), fmu_dir=fmu_dir,
-                       progress=False, plots=False, log=lambda m: None, _stop_after=4)
+                       progress=False, plots=False, log=lambda m: None)
+    monkeypatch.setattr(Table, "append", append)
     assert res.interrupted and not res.complete and len(res.rows) == 4
     assert json.loads((out / "summary.json").read_text())["complete"] is False
     assert main_montecarlo(_parse(_argv(out, fmu_dir, disp_file, "--serial"))) == 0
@@ -351,13 +362,13 @@ def test_a_different_campaign_in_the_same_folder_is_refused(serial, fmu_dir, dis
     argv[argv.index(str(SEED))] = str(SEED + 1)
     with pytest.raises(CampaignError, match="holds a different campaign: seed: 7 -> 8"):
         main_montecarlo(_parse(argv))
-    r = subprocess.run([sys.executable, "-m", "orchestrator.campaign", *argv], cwd=ROOT, capture_output=True,
+    r = subprocess.run([sys.executable, "-m", "orchestrator.cli", "montecarlo", *argv], cwd=ROOT, capture_output=True,
                        text=True)
     assert r.returncode == 2 and "holds a different campaign" in r.stderr
     bad = tmp_path / "bad.json"
     bad.write_text('{"variable": [{"name": "plant.chaser_mass", "distribution": "uniform"}]}')
     argv = _argv(tmp_path / "x", fmu_dir, bad, "--serial")
-    r = subprocess.run([sys.executable, "-m", "orchestrator.campaign", *argv], cwd=ROOT, capture_output=True,
+    r = subprocess.run([sys.executable, "-m", "orchestrator.cli", "montecarlo", *argv], cwd=ROOT, capture_output=True,
                        text=True)
     assert r.returncode == 2 and f"{bad}: variable[0]: a uniform distribution needs" in r.stderr, r.stderr
 
@@ -441,11 +452,11 @@ def test_a_vector_named_whole_in_a_dispersion_file_is_its_elements(fmu_dir, tmp_
 def test_a_resume_with_nothing_to_do_says_so_and_no_lock_is_left(fmu_dir, disp_file, tmp_path):
     out = tmp_path / "mc"
     argv = _argv(out, fmu_dir, disp_file, "--serial")
-    first = subprocess.run([sys.executable, "-m", "orchestrator.campaign", *argv], cwd=ROOT, capture_output=True,
+    first = subprocess.run([sys.executable, "-m", "orchestrator.cli", "montecarlo", *argv], cwd=ROOT, capture_output=True,
                            text=True, timeout=300)
     assert first.returncode == 0, first.stderr
     assert not (out / ".lock").exists()
-    again = subprocess.run([sys.executable, "-m", "orchestrator.campaign", *argv], cwd=ROOT, capture_output=True,
+    again = subprocess.run([sys.executable, "-m", "orchestrator.cli", "montecarlo", *argv], cwd=ROOT, capture_output=True,
                            text=True, timeout=300)
     assert again.returncode == 0, again.stderr
     assert "nothing to run" in again.stdout and "nothing to run" in again.stderr

@@ -14,7 +14,7 @@ from orchestrator.results.recorder import Recorder
 from orchestrator.engine.algorithms import AlgebraicLoopError
 from orchestrator.run import run_system
 from orchestrator.scenarios import ssd_path
-from orchestrator.system import (ConnectionSpec, SystemSpecError, load_system, read_system, resolve_sources,
+from orchestrator.system import (ConnectionSpec, load_system, read_system, resolve_sources,
                                  validate, write_ssd)
 
 
@@ -53,22 +53,17 @@ def test_initialisation_propagates_start_values(fmu_dir, tmp_path):
     assert c["time"][0] == 0.0 and c["plant.r[1]"][0] == paper.TABLE1_R0[0]
 
 
-def test_recorder_selection_and_decimation(fmu_dir, tmp_path):
+def test_recorder_decimation(fmu_dir, tmp_path):
     out = run_system("paper-attitude-thrusters", out_dir=str(tmp_path), stop_time=3.0, step=0.1,
-                     fmu_dir=str(fmu_dir), progress=False, plots=False, record=["plant.q[1]", "actuator.tau[2]"],
-                     decimation=5)
-    assert sorted(out.columns) == ["actuator.tau[2]", "plant.q[1]", "time"]
+                     fmu_dir=str(fmu_dir), progress=False, plots=False, decimation=5)
     assert np.allclose(out.columns["time"], np.arange(0, 3.01, 0.5))
-    header = (tmp_path / "results.csv").read_text().splitlines()[0]
-    assert header == "time,plant.q[1],actuator.tau[2]"
-    with pytest.raises(SystemSpecError, match="no output 'plant.nope'"):
-        run_system("paper-attitude-thrusters", out_dir=str(tmp_path / "x"), stop_time=1.0, fmu_dir=str(fmu_dir),
-                   progress=False, plots=False, record=["plant.nope"])
+    rows = (tmp_path / "results.csv").read_text().splitlines()
+    assert rows[0].split(",")[0] == "time" and "plant.q[1]" in rows[0].split(",") and len(rows) == 1 + 7
 
 
 def test_docked_stop_condition(fmu_dir, tmp_path):
     out = run_system("docking-6dof", out_dir=str(tmp_path), fmu_dir=str(fmu_dir), progress=False, plots=False,
-                     stop_when_docked=True, record=["plant.range", "plant.v[1]", "plant.v[2]", "plant.v[3]"])
+                     stop_when_docked=True)
     assert out.result.status == "stopped"
     assert out.result.end_time < 600.0
     rng = out.columns["plant.range"]
