@@ -14,7 +14,8 @@ wheels       reaction-wheel assembly (presets HR0610, HR12) and ideal thrusters
 integrate    the shared adaptive integrator
 plant        the relative-motion plant (orbit + translation + attitude)
 metrics      run metrics
-closedloop   monolithic closed-loop runs of the paper's cases
+timegrid     the step count of a run, t_k = t0 + k h
+closedloop   monolithic closed-loop runs and the shipped cases
 paper        the paper's set-up and the choices made where it is silent
 """
 

@@ -490,7 +490,7 @@ def _main(argv) -> int:
         from models.errors import ParameterError
 
         from .system import SystemSpecError
-        from .system.parameters import shorten
+        from .errors import shorten
 
         if isinstance(exc, RendezvousError):  # ours: its problems, and its exit status
             if isinstance(exc, SystemSpecError) or len(exc.problems) > 1:

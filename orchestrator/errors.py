@@ -20,6 +20,25 @@ from __future__ import annotations
 #: Exit statuses of the ``rendezvous`` command.
 EXIT_FAILED, EXIT_BAD_INPUT = 1, 2
 
+#: The most characters of a user's value that a message quotes.
+QUOTE_LIMIT = 200
+
+
+def shorten(text, limit: int = QUOTE_LIMIT, both_ends: bool = False) -> str:
+    """``text`` as a message quotes it: at most about ``limit`` characters.
+
+    By default the start is kept and the cut is said with the full length (``abc... (5000 characters)``);
+    ``both_ends`` keeps both ends, cut in the middle (``abc…xyz``, exactly ``limit`` characters): for a
+    name whose end matters (a path, an archive member).
+    """
+    text = str(text)
+    if len(text) <= limit:
+        return text
+    if both_ends:
+        half = (limit - 1) // 2
+        return text[:half] + "…" + text[-(limit - 1 - half):]
+    return f"{text[:limit]}... ({len(text)} characters)"
+
 
 class RendezvousError(Exception):
     """An error of this project's orchestrator: its problems, exit status and context.
@@ -49,8 +68,7 @@ class RendezvousError(Exception):
     def __init__(self, problems, *, file=None, component=None, variable=None):
         if isinstance(problems, str):
             problems = [problems]
-        self.problems = [p if len(p) <= self.MAX_LINE else f"{p[:self.MAX_LINE]}... ({len(p)} characters)"
-                         for p in map(str, problems)]
+        self.problems = [shorten(p, self.MAX_LINE) for p in problems]
         self.file, self.component, self.variable = file, component, variable
         super().__init__("\n".join(self.problems))
 

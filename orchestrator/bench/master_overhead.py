@@ -77,8 +77,9 @@ class _RawFMU:
 
     def __init__(self, fmu_path, instance_name, argtypes=False):
         from fmpy import extract, read_model_description
-        from fmpy.fmi2 import (fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions,
-                               fmi2CallbackLoggerTYPE)
+        from fmpy.fmi2 import fmi2CallbackFunctions
+
+        from ..engine.instance import fmi2_callbacks
 
         md = read_model_description(fmu_path, validate=False)
         self.vrs = {v.name: v.valueReference for v in md.modelVariables}
@@ -106,10 +107,7 @@ class _RawFMU:
         self.get_real = fn("fmi2GetReal", [c_void, P(c_vr), c_size, P(c_real)], declare=argtypes)
         self.set_real = fn("fmi2SetReal", [c_void, P(c_vr), c_size, P(c_real)], declare=argtypes)
         self.do_step = fn("fmi2DoStep", [c_void, c_real, c_real, c_int], declare=argtypes)
-        self._cb = fmi2CallbackFunctions()
-        self._cb.logger = fmi2CallbackLoggerTYPE(lambda *a: None)
-        self._cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(0)
-        self._cb.freeMemory = fmi2CallbackFreeMemoryTYPE(0)
+        self._cb = fmi2_callbacks(lambda *a: None)
         self.c = self.instantiate(instance_name.encode(), 1, md.guid.encode(), b"", ctypes.byref(self._cb), 0, 0)
         if not self.c:
             raise BenchRunError(f"raw-ctypes: fmi2Instantiate of {fmu_path} failed")

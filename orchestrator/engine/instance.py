@@ -31,8 +31,8 @@ from fmpy.fmi1 import FMICallException
 from fmpy.fmi3 import FMU3Slave
 
 from ..system import archive, xmlsafe
-from ..system.spec import FMI3_BASE_TYPES, base_type
 from ..errors import RendezvousError
+from ..system.spec import FMI3_BASE_TYPES, base_type, fmi_major
 
 STATUS = {0: "ok", 1: "warning", 2: "discard", 3: "error", 4: "fatal", 5: "pending"}
 
@@ -46,6 +46,18 @@ _PYTHON = {"Real": float, "Integer": int, "Enumeration": int, "Boolean": bool, "
 RAW_CTYPES = {"Real": ctypes.c_double, "Integer": ctypes.c_int, "Enumeration": ctypes.c_int, "Boolean": ctypes.c_int}
 #: The same for FMI 3.0 (fmi3Float64, fmi3Int32, fmi3Boolean: a C99 bool, one byte).
 RAW_CTYPES3 = {"Float64": ctypes.c_double, "Int32": ctypes.c_int32, "Boolean": ctypes.c_bool}
+
+
+def fmi2_callbacks(logger) -> fmi2CallbackFunctions:
+    """The FMI 2.0 callback functions for ``fmi2Instantiate``: ``logger`` (fmpy's logger signature) and
+    fmpy's ``calloc``/``free``. Keep the structure alive as long as the instance."""
+    from fmpy.fmi2 import calloc, free
+
+    cb = fmi2CallbackFunctions()
+    cb.logger = fmi2CallbackLoggerTYPE(logger)
+    cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+    cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+    return cb
 
 
 class FMUCallError(RendezvousError, RuntimeError):
@@ -94,10 +106,9 @@ class FMUInstance:
         self.name = instance_name
         self.md = model_description if model_description is not None else \
             xmlsafe.read_model_description(self.path, validate=False)
-        version = str(self.md.fmiVersion)
-        if version != "2.0" and not version.startswith("3."):
-            raise ValueError(f"{instance_name}: {self.path} is FMI {version}; FMI 2.0 or 3.0 is needed")
-        self.fmi_major = 2 if version == "2.0" else 3
+        self.fmi_major = fmi_major(self.md.fmiVersion)
+        if self.fmi_major is None:
+            raise ValueError(f"{instance_name}: {self.path} is FMI {self.md.fmiVersion}; FMI 2.0 or 3.0 is needed")
         self.fmi = f"fmi{self.fmi_major}"
         cs = self.md.coSimulation
         if cs is None:
@@ -117,12 +128,7 @@ class FMUInstance:
         if self.fmi_major == 2:
             self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self.unzipdir,
                                  modelIdentifier=cs.modelIdentifier, instanceName=instance_name)
-            self._callbacks = fmi2CallbackFunctions()
-            self._callbacks.logger = fmi2CallbackLoggerTYPE(self._logger)
-            from fmpy.fmi2 import calloc, free
-
-            self._callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-            self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+            self._callbacks = fmi2_callbacks(self._logger)
             try:
                 self.fmu.instantiate(callbacks=self._callbacks, loggingOn=logging_on)
             except Exception:

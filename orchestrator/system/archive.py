@@ -89,7 +89,7 @@ import tempfile
 import zipfile
 import zlib
 from dataclasses import dataclass, field
-from ..errors import InputError
+from ..errors import InputError, shorten
 
 KiB, MiB, GiB, TiB = 1 << 10, 1 << 20, 1 << 30, 1 << 40
 
@@ -141,14 +141,10 @@ class LimitsError(InputError, ValueError):
     """An environment variable of the limits does not hold a valid value."""
 
 
-def shorten(text, limit=MAX_QUOTED) -> str:
-    """``text`` (a name from an archive) as quoted in a message: ``repr``, at most ``limit`` characters of
-    it, cut in the middle (``…``) so that both ends show."""
-    text = str(text)
-    if len(text) > limit:
-        half = (limit - 1) // 2
-        text = text[:half] + "…" + text[-(limit - 1 - half):]
-    return repr(text)
+def quoted(text, limit=MAX_QUOTED) -> str:
+    """``text`` (a name from an archive) as a message quotes it: its ``repr``, at most ``limit``
+    characters of it, cut in the middle so that both ends show (:func:`orchestrator.errors.shorten`)."""
+    return repr(shorten(text, limit, both_ends=True))
 
 
 def format_bytes(n) -> str:
@@ -178,12 +174,12 @@ def parse_size(text, name="size") -> int:
     """
     m = _SIZE.match(str(text))
     if not m:
-        raise LimitsError(f"{name}={shorten(text, 40)}: not a size; use a number of bytes with an optional "
+        raise LimitsError(f"{name}={quoted(text, 40)}: not a size; use a number of bytes with an optional "
                           "K, M, G or T suffix (powers of 1024), e.g. 500M or 2G")
     unit = m.group(2).upper() if m.group(2) else None
     n = int(float(m.group(1)) * _UNITS[unit])
     if n <= 0:
-        raise LimitsError(f"{name}={shorten(text, 40)}: must be above 0")
+        raise LimitsError(f"{name}={quoted(text, 40)}: must be above 0")
     return n
 
 
@@ -191,9 +187,9 @@ def _parse_count(text, name) -> int:
     try:
         n = int(str(text).strip())
     except ValueError:
-        raise LimitsError(f"{name}={shorten(text, 40)}: not a whole number, e.g. 50000") from None
+        raise LimitsError(f"{name}={quoted(text, 40)}: not a whole number, e.g. 50000") from None
     if n <= 0:
-        raise LimitsError(f"{name}={shorten(text, 40)}: must be above 0")
+        raise LimitsError(f"{name}={quoted(text, 40)}: must be above 0")
     return n
 
 
@@ -201,9 +197,9 @@ def _parse_ratio(text, name) -> float:
     try:
         r = float(str(text).strip())
     except ValueError:
-        raise LimitsError(f"{name}={shorten(text, 40)}: not a number, e.g. 500") from None
+        raise LimitsError(f"{name}={quoted(text, 40)}: not a number, e.g. 500") from None
     if not (r > 0 and math.isfinite(r)):
-        raise LimitsError(f"{name}={shorten(text, 40)}: must be a finite number above 0")
+        raise LimitsError(f"{name}={quoted(text, 40)}: must be a finite number above 0")
     return r
 
 
@@ -266,9 +262,9 @@ class Summary:
 # Checking
 # ----------------------------------------------------------------------------
 def _fail(what, archive, problem, member=None, limit=None, value=None, maximum=None, hint=None):
-    where = f"{what} {shorten(os.fspath(archive))}"
+    where = f"{what} {quoted(os.fspath(archive))}"
     if member is not None:
-        where += f": member {shorten(member)}"
+        where += f": member {quoted(member)}"
     msg = f"{where}: {problem}"
     if limit:
         msg += (f"; if the archive is trusted, raise the limit with the environment variable {limit}"
@@ -365,7 +361,7 @@ def _check(zf, archive, what, limits, archive_size=None) -> Summary:
             largest = info
     for key, name in files.items():
         if key in dirs:
-            _fail(what, archive, f"is a file, but member {shorten(dirs[key])} needs a folder of that name",
+            _fail(what, archive, f"is a file, but member {quoted(dirs[key])} needs a folder of that name",
                   member=name)
     if total > limits.max_unpacked_bytes:
         _fail(what, archive, f"declares {format_bytes(total)} unpacked in total, more than the limit of "
@@ -396,7 +392,7 @@ class _Open:
         except (zipfile.BadZipFile, zipfile.LargeZipFile, ValueError, struct.error, EOFError,
                 NotImplementedError, OverflowError) as exc:
             _fail(self.what, self.archive, f"is not a valid zip archive (corrupt, or not a zip file): "
-                                           f"{shorten(exc)}")
+                                           f"{quoted(exc)}")
         return self.zf
 
     def __exit__(self, *exc):
@@ -441,14 +437,14 @@ def _stream(zf, info, archive, what, cap, sink):
     try:
         src = zf.open(info)
     except _CORRUPT as exc:
-        _fail(what, archive, f"is corrupt: {shorten(exc)}", member=info.filename)
+        _fail(what, archive, f"is corrupt: {quoted(exc)}", member=info.filename)
     n = 0
     with src:
         while True:
             try:
                 chunk = src.read(CHUNK)
             except _CORRUPT as exc:
-                _fail(what, archive, f"is corrupt: {shorten(exc)}", member=info.filename)
+                _fail(what, archive, f"is corrupt: {quoted(exc)}", member=info.filename)
             if not chunk:
                 break
             if n + len(chunk) > cap:
@@ -601,7 +597,7 @@ def read_member(archive, name, max_bytes=None, what="FMU", limits=None, check_al
         except KeyError:
             if missing_ok:
                 return None
-            _fail(what, archive, f"has no member {shorten(name)}")
+            _fail(what, archive, f"has no member {quoted(name)}")
         if info.is_dir():
             _fail(what, archive, "is a folder, not a file", member=name)
         if not check_all:

@@ -19,23 +19,12 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from ..errors import QUOTE_LIMIT, shorten  # noqa: F401 - shorten: also for the modules that quote values
 from .spec import base_type
 
 #: Bits of the FMI 3.0 integer types (negative: unsigned), whose values are range-checked.
 _INT_RANGE = {"Integer": 32, "Enumeration": 32, "Int8": 8, "Int16": 16, "Int32": 32, "Int64": 64, "UInt8": -8, "UInt16": -16,
               "UInt32": -32, "UInt64": -64}
-
-
-#: The most characters of a user's value that a message quotes.
-QUOTE_LIMIT = 200
-
-
-def shorten(text, limit: int = QUOTE_LIMIT) -> str:
-    """``text`` as a message quotes it: at most ``limit`` characters, the cut said with its full length."""
-    text = str(text)
-    if len(text) <= limit:
-        return text
-    return f"{text[:limit]}... ({len(text)} characters)"
 
 
 @dataclass(frozen=True)

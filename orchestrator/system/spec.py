@@ -81,6 +81,13 @@ class SystemSpecError(InputError):
     """The system description is invalid; ``problems`` lists every problem found (one line each)."""
 
 
+def fmi_major(version) -> int | None:
+    """2 or 3: the FMI major version of a model description's ``fmiVersion`` (``"2.0"``, ``"3.x"``);
+    None for any other (FMI 1.0, a typo): the master runs FMI 2.0 and 3.0 co-simulation FMUs only."""
+    version = str(version)
+    return 2 if version == "2.0" else 3 if version.startswith("3.") else None
+
+
 @dataclass
 class Parameter:
     """A parameter value from a binding: FMI type name, value (as text) and optional unit."""

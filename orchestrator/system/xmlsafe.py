@@ -33,7 +33,7 @@ import zipfile
 
 from lxml import etree
 
-from .archive import ENV_MAX_XML_BYTES, Limits, format_bytes, read_member, shorten
+from .archive import ENV_MAX_XML_BYTES, Limits, format_bytes, quoted, read_member
 from ..errors import InputError
 
 #: The installed lxml version and the libxml2 it is compiled against.
@@ -56,7 +56,7 @@ class UnsafeXMLError(InputError, ValueError):
     """
 
     def __init__(self, display, reason):
-        super().__init__(f"{shorten(display)}: {reason}", file=str(display))
+        super().__init__(f"{quoted(display)}: {reason}", file=str(display))
         self.display, self.reason = display, reason
 
     def __reduce__(self):  # picklable (across processes) although __init__ takes two arguments
@@ -85,7 +85,7 @@ class _DoctypeTarget:
 
 
 def _doctype_error(display, name=None, pubid=None, system=None):
-    what = f"<!DOCTYPE {shorten(name, 40)} ...>" if name else "<!DOCTYPE ...>"
+    what = f"<!DOCTYPE {quoted(name, 40)} ...>" if name else "<!DOCTYPE ...>"
     ext = " with an external DTD" if (pubid or system) else ""
     return UnsafeXMLError(display, f"has a document type declaration ({what}{ext}); FMI and SSP documents "
                                    "never need one, and it can declare entities (entity expansion, external "

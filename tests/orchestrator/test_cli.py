@@ -200,7 +200,7 @@ def test_an_output_folder_that_cannot_be_written_is_exit_2_with_the_path_and_the
                      "--no-plots", "--fmu-dir", str(fmu_dir)])
     err = capsys.readouterr().err
     assert code == 2
-    assert f"rendezvous: error: {target}: Permission denied" in err and "Traceback" not in err
+    assert f"rendezvous: error: --out {target}: cannot make the folder: Permission denied" in err and "Traceback" not in err
     assert list(systmp.iterdir()) == []
 
 

@@ -228,7 +228,7 @@ def test_a_lost_scheduler_ends_the_campaign_with_a_clear_error_and_it_resumes_el
                 proc.wait()
     assert proc.returncode == 1, stderr
     assert "Traceback" not in stderr, stderr
-    assert (f"rendezvous: error: ClusterError: lost the dask scheduler at {c.address}" in stderr
+    assert (f"rendezvous: error: lost the dask scheduler at {c.address}" in stderr
             and "run the same command again to resume" in stderr), stderr
     done = len(_table(out)) - 1
     assert 1 <= done < RUNS
@@ -271,7 +271,7 @@ def test_a_worker_or_scheduler_without_the_project_is_refused_before_any_run(fmu
     assert r.returncode == 1, r.stderr
     assert "Traceback" not in r.stderr, r.stderr
     who = "1 of 1 dask worker(s)" if where == "worker" else "the dask scheduler"
-    assert f"rendezvous: error: ClusterError: {who} cannot import this project's orchestrator.campaign" in r.stderr, \
+    assert f"rendezvous: error: {who} cannot import this project's orchestrator.campaign" in r.stderr, \
         r.stderr
     assert "No module named 'orchestrator'" in r.stderr and "install this client's rendezvous-fmu" in r.stderr, r.stderr
     assert _table(tmp_path / "out")[1:] == []  # no run
