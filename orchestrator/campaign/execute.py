@@ -351,41 +351,32 @@ def _run_dask(plan, jobs, on_row, execution, workers, scheduler, log):
 
 
 class _Lock:
-    """An exclusive lock on DIR (another campaign writing the same table would corrupt it)."""
+    """An exclusive lock on DIR (another campaign writing the same table would corrupt it): ``filelock``'s
+    ``FileLock`` on ``DIR/.lock`` (``flock`` on POSIX, ``LockFileEx`` on Windows), tried once."""
 
     def __init__(self, out_dir):
+        from filelock import FileLock
+
         self.path = os.path.join(out_dir, ".lock")
-        self.fh = None
+        self.lock = FileLock(self.path, timeout=0)
 
     def __enter__(self):
+        from filelock import Timeout
+
         try:
-            import fcntl
-        except ImportError:  # not POSIX: no lock
-            return self
-        while True:
-            self.fh = open(self.path, "w")
-            try:
-                fcntl.flock(self.fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
-            except OSError:
-                self.fh.close()
-                self.fh = None
-                raise CampaignError([f"{os.path.dirname(self.path)}: another campaign is running in this "
-                                     "folder"]) from None
-            try:  # the file we locked is still the lock (not one the previous holder removed meanwhile)
-                if os.fstat(self.fh.fileno()).st_ino == os.stat(self.path).st_ino:
-                    return self
-            except FileNotFoundError:
-                pass
-            self.fh.close()
+            self.lock.acquire()
+        except Timeout:
+            raise CampaignError([f"{os.path.dirname(self.path)}: another campaign is running in this "
+                                 "folder"]) from None
+        return self
 
     def __exit__(self, *a):
-        if self.fh:
-            try:  # removed while still held: no .lock is left behind
-                os.remove(self.path)
-            except OSError:
-                pass
-            self.fh.close()
-            self.fh = None
+        try:  # removed while still held, so that no .lock is left behind (a campaign that opened this file
+            # meanwhile and locks it after the release sees an unlinked file and does not take it: filelock)
+            os.remove(self.path)
+        except OSError:  # Windows: an open file cannot be removed, and filelock removes it on release
+            pass
+        self.lock.release()
 
 
 @dataclass

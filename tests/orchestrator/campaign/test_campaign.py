@@ -453,6 +453,33 @@ def test_a_resume_with_nothing_to_do_says_so_and_no_lock_is_left(fmu_dir, disp_f
     assert not (out / ".lock").exists()
 
 
+def test_a_second_campaign_on_the_same_folder_is_refused(fmu_dir, tmp_path):
+    """While a campaign runs (here: as it announces its runs, the folder locked), another process's campaign on
+    the same --out is refused (an error naming the folder); the first one finishes, and leaves no .lock."""
+    out = tmp_path / "mc"
+    second = []
+
+    def log(message):
+        if not second and "runs, seed" in message:
+            second.append(subprocess.run(
+                [sys.executable, "-m", "orchestrator.cli", "montecarlo", SYSTEM, "--runs", "1", "--seed", str(SEED),
+                 "--stop-time", "0.4", "--out", str(out), "--fmu-dir", str(fmu_dir), "--serial", "--quiet", "--no-plots"],
+                cwd=ROOT, capture_output=True, text=True, timeout=300))
+
+    res = run_campaign(SYSTEM, 1, SEED, out_dir=out, serial=True, stop_time=0.4, fmu_dir=fmu_dir, progress=False,
+                       plots=False, log=log)
+    assert second, "the campaign did not announce its runs"
+    assert second[0].returncode != 0, second[0].stderr
+    assert f"{out}: another campaign is running in this folder" in second[0].stderr
+    assert "Traceback" not in second[0].stderr
+    assert res.complete and len(res.rows) == 1
+    assert not (out / ".lock").exists()
+    again = subprocess.run([sys.executable, "-m", "orchestrator.cli", "montecarlo", SYSTEM, "--runs", "1",
+                            "--seed", str(SEED), "--stop-time", "0.4", "--out", str(out), "--fmu-dir", str(fmu_dir), "--serial", "--quiet",
+                            "--no-plots"], cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert again.returncode == 0 and "nothing to run" in again.stderr, again.stderr
+
+
 def test_the_seed_has_a_default_and_is_printed_and_stored(fmu_dir, tmp_path):
     from orchestrator.campaign.common import DEFAULT_SEED
 
