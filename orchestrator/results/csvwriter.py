@@ -1,7 +1,9 @@
 """The recorder's CSV rows, formatted in the run's own process or in a writer process beside it.
 
 A row is written as Python's ``repr`` of each float, comma-separated, ended by
-``\\r\\n`` (what :mod:`csv` writes for these fields). Formatting is most of
+``\\r\\n``: the bytes :func:`csv.writer` writes for these fields (tested), in
+less time (``csv.writer`` took 1.5 to 2 times as long, in ``rendezvous bench
+--item profile``'s ``recorder: CSV``). Formatting is most of
 what recording costs (about 20 us for a row of 45 floats, against a macro
 step of about 300 us for ``docking-6dof``), and it is the same work whoever
 does it, so a long run hands it to a writer process: the recorder sends each

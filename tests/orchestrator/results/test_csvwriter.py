@@ -33,6 +33,13 @@ def test_the_writer_process_writes_what_the_run_writes_byte_for_byte(tmp_path):
         w.write(block[121:])
         w.close()
     assert paths[0].read_bytes() == paths[1].read_bytes()
+    import csv
+    import io
+
+    expected = io.StringIO()
+    expected.write("a,b,c,d,e\r\n")
+    csv.writer(expected).writerows(block.tolist())  # what the csv module writes, byte for byte
+    assert paths[0].read_bytes() == expected.getvalue().encode()
     lines = paths[1].read_text().splitlines()
     assert lines[1] == "0.0,-0.0,inf,-inf,nan" and len(lines) == 301
     back = np.array([[float(x) for x in ln.split(",")] for ln in lines[1:]])
