@@ -144,17 +144,36 @@ def vector_elements(variables, base: str) -> list:
 
 
 def parse_vector(text: str) -> list:
-    """``"[1, 2, 3]"`` (or nested, row by row: ``"[[1,0],[0,1]]"``) -> the element texts ``["1", "2", "3"]``;
-    raise ValueError naming the problem."""
-    import re
+    """``"[1, 2, 3]"`` (or a matrix, row by row: ``"[[1,0],[0,1]]"``) -> the element texts ``["1", "2", "3"]``;
+    raise ValueError naming the problem.
+
+    The literal is read by Python's own parser (:func:`ast.parse`): a list of values, or a list of rows of the
+    same length; each value's text is left to :func:`convert` (which checks it against the variable's type).
+    """
+    import ast
 
     t = text.strip()
-    if not (t.startswith("[") and t.endswith("]")) or t.count("[") != t.count("]"):
-        raise ValueError(f"{shorten(repr(t))} is not a vector: expected [x, y, z]")
-    items = [x for x in re.split(r"[\[\],\s]+", t) if x]
+    q = shorten(repr(t))
+    expected = f"{q} is not a vector: expected [x, y, z] (a matrix row by row: [[a, b], [c, d]])"
+    try:
+        tree = ast.parse(t, mode="eval").body
+    except (SyntaxError, ValueError, RecursionError, MemoryError):  # ValueError: a NUL character
+        raise ValueError(expected) from None
+    if not isinstance(tree, ast.List):
+        raise ValueError(expected)
+    rows = tree.elts
+    if rows and all(isinstance(r, ast.List) for r in rows):
+        lengths = [len(r.elts) for r in rows]
+        if len(set(lengths)) > 1:
+            raise ValueError(f"{q} is not a matrix: its rows have {', '.join(map(str, lengths))} values")
+        items = [e for r in rows for e in r.elts]
+    else:
+        items = rows
     if not items:
-        raise ValueError("an empty vector")
-    return items
+        raise ValueError(f"{q}: an empty vector")
+    if any(isinstance(e, (ast.List, ast.Tuple)) for e in items):
+        raise ValueError(expected)
+    return [ast.get_source_segment(t, e) for e in items]
 
 
 def parse_settings(texts, problems: list) -> list:

@@ -417,6 +417,8 @@ CASES = {
                                       ["--set plant.w0=0.01", "vector w0[1..3]", "plant.w0=[...]", "plant.w0[1]="]),
     "a vector of the wrong length": Case("CLI", "two values for a 3-vector", [*RUN, THR, "--set", "plant.w0=[0.01,0]"],
                                          ["--set plant.w0=[0.01,0]", "2 values for the 3 elements of w0[1..3]"]),
+    "a malformed vector": Case("CLI", "a vector literal with an empty element", [*RUN, THR, "--set", "plant.w0=[1,,2]"],
+                               ["--set plant.w0=[1,,2]", "'[1,,2]' is not a vector", "[x, y, z]"]),
     "--set without =": Case("CLI", "a --set without '='", [*RUN, THR, "--set", "plant.chaser_mass"],
                             ["--set 'plant.chaser_mass'", "COMPONENT.VARIABLE=VALUE"]),
     "unknown system parameter": Case("CLI", "a --set of a system parameter the system does not have",

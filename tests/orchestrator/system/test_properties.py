@@ -99,3 +99,39 @@ def test_parameter_validation_names_the_parameter(name, data):
     except RiccatiError:
         return  # a valid set of weights and gains with no stabilising solution: reported as such
     assert math.isfinite(x), f"{name}.{var.name} accepted {x!r}"  # a NaN or an infinity is never accepted
+
+
+@pytest.mark.parametrize("text, problem", [
+    ("[1,,2]", "'[1,,2]' is not a vector"),
+    ("[,1]", "'[,1]' is not a vector"),
+    ("[1 2 3]", "'[1 2 3]' is not a vector"),
+    ("[1,2", "'[1,2' is not a vector"),
+    ("[1,[2,3]]", "'[1,[2,3]]' is not a vector"),
+    ("[[[1]]]", "'[[[1]]]' is not a vector"),
+    ("(1,2)", "'(1,2)' is not a vector"),
+    ("[1,2]]", "'[1,2]]' is not a vector"),
+    ("[[1,2],[3]]", "'[[1,2],[3]]' is not a matrix: its rows have 2, 1 values"),
+    ("[]", "'[]': an empty vector"),
+    ("[[]]", "'[[]]': an empty vector"),
+])
+def test_a_malformed_vector_literal_is_an_error_that_quotes_it(text, problem):
+    from orchestrator.system.parameters import parse_vector
+
+    with pytest.raises(ValueError) as exc:
+        parse_vector(text)
+    assert str(exc.value).startswith(problem)
+
+
+@PROPS
+@given(values=st.lists(st.floats(allow_nan=False, allow_infinity=False), min_size=1, max_size=12),
+       cols=st.integers(1, 4), spaces=st.sampled_from(["", " ", "\t", "\n "]))
+def test_a_vector_or_matrix_literal_gives_its_element_texts_row_by_row(values, cols, spaces):
+    from orchestrator.system.parameters import parse_vector
+
+    texts = [repr(v) for v in values]
+    sep = "," + spaces
+    assert parse_vector("[" + sep.join(texts) + "]") == texts
+    rows = [texts[i:i + cols] for i in range(0, len(texts) - len(texts) % cols, cols)]
+    if rows:
+        matrix = "[" + sep.join("[" + sep.join(r) + "]" for r in rows) + "]"
+        assert parse_vector(f"{spaces}{matrix}{spaces}") == [t for r in rows for t in r]
