@@ -4,6 +4,7 @@ summary together."""
 
 from __future__ import annotations
 
+import contextlib
 import itertools
 import json
 import os
@@ -144,31 +145,6 @@ def _check_workers(info, log, what="dask worker(s)"):
             "(BLAS threads only contend on these small matrices)")
 
 
-class _QuietDistributed:
-    """``distributed``'s loggers in this process (those with a level of their own too) at CRITICAL while
-    entered; restored on exit."""
-
-    def __init__(self):
-        self.old = None
-
-    def __enter__(self):
-        import logging
-
-        names = ["distributed"] + [n for n in logging.root.manager.loggerDict if n.startswith("distributed.")]
-        self.old = {n: logging.getLogger(n).level for n in names}
-        for n in names:
-            logging.getLogger(n).setLevel(logging.CRITICAL)
-        return self
-
-    def __exit__(self, *a):
-        if self.old is not None:
-            import logging
-
-            for n, level in self.old.items():
-                logging.getLogger(n).setLevel(level)
-            self.old = None
-
-
 def _result(f, row, task, submitted, execution) -> dict:
     """A finished dask future as a run's result; a worker that died in the run (as many times as the scheduler
     allows) is a result too. Raises :class:`ClusterError` when the cluster, not the run, failed."""
@@ -202,18 +178,21 @@ def _run_dask(plan, jobs, on_row, execution, workers, scheduler, log):
     import uuid
 
     from distributed import Client, LocalCluster, wait
+    from distributed.utils import silence_logging_cmgr
 
     from .upload import SystemUpload
 
     cluster = scratch = None
-    quiet = _QuietDistributed()  # dask's tracebacks on a lost connection: the campaign says it in one line
+    # dask's tracebacks on a lost connection: the campaign says it in one line. dask's own silencing, as a
+    # LocalCluster(silence_logs=...) does for its life: distributed's log handlers at CRITICAL, restored at the end
+    quiet = contextlib.ExitStack()
     if scheduler:
         address = _scheduler_address(scheduler)
-        quiet.__enter__()
+        quiet.enter_context(silence_logging_cmgr(logging.CRITICAL))
         try:
             client = Client(address, timeout=f"{CONNECT_TIMEOUT:g}s")
         except Exception as exc:  # noqa: BLE001 - something answers there, but not a dask scheduler
-            quiet.__exit__()
+            quiet.close()
             raise ClusterError(f"cannot connect to the dask scheduler at {address}: {type(exc).__name__}: "
                                f"{exc}") from None
         execution.address = address
@@ -347,7 +326,7 @@ def _run_dask(plan, jobs, on_row, execution, workers, scheduler, log):
                     _remove_leftovers(plan.sha256, i["pid"])
             if scratch is not None:
                 remove_tree(scratch)
-            quiet.__exit__()
+            quiet.close()
 
 
 class _Lock:
