@@ -246,3 +246,21 @@ def test_the_quick_start_says_exactly_which_fmus_its_first_command_builds():
     spec = read_system(ssd_path("paper-position"))
     assert named == {Path(c.source_text).stem for c in spec.components.values()}
     assert "libtbb12" in text.split("## Layout")[0]  # the set-up's one system package is said
+
+
+@pytest.mark.parametrize("command", [["run"], ["montecarlo", "--runs", "1", "--serial"]])
+def test_quiet_hides_the_progress_bar_only_never_a_warning(fmu_dir, tmp_path, command):
+    """``--quiet``: no progress bar; the warnings (here: a --replace that drops a binding, a --set of one copy of a
+    system parameter) and notes are printed all the same."""
+    args = [*command, "paper-attitude-hr12", "--replace", "actuator=ThrusterActuator", "--set", "plant.chaser_mass=1100",
+            "--stop-time", "0.4", "--fmu-dir", fmu_dir, "--no-plots"]
+    outputs = []
+    for quiet in ((), ("--quiet",)):
+        p = run_cli(*args, *quiet, "--out", tmp_path / f"out{len(quiet)}")
+        assert p.returncode == 0, p.stderr
+        lines = [ln for ln in p.stderr.splitlines() if ln.startswith(("warning:", "note:"))]
+        outputs.append(lines)
+    assert any("--replace actuator: the new FMU has no parameter preset" in ln for ln in outputs[1]), outputs[1]
+    assert any(ln.startswith("warning: --set plant.chaser_mass") for ln in outputs[1]), outputs[1]
+    assert outputs[1] == outputs[0]
+    assert "montecarlo [" not in p.stderr and "%" not in p.stderr  # no bar
