@@ -201,12 +201,40 @@ def _stderr_captured(out: list):
                 sys.stderr.flush()
 
 
+@contextlib.contextmanager
+def _ecos_temporary_folder(environ=os.environ):
+    """A temporary folder of our own as ``TMPDIR`` in ``environ`` while entered, removed with what is in it.
+
+    Ecos extracts an archive into ``ecos_ssp_<uuid>`` under ``TMPDIR`` (``std::filesystem::temp_directory_path``)
+    and leaves that folder behind (one per run: 1.1 MB for our systems, 111 MB for a standalone one); here it
+    goes into this folder. The folder is made before ``TMPDIR`` changes, so Python's own :func:`tempfile.gettempdir`,
+    cached on first use, is never this one.
+    """
+    folder = tempfile.mkdtemp(prefix="rdv_ecos_tmp_")
+    old = environ.get("TMPDIR")
+    environ["TMPDIR"] = folder
+    try:
+        yield folder
+    finally:
+        if old is None:
+            environ.pop("TMPDIR", None)
+        else:
+            environ["TMPDIR"] = old
+        shutil.rmtree(folder, ignore_errors=True)
+
+
 def run_ecos(ssp, stop_time, step, variables) -> Trajectory:
     """Run ``ssp`` in Ecos (in this process) at a fixed ``step`` [s], recording ``variables`` from ``t = 0``.
 
     Ecos carries on when an FMU cannot be instantiated: the FMU's stderr lines during loading and
-    initialisation make it a :class:`ToolRunError` instead of a run of zeros.
+    initialisation make it a :class:`ToolRunError` instead of a run of zeros. Ecos' extraction of the archive
+    goes into a temporary folder that is removed after the run (:func:`_ecos_temporary_folder`).
     """
+    with _ecos_temporary_folder():
+        return _run_ecos(ssp, stop_time, step, variables)
+
+
+def _run_ecos(ssp, stop_time, step, variables) -> Trajectory:
     ecospy = import_ecospy()
     n = number_of_steps(stop_time, step)
     ids = [(f"{c}.{v}", f"{c}::{v}") for c, v in _split(variables)]
@@ -277,21 +305,23 @@ def ecos_executable() -> str:
 def run_ecos_cli(ssp, stop_time, step, variables, workdir=None, timeout=600) -> Trajectory:
     """Run ``ecos simulate`` on ``ssp`` with an empty environment and read the CSV it writes.
 
-    The program runs with only ``PATH=/usr/bin:/bin`` in its environment: no
-    ``LD_PRELOAD`` of libpython and no ``PYTHONPATH``. Values come from its
-    CSV, printed with 6 decimals.
+    The program runs with only ``PATH=/usr/bin:/bin`` and ``TMPDIR`` in its environment: no
+    ``LD_PRELOAD`` of libpython and no ``PYTHONPATH``; ``TMPDIR`` is a folder of our own, removed after the run,
+    where Ecos extracts the archive (:func:`_ecos_temporary_folder`). Values come from its CSV, printed with 6
+    decimals.
     """
     exe = ecos_executable()
     n = number_of_steps(stop_time, step)
     own = workdir is None
     workdir = workdir or tempfile.mkdtemp(prefix="rdv_ecos_")
+    env = {"PATH": "/usr/bin:/bin"}
     try:
         cmd = [exe, "simulate", "--path", os.path.abspath(ssp), "--stepSize", repr(float(step)),
                "--stopTime", repr(float(n * step)), "--parameterSet", PARAMETER_SET_NAME, "--noParallel",
                "--logLevel", "warn"]
         try:
-            p = subprocess.run(cmd, cwd=workdir, env={"PATH": "/usr/bin:/bin"}, capture_output=True, text=True,
-                               timeout=timeout)
+            with _ecos_temporary_folder(env):
+                p = subprocess.run(cmd, cwd=workdir, env=env, capture_output=True, text=True, timeout=timeout)
         except subprocess.TimeoutExpired as exc:
             raise ToolRunError(f"ecos-cli: no result after {timeout} s: {' '.join(cmd)}") from exc
         csvs = [f for f in os.listdir(workdir) if f.endswith(".csv")]

@@ -209,20 +209,44 @@ def test_ecos_with_an_fmu_that_cannot_start_is_an_error_not_a_run_of_zeros(fmu_d
         interop.run_tool(tool, str(stale), 0.2, 0.04, ["plant.w[1]", "actuator.tau[1]"])
 
 
-@needs("libcosim", "ecos-cli")
+@needs("libcosim", "ecos", "ecos-cli")
 def test_crosscheck_command(fmu_dir, tmp_path):
-    """`rendezvous crosscheck` prints each tool's largest difference and writes crosscheck.json."""
-    exe = os.path.join(os.path.dirname(sys.executable), "rendezvous")
-    p = subprocess.run([exe, "crosscheck", "paper-attitude-thrusters", "--stop-time", "0.4", "--tool", "libcosim",
-                        "--tool", "ecos-cli", "--fmu-dir", str(fmu_dir), "--out", str(tmp_path)],
-                       capture_output=True, text=True, timeout=600)
-    assert p.returncode == 0, p.stderr
-    assert "libcosim 0.0.6 vs jacobi" in p.stdout and "ecos-cli" in p.stdout
+    """`rendezvous crosscheck` prints each tool's largest difference and writes crosscheck.json; it leaves nothing
+    in the temporary folder: not Ecos' extraction of the archive (``ecos_ssp_<uuid>``, which Ecos itself leaves),
+    neither in its ``$TMPDIR`` nor, from the ``ecos`` program run with an environment of its own, in the system's
+    temporary folder."""
+    import glob
     import json
+    import time
+    import zipfile
 
-    doc = json.loads((tmp_path / "crosscheck.json").read_text())
+    exe = os.path.join(os.path.dirname(sys.executable), "rendezvous")
+    tmp = tmp_path / "tmp"
+    tmp.mkdir()
+    system_tmp = "/tmp" if os.path.isdir("/tmp") else None
+    before = set(glob.glob(os.path.join(system_tmp, "ecos_ssp_*"))) if system_tmp else set()
+    t0 = time.time()
+    out = tmp_path / "out"
+    p = subprocess.run([exe, "crosscheck", "paper-attitude-thrusters", "--stop-time", "0.4", "--tool", "libcosim",
+                        "--tool", "ecos", "--tool", "ecos-cli", "--fmu-dir", str(fmu_dir), "--out", str(out)],
+                       capture_output=True, text=True, timeout=600, env=dict(os.environ, TMPDIR=str(tmp)))
+    assert p.returncode == 0, p.stderr
+    assert "libcosim 0.0.6 vs jacobi" in p.stdout and "ecos 0.7.2 vs jacobi" in p.stdout and "ecos-cli" in p.stdout
+
+    doc = json.loads((out / "crosscheck.json").read_text())
     assert doc["tools"]["libcosim"]["vs_jacobi"]["max_abs"] < 1e-12
     assert doc["tools"]["ecos-cli"]["vs_jacobi"]["max_abs"] <= 5.1e-7
+    assert sorted(os.listdir(tmp)) == []
+    if system_tmp:  # a folder that another process made meanwhile holds another archive (or was made before)
+        ssd = zipfile.ZipFile(out / "paper-attitude-thrusters.ssp").read("SystemStructure.ssd")
+        ours = []
+        for d in set(glob.glob(os.path.join(system_tmp, "ecos_ssp_*"))) - before:
+            try:
+                if os.stat(d).st_mtime >= t0 - 1 and open(os.path.join(d, "SystemStructure.ssd"), "rb").read() == ssd:
+                    ours.append(d)
+            except OSError:
+                pass
+        assert ours == [], f"Ecos left its extraction of the archive in {system_tmp}: {ours}"
 
 
 @pytest.mark.parametrize("tool", [pytest.param(t, marks=needs(t)) for t in ("libcosim", "ecos")])
