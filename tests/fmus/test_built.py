@@ -27,6 +27,13 @@ def test_fmpy_validate_reports_no_problems(fmu_dir, name):
     assert validate_fmu(path(fmu_dir, name)) == []
 
 
+def test_the_docs_give_the_size_of_a_default_fmu(fmu_dir):
+    from tests.docfigures import check_size, size_per_fmu
+
+    sizes = [(fmu_dir / f"{name}.fmu").stat().st_size for name in NAMES]
+    check_size(sum(sizes) / len(sizes), size_per_fmu("default"), "docs/export.md, a default FMU")
+
+
 def test_build_is_deterministic(fmu_dir, tmp_path):
     build_all(tmp_path)
     for name in NAMES:

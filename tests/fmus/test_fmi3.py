@@ -55,6 +55,13 @@ def describe(d, col) -> str:
 
 
 # -- conformance ---------------------------------------------------------------------------------------
+def test_the_docs_give_the_size_of_an_fmi3_fmu(fmu3_dir):
+    from tests.docfigures import check_size, size_per_fmu
+
+    sizes = [Path(p3(fmu3_dir, name)).stat().st_size for name in NAMES]
+    check_size(sum(sizes) / len(sizes), size_per_fmu("FMI 3.0"), "docs/export.md, an FMI 3.0 FMU")
+
+
 @pytest.mark.parametrize("name", NAMES)
 def test_fmpy_validate_reports_no_problems(fmu3_dir, name):
     assert validate_fmu(p3(fmu3_dir, name)) == []

@@ -140,6 +140,9 @@ def test_standalone_fmus_run_in_a_c_host_on_a_machine_without_python(host, refer
     dirs, files = hidden
     sa_dir, sa_desc, sizes = standalone
     env = namespace_env()
+    from tests.docfigures import check_size, size_per_fmu
+
+    check_size(sum(sizes.values()) / len(sizes), size_per_fmu("standalone"), "docs/export.md, a standalone FMU")
 
     # 1. Python is gone
     r = hosts.in_namespace(dirs, files, hosts.proof_script(dirs, files, os.path.realpath(sys.prefix)), env=env)
@@ -418,6 +421,10 @@ def standalone3(tmp_path_factory, fmu3_dir):
 def test_standalone_fmi3_plant_runs_without_python_in_fmusim_and_in_our_c_host(  # noqa: F811 (fmusim)
         hidden, standalone3, fmusim, host3, plant3_reference, fmu3_dir, work):
     dirs, files = hidden
+    from tests.docfigures import check_size, size_per_fmu
+
+    check_size(standalone3.stat().st_size, size_per_fmu("FMI 3.0 standalone"),
+               "docs/export.md, an FMI 3.0 standalone FMU (the plant)")
     for exe in (fmusim, host3):  # the hosts themselves are visible there
         assert not hosts.under(os.path.realpath(exe), dirs) and os.path.realpath(exe) not in files, exe
 

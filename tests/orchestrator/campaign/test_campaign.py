@@ -488,6 +488,10 @@ def test_the_seed_has_a_default_and_is_printed_and_stored(fmu_dir, tmp_path):
                        stop_time=0.4, fmu_dir=fmu_dir, progress=False, plots=False, log=print)
     stored = json.loads((tmp_path / "s" / "campaign.json").read_text())
     assert stored["identity"]["seed"] == DEFAULT_SEED and res.summary["seed"] == DEFAULT_SEED
+    from tests.docfigures import check_size, system_ssp_sizes
+
+    for documented in system_ssp_sizes():  # what docs/montecarlo.md says of the archive it sends to the workers
+        check_size((tmp_path / "s" / "system.ssp").stat().st_size, documented, "docs/montecarlo.md, system.ssp")
     # what produced the rows: each FMU by its sha256 (the file's own, independently) and GUID, and per session
     # the versions and the platform
     import hashlib
