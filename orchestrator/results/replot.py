@@ -128,7 +128,7 @@ def plot_results(source, out_dir=None) -> list[str]:
     Returns
     -------
     list[str]
-        The files written.
+        The files written, named as ``source`` and ``out_dir`` name their folders (relative stays relative).
 
     Raises
     ------
@@ -138,7 +138,7 @@ def plot_results(source, out_dir=None) -> list[str]:
     """
     path = results_path(source)
     columns = read_results(path)
-    folder = os.path.dirname(os.path.abspath(path))
+    folder = os.path.dirname(path) or os.curdir  # the files are named as the user named the results
     n = len(columns["time"])
     if n < 2:
         raise ResultsFileError(path, f"{n} sample(s): at least 2 are needed to plot")

@@ -45,6 +45,24 @@ def test_plot_results_draws_what_the_run_drew(results, tmp_path):
     assert pngs(files) == drawn and all(os.path.dirname(f) == str(lone) for f in files)
 
 
+def test_the_plots_are_named_as_the_results_were_whatever_names_them(results, tmp_path, monkeypatch):
+    """A folder or its results.csv, relative or absolute, with or without --out: the files written are named from
+    the folder as given (``rendezvous plot`` prints them)."""
+    import shutil
+
+    shutil.copytree(results.out_dir, tmp_path / "run")
+    monkeypatch.chdir(tmp_path)
+    for source, out, folder in [("run", None, "run"), ("run/", None, "run"), ("run/results.csv", None, "run"),
+                                ("run", "figs", "figs"), ("run/results.csv", "figs", "figs"),
+                                (str(tmp_path / "run"), None, str(tmp_path / "run")),
+                                (str(tmp_path / "run" / "results.csv"), None, str(tmp_path / "run"))]:
+        files = plot_results(source, out)
+        assert files and all(os.path.dirname(f) == folder for f in files), (source, out, files)
+    monkeypatch.chdir(tmp_path / "run")
+    files = plot_results("results.csv")
+    assert files and all(os.path.dirname(f) == os.curdir for f in files), files
+
+
 def test_read_results_gives_the_recorded_values_bit_for_bit(results):
     cols = read_results(os.path.join(results.out_dir, "results.csv"))
     assert list(cols) == list(results.columns) and list(cols)[0] == "time"
