@@ -4,6 +4,7 @@ summary together."""
 
 from __future__ import annotations
 
+import contextlib
 import itertools
 import json
 import os
@@ -143,31 +144,6 @@ def _check_workers(info, log, what="dask worker(s)"):
             "(BLAS threads only contend on these small matrices)")
 
 
-class _QuietDistributed:
-    """``distributed``'s loggers in this process (those with a level of their own too) at CRITICAL while
-    entered; restored on exit."""
-
-    def __init__(self):
-        self.old = None
-
-    def __enter__(self):
-        import logging
-
-        names = ["distributed"] + [n for n in logging.root.manager.loggerDict if n.startswith("distributed.")]
-        self.old = {n: logging.getLogger(n).level for n in names}
-        for n in names:
-            logging.getLogger(n).setLevel(logging.CRITICAL)
-        return self
-
-    def __exit__(self, *a):
-        if self.old is not None:
-            import logging
-
-            for n, level in self.old.items():
-                logging.getLogger(n).setLevel(level)
-            self.old = None
-
-
 def _result(f, row, task, submitted, execution) -> dict:
     """A finished dask future as a run's result; a worker that died in the run (as many times as the scheduler
     allows) is a result too. Raises :class:`ClusterError` when the cluster, not the run, failed."""
@@ -201,18 +177,21 @@ def _run_dask(plan, jobs, on_row, execution, workers, scheduler, log):
     import uuid
 
     from distributed import Client, LocalCluster, wait
+    from distributed.utils import silence_logging_cmgr
 
     from .upload import SystemUpload
 
     cluster = scratch = None
-    quiet = _QuietDistributed()  # dask's tracebacks on a lost connection: the campaign says it in one line
+    # dask's tracebacks on a lost connection: the campaign says it in one line. dask's own silencing, as a
+    # LocalCluster(silence_logs=...) does for its life: distributed's log handlers at CRITICAL, restored at the end
+    quiet = contextlib.ExitStack()
     if scheduler:
         address = _scheduler_address(scheduler)
-        quiet.__enter__()
+        quiet.enter_context(silence_logging_cmgr(logging.CRITICAL))
         try:
             client = Client(address, timeout=f"{CONNECT_TIMEOUT:g}s")
         except Exception as exc:  # noqa: BLE001 - something answers there, but not a dask scheduler
-            quiet.__exit__()
+            quiet.close()
             raise ClusterError(f"cannot connect to the dask scheduler at {address}: {type(exc).__name__}: "
                                f"{exc}") from None
         execution.address = address
@@ -344,45 +323,36 @@ def _run_dask(plan, jobs, on_row, execution, workers, scheduler, log):
                     _remove_leftovers(plan.sha256, i["pid"])
             if scratch is not None:
                 remove_tree(scratch)
-            quiet.__exit__()
+            quiet.close()
 
 
 class _Lock:
-    """An exclusive lock on DIR (another campaign writing the same table would corrupt it)."""
+    """An exclusive lock on DIR (another campaign writing the same table would corrupt it): ``filelock``'s
+    ``FileLock`` on ``DIR/.lock`` (``flock`` on POSIX, ``LockFileEx`` on Windows), tried once."""
 
     def __init__(self, out_dir):
+        from filelock import FileLock
+
         self.path = os.path.join(out_dir, ".lock")
-        self.fh = None
+        self.lock = FileLock(self.path, timeout=0)
 
     def __enter__(self):
+        from filelock import Timeout
+
         try:
-            import fcntl
-        except ImportError:  # not POSIX: no lock
-            return self
-        while True:
-            self.fh = open(self.path, "w")
-            try:
-                fcntl.flock(self.fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
-            except OSError:
-                self.fh.close()
-                self.fh = None
-                raise CampaignError([f"{os.path.dirname(self.path)}: another campaign is running in this "
-                                     "folder"]) from None
-            try:  # the file we locked is still the lock (not one the previous holder removed meanwhile)
-                if os.fstat(self.fh.fileno()).st_ino == os.stat(self.path).st_ino:
-                    return self
-            except FileNotFoundError:
-                pass
-            self.fh.close()
+            self.lock.acquire()
+        except Timeout:
+            raise CampaignError([f"{os.path.dirname(self.path)}: another campaign is running in this "
+                                 "folder"]) from None
+        return self
 
     def __exit__(self, *a):
-        if self.fh:
-            try:  # removed while still held: no .lock is left behind
-                os.remove(self.path)
-            except OSError:
-                pass
-            self.fh.close()
-            self.fh = None
+        try:  # removed while still held, so that no .lock is left behind (a campaign that opened this file
+            # meanwhile and locks it after the release sees an unlinked file and does not take it: filelock)
+            os.remove(self.path)
+        except OSError:  # Windows: an open file cannot be removed, and filelock removes it on release
+            pass
+        self.lock.release()
 
 
 @dataclass
