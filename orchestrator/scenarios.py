@@ -4,8 +4,9 @@ Each case is defined once, in :func:`models.closedloop.scenarios` (the monolithi
 :func:`fmu_settings` turns it into the FMUs and parameter values of its system.
 
 The SSD files in ``orchestrator/scenarios/`` are data, generated from the
-definitions here by ``python -m orchestrator.scenarios`` (a test checks they
-are up to date). In every scenario the components are named ``plant``,
+definitions here by ``python -m tools.generate`` (:mod:`tools.scenario_ssds`;
+a test checks they are up to date). This module imports only :mod:`models`:
+loading a system (``orchestrator.system``) finds a scenario's file here. In every scenario the components are named ``plant``,
 ``controller`` and ``actuator``. Their FMU sources are
 ``resources/<FMU>.fmu``, as in an SSP archive; when that file is not beside
 the SSD, the master uses this project's FMU of that name from the FMU build
@@ -14,7 +15,6 @@ folder (building it when it is missing or older than its sources).
 
 from __future__ import annotations
 
-import sys
 from dataclasses import fields
 from pathlib import Path
 
@@ -131,33 +131,3 @@ def fmu_settings(sc: closedloop.Scenario) -> dict:
 
 def ssd_path(name: str) -> Path:
     return DIR / f"{name}.ssd"
-
-
-def write(name: str, directory: Path = DIR) -> Path:
-    """Write scenario ``name`` as ``directory/name.ssd``."""
-    from .system.ssd import write_ssd
-
-    s = SCENARIOS[name]
-    comps = [(c, f"resources/{fmu}.fmu", values, 1) for c, (fmu, values) in fmu_settings(s).items()]
-    kinds = {}
-    for a, b, c, d in CONNECTIONS:
-        kinds[(a, b)] = ("output", "Real")
-        kinds[(c, d)] = ("input", "Real")
-    directory.mkdir(parents=True, exist_ok=True)
-    params = [(n, t, v, u, d) for n, t, v, u, d, _ in SYSTEM_PARAMETERS]
-    pconns = [(n, c, var) for n, *_, targets in SYSTEM_PARAMETERS for c, var in targets]
-    for n, _t, _v, _u, _d, targets in SYSTEM_PARAMETERS:
-        for c, var in targets:
-            kinds[(c, var)] = ("parameter", "Real")
-    return write_ssd(directory / f"{name}.ssd", name, comps, CONNECTIONS, s.description, 0.0, s.stop_time,
-                     s.step, "gauss-seidel", kinds, params, pconns)
-
-
-def main(argv=None) -> int:
-    for n in SCENARIOS:
-        print(f"wrote {write(n)}")
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -910,11 +910,11 @@ def test_convert_bad(typ, text, words):
 
 @pytest.mark.parametrize("name", list(EXPECTED))
 def test_shipped_ssd_is_the_generated_one(name, tmp_path):
-    """The committed SSD is what ``orchestrator.scenarios.write`` makes of the one definition of the case."""
-    from orchestrator.scenarios import write
+    """The committed SSD is what ``tools.scenario_ssds.write`` makes of the one definition of the case."""
+    from tools.scenario_ssds import write
 
     assert write(name, tmp_path).read_bytes() == ssd_path(name).read_bytes(), \
-        f"{ssd_path(name)} is stale: run python -m orchestrator.scenarios"
+        f"{ssd_path(name)} is stale: run .venv/bin/python -m tools.generate"
 
 
 def test_fmu_settings_follow_the_monolithic_definition():
