@@ -143,8 +143,11 @@ def plot_results(source, out_dir=None) -> list[str]:
     n = len(columns["time"])
     if n < 2:
         raise ResultsFileError(path, f"{n} sample(s): at least 2 are needed to plot")
+    from ..files import output_folder
     from .plots import run_plots
 
+    if out_dir is not None:
+        output_folder(out_dir)  # a file there: "--out X: exists and is not a folder", as every command says
     files = run_plots(columns, read_loops(folder), out_dir if out_dir is not None else folder)
     if not files:
         from .signals import SIGNALS

@@ -159,3 +159,12 @@ def test_doc_examples_run_as_written(results, monkeypatch, capsys, i):
     monkeypatch.chdir(os.path.dirname(os.path.dirname(results.out_dir)))  # where results/<name>/ is
     exec(compile(code, f"{DOC} python block {i + 1}", "exec"), {"__name__": "__doc_example__"})
     assert capsys.readouterr().out.strip()  # each example prints what it read
+
+
+def test_an_out_that_is_a_file_is_refused_as_every_command_refuses_it(results, tmp_path):
+    from orchestrator.errors import UsageError
+
+    (tmp_path / "f").write_text("mine")
+    with pytest.raises(UsageError, match=r"^--out .*/f: exists and is not a folder$"):
+        plot_results(results.out_dir, tmp_path / "f")
+    assert (tmp_path / "f").read_text() == "mine"
