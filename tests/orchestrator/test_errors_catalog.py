@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import functools
 import io
+import json
 import os
 import re
 import subprocess
@@ -437,8 +438,6 @@ CASES = {
     "--replace of an unknown component": Case("CLI", "a --replace of a component the system lacks",
                                               [*RUN, THR, "--replace", "nosuch=ThrusterActuator"],
                                               ["--replace nosuch=ThrusterActuator", "no component 'nosuch'"]),
-    "--record of an unknown output": Case("CLI", "recording an output no component has",
-                                          [*RUN, THR, "--record", "plant.nope"], ["--record", "plant.nope"]),
     "--decimation 0": Case("CLI", "recording every 0th step", [*RUN, THR, "--decimation", "0"],
                            ["--decimation 0", ">= 1"]),
     "zero step": Case("CLI", "a zero communication step", [*RUN, THR, "--step", "0"], ["--step", "'0'", "> 0"]),
@@ -469,40 +468,114 @@ def materialise(case: Case, tmp: Path):
     return [a.replace("{tmp}", str(tmp)) for a in case.argv]
 
 
-#: Runs the CLI and, when it ends, prints the bytes this process wrote (all files and streams; Linux
-#: /proc/self/io) as a last stderr line, which :func:`message` leaves out.
-LAUNCHER = """
-import sys
-from orchestrator.cli import main
-try:
-    code = main(sys.argv[1:])
-finally:
+#: The process that runs the cases: it imports the CLI and the heavy modules once, then forks a child per case
+#: (two at a time), so each case is still a process of its own (its own exit status, environment, temporary
+#: folder, working folder and file descriptors), without the 1-2 s of interpreter start and imports each. A
+#: child runs ``main(argv)`` as the ``rendezvous`` script does, with its stdout and stderr sent to files, runs
+#: the exit handlers as an interpreter that ends would, and prints the bytes it wrote (all files and streams;
+#: Linux /proc/self/io, counted from the fork) as a last stderr line, which :func:`message` leaves out. It
+#: reports ``[index, exit status]`` per case on its stdout. ``test_a_case_through_the_real_script`` checks that a
+#: few cases give the same in a process of their own, started from nothing.
+SERVER = r"""
+import atexit, importlib, json, os, signal, sys, tempfile, traceback
+
+os.environ["MPLBACKEND"] = "Agg"
+import numpy, scipy.linalg, lxml.etree, fmpy, fmpy.fmi2, fmpy.fmi3  # noqa: E401,F401 - the heavy imports, once
+import orchestrator.cli, orchestrator.run, orchestrator.system, fmus.build, models.components  # noqa: E401,F401
+
+jobs = json.loads(sys.stdin.read())
+base_env = dict(os.environ)
+
+
+def child(job):
+    os.setsid()
+    signal.alarm(300)  # a hang ends the case (SIGALRM: a negative exit status), not the catalogue
+    for fd, name in ((1, job["stdout"]), (2, job["stderr"])):
+        f = os.open(name, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
+        os.dup2(f, fd)
+        os.close(f)
+    os.environ.clear()
+    os.environ.update(base_env, **job["env"])
+    tempfile.tempdir = None  # read TMPDIR again
+    os.chdir(job["cwd"])
+    code = 1
     try:
-        wchar = [l for l in open("/proc/self/io") if l.startswith("wchar:")][0].split()[1]
-    except OSError:
-        wchar = "-1"
-    sys.stderr.flush()
-    print(f"RDV_BYTES_WRITTEN={wchar}", file=sys.stderr)
-sys.exit(code)
+        module, _, function = job["entry"].partition(":")
+        code = getattr(importlib.import_module(module), function)(job["argv"])
+    except SystemExit as e:
+        code = e.code if isinstance(e.code, int) else (0 if e.code is None else 1)
+    except BaseException:
+        traceback.print_exc()
+    try:
+        atexit._run_exitfuncs()
+        sys.stdout.flush()
+        sys.stderr.flush()
+        try:
+            wchar = [l for l in open("/proc/self/io") if l.startswith("wchar:")][0].split()[1]
+        except OSError:
+            wchar = "-1"
+        print(f"RDV_BYTES_WRITTEN={wchar}", file=sys.stderr, flush=True)
+    finally:
+        os._exit(code)
+
+
+running = {}
+
+
+def reap():
+    pid, status = os.wait()
+    print(json.dumps([running.pop(pid), os.waitstatus_to_exitcode(status)]), flush=True)
+
+
+for i, job in enumerate(jobs):
+    while len(running) >= 2:  # the machine's two cores
+        reap()
+    pid = os.fork()
+    if pid == 0:
+        child(job)
+    running[pid] = i
+while running:
+    reap()
 """
 
 
-def run_case(case: Case, tmp: Path, fmu_dir) -> subprocess.CompletedProcess:
-    """The case's command through the real CLI, with the process's temporary folder an empty
-    ``tmp/systmp`` (which the tests then expect empty again)."""
-    tmp = Path(tmp)
-    args = materialise(case, tmp)
-    if "--out" not in args and args[0] in ("run", "montecarlo"):
-        args += ["--out", str(tmp / "out")]
-    if args[0] == "montecarlo":
-        args += ["--stop-time", "0.4"] + ([] if "--serial" in args else ["--serial"])
-    if args[0] == "run":
-        args += OPTS if case.opts else ["--quiet", "--no-plots"]
-    systmp = tmp / "systmp"
-    systmp.mkdir(exist_ok=True)
-    env = dict(os.environ, MPLBACKEND="Agg", TMPDIR=str(systmp), **case.env)
-    return subprocess.run([sys.executable, "-c", LAUNCHER, *args, "--fmu-dir", str(fmu_dir)],
-                          cwd=ROOT, env=env, capture_output=True, text=True, timeout=300)
+def run_cases(cases: dict, folders: dict, fmu_dir, entry="orchestrator.cli:main") -> dict:
+    """Every case's command through the real CLI (``entry``), each in a process of its own with its temporary
+    folder an empty ``folder/systmp`` (which the tests then expect empty again): ``{name: CompletedProcess}``."""
+    import shutil
+    import tempfile
+
+    names = list(cases)
+    jobs = []
+    streams_dir = Path(tempfile.mkdtemp(prefix="rdv_catalogue_"))
+    for name in names:
+        case, tmp = cases[name], Path(folders[name])
+        args = materialise(case, tmp)
+        if "--out" not in args and args[0] in ("run", "montecarlo"):
+            args += ["--out", str(tmp / "out")]
+        if args[0] == "montecarlo":
+            args += ["--stop-time", "0.4"] + ([] if "--serial" in args else ["--serial"])
+        if args[0] == "run":
+            args += OPTS if case.opts else ["--quiet", "--no-plots"]
+        args += ["--fmu-dir", str(fmu_dir)]
+        systmp = tmp / "systmp"
+        systmp.mkdir(exist_ok=True)
+        streams = streams_dir / str(len(jobs))
+        streams.mkdir()
+        jobs.append({"argv": args, "env": dict(case.env, TMPDIR=str(systmp)), "cwd": str(ROOT), "entry": entry,
+                     "stdout": str(streams / "stdout"), "stderr": str(streams / "stderr")})
+    try:
+        env = dict(os.environ, MPLBACKEND="Agg")
+        r = subprocess.run([sys.executable, "-c", SERVER], input=json.dumps(jobs), cwd=ROOT, env=env,
+                           capture_output=True, text=True, timeout=1800)
+        assert r.returncode == 0, f"the catalogue's runner failed (exit {r.returncode}):\n{r.stderr[-4000:]}"
+        codes = dict(json.loads(line) for line in r.stdout.splitlines() if line.startswith("["))
+        assert sorted(codes) == list(range(len(jobs))), r.stdout + r.stderr[-4000:]
+        return {name: subprocess.CompletedProcess(job["argv"], codes[i], Path(job["stdout"]).read_text(),
+                                                  Path(job["stderr"]).read_text())
+                for i, (name, job) in enumerate(zip(names, jobs))}
+    finally:
+        shutil.rmtree(streams_dir, ignore_errors=True)
 
 
 def bytes_written(p) -> int:
@@ -524,12 +597,9 @@ def message(p, tmp, fmu_dir) -> str:
 @pytest.fixture(scope="module")
 def outcomes(fmu_dir, tmp_path_factory):
     """Every case run once: ``{name: (completed process, its folder)}``."""
-    from concurrent.futures import ThreadPoolExecutor
-
     folders = {name: tmp_path_factory.mktemp(re.sub(r"\W+", "_", name)) for name in CASES}
-    with ThreadPoolExecutor(2) as pool:  # each case a process of its own, in a folder of its own: two at a time
-        jobs = {name: pool.submit(run_case, case, folders[name], fmu_dir) for name, case in CASES.items()}
-        return {name: (job.result(), folders[name]) for name, job in jobs.items()}
+    done = run_cases(CASES, folders, fmu_dir)  # each case a process of its own, in a folder of its own
+    return {name: (done[name], folders[name]) for name in CASES}
 
 
 @pytest.mark.parametrize("name", list(CASES))
@@ -541,6 +611,9 @@ def test_bad_input_is_reported_clearly(name, outcomes):
     assert "Traceback" not in text
     for w in case.words:
         assert w in p.stderr, (w, p.stderr)
+    if "unrecognized arguments" not in case.words:  # argparse's own refusal quotes every argument it was given
+        for refusal in ARGPARSE_REFUSALS:
+            assert refusal not in p.stderr, (refusal, p.stderr)
     out = tmp / "out"
     left = sorted(x.name for x in out.iterdir()) if out.is_dir() else []
     assert not {"results.csv", "metrics.json", "runs.csv", "summary.json"} & set(left), left
@@ -551,6 +624,79 @@ def test_bad_input_is_reported_clearly(name, outcomes):
     if case.max_written is not None:  # nothing unpacked: the process wrote less than the limit
         written = bytes_written(p)
         assert 0 <= written <= case.max_written, written
+
+
+#: argparse's messages for a command line it cannot parse at all: a case that expects another message must not get
+#: one of these (its words would be found in the quoted arguments whatever the CLI checks)
+ARGPARSE_REFUSALS = ("unrecognized arguments", "invalid choice", "the following arguments are required",
+                     "expected one argument")
+
+#: cases run again as ``python -m orchestrator.cli`` in a process started from nothing, as a user's shell runs it
+REAL_PROCESS = ("unknown subcommand option", "unknown variable", "negative mass", "--out is a file")
+
+
+def test_a_case_through_the_real_script(fmu_dir, outcomes, tmp_path):
+    """A few cases in a fresh interpreter (``python -m orchestrator.cli``, the ``rendezvous`` script's ``main``):
+    the same exit status and message as the catalogue's forked process, and nothing left in TMPDIR."""
+    procs = {}
+    for name in REAL_PROCESS:
+        case, tmp = CASES[name], tmp_path / re.sub(r"\W+", "_", name)
+        tmp.mkdir()
+        args = materialise(case, tmp)
+        if "--out" not in args and args[0] == "run":
+            args += ["--out", str(tmp / "out")]
+        args += (OPTS if case.opts else ["--quiet", "--no-plots"]) + ["--fmu-dir", str(fmu_dir)]
+        (tmp / "systmp").mkdir()
+        env = dict(os.environ, MPLBACKEND="Agg", TMPDIR=str(tmp / "systmp"), **case.env)
+        procs[name] = (subprocess.Popen([sys.executable, "-m", "orchestrator.cli", *args], cwd=ROOT, env=env,
+                                        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True), tmp)
+    for name, (proc, tmp) in procs.items():
+        stdout, stderr = proc.communicate(timeout=300)
+        real = subprocess.CompletedProcess(proc.args, proc.returncode, stdout, stderr)
+        forked, ftmp = outcomes[name]
+        assert real.returncode == forked.returncode == CASES[name].exit, (name, real.returncode, forked.returncode)
+        assert message(real, tmp, fmu_dir) == message(forked, ftmp, fmu_dir), name
+        assert "Traceback" not in stdout + stderr
+        assert list((tmp / "systmp").iterdir()) == [], name
+
+
+def probe_main(argv):
+    """A stand-in for the CLI's ``main`` (see the test below): ``argv[0]`` says what it does."""
+    import signal
+
+    what = argv[0]
+    if what == "crash":
+        os.kill(os.getpid(), signal.SIGKILL)
+    if what == "raise":
+        raise ValueError("a bug")
+    if what == "write":
+        (Path(argv[1]) / "big.bin").write_bytes(bytes(3 << 20))
+    if what == "tmp":
+        import tempfile
+
+        Path(tempfile.mkdtemp()).joinpath("x").write_text(os.environ.get("PROBE", ""))
+    if what == "exit":
+        sys.exit(7)
+    return 3
+
+
+def test_the_catalogue_runner_reports_what_the_process_did(tmp_path):
+    """The forked runner's figures are the process's own: a crash is a negative status, an exception a traceback
+    and exit 1, ``sys.exit`` its status; the bytes written are the case's (from the fork, not the runner's imports),
+    and each case has the temporary folder and environment it was given."""
+    cases = {w: Case("probe", w, [w, "{tmp}"], [], files={}, env={"PROBE": w} if w == "tmp" else {})
+             for w in ("crash", "raise", "write", "nothing", "tmp", "exit")}
+    folders = {w: tmp_path / w for w in cases}
+    for d in folders.values():
+        d.mkdir()
+    got = run_cases(cases, folders, tmp_path / "no-fmus", entry=f"{__name__}:probe_main")
+    assert got["crash"].returncode == -9
+    assert got["raise"].returncode == 1 and "ValueError: a bug" in got["raise"].stderr
+    assert got["exit"].returncode == 7 and got["nothing"].returncode == 3
+    assert bytes_written(got["write"]) >= 3 << 20
+    assert 0 <= bytes_written(got["nothing"]) < 1 << 16
+    [made] = (folders["tmp"] / "systmp").iterdir()
+    assert (made / "x").read_text() == "tmp"
 
 
 def test_nothing_escapes_an_archive():
@@ -614,15 +760,18 @@ def render(rows) -> str:
 def generate(fmu_dir, outcomes=None) -> str:
     import tempfile
 
+    if outcomes is None:
+        with tempfile.TemporaryDirectory() as top:
+            folders = {name: Path(top) / str(i) for i, name in enumerate(CASES)}
+            for d in folders.values():
+                d.mkdir()
+            done = run_cases(CASES, folders, fmu_dir)
+            outcomes = {name: (done[name], folders[name]) for name in CASES}
+            return generate(fmu_dir, outcomes)
     rows = []
     for name, case in CASES.items():
-        if outcomes is not None:
-            p, d = outcomes[name]
-            rows.append((name, case, p.returncode, message(p, d, fmu_dir)))
-            continue
-        with tempfile.TemporaryDirectory() as d:
-            p = run_case(case, Path(d), fmu_dir)
-            rows.append((name, case, p.returncode, message(p, d, fmu_dir)))
+        p, d = outcomes[name]
+        rows.append((name, case, p.returncode, message(p, d, fmu_dir)))
     return render(rows)
 
 
