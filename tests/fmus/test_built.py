@@ -244,19 +244,26 @@ def test_runs_in_a_fresh_environment_with_only_fmpy_numpy_scipy(fmu_dir, tmp_pat
 
 @pytest.mark.parametrize("name", NAMES)
 def test_two_instances_of_each_fmu_do_not_share_state(fmu_dir, name):
+    """Two instances stepped in turn, driven with different inputs, each give what it gives alone (bitwise)."""
     h, inputs = STEPS[name]
-    with FMUInstance(path(fmu_dir, name), "alone") as f:
-        f.initialize(0.0)
-        alone = run_steps(f, 0, 6, h, inputs)
+    other = {kk: -2 * v for kk, v in inputs.items()}
+    alone = {}
+    for key, given in (("a", inputs), ("b", other)):
+        with FMUInstance(path(fmu_dir, name), f"alone_{key}") as f:
+            f.initialize(0.0)
+            alone[key] = run_steps(f, 0, 6, h, given)
+    assert alone["a"] != alone["b"], "the two inputs give the same outputs: the test could not see shared state"
     with FMUInstance(path(fmu_dir, name), "one") as a, FMUInstance(path(fmu_dir, name), "two") as b:
         a.initialize(0.0)
         b.initialize(0.0)
         res_a, res_b = [], []
         for k in range(6):  # interleaved, b driven with other inputs
             res_a += run_steps(a, k, 1, h, inputs)[:1]
-            res_b += run_steps(b, k, 1, h, {kk: -2 * v for kk, v in inputs.items()})[:1]
+            res_b += run_steps(b, k, 1, h, other)[:1]
         res_a.append(list(a.get(a.outputs()).values()))
-    assert res_a == alone
+        res_b.append(list(b.get(b.outputs()).values()))
+    assert res_a == alone["a"]
+    assert res_b == alone["b"]
 
 
 def test_runs_in_a_native_host_without_python_environment(fmu_dir, tmp_path):
