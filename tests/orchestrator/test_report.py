@@ -1,4 +1,10 @@
-"""The committed docs/results are the report's output; the report's pieces are right."""
+"""The committed docs/results are the report's output of the code as it is; the report's pieces are right.
+
+The committed files are tied to the code by a fresh computation of the cheapest case
+(``test_committed_thrusters_numbers_are_what_the_code_computes_now``: paper-attitude-thrusters on the
+monolithic loop, which gives the co-simulation's numbers, at the headline step and at half of it); the other
+tests check the committed files against independent references (the paper's numbers transcribed here, the
+verdict bands, the wheel limit, the shipped dispersion) or one another."""
 
 import json
 import math
@@ -38,6 +44,50 @@ def readme_tables():
                               float(cells[3].split()[0]), cells[4])
         out[case] = rows
     return out
+
+
+#: how close a fresh run must come to the committed numbers: the same code gives them to a few ulps (the
+#: monolithic loop and the co-simulation agree to ~1e-15 here); any change of the physics, the controller or
+#: the metrics moves them by far more
+FRESH_RTOL = 1e-9
+
+
+@pytest.fixture(scope="module")
+def fresh_thrusters():
+    """paper-attitude-thrusters computed now on the report's monolithic path: ``(metrics at the committed
+    headline step, metrics at half of it, settling times of the committed threshold sweep)``."""
+    from models.metrics import compute_metrics
+
+    summary = json.loads((RESULTS / "summary.json").read_text())
+    step = summary["cases"]["paper-attitude-thrusters"]["step_s"]
+    from models.closedloop import scenarios, simulate
+
+    r = simulate(scenarios()["paper-attitude-thrusters"].with_(step=step))  # as report._mono, keeping the series
+    at_h = r.metrics
+    at_half = report._mono(("paper-attitude-thrusters", {"step": step / 2}))
+    sweep = {k: compute_metrics(r.t, q=r.series["q"], w=r.series["w"], settle_fraction=float(k))["settling_time_s"]
+             for k in summary["sensitivity"]["settling_threshold"]}
+    return at_h, at_half, sweep
+
+
+def test_committed_thrusters_numbers_are_what_the_code_computes_now(fresh_thrusters):
+    """Fresh runs of the cheapest case (2 x ~1.5 s) against every committed number that case gives: its headline
+    metrics, its step-halving row, its nominal-inertia sensitivity row and its settling-threshold sweep. A
+    change of the results without ``rendezvous report`` regenerating docs/results fails here."""
+    at_h, at_half, sweep = fresh_thrusters
+    summary = json.loads((RESULTS / "summary.json").read_text())
+    name = "paper-attitude-thrusters"
+    close = lambda a, b: a == pytest.approx(b, rel=FRESH_RTOL, abs=1e-300)  # noqa: E731
+    for key in report.HEADLINE[name]:
+        assert close(summary["cases"][name]["metrics"][key], at_h[key]), key
+        assert close(summary["convergence"][name][key]["H"], at_h[key]), key
+        assert close(summary["convergence"][name][key]["H/2"], at_half[key]), key
+    [nominal] = [row for row in summary["sensitivity"]["inertia"] if row["case"] == name and row["inertia_kgm2"] == 520.0]
+    for key in report.HEADLINE[name]:
+        assert close(nominal[key], at_h[key]), key
+    assert set(sweep) == set(summary["sensitivity"]["settling_threshold"])
+    for k, v in sweep.items():
+        assert close(summary["sensitivity"]["settling_threshold"][k], v), k
 
 
 def test_regression_pin_committed_readme_is_the_report_of_the_committed_summary():
@@ -88,20 +138,6 @@ def test_committed_hr12_torque_respects_the_wheel_limit():
                                                                                                      rel=1e-12)
 
 
-def test_regression_pin_robustness_campaign_size_and_success():
-    """Regression pin on the committed robustness campaign (summary.json); beside it, the counts add up, each
-    spread is ordered, and the nominal headline value lies inside its dispersed range."""
-    summary = json.loads((RESULTS / "summary.json").read_text())
-    for name in ("paper-position", "paper-attitude-thrusters"):
-        r = summary["robustness"][name]
-        assert r["runs"] >= 50 and r["successes"] == r["runs"], (name, r["errors"])
-        assert r["successes"] + len(r["errors"]) == r["runs"]
-        assert set(r["spread"]) == set(PAPER[name])
-        for key, st in r["spread"].items():
-            assert st["min"] <= st["mean"] <= st["max"] and st["std"] >= 0.0, (name, key, st)
-            assert st["min"] <= summary["cases"][name]["metrics"][key] <= st["max"], (name, key)
-
-
 def test_errata_evidence_is_recomputed():
     e = errata()
     assert abs(e["eq8_ratio_at_perigee"] - e["eq8_ratio_expected"]) < 1e-12
@@ -112,8 +148,9 @@ def test_errata_evidence_is_recomputed():
 
 
 def test_committed_robustness_is_the_campaign_with_its_default_dispersion():
-    """The committed robustness runs are campaigns of orchestrator.campaign with the shipped default
-    dispersion (its source, description and success criteria recorded), seeded SEED."""
+    """The committed robustness runs are campaigns of orchestrator.campaign with the dispersion shipped now (its
+    source, description and success criteria as the code gives them), seeded SEED, of at least 50 runs that all
+    succeeded, and their spread is of the paper's quantities."""
     from orchestrator.campaign import dispersion as dsp
 
     summary = json.loads((RESULTS / "summary.json").read_text())
@@ -126,6 +163,8 @@ def test_committed_robustness_is_the_campaign_with_its_default_dispersion():
                                    "description": default.description}, name
         assert r["criteria"] == [c.text() for c in default.criteria(loops[name])], name
         assert r["seed"] == SEED
+        assert r["runs"] >= 50 and r["successes"] == r["runs"] and r["errors"] == [], (name, r["errors"])
+        assert set(r["spread"]) == set(PAPER[name])
         lo, hi = r["success_rate_ci95"]
         assert lo <= r["successes"] / r["runs"] <= hi, name
 
