@@ -33,6 +33,7 @@ import math
 import os
 import resource
 import shutil
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -122,12 +123,6 @@ def metric_rel_diff(a: Path, b: Path):
     return worst
 
 
-def _median(v):
-    v = sorted(v)
-    n = len(v)
-    return v[n // 2] if n % 2 else 0.5 * (v[n // 2 - 1] + v[n // 2])
-
-
 def bench_baseline(quick: bool = False, fmu_dir=None, log=None, scenarios=None, repeat=None, rev=BASE,
                    python=None) -> list[dict]:
     """This tree's ``rendezvous run`` against ``rev``'s, alternating; two rows per scenario.
@@ -204,27 +199,36 @@ def bench_baseline(quick: bool = False, fmu_dir=None, log=None, scenarios=None, 
                     w, c = timed_run(python, sides[side], tmp / "fmus" / side, out, name, T)
                     walls[(name, side)].append(w)
                     cpus[(name, side)].append(c)
-        rows = []
-        for name, T in cases.items():
-            base, tree = walls[(name, rev)], walls[(name, "this tree")]
-            cbase, ctree = cpus[(name, rev)], cpus[(name, "this tree")]
-            diff = metric_rel_diff(tmp / "out" / rev / name / "metrics.json",
-                                   tmp / "out" / "this tree" / name / "metrics.json")
-            for side, w, c in ((rev, base, cbase), ("this tree", tree, ctree)):
-                mine = side == "this tree"
-                rows.append({"item": ITEM, "case": name, "impl": side, "stop_time_s": T, "wall_s": min(w),
-                             "wall_median_s": _median(w),
-                             "speedup_paired": _median([a / b for a, b in zip(base, tree)]) if mine else None,
-                             "speedup_best": min(base) / min(tree) if mine else None,
-                             "cpu_s": min(c),
-                             "speedup_cpu_paired": _median([a / b for a, b in zip(cbase, ctree)]) if mine else None,
-                             "max_metric_rel_diff": diff, "repeats": reps, "commit": commit[:12] if not mine else None})
-        return rows
+        diffs = {name: metric_rel_diff(tmp / "out" / rev / name / "metrics.json",
+                                       tmp / "out" / "this tree" / name / "metrics.json") for name in cases}
+        return rows_of(cases, walls, cpus, diffs, rev, reps, commit)
     finally:
         if made:
             _git("worktree", "remove", "--force", str(wt), check=False)
         shutil.rmtree(tmp, ignore_errors=True)
         _git("worktree", "prune", check=False)
+
+
+def rows_of(cases: dict, walls: dict, cpus: dict, diffs: dict, rev: str, reps: int, commit: str) -> list[dict]:
+    """The item's rows from its measurements: ``walls`` and ``cpus`` ``{(scenario, side): [one per round]}`` (side
+    ``rev`` or ``"this tree"``, rounds in order, so that the i-th runs of the two sides were made side by side),
+    ``diffs`` ``{scenario: max_metric_rel_diff}`` (see :func:`bench_baseline`)."""
+    rows = []
+    for name, T in cases.items():
+        base, tree = walls[(name, rev)], walls[(name, "this tree")]
+        cbase, ctree = cpus[(name, rev)], cpus[(name, "this tree")]
+        for side, w, c in ((rev, base, cbase), ("this tree", tree, ctree)):
+            mine = side == "this tree"
+            rows.append({"item": ITEM, "case": name, "impl": side, "stop_time_s": T, "wall_s": min(w),
+                         "wall_median_s": statistics.median(w),
+                         "speedup_paired": statistics.median([a / b for a, b in zip(base, tree)]) if mine else None,
+                         "speedup_best": min(base) / min(tree) if mine else None,
+                         "cpu_s": min(c),
+                         "speedup_cpu_paired": statistics.median([a / b for a, b in zip(cbase, ctree)]) if mine
+                         else None,
+                         "max_metric_rel_diff": diffs[name], "repeats": reps,
+                         "commit": commit[:12] if not mine else None})
+    return rows
 
 
 def goals(rows) -> dict:

@@ -53,6 +53,7 @@ import csv
 import os
 import resource
 import shutil
+import statistics
 import tempfile
 import time
 
@@ -94,16 +95,14 @@ def _table(out_dir):
 
 
 def _median(xs):
-    xs = sorted(x for x in xs if x is not None)
-    if not xs:
-        return None
-    n = len(xs)
-    return xs[n // 2] if n % 2 else 0.5 * (xs[n // 2 - 1] + xs[n // 2])
+    """The median of the values that are not None (None when there are none)."""
+    xs = [x for x in xs if x is not None]
+    return statistics.median(xs) if xs else None
 
 
 def campaign(name, runs, workers, out_dir, stop_time=None, fmu_dir="build/fmus", seed=None) -> dict:
     """One campaign as ``rendezvous montecarlo NAME --runs RUNS --workers WORKERS --no-plots --quiet``;
-    its throughput and set-up figures (see the module docstring)."""
+    its throughput and set-up figures (see the module docstring, and :func:`figures`)."""
     from orchestrator.campaign import run_campaign
     from orchestrator.campaign.common import DEFAULT_SEED
 
@@ -124,7 +123,31 @@ def campaign(name, runs, workers, out_dir, stop_time=None, fmu_dir="build/fmus",
     bad = [r for r in res.rows if r["status"] != "completed"]
     if bad:
         raise RuntimeError(f"{name}: run {bad[0]['run']} {bad[0]['status']}: {bad[0]['error']}")
-    ex = res.summary["execution"]
+    machine = busy1 - busy0 if busy0 is not None and busy1 is not None else None
+    return figures(arrivals, res.summary, runs, t0, total, machine, own1 - own0, self1 - self0)
+
+
+def figures(arrivals, summary, runs, t0, total, machine_busy_s, own_cpu_s, client_cpu_s) -> dict:
+    """The figures of one campaign (module docstring) from what was measured around it.
+
+    Parameters
+    ----------
+    arrivals : list of (float, dict)
+        ``(perf_counter, result)`` of every run as its result reached the client, in that order; a result has
+        ``worker``, ``wall_time_s``, ``cpu_time_s`` and ``loop_wall_s`` (None: not measured).
+    summary : dict
+        The campaign's summary (``execution``: ``workers``, ``startup_s``: ``planning_s``, ``executor_s``;
+        ``stop_time_s``).
+    runs : int
+        Runs of the campaign.
+    t0, total : float
+        ``perf_counter`` when ``run_campaign`` was called, and its duration [s].
+    machine_busy_s : float or None
+        CPU time the whole machine spent busy meanwhile (None: unknown).
+    own_cpu_s, client_cpu_s : float
+        CPU time of this process and its ended children (the cluster), and of this process alone, meanwhile.
+    """
+    ex = summary["execution"]
     k = ex["workers"]
     start = ex["startup_s"]
     ready = t0 + start["planning_s"] + start["executor_s"]  # ~ the executor's own stamp (t0 is the call)
@@ -139,8 +162,8 @@ def campaign(name, runs, workers, out_dir, stop_time=None, fmu_dir="build/fmus",
     first_fixed = [r["wall_time_s"] - r["loop_wall_s"] for r in first.values() if r.get("loop_wall_s") is not None]
     first_arrival = arrivals[0]
     others = None
-    if busy0 is not None and busy1 is not None and total > 0:
-        others = max(0.0, ((busy1 - busy0) - (own1 - own0)) / total)
+    if machine_busy_s is not None and total > 0:
+        others = max(0.0, (machine_busy_s - own_cpu_s) / total)
     busy = sum(r["wall_time_s"] for r in results) / (k * (times[-1] - ready))
     run_cpu = _median(r["cpu_time_s"] for r in results)
     return {"runs": runs, "workers": k, "total_s": total, "runs_per_hour": steady,
@@ -148,12 +171,12 @@ def campaign(name, runs, workers, out_dir, stop_time=None, fmu_dir="build/fmus",
             "cluster_s": start["executor_s"],
             "first_result_s": first_arrival[0] - ready - (first_arrival[1].get("loop_wall_s") or 0.0),
             "run_wall_s": _median(r["wall_time_s"] for r in results),
-            "run_cpu_s": _median(r["cpu_time_s"] for r in results),
+            "run_cpu_s": run_cpu,
             "run_fixed_s": _median(fixed), "first_run_fixed_s": _median(first_fixed),
-            "busy": busy, "client_cpu_s": (self1 - self0) / runs,
-            "overhead_cpu_s": ((own1 - own0) - sum(r["cpu_time_s"] for r in results)) / runs,
+            "busy": busy, "client_cpu_s": client_cpu_s / runs,
+            "overhead_cpu_s": (own_cpu_s - sum(r["cpu_time_s"] for r in results)) / runs,
             "runs_per_hour_cpu": k * busy * 3600.0 / run_cpu if run_cpu else None,
-            "others_cores": others, "stop_time_s": res.summary["stop_time_s"]}
+            "others_cores": others, "stop_time_s": summary["stop_time_s"]}
 
 
 def bench_campaign(quick: bool = False, fmu_dir="build/fmus", log=None, scenarios=None, sizes=None) -> list[dict]:

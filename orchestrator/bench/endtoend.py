@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import os
 import shutil
+import statistics
 import tempfile
 import time
 
@@ -129,10 +130,10 @@ def bench_endtoend(quick: bool = False, fmu_dir="build/fmus", work_dir=None, log
             mono_wall = min(w for w, _ in runs["monolithic"])
             for impl, vals in runs.items():
                 wall = min(w for w, _ in vals)
-                pairs = sorted(a[0] / b[0] for a, b in zip(vals, runs["monolithic"]))
+                pairs = [a[0] / b[0] for a, b in zip(vals, runs["monolithic"])]
                 rows.append({"item": ITEM, "case": name, "impl": impl, "simulated_s": T, "step_s": step,
                              "steps": int(round(T / step)), "wall_s": wall, "loop_wall_s": min(lw for _, lw in vals),
-                             "vs_monolithic": wall / mono_wall, "vs_monolithic_paired": pairs[len(pairs) // 2],
+                             "vs_monolithic": wall / mono_wall, "vs_monolithic_paired": statistics.median(pairs),
                              "real_time_factor": T / wall, "max_diff_r_m": diff, "repeats": reps})
         return rows
     finally:

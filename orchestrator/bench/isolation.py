@@ -31,6 +31,7 @@ import contextlib
 import ctypes
 import os
 import shutil
+import statistics
 import tempfile
 import time
 
@@ -143,10 +144,10 @@ def bench_isolation(quick: bool = False, fmu_dir="build/fmus", work_dir=None, lo
                         w, _, _ = cosim("docking-6dof", T, fmu_dir, os.path.join(work_dir, "run"),
                                         algorithm=algorithm)
                     walls[iso].append(w)
-            pairs = sorted(b / a for a, b in zip(walls[False], walls[True]))
+            pairs = [b / a for a, b in zip(walls[False], walls[True])]
             rows.append({"item": ITEM, "case": f"docking-6dof ({algorithm})", "impl": impl, "simulated_s": T,
                          "in_process_s": min(walls[False]), "isolated_s": min(walls[True]),
-                         "ratio": min(walls[True]) / min(walls[False]), "ratio_paired": pairs[len(pairs) // 2],
+                         "ratio": min(walls[True]) / min(walls[False]), "ratio_paired": statistics.median(pairs),
                          "repeats": reps})
         return rows
     finally:

@@ -42,6 +42,7 @@ from __future__ import annotations
 import ctypes
 import os
 import shutil
+import statistics
 import tempfile
 import time
 from pathlib import Path
@@ -447,10 +448,10 @@ def bench_master_overhead(quick: bool = False, work_dir=None, log=None, peers=No
         for p in [p for p in PEERS if p in names]:
             row = {"item": ITEM, "case": "two trivial C FMUs, 1 ms step", "impl": p}
             if p in cost:
-                pr = sorted(x for x in paired.get(p, []) if x == x)
+                pr = [x for x in paired.get(p, []) if x == x]  # NaN left out
                 row.update({"us_per_step": cost[p] * 1e6,
                             "vs_floor": cost[p] / floor if floor else None,
-                            "vs_floor_paired": pr[len(pr) // 2] if pr else None,
+                            "vs_floor_paired": statistics.median(pr) if pr else None,
                             "vs_ours": cost[p] / ours if ours else None,
                             "steps": f"{sizes[p][0]}/{sizes[p][1]}", "repeats": repeat, "error": None})
             else:

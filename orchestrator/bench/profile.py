@@ -50,6 +50,7 @@ import contextlib
 import ctypes
 import os
 import shutil
+import statistics
 import tempfile
 import time
 from collections import defaultdict
@@ -131,7 +132,7 @@ class Timers:
             samples.append(max(0.0, (timed - bare) / n))
         self.excl.clear()
         self.count.clear()
-        self.overhead_s = sorted(samples)[2]
+        self.overhead_s = statistics.median(samples)
         return self.overhead_s
 
 
@@ -291,7 +292,7 @@ def crossing_costs(calls, fmu_dir, rounds=5, n=300) -> dict:
                     total = time.perf_counter() - t0
                     inner = sum(timers.excl.values())
                     samples.append(max(0.0, (total - inner) / n))
-                out[(name, k)] = sorted(samples)[len(samples) // 2]
+                out[(name, k)] = statistics.median(samples)
         finally:
             inst.free()
     return out

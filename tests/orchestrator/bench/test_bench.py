@@ -5,7 +5,7 @@ import json
 
 import pytest
 
-from orchestrator.bench import campaign, endtoend, growth, master_overhead, report, runner
+from orchestrator.bench import baseline, endtoend, growth, master_overhead, report, runner
 from orchestrator.bench.master_overhead import PEERS, fmpy_wrapper_pair, ours_pair, raw_pair
 from orchestrator.bench.trivial import build_trivial, pair_ssd
 from orchestrator.system import load_system
@@ -53,20 +53,34 @@ def test_runner_writes_every_item_and_peer(fmu_dir, tmp_path, monkeypatch):
     monkeypatch.setitem(growth.SIZES, "quick", {"duration_s": 40.0, "pair_steps": 400, "chasers_s": 10.0,
                                                 "pairs_steps": (100, 400),
                                                 "repeat": 1, "repeat_trivial": 1})
-    monkeypatch.setitem(campaign.SIZES, "quick", {"runs": 3, "repeat": 1, "stop_time": {
-        "paper-attitude-thrusters": 0.4, "paper-position": 30.0}})
+    # the items with tests of their own (test_baseline, test_campaign_bench, test_profile) give canned rows here,
+    # one of them failing: the runner reports it and goes on
+    monkeypatch.setitem(runner.RUNNERS, "campaign", lambda quick, fmu_dir, log: [
+        {"item": "campaign", "case": "paper-position", "impl": f"{k} workers", "workers": k, "vs_1_worker": 1.0 * k}
+        for k in (1, 2)])
+    monkeypatch.setitem(runner.RUNNERS, "baseline", lambda quick, fmu_dir, log: [
+        {"item": "baseline", "case": "paper-position", "impl": "this tree", "speedup_paired": 3.5}])
+
+    def failing_profile(quick, fmu_dir, log):
+        raise RuntimeError("a canned failure")
+
+    monkeypatch.setitem(runner.RUNNERS, "profile", failing_profile)
     from orchestrator.bench import isolation
 
     monkeypatch.setattr(isolation, "DURATION", (0.4, 0.4))
     monkeypatch.setattr(isolation, "CALLS", (200, 200))
+    monkeypatch.setattr(isolation, "REPEATS", (1, 1))
     import orchestrator.bench.sdre
 
     monkeypatch.setattr(orchestrator.bench.sdre, "bench_sdre", lambda quick=False, *a, **kw: [
         {"item": "sdre", "case": "position", "impl": "ours", "us_per_solve": 1.0, "error": None}])
     doc = runner.run_bench(quick=True, out_dir=str(tmp_path / "out"), fmu_dir=str(fmu_dir))
-    assert doc["errors"] == {}
+    assert doc["errors"] == {"profile": "RuntimeError: a canned failure"}
     saved = json.loads((tmp_path / "out" / "bench-quick.json").read_text())
-    assert set(saved["items"]) == set(runner.ITEMS)
+    assert set(saved["items"]) == set(runner.ITEMS) and saved["items"]["profile"] == []
+    assert saved["goals"]["baseline"] == {f"paper-position: rendezvous run at least 3x faster than {baseline.BASE}": {
+        "value": 3.5, "goal": ">= 3", "met": True}}
+    assert saved["goals"]["campaign"]["paper-position: 2 workers at least 1.8x the runs per hour of 1"]["met"]
     md = (tmp_path / "out" / "bench-quick.md").read_text()
     for title in report.TITLES.values():
         assert title in md
