@@ -4,7 +4,8 @@ per process, and each case expects its statuses and log lines; a crash, a hang (
 
 The battery runs twice: against the binary the FMU ships (zig, as built), and against the same sources
 compiled with ``-fsanitize=address,undefined`` (gcc; the host too, so that the sanitizers' runtime is in
-the process), where any report of either sanitizer fails the case. The embedded CPython runs with
+the process; that battery is ``test_wrong_calls_sanitized.py``), where any report of either sanitizer fails the
+case. The embedded CPython runs with
 ``PYTHONMALLOC=malloc`` (its own allocator hides heap errors from AddressSanitizer) and
 ``detect_leaks=0`` (an interpreter that is never finalised keeps its memory by design).
 
@@ -155,30 +156,16 @@ def shipped_results(shipped, fmus):
     return run_all(*shipped, fmus)
 
 
-@pytest.fixture(scope="module")
-def sanitized_results(sanitized, fmus):
-    env = {"PYTHONMALLOC": "malloc",
-           "ASAN_OPTIONS": "detect_leaks=0:halt_on_error=1:abort_on_error=0:handle_segv=1",
-           "UBSAN_OPTIONS": "halt_on_error=1:print_stacktrace=1",
-           "RSS_UNBOUNDED": "1"}  # the memory bound of instantiate_free_cycles: ASan's quarantine keeps freed memory
-    return run_all(*sanitized, fmus, env)
-
-
 @pytest.mark.parametrize("case", CASES)
 def test_wrong_call(shipped_results, case):
     check(shipped_results[case])
-
-
-@pytest.mark.parametrize("case", CASES)
-def test_wrong_call_under_sanitizers(sanitized_results, case):
-    check(sanitized_results[case], sanitizers=True)
 
 
 @pytest.fixture(scope="module")
 def isolated_results(shipped, fmus):
     """The battery with every FMU forced out of process (RENDEZVOUS_FMU_ISOLATE=1): the same FMI layer runs in the
     host, the model in a model process, so every case must give the same statuses and log lines."""
-    return run_all(*shipped, fmus, {"RENDEZVOUS_FMU_ISOLATE": "1", "CYCLES": "15"})
+    return run_all(*shipped, fmus, {"RENDEZVOUS_FMU_ISOLATE": "1", "CYCLES": "15", "WARM": "3"})
 
 
 #: cases whose threads race on purpose (a call refused while another thread's step is in progress): out of

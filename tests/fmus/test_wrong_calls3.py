@@ -4,7 +4,7 @@ and log lines; a crash, a hang (60 s) or an unexpected ``fmi3OK`` fails it.
 
 As for FMI 2.0 (``test_wrong_calls.py``, whose helpers this module uses), the battery runs twice: against the
 binary the FMI 3.0 FMU ships (``binaries/x86_64-linux``), and against the same sources compiled with
-``-fsanitize=address,undefined`` (gcc; the host too), where any report of either sanitizer fails the case; the
+``-fsanitize=address,undefined`` (gcc; the host too; ``test_wrong_calls3_sanitized.py``), where any report of either sanitizer fails the case; the
 embedded CPython runs with ``PYTHONMALLOC=malloc`` and ``detect_leaks=0``.
 
 Cases that need a second FMU get it as the last argument: ``state_of_another_fmu`` the FMI 3.0 thruster
@@ -146,29 +146,15 @@ def shipped_results(shipped, fmus):
     return run_all(*shipped, fmus)
 
 
-@pytest.fixture(scope="module")
-def sanitized_results(sanitized, fmus):
-    env = {"PYTHONMALLOC": "malloc",
-           "ASAN_OPTIONS": "detect_leaks=0:halt_on_error=1:abort_on_error=0:handle_segv=1",
-           "UBSAN_OPTIONS": "halt_on_error=1:print_stacktrace=1",
-           "RSS_UNBOUNDED": "1"}  # the memory bound of instantiate_free_cycles: ASan's quarantine keeps freed memory
-    return run_all(*sanitized, fmus, env)
-
-
 @pytest.mark.parametrize("case", CASES)
 def test_wrong_call3(shipped_results, case):
     check(shipped_results[case])
 
 
-@pytest.mark.parametrize("case", CASES)
-def test_wrong_call3_under_sanitizers(sanitized_results, case):
-    check(sanitized_results[case], sanitizers=True)
-
-
 @pytest.fixture(scope="module")
 def isolated_results(shipped, fmus):
     """The battery with the FMU forced out of process (RENDEZVOUS_FMU_ISOLATE=1): the same statuses and lines."""
-    return run_all(*shipped, fmus, {"RENDEZVOUS_FMU_ISOLATE": "1", "CYCLES": "15"})
+    return run_all(*shipped, fmus, {"RENDEZVOUS_FMU_ISOLATE": "1", "CYCLES": "15", "WARM": "3"})
 
 
 #: cases whose threads race on purpose (a call refused while another thread's step is in progress): out of

@@ -665,9 +665,12 @@ int main(int argc, char **argv)
     }
     /* -- lifetime ------------------------------------------------------------------------------------ */
     CASE("instantiate_free_cycles") {
-        /* CYCLES: fewer out of process, where every cycle starts a model process (0.4 s) */
+        /* CYCLES: fewer out of process, where every cycle starts a model process (0.4 s), and under the
+           sanitizers (no memory bound there, and each cycle is slower); WARM: the cycles before the first
+           reading of the memory (the allocator's and the interpreter's one-time growth) */
         int cycles = getenv("CYCLES") ? atoi(getenv("CYCLES")) : 350;
-        for (int i = 0; i < 20 && i < cycles; ++i) FreeInstance(make("warm"));
+        int warm = getenv("WARM") ? atoi(getenv("WARM")) : 20;
+        for (int i = 0; i < warm && i < cycles; ++i) FreeInstance(make("warm"));
         long before = rss_kb();
         for (int i = 0; i < cycles; ++i) {
             c = make("cycle");
