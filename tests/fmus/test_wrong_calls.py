@@ -3,11 +3,10 @@ per process, and each case expects its statuses and log lines; a crash, a hang (
 ``fmi2OK`` fails it.
 
 The battery runs twice: against the binary the FMU ships (zig, as built), and against the same sources
-compiled with ``-fsanitize=address,undefined`` (gcc; the host too, so that the sanitizers' runtime is in
-the process; that battery is ``test_wrong_calls_sanitized.py``), where any report of either sanitizer fails the
-case. The embedded CPython runs with
-``PYTHONMALLOC=malloc`` (its own allocator hides heap errors from AddressSanitizer) and
-``detect_leaks=0`` (an interpreter that is never finalised keeps its memory by design).
+compiled with ``-fsanitize=address,undefined`` (gcc; the host too, so that the sanitizers' runtime is in the
+process; that battery is ``test_wrong_calls_sanitized.py``), where any report of either sanitizer fails the
+case. The embedded CPython runs with ``PYTHONMALLOC=malloc`` (its own allocator hides heap errors from
+AddressSanitizer) and ``detect_leaks=0`` (an interpreter that is never finalised keeps its memory by design).
 
 Cases that need a second FMU get it as the last argument: ``state_of_another_fmu`` the thruster
 actuator, ``fatal_allows_free_only`` a copy of the plant whose step raises ``SystemExit``.

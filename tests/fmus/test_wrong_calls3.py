@@ -2,10 +2,10 @@
 ``wrong_calls.c``) calls its FMI 3.0 functions wrongly, one case per process, and each case expects its statuses
 and log lines; a crash, a hang (60 s) or an unexpected ``fmi3OK`` fails it.
 
-As for FMI 2.0 (``test_wrong_calls.py``, whose helpers this module uses), the battery runs twice: against the
-binary the FMI 3.0 FMU ships (``binaries/x86_64-linux``), and against the same sources compiled with
-``-fsanitize=address,undefined`` (gcc; the host too; ``test_wrong_calls3_sanitized.py``), where any report of either sanitizer fails the case; the
-embedded CPython runs with ``PYTHONMALLOC=malloc`` and ``detect_leaks=0``.
+As for FMI 2.0 (``test_wrong_calls.py``, whose helpers this module uses), the battery runs twice: against the binary
+the FMI 3.0 FMU ships (``binaries/x86_64-linux``), and against the same sources compiled with
+``-fsanitize=address,undefined`` (gcc; the host too; ``test_wrong_calls3_sanitized.py``), where any report of either
+sanitizer fails the case; the embedded CPython runs with ``PYTHONMALLOC=malloc`` and ``detect_leaks=0``.
 
 Cases that need a second FMU get it as the last argument: ``state_of_another_fmu`` the FMI 3.0 thruster
 actuator, ``fatal_allows_free_only`` a copy of the FMI 3.0 plant whose step raises ``SystemExit``.

@@ -82,7 +82,8 @@ def test_committed_thrusters_numbers_are_what_the_code_computes_now(fresh_thrust
         assert close(summary["cases"][name]["metrics"][key], at_h[key]), key
         assert close(summary["convergence"][name][key]["H"], at_h[key]), key
         assert close(summary["convergence"][name][key]["H/2"], at_half[key]), key
-    [nominal] = [row for row in summary["sensitivity"]["inertia"] if row["case"] == name and row["inertia_kgm2"] == 520.0]
+    [nominal] = [row for row in summary["sensitivity"]["inertia"]
+                 if row["case"] == name and row["inertia_kgm2"] == 520.0]
     for key in report.HEADLINE[name]:
         assert close(nominal[key], at_h[key]), key
     assert set(sweep) == set(summary["sensitivity"]["settling_threshold"])
