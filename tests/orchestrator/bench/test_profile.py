@@ -20,7 +20,7 @@ def test_every_part_of_a_shipped_run_is_timed(rows, case):
               "RelativeMotionPlant: rhs", "RelativeMotionPlant: outputs", "SDREController: SDC build",
               "SDREController: Riccati solve", "recorder", "recorder: CSV", "metrics", "set-up", "total", "untimed"):
         assert p in parts, p
-        assert parts[p]["us_per_step"] >= 0.0
+        assert parts[p]["us_per_step"] > 0.0 or p == "untimed", p  # a part found is a part timed
     assert parts["total"]["steps"] == 5
     # at least one right-hand side per integrator call (7 per Dormand-Prince substep, the FSAL stage reused)
     assert parts["RelativeMotionPlant: rhs"]["calls_per_step"] >= 7 * parts["RelativeMotionPlant: integrator"][
