@@ -77,14 +77,31 @@ def zip_bytes(members: dict) -> bytes:
 
 @functools.lru_cache(maxsize=None)
 def bomb_bytes() -> bytes:
-    """A 2.0 MB zip holding one member that unpacks to 2 GiB of zeros (``resources/big.bin``)."""
-    buf = io.BytesIO()
-    with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED, compresslevel=9) as z:
-        with z.open("resources/big.bin", "w", force_zip64=True) as fh:
-            chunk = bytes(1 << 20)
-            for _ in range(2048):
-                fh.write(chunk)
-    return buf.getvalue()
+    """A 2.0 MB zip holding one member that unpacks to 2 GiB of zeros (``resources/big.bin``; a valid archive:
+    its CRC and sizes are those of the 2 GiB).
+
+    Written by hand in 0.6 s rather than by zipfile in 10 s: its deflate stream is one 1 MiB block of zeros, which
+    compresses to the same bytes after every full flush (the history reset), repeated 2048 times."""
+    import struct
+    import zlib
+
+    chunk = bytes(1 << 20)
+    co = zlib.compressobj(9, zlib.DEFLATED, -15)
+    first = co.compress(chunk) + co.flush(zlib.Z_FULL_FLUSH)
+    again = co.compress(chunk) + co.flush(zlib.Z_FULL_FLUSH)
+    assert first == again, "zlib's output after a full flush differs: build the bomb with zipfile instead"
+    data = first * 2048 + co.flush(zlib.Z_FINISH)
+    crc = 0
+    for _ in range(2048):
+        crc = zlib.crc32(chunk, crc)
+    name, size = b"resources/big.bin", 2048 << 20
+    # local header, data, central directory entry (version 2.0, deflate, 1980-01-01), end of central directory
+    local = struct.pack("<4sHHHHHIIIHH", b"PK\x03\x04", 20, 0, 8, 0, 0x21, crc, len(data), size, len(name), 0)
+    central = struct.pack("<4sHHHHHHIIIHHHHHII", b"PK\x01\x02", 20, 20, 0, 8, 0, 0x21, crc, len(data), size,
+                          len(name), 0, 0, 0, 0, 0, 0)
+    end = struct.pack("<4sHHHHIIH", b"PK\x05\x06", 0, 0, 1, 1, len(central) + len(name),
+                      len(local) + len(name) + len(data), 0)
+    return local + name + data + central + name + end
 
 
 def with_members(base: bytes, members: dict) -> bytes:
@@ -473,7 +490,8 @@ def materialise(case: Case, tmp: Path):
 #: folder, working folder and file descriptors), without the 1-2 s of interpreter start and imports each. A
 #: child runs ``main(argv)`` as the ``rendezvous`` script does, with its stdout and stderr sent to files, runs
 #: the exit handlers as an interpreter that ends would, and prints the bytes it wrote (all files and streams;
-#: Linux /proc/self/io, counted from the fork) as a last stderr line, which :func:`message` leaves out. It
+#: Linux /proc/self/io, counted from the fork) as a last stderr line, which :func:`message` leaves out. It reads
+#: the jobs a line each on its stdin (as the tests make each case's files) and
 #: reports ``[index, exit status]`` per case on its stdout. ``test_a_case_through_the_real_script`` checks that a
 #: few cases give the same in a process of their own, started from nothing.
 SERVER = r"""
@@ -483,7 +501,6 @@ os.environ["MPLBACKEND"] = "Agg"
 import numpy, scipy.linalg, lxml.etree, fmpy, fmpy.fmi2, fmpy.fmi3  # noqa: E401,F401 - the heavy imports, once
 import orchestrator.cli, orchestrator.run, orchestrator.system, fmus.build, models.components  # noqa: E401,F401
 
-jobs = json.loads(sys.stdin.read())
 base_env = dict(os.environ)
 
 
@@ -527,12 +544,12 @@ def reap():
     print(json.dumps([running.pop(pid), os.waitstatus_to_exitcode(status)]), flush=True)
 
 
-for i, job in enumerate(jobs):
+for i, line in enumerate(sys.stdin):  # one job a line, as the tests write them (their files made meanwhile)
     while len(running) >= 2:  # the machine's two cores
         reap()
     pid = os.fork()
     if pid == 0:
-        child(job)
+        child(json.loads(line))
     running[pid] = i
 while running:
     reap()
@@ -548,33 +565,39 @@ def run_cases(cases: dict, folders: dict, fmu_dir, entry="orchestrator.cli:main"
     names = list(cases)
     jobs = []
     streams_dir = Path(tempfile.mkdtemp(prefix="rdv_catalogue_"))
-    for name in names:
-        case, tmp = cases[name], Path(folders[name])
-        args = materialise(case, tmp)
-        if "--out" not in args and args[0] in ("run", "montecarlo"):
-            args += ["--out", str(tmp / "out")]
-        if args[0] == "montecarlo":
-            args += ["--stop-time", "0.4"] + ([] if "--serial" in args else ["--serial"])
-        if args[0] == "run":
-            args += OPTS if case.opts else ["--quiet", "--no-plots"]
-        args += ["--fmu-dir", str(fmu_dir)]
-        systmp = tmp / "systmp"
-        systmp.mkdir(exist_ok=True)
-        streams = streams_dir / str(len(jobs))
-        streams.mkdir()
-        jobs.append({"argv": args, "env": dict(case.env, TMPDIR=str(systmp)), "cwd": str(ROOT), "entry": entry,
-                     "stdout": str(streams / "stdout"), "stderr": str(streams / "stderr")})
+    env = dict(os.environ, MPLBACKEND="Agg")
+    server = subprocess.Popen([sys.executable, "-c", SERVER], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                              stderr=subprocess.PIPE, cwd=ROOT, env=env, text=True)
     try:
-        env = dict(os.environ, MPLBACKEND="Agg")
-        r = subprocess.run([sys.executable, "-c", SERVER], input=json.dumps(jobs), cwd=ROOT, env=env,
-                           capture_output=True, text=True, timeout=1800)
-        assert r.returncode == 0, f"the catalogue's runner failed (exit {r.returncode}):\n{r.stderr[-4000:]}"
-        codes = dict(json.loads(line) for line in r.stdout.splitlines() if line.startswith("["))
-        assert sorted(codes) == list(range(len(jobs))), r.stdout + r.stderr[-4000:]
+        for name in names:  # each case's files made while the runner starts and runs the cases before it
+            case, tmp = cases[name], Path(folders[name])
+            args = materialise(case, tmp)
+            if "--out" not in args and args[0] in ("run", "montecarlo"):
+                args += ["--out", str(tmp / "out")]
+            if args[0] == "montecarlo":
+                args += ["--stop-time", "0.4"] + ([] if "--serial" in args else ["--serial"])
+            if args[0] == "run":
+                args += OPTS if case.opts else ["--quiet", "--no-plots"]
+            args += ["--fmu-dir", str(fmu_dir)]
+            systmp = tmp / "systmp"
+            systmp.mkdir(exist_ok=True)
+            streams = streams_dir / str(len(jobs))
+            streams.mkdir()
+            jobs.append({"argv": args, "env": dict(case.env, TMPDIR=str(systmp)), "cwd": str(ROOT),
+                         "entry": entry, "stdout": str(streams / "stdout"), "stderr": str(streams / "stderr")})
+            server.stdin.write(json.dumps(jobs[-1]) + "\n")
+            server.stdin.flush()
+        stdout, stderr = server.communicate(timeout=1800)
+        assert server.returncode == 0, f"the catalogue's runner failed (exit {server.returncode}):\n{stderr[-4000:]}"
+        codes = dict(json.loads(line) for line in stdout.splitlines() if line.startswith("["))
+        assert sorted(codes) == list(range(len(jobs))), stdout + stderr[-4000:]
         return {name: subprocess.CompletedProcess(job["argv"], codes[i], Path(job["stdout"]).read_text(),
                                                   Path(job["stderr"]).read_text())
                 for i, (name, job) in enumerate(zip(names, jobs))}
     finally:
+        if server.poll() is None:
+            server.kill()
+            server.wait()
         shutil.rmtree(streams_dir, ignore_errors=True)
 
 
