@@ -12,7 +12,7 @@ Each ``.fmu`` holds
 * ``resources/python.txt``, the one file of build-machine hints (the interpreter that built it),
   or, in a standalone build, a relocatable CPython runtime in ``resources/python/``
   (:mod:`fmus.standalone`),
-* ``resources/``: the FMU script (``fmus/<Name>.py``; FMI 3.0: ``fmus/fmi3/<Name>.py``),
+* ``resources/``: the FMU script (generated from the component's declaration, :func:`fmu_script`),
   pythonfmu's Python package, and this
   project's ``models`` package with :mod:`fmus.slave`, bundled under a
   package name that carries a hash of their sources (``rdv_<hash>``), so
@@ -31,7 +31,6 @@ from __future__ import annotations
 
 import hashlib
 import importlib.util
-import io
 import os
 import re
 import shutil
@@ -49,13 +48,11 @@ from .modeldescription import deterministic_guid, model_description, model_descr
 
 ROOT = Path(__file__).resolve().parent.parent
 FMU_DIR = Path(__file__).resolve().parent
-#: The FMUs this project ships: model name -> script in fmus/.
-FMUS = {name: FMU_DIR / f"{name}.py" for name in COMPONENTS}
-#: Their FMI 3.0 twins: model name -> script in fmus/fmi3/.
-FMUS3 = {name: FMU_DIR / "fmi3" / f"{name}.py" for name in COMPONENTS}
+#: The FMUs this project ships, by model name: one per component declared in :mod:`models.components`
+#: (FMI 2.0 and FMI 3.0 alike; each FMU's script is generated from the declaration, :func:`fmu_script`).
+FMUS = tuple(COMPONENTS)
 #: The FMI versions this project builds.
 FMI_VERSIONS = (2, 3)
-_DATE = (1980, 1, 1, 0, 0, 0)
 _PYTHONFMU = Path(pythonfmu.__file__).resolve().parent
 
 
@@ -118,23 +115,6 @@ RUNTIME_MARK = "resources/python/runtime.txt"
 _native_cache: dict = {}
 
 
-def c_compiler() -> list[str]:
-    """The machine's C compiler: ``$CC``, ``cc``, ``gcc`` or ``clang``, else ziglang's (``pip install ziglang``).
-
-    For the bench's trivial FMUs; the FMU binaries use :func:`zig_cc`.
-    """
-    if os.environ.get("CC"):
-        return os.environ["CC"].split()
-    for c in ("cc", "gcc", "clang"):
-        p = shutil.which(c)
-        if p:
-            return [p]
-    if importlib.util.find_spec("ziglang") is not None:
-        return [sys.executable, "-m", "ziglang", "cc"]
-    raise BuildError("no C compiler found for the FMU binary: install one (Debian: apt-get install gcc) "
-                     "or run 'pip install ziglang', or set CC")
-
-
 def zig_cc(target: str) -> list[str]:
     """ziglang's C compiler cross-compiling for ``target``: ``python -m ziglang cc -target <target>``.
 
@@ -154,12 +134,42 @@ PLATFORMS3 = {"linux64": "x86_64-linux", "win64": "x86_64-windows"}
 #: The FMU binaries: FMI 2.0 platform folder -> (zig target, file suffix, extra flags).
 TARGETS = {
     # x86_64 Linux, glibc 2.17 or newer (posix_spawn, clock_gettime, dlopen in libdl)
-    "linux64": ("x86_64-linux-gnu.2.17", ".so", ["-fPIC", "-ldl", "-lpthread"]),
+    # -rtlib=none: the binary needs no symbol of zig's compiler_rt (-z defs makes the link fail should it ever
+    # need one), so a cold zig cache does not compile compiler_rt first (about 10 s on a loaded 2-core machine);
+    # the bytes are the same as with it
+    "linux64": ("x86_64-linux-gnu.2.17", ".so", ["-fPIC", "-ldl", "-lpthread", "-rtlib=none", "-Wl,-z,defs"]),
     # 64-bit Windows, MinGW-w64 headers, linked to the Universal C runtime (ucrtbase.dll through the
     # api-ms-win-crt-* sets), CPython's own C runtime on Windows: one CRT environment. zig's linker
     # writes a content hash where a PE has its time stamp and no PDB path: deterministic bytes.
+    # (it needs compiler_rt: ___chkstk_ms)
     "win64": ("x86_64-windows-gnu", ".dll", []),
 }
+
+
+def host_platform() -> str | None:
+    """The platform folder (a key of :data:`TARGETS`) whose binary runs on this machine, or None."""
+    import platform
+
+    if platform.machine().lower() not in ("x86_64", "amd64"):
+        return None
+    return "linux64" if sys.platform.startswith("linux") else "win64" if sys.platform == "win32" else None
+
+
+def host_platforms() -> tuple:
+    """The platforms an FMU built for use on this machine carries (:func:`ensure_built`): the host's, or
+    every one of :data:`TARGETS` on a machine that runs none of them."""
+    host = host_platform()
+    return (host,) if host else tuple(TARGETS)
+
+
+def _check_platforms(platforms) -> tuple:
+    """``platforms`` (None: every one of :data:`TARGETS`) as a tuple in :data:`TARGETS`' order."""
+    if platforms is None:
+        return tuple(TARGETS)
+    unknown = sorted(set(platforms) - set(TARGETS))
+    if unknown or not platforms:
+        raise BuildError(f"platforms {', '.join(unknown) or '(none)'}: this project builds {', '.join(TARGETS)}")
+    return tuple(p for p in TARGETS if p in platforms)
 
 
 def fmu_binary(platform: str, model_process: bool = False) -> bytes:
@@ -201,11 +211,6 @@ def fmu_binary(platform: str, model_process: bool = False) -> bytes:
     return data
 
 
-def native_binary() -> bytes:
-    """The Linux x86_64 FMU binary (``binaries/linux64``): :func:`fmu_binary` ``("linux64")``."""
-    return fmu_binary("linux64")
-
-
 def windows_binary() -> bytes:
     """The 64-bit Windows FMU binary (``binaries/win64``): :func:`fmu_binary` ``("win64")``."""
     return fmu_binary("win64")
@@ -221,14 +226,17 @@ def python_config() -> bytes:
             f"RENDEZVOUS_FMU_PYTHON\npython={sys.executable}\n").encode()
 
 
-def _binaries(model_identifier: str, fmi_version: int = 2) -> dict:
+def _binaries(model_identifier: str, fmi_version: int = 2, platforms=None) -> dict:
     """This project's binary (fmus/native/), compiled from its sources, in the FMI version's platform folders
-    (FMI 2.0: linux64, win64; FMI 3.0: x86_64-linux, x86_64-windows)."""
-    files = {f"binaries/{platform if fmi_version == 2 else PLATFORMS3[platform]}/{model_identifier}{suffix}":
-             fmu_binary(platform) for platform, (_, suffix, _) in TARGETS.items()}
-    for platform, name in (("linux64", MODEL_PROCESS), ("win64", MODEL_PROCESS + ".exe")):
+    (FMI 2.0: linux64, win64; FMI 3.0: x86_64-linux, x86_64-windows), with the model process's program beside
+    it; ``platforms``: those of :data:`TARGETS` only (None: every one)."""
+    files = {}
+    for platform in _check_platforms(platforms):
+        suffix = TARGETS[platform][1]
         folder = platform if fmi_version == 2 else PLATFORMS3[platform]
-        files[f"binaries/{folder}/{name}"] = fmu_binary(platform, model_process=True)
+        files[f"binaries/{folder}/{model_identifier}{suffix}"] = fmu_binary(platform)
+        exe = ".exe" if platform == "win64" else ""
+        files[f"binaries/{folder}/{MODEL_PROCESS}{exe}"] = fmu_binary(platform, model_process=True)
     return files
 
 
@@ -238,20 +246,24 @@ def _check_version(fmi_version) -> int:
     return fmi_version
 
 
-def fmu_contents(name: str, standalone: bool = False, fmi_version: int = 2) -> dict:
+def fmu_contents(name: str, standalone: bool = False, fmi_version: int = 2, platforms=None) -> dict:
     """Every file of FMU ``name`` as ``{arcname: bytes}``.
 
     ``standalone``: carry a relocatable CPython runtime in ``resources/python/``
     (:mod:`fmus.standalone`) instead of the build-machine hint ``resources/python.txt``.
-    ``fmi_version``: 2 (FMI 2.0) or 3 (FMI 3.0: the script of ``fmus/fmi3/``, the FMI 3.0 description and
+    ``fmi_version``: 2 (FMI 2.0) or 3 (FMI 3.0: the FMI 3.0 slave class, description and
     platform folders, the same binary and bundle).
+    ``platforms``: the binaries to carry, keys of :data:`TARGETS` (None: every one; an FMU for this machine
+    only, :func:`host_platforms`, spares the cross-compilation). The bytes and the GUID are a function of
+    the sources, the version, the kind and the platforms.
     """
     _check_version(fmi_version)
+    platforms = _check_platforms(platforms)
     comp = COMPONENTS[name]
     pkg, shared = bundle()
     module = f"{name}_{pkg[4:]}" if fmi_version == 2 else f"{name}_fmi3_{pkg[4:]}"
     files = {f"resources/{k}": v for k, v in shared.items()}
-    files[f"resources/{module}.py"] = bundled_script(FMUS[name] if fmi_version == 2 else FMUS3[name], pkg)
+    files[f"resources/{module}.py"] = fmu_script(name, pkg, fmi_version)
     files["resources/slavemodule.txt"] = module.encode()
     files["resources/slaveclass.txt"] = name.encode()
     files["resources/probe_python.py"] = PROBE.read_bytes()
@@ -261,7 +273,7 @@ def fmu_contents(name: str, standalone: bool = False, fmi_version: int = 2) -> d
         files.update(runtime_files())
     else:
         files[HINTS] = python_config()
-    files.update(_binaries(name, fmi_version))
+    files.update(_binaries(name, fmi_version, platforms))
     files["documentation/index.html"] = documentation(comp, name if fmi_version == 2 else f"{name} (FMI 3.0)",
                                                       standalone)
     files = with_bytecode(files)
@@ -291,27 +303,37 @@ def with_bytecode(files: dict) -> dict:
     compiles, as before. The bytecode is left out of the GUID (:func:`fmu_contents`): it is derived from
     the sources, which are in it.
     """
-    import importlib._bootstrap_external as bootstrap  # the stdlib's pyc writer (py_compile's own)
+    import py_compile
 
     tag = sys.implementation.cache_tag
     out = {k: v for k, v in files.items() if PYCACHE not in k}
-    if tag is None or not hasattr(bootstrap, "_code_to_hash_pyc"):
+    if tag is None:
         return out
-    for arc, src in list(out.items()):
-        if not (arc.startswith("resources/") and arc.endswith(".py")) or arc.startswith("resources/python/") \
-                or arc == "resources/probe_python.py":  # the standalone runtime's own; a script, not imported
-            continue
-        folder, _, fname = arc.rpartition("/")
-        code = compile(src, fname, "exec", dont_inherit=True)
-        out[f"{folder}{PYCACHE}{fname[:-3]}.{tag}.pyc"] = bytes(
-            bootstrap._code_to_hash_pyc(code, importlib.util.source_hash(src), True))
+    with tempfile.TemporaryDirectory(prefix="rdv_pyc_") as d:
+        source, pyc = Path(d) / "module.py", Path(d) / "module.pyc"
+        for arc, src in list(out.items()):
+            if not (arc.startswith("resources/") and arc.endswith(".py")) or arc.startswith("resources/python/") \
+                    or arc == "resources/probe_python.py":  # the standalone runtime's own; a script, not imported
+                continue
+            folder, _, fname = arc.rpartition("/")
+            source.write_bytes(src)
+            # dfile: the file name the code objects carry, the module's own name only (no path of this machine)
+            py_compile.compile(str(source), cfile=str(pyc), dfile=fname, doraise=True,
+                               invalidation_mode=py_compile.PycInvalidationMode.CHECKED_HASH)
+            out[f"{folder}{PYCACHE}{fname[:-3]}.{tag}.pyc"] = pyc.read_bytes()
     return out
 
 
-def bundled_script(script: Path, pkg: str) -> bytes:
-    """The FMU script ``script`` importing ``fmus``/``models`` from the bundle ``pkg`` (``resources/<module>.py``)."""
-    text = re.sub(r"^from (fmus|models)\.", rf"from {pkg}.\1.", script.read_text(), flags=re.MULTILINE)
-    return text.encode()
+def fmu_script(name: str, pkg: str = "", fmi_version: int = 2) -> bytes:
+    """The script of FMU ``name`` (``resources/<module>.py``), generated from its declaration: the slave class
+    over :class:`fmus.slave.ComponentSlave` (FMI 3.0: ``ComponentSlave3``) with the component class of
+    :mod:`models.components`, importing them from the bundle ``pkg`` (``""``: from this checkout)."""
+    comp = COMPONENTS[name]
+    base = "ComponentSlave" if fmi_version == 2 else "ComponentSlave3"
+    prefix = f"{pkg}." if pkg else ""
+    return (f'"""FMI {fmi_version}.0 FMU {name}: {comp.__name__} of models.components (generated by fmus.build)."""\n'
+            f"\nfrom {prefix}fmus.slave import {base}\nfrom {prefix}models.components import {comp.__name__}\n"
+            f"\n\nclass {name}({base}):\n    component = {comp.__name__}\n").encode()
 
 
 def requirements_html(standalone: bool) -> str:
@@ -351,17 +373,12 @@ def documentation(comp, heading: str, standalone: bool = False) -> bytes:
             f"{variables_table(comp, 'html')}</body></html>\n").encode()
 
 
-def write_zip(path: Path, files: dict):
-    """Write ``files`` as a zip archive with fixed timestamps and order (deterministic bytes)."""
-    buf = io.BytesIO()
-    order = ["modelDescription.xml"] + sorted(k for k in files if k != "modelDescription.xml")
-    with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as z:
-        for arc in order:
-            info = zipfile.ZipInfo(arc, date_time=_DATE)
-            info.compress_type = zipfile.ZIP_DEFLATED
-            info.external_attr = (0o755 if arc.startswith("binaries/") else 0o644) << 16
-            z.writestr(info, files[arc])
-    path.write_bytes(buf.getvalue())
+def write_zip(path, files: dict):
+    """Write the FMU ``files`` as a zip archive (:func:`fmus.ziparchive.write_zip`: fixed timestamps and order,
+    ``modelDescription.xml`` first, the binaries executable): deterministic bytes."""
+    from .ziparchive import write_zip as deterministic_zip
+
+    deterministic_zip(path, files, first="modelDescription.xml", executable=lambda arc: arc.startswith("binaries/"))
 
 
 def write_fmu(path, files: dict) -> Path:
@@ -374,15 +391,16 @@ def write_fmu(path, files: dict) -> Path:
     return path
 
 
-def build(name: str, out_dir, standalone: bool = False, fmi_version: int = 2) -> Path:
-    """Build FMU ``name`` (a key of :data:`FMUS`) into ``out_dir``; return its path.
+def build(name: str, out_dir, standalone: bool = False, fmi_version: int = 2, platforms=None) -> Path:
+    """Build FMU ``name`` (one of :data:`FMUS`) into ``out_dir``; return its path.
 
-    ``standalone``: with its own Python runtime; ``fmi_version``: 2 or 3 (see :func:`fmu_contents`).
+    ``standalone``: with its own Python runtime; ``fmi_version``: 2 or 3; ``platforms``: the binaries it
+    carries, None: every platform's (see :func:`fmu_contents`).
     """
     if name not in FMUS:
         raise KeyError(f"unknown FMU {name!r}; known: {', '.join(FMUS)}")
     return write_fmu(Path(out_dir) / f"{name}.fmu", fmu_contents(name, standalone=standalone,
-                                                                 fmi_version=fmi_version))
+                                                                 fmi_version=fmi_version, platforms=platforms))
 
 
 def is_standalone(path) -> bool:
@@ -403,13 +421,86 @@ def fmi_version_of(path) -> int:
         return 2
 
 
-def build_all(out_dir="build/fmus", names=None, standalone: bool = False, fmi_version: int = 2) -> list[Path]:
-    """Build every FMU (or those in ``names``) into ``out_dir``."""
-    return [build(n, out_dir, standalone=standalone, fmi_version=fmi_version) for n in (names or FMUS)]
+def platforms_of(path) -> tuple:
+    """The platforms (keys of :data:`TARGETS`) whose binary this project's FMU archive at ``path`` carries."""
+    try:
+        with zipfile.ZipFile(path) as z:
+            names = set(z.namelist())
+    except (OSError, zipfile.BadZipFile):
+        return ()
+    return tuple(p for p, (_, suffix, _) in TARGETS.items()
+                 if any(n.startswith((f"binaries/{p}/", f"binaries/{PLATFORMS3[p]}/")) and n.endswith(suffix)
+                        for n in names))
+
+
+def build_all(out_dir="build/fmus", names=None, standalone: bool = False, fmi_version: int = 2,
+              platforms=None) -> list[Path]:
+    """Build every FMU (or those in ``names``) into ``out_dir`` (``platforms``: as :func:`build`)."""
+    return [build(n, out_dir, standalone=standalone, fmi_version=fmi_version, platforms=platforms)
+            for n in (names or FMUS)]
 
 
 def sources_mtime() -> float:
     """Newest modification time of everything an FMU (FMI 2.0 or 3.0) is built from."""
-    paths = (list((ROOT / "models").rglob("*.py")) + list(FMU_DIR.glob("*.py")) + list(FMU_DIR.glob("fmi3/*.py"))
+    paths = (list((ROOT / "models").rglob("*.py")) + list(FMU_DIR.glob("*.py"))
              + [p for p in NATIVE_SOURCES if p.exists()] + [PROBE])
     return max(p.stat().st_mtime for p in paths)
+
+
+def stale(path, fmi_version=None, platforms=None) -> str | None:
+    """Why this project's FMU at ``path`` must be built (again) for a use, or None when it serves as it is.
+
+    ``fmi_version`` (2, 3, None: either): the version the use needs; ``platforms``: the binaries it needs
+    (None: every platform's, as an export does). An FMU with more platforms than needed serves; one built for
+    this machine only (:func:`host_platforms`) does not serve an export.
+    """
+    p = Path(path)
+    if not p.exists():
+        return "missing"
+    if p.stat().st_mtime < sources_mtime():
+        return "older than its sources"
+    have = fmi_version_of(p)
+    if fmi_version and have != fmi_version:
+        return f"FMI {have}.0, not the FMI {fmi_version}.0 asked"
+    lacking = [q for q in _check_platforms(platforms) if q not in platforms_of(p)]
+    if lacking:
+        return f"no {', '.join(lacking)} binary"
+    return None
+
+
+def ensure_built(names, fmu_dir, fmi_version=None, export: bool = False, log=None) -> dict:
+    """Build those of this project's FMUs ``names`` in ``fmu_dir`` that are :func:`stale`; return
+    ``{name: path}`` of all of them.
+
+    One message (``log``) names what is built and why, before anything is. An FMU is rebuilt as the kind it was:
+    a standalone FMU (``rendezvous build --standalone``, an export) stays standalone, with every platform's
+    binary; an FMI 3.0 FMU stays FMI 3.0 unless ``fmi_version`` asks for the other. ``fmi_version``: the version
+    to build a missing FMU as (None: FMI 2.0). ``export``: the FMUs leave this machine (``rendezvous pack``), so
+    they need every platform's binary; else this machine's (:func:`host_platforms`) is enough, and a missing FMU
+    is built with it only: a first run does not wait for the cold start of zig's Windows C runtime (minutes).
+    A newly made ``fmu_dir`` is named in the message.
+    """
+    platforms = None if export else host_platforms()
+    out, todo = {}, []
+    for n in dict.fromkeys(names):
+        p = Path(fmu_dir) / f"{n}.fmu"
+        out[n] = str(p)
+        why = stale(p, fmi_version, platforms)
+        if why:
+            standalone = p.exists() and is_standalone(p)
+            want = fmi_version or (fmi_version_of(p) if p.exists() else 2)
+            todo.append((n, why, standalone, want))
+    if todo:
+        if log:
+            kinds = sorted({", ".join(k for k, on in (("FMI 3.0", w == 3), ("standalone", s)) if on)
+                            for _, _, s, w in todo} - {""})
+            only = _check_platforms(platforms)
+            where = "" if only == tuple(TARGETS) or all(s for _, _, s, _ in todo) else \
+                (", the default ones" if any(s for _, _, s, _ in todo) else "") + \
+                f" with the {', '.join(only)} binary only ('rendezvous build' builds every platform's)"
+            new = "" if Path(fmu_dir).is_dir() else f" (a new folder: {Path(fmu_dir).resolve()})"
+            log(f"building {', '.join(f'{n} ({why})' for n, why, _, _ in todo)} into {fmu_dir}{new}"
+                + (f" as {'; '.join(kinds)}" if kinds else "") + where)
+        for n, _, standalone, want in todo:
+            build(n, fmu_dir, standalone=standalone, fmi_version=want, platforms=None if standalone else platforms)
+    return out

@@ -101,15 +101,75 @@ def default_fmu_dir(fmi_version, standalone=False) -> str:
 def _system_args(args):
     """``(fmu_dir, fmi_version)`` of a command that loads a system (``--fmu-dir``, ``--fmi-version``)."""
     version = int(args.fmi_version) if args.fmi_version else None
-    return args.fmu_dir or default_fmu_dir(version), version
+    return _checked_fmu_dir(args.fmu_dir or default_fmu_dir(version)), version
+
+
+def _checked_fmu_dir(fmu_dir: str) -> str:
+    """``--fmu-dir``: an existing folder, or a default one (:func:`default_fmu_dir`), which is made when FMUs are
+    first built into it (:func:`_build_fmus` says so); any other folder that does not exist is a typo."""
+    if os.path.isdir(fmu_dir):
+        return fmu_dir
+    if os.path.exists(fmu_dir):
+        raise UsageError(f"--fmu-dir {fmu_dir}: not a folder")
+    defaults = {os.path.normpath(default_fmu_dir(v, s)) for v in (2, 3) for s in (False, True)}
+    if os.path.normpath(fmu_dir) not in defaults:
+        raise UsageError(f"--fmu-dir {fmu_dir}: no such folder (only the default one, {default_fmu_dir(2)}, is "
+                         "made when missing: create it, or correct the name)")
+    return fmu_dir
+
+
+def _build_fmus(system, replaces, fmu_dir, fmi_version=None, export=False, log=None):
+    """Build this project's FMUs that ``system`` (and ``--replace``) take from ``fmu_dir``, those missing or stale:
+    the command's decision, made once before the system is loaded, with one message (``fmus.build.ensure_built``).
+
+    A command that runs the system here needs this machine's binary only (the cold start of zig's Windows C
+    runtime, minutes, stays off a first run); ``export`` (``pack``): every platform's, so an FMU built for this
+    machine only is built again with all of them.
+    """
+    from fmus.build import ensure_built
+
+    from .results.reproduce import is_results_folder
+    from .system import project_fmus, read_spec
+
+    log = log or (lambda m: print(f"rendezvous: {m}", file=sys.stderr))
+    # a results folder's FMUs are found by their recorded sha256: only its --replace can name ours
+    spec = None if is_results_folder(system) else read_spec(system, strict=False)
+    try:
+        names = project_fmus(spec, replaces)
+    finally:
+        if spec is not None:
+            spec.cleanup()
+    if names:
+        ensure_built(names, fmu_dir, fmi_version, export, log)
+
+
+#: Stands in a help text for the names of this project's FMUs (:class:`_Parser`).
+FMU_NAMES = "{FMU names}"
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse's parser, with :data:`FMU_NAMES` in a help text replaced by the FMUs' names when the help is
+    shown: the names come from their declaration (``models.components``), which ``rendezvous --help`` and every
+    command that does not show that help never import."""
+
+    def format_help(self):
+        texts = [self] + [a for a in self._actions if a.help]
+        if any(FMU_NAMES in ((t.description if t is self else t.help) or "") for t in texts):
+            from fmus.build import FMUS
+
+            names = ", ".join(FMUS)
+            self.description = (self.description or "").replace(FMU_NAMES, names)
+            for a in texts[1:]:
+                a.help = a.help.replace(FMU_NAMES, names)
+        return super().format_help()
 
 
 def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
+    p = _Parser(
         prog="rendezvous",
         description="Spacecraft rendezvous and docking (SDRE control, elliptic orbit) as FMI co-simulation units.")
     p.add_argument("--debug", action="store_true", help="show Python tracebacks on errors")
-    sub = p.add_subparsers(dest="command", metavar="COMMAND")
+    sub = p.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     sub.required = True
     sub.add_parser("scenarios", help="list the shipped scenarios, with their description",
                    description="List the shipped scenarios (SSD systems in orchestrator/scenarios/).")
@@ -172,8 +232,9 @@ def _parser() -> argparse.ArgumentParser:
     rp.add_argument("--quick", action="store_true", help="fewer robustness runs, no sensitivity sweeps")
     rp.add_argument("--fmu-dir", default="build/fmus", help=FMU_DIR_HELP)
     b = sub.add_parser("build", help="build the FMUs (FMI 2.0 co-simulation; --fmi-version 3 for FMI 3.0)",
-                       description="Build the FMUs: " + ", ".join(FMU_NAMES) + ". See docs/export.md for "
-                       "which build to hand to a colleague.")
+                       description="Build the FMUs: " + FMU_NAMES + ", each with every platform's binary (Linux "
+                       "x86_64 and 64-bit Windows; the FMUs the other commands build for themselves carry this "
+                       "machine's only). See docs/export.md for which build to hand to a colleague.")
     b.add_argument("--out", default=None, help="output folder (default build/fmus, build/fmus-standalone with "
                    "--standalone; FMI 3.0: build/fmus3, build/fmus3-standalone)")
     b.add_argument("--fmi-version", choices=["2", "3"], default="2",
@@ -183,7 +244,7 @@ def _parser() -> argparse.ArgumentParser:
                    "it runs in hosts on machines with no Python installed")
     b.add_argument("--cross-check", metavar="DIR", default=None,
                    help="write the default FMUs with reference results in the FMI Cross-Check layout under DIR")
-    b.add_argument("names", nargs="*", metavar="NAME", help="FMUs to build (default: all): " + ", ".join(FMU_NAMES))
+    b.add_argument("names", nargs="*", metavar="NAME", help="FMUs to build (default: all): " + FMU_NAMES)
     m = sub.add_parser("monolithic", help="run a scenario in one process (no FMI), the baseline")
     m.add_argument("scenario", help="scenario name (see 'rendezvous scenarios')")
     m.add_argument("--out", default=None, help="output folder (default results/monolithic/SCENARIO)")
@@ -231,6 +292,7 @@ def _cmd_run(args) -> int:
     if unknown or not formats:
         raise UsageError(f"--format {args.format!r}: use csv, mat or csv,mat")
     fmu_dir, version = _system_args(args)
+    _build_fmus(args.system, args.replace, fmu_dir, version)
     out = run_system(args.system, args.out, args.stop_time, args.step, args.algorithm, args.set, args.replace,
                      fmu_dir, progress=not args.quiet, plots=not args.no_plots, allow_mismatch=args.allow_mismatch,
                      stop_when_docked=args.stop_when_docked, decimation=args.decimation, logging_on=args.debug,
@@ -299,6 +361,7 @@ def _cmd_validate(args) -> int:
     from .results.reproduce import load_arguments
 
     fmu_dir, version = _system_args(args)
+    _build_fmus(args.system, args.replace, fmu_dir, version)
     path, sources = load_arguments(args.system, fmu_dir)
     with load_system(path, args.set, args.replace, fmu_dir, allow_mismatch=args.allow_mismatch,
                      fmi_version=version, sources=sources) as system:
@@ -318,6 +381,7 @@ def _cmd_pack(args) -> int:
     from .results.reproduce import load_arguments
 
     fmu_dir, version = _system_args(args)
+    _build_fmus(args.system, args.replace, fmu_dir, version, export=True)  # an archive for other machines
     path, sources = load_arguments(args.system, fmu_dir)
     print(f"wrote {pack(path, args.out, fmu_dir, args.set, args.replace, allow_mismatch=args.allow_mismatch, fmi_version=version, sources=sources)}")
     return 0
@@ -326,6 +390,7 @@ def _cmd_pack(args) -> int:
 def _cmd_crosscheck(args) -> int:
     from .interop import crosscheck
 
+    _build_fmus(args.system, (), _checked_fmu_dir(args.fmu_dir))
     doc = crosscheck(args.system, args.tool, args.stop_time, args.step, args.fmu_dir, args.out,
                      log=lambda m: print(m, file=sys.stderr))
     print(f"{doc['system']}: {doc['variables']} Real outputs, step {doc['step_s']:g} s, to {doc['stop_time_s']:g} s")
@@ -356,6 +421,7 @@ def _cmd_crosscheck(args) -> int:
 def _cmd_montecarlo(args) -> int:
     from .campaign import main_montecarlo
 
+    _build_fmus(args.system, args.replace, _checked_fmu_dir(args.fmu_dir))
     return main_montecarlo(args)
 
 
@@ -364,15 +430,11 @@ def _cmd_report(args) -> int:
 
     if args.runs < 1 or args.workers < 1:
         raise UsageError("--runs and --workers must be integers >= 1")
+    _checked_fmu_dir(args.fmu_dir)
     generate(args.out, args.fmu_dir, args.runs, args.workers, args.quick,
              log=lambda m: print(m, file=sys.stderr))
     print(f"wrote {os.path.join(args.out, 'README.md')} and {os.path.join(args.out, 'summary.json')}")
     return 0
-
-
-#: The FMUs ``rendezvous build`` builds, for the help text without importing numpy (a test keeps this
-#: equal to ``fmus.build.FMUS``).
-FMU_NAMES = ("RelativeMotionPlant", "SDREController", "ReactionWheelActuator", "LQRController", "ThrusterActuator")
 
 
 def _cmd_build(args) -> int:
@@ -476,6 +538,7 @@ def _cmd_monolithic(args) -> int:
 def _cmd_bench(args) -> int:
     if os.path.exists(args.out) and not os.path.isdir(args.out):
         raise UsageError(f"--out {args.out}: exists and is not a folder")
+    _checked_fmu_dir(args.fmu_dir)
     from .bench import runner  # only here: nothing else in the product imports the bench
 
     doc = runner.run_bench(args.quick, args.out, args.fmu_dir, args.item, log=lambda m: print(m, file=sys.stderr))

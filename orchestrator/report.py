@@ -232,11 +232,11 @@ def rewrite_markdown(out_dir="docs/results"):
 
 def generate(out_dir="results/report", fmu_dir="build/fmus", runs=50, workers=2, quick=False, log=print):
     """Run everything and write the report; return the summary dict."""
-    from orchestrator.system import ensure_fmus
+    from fmus.build import ensure_built
     from fmus.build import FMUS
 
     os.makedirs(out_dir, exist_ok=True)
-    ensure_fmus(list(FMUS), fmu_dir, log)
+    ensure_built(FMUS, fmu_dir, log=log)
     summary = {"cases": {}, "convergence": {}, "robustness": {}, "sensitivity": {}}
     # 1. the headline co-simulations, with figures
     for name in CASES:

@@ -180,12 +180,12 @@ def bench_campaign(quick: bool = False, fmu_dir="build/fmus", log=None, scenario
         ``runs_per_hour_cpu``, ``vs_1_worker_cpu``, ``others_cores``, ``same_table``: medians over the repeats
         (module docstring).
     """
-    from orchestrator.system import ensure_fmus
+    from fmus.build import ensure_built
 
     from fmus.build import FMUS
 
     log = log or (lambda m: None)
-    ensure_fmus(list(FMUS), fmu_dir, log)  # never inside a timing
+    ensure_built(FMUS, fmu_dir, log=log)  # never inside a timing
     size = sizes or SIZES["quick" if quick else "full"]
     work = tempfile.mkdtemp(prefix="rdv_bench_mc_")
     rows = []

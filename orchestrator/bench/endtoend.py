@@ -100,12 +100,12 @@ def bench_endtoend(quick: bool = False, fmu_dir="build/fmus", work_dir=None, log
         ``real_time_factor``, ``max_diff_r_m``, ``repeats``.
     """
     from models.closedloop import scenarios as mono_scenarios
-    from orchestrator.system import ensure_fmus
+    from fmus.build import ensure_built
 
     from fmus.build import FMUS
 
     log = log or (lambda m: None)
-    ensure_fmus(list(FMUS), fmu_dir, log)  # never inside a timing
+    ensure_built(FMUS, fmu_dir, log=log)  # never inside a timing
     cases = scenarios or {n: d[1] if quick else d[0] for n, d in DURATIONS.items()}
     own = work_dir is None
     work_dir = work_dir or tempfile.mkdtemp(prefix="rdv_bench_e2e_")

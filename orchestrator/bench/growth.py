@@ -120,7 +120,8 @@ def bench_growth(quick: bool = False, fmu_dir="build/fmus", work_dir=None, log=N
         ``fmus``), the measured value (``wall_s`` or ``us_per_step``), that value per unit of the abscissa,
         and the series' ``fit_slope``, ``fit_intercept`` and ``fit_r2``.
     """
-    from orchestrator.system import ensure_fmus, load_system
+    from fmus.build import ensure_built
+    from orchestrator.system import load_system
     from orchestrator.scenarios import ssd_path
 
     from fmus.build import FMUS
@@ -129,7 +130,7 @@ def bench_growth(quick: bool = False, fmu_dir="build/fmus", work_dir=None, log=N
     from .trivial import STEP, build_trivial, pair_ssd, pairs_ssd
 
     log = log or (lambda m: None)
-    ensure_fmus(list(FMUS), fmu_dir, log)
+    ensure_built(FMUS, fmu_dir, log=log)
     own = work_dir is None
     work = Path(work_dir or tempfile.mkdtemp(prefix="rdv_bench_growth_"))
     rows = []

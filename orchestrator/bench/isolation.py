@@ -109,12 +109,12 @@ def bench_isolation(quick: bool = False, fmu_dir="build/fmus", work_dir=None, lo
         (median of the ratios of runs made one after the other), ``simulated_s``, ``repeats``.
     """
     from orchestrator.bench.endtoend import cosim
-    from orchestrator.system import ensure_fmus
+    from fmus.build import ensure_built
 
     from fmus.build import FMUS
 
     log = log or (lambda m: None)
-    ensure_fmus(list(FMUS), fmu_dir, log)
+    ensure_built(FMUS, fmu_dir, log=log)
     own = work_dir is None
     work_dir = work_dir or tempfile.mkdtemp(prefix="rdv_bench_iso_")
     rows = []

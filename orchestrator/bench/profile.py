@@ -374,12 +374,12 @@ def bench_profile(quick: bool = False, fmu_dir="build/fmus", log=None, scenarios
         macro step), ``share`` (of the timed run), ``calls_per_step``, ``us_per_call``, ``steps``.
     """
     from fmus.build import FMUS
-    from orchestrator.system import ensure_fmus
+    from fmus.build import ensure_built
 
     from . import endtoend
 
     log = log or (lambda m: None)
-    ensure_fmus(list(FMUS), fmu_dir, log)
+    ensure_built(FMUS, fmu_dir, log=log)
     cases = scenarios or {n: endtoend.DURATIONS[n][1 if quick else 0] for n in SCENARIOS}
     work = tempfile.mkdtemp(prefix="rdv_bench_profile_")
     rows = []

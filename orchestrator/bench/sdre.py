@@ -364,9 +364,9 @@ def bench_fmu(recorded: dict, quick: bool = False, fmu_dir="build/fmus", log=Non
     from fmpy import extract, read_model_description
     from fmpy.fmi2 import FMU2Slave
 
-    from orchestrator.system.loading import ensure_fmus
+    from fmus.build import ensure_built
 
-    path = ensure_fmus(["SDREController"], fmu_dir, log)["SDREController"]
+    path = ensure_built(["SDREController"], fmu_dir, log=log)["SDREController"]
     md = read_model_description(path)
     vr = {v.name: v.valueReference for v in md.modelVariables}
     pos, att = recorded[("docking-6dof", "position")], recorded[("docking-6dof", "attitude")]

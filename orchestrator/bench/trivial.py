@@ -1,7 +1,7 @@
 """The bench's trivial FMUs and the systems made of them (bench items 2 and 4).
 
 Two FMI 2.0 co-simulation FMUs, compiled from ``orchestrator/bench/trivial_fmu.c`` with the
-machine's C compiler (the one :func:`fmus.build.c_compiler` finds) against the
+machine's C compiler (the one :func:`c_compiler` finds) against the
 FMI 2.0 headers fmpy ships:
 
 ``BenchIntegrator``
@@ -24,8 +24,11 @@ either into the ``.ssp`` archive the other tools read.
 from __future__ import annotations
 
 import hashlib
+import importlib.util
 import os
+import shutil
 import subprocess
+import sys
 import tempfile
 import zipfile
 from pathlib import Path
@@ -81,10 +84,22 @@ def model_description(name: str) -> str:
     return "\n".join(lines)
 
 
+def c_compiler() -> list[str]:
+    """The machine's C compiler: ``$CC``, ``cc``, ``gcc`` or ``clang``, else ziglang's (``python -m ziglang cc``)."""
+    if os.environ.get("CC"):
+        return os.environ["CC"].split()
+    for c in ("cc", "gcc", "clang"):
+        p = shutil.which(c)
+        if p:
+            return [p]
+    if importlib.util.find_spec("ziglang") is not None:
+        return [sys.executable, "-m", "ziglang", "cc"]
+    raise TrivialBuildError("no C compiler found for the bench's trivial FMUs: install one (Debian: apt-get install "
+                            "gcc) or run 'pip install ziglang', or set CC")
+
+
 def _compile(name: str, out: Path):
     import fmpy
-
-    from fmus.build import c_compiler
 
     macro = MODELS[name][0]
     headers = Path(fmpy.__file__).resolve().parent / "c-code"

@@ -15,7 +15,8 @@
     :func:`pack`: a system as a self-contained SSP archive.
 """
 
-from .loading import DEFAULT_FMU_DIR, System, ensure_fmus, load_system, read_spec, resolve_fmu_argument, resolve_sources
+from .loading import (DEFAULT_FMU_DIR, System, load_system, project_fmus, read_spec, resolve_fmu_argument,
+                      resolve_sources)
 from .pack import pack, write_ssp
 from .parameters import ParameterValue, Setting, convert, parse_binding
 from .spec import ComponentSpec, ConnectionSpec, Parameter, SystemSpec, SystemSpecError, base_type
@@ -23,6 +24,6 @@ from .ssd import read_system, write_ssd
 from .validation import Validation, replace_component, validate
 
 __all__ = ["DEFAULT_FMU_DIR", "ComponentSpec", "ConnectionSpec", "Parameter", "ParameterValue", "Setting", "System",
-           "SystemSpec", "SystemSpecError", "Validation", "convert", "ensure_fmus", "load_system", "pack",
+           "SystemSpec", "SystemSpecError", "Validation", "convert", "load_system", "project_fmus", "pack",
            "parse_binding", "read_spec", "read_system", "replace_component", "resolve_fmu_argument",
            "resolve_sources", "base_type", "validate", "write_ssd", "write_ssp"]

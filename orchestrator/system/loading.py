@@ -1,9 +1,11 @@
 """Loading a system: from a scenario name or a file to one :class:`System` that owns its resources.
 
 :func:`load_system` reads the SSD or SSP, applies ``--replace`` and
-``--set``, builds this project's FMUs when missing, validates everything
+``--set``, finds this project's FMUs in the FMU folder, validates everything
 against the FMUs' model descriptions (every problem reported together) and
-converts every parameter value once. The :class:`System` it returns owns the
+converts every parameter value once. It builds nothing: building this project's FMUs when they are
+missing or stale is the command's decision, made before it loads the system
+(:func:`project_fmus` names the ones a system takes from the FMU folder; ``fmus.build.ensure_built``). The :class:`System` it returns owns the
 unpacked archive and the folders its FMUs are extracted into; use it as a
 context manager (or call :meth:`System.close`), so that no path, error or
 interrupt, leaves them behind.
@@ -12,7 +14,6 @@ interrupt, leaves them behind.
 from __future__ import annotations
 
 import os
-import shutil
 import sys
 import tempfile
 from pathlib import Path
@@ -146,54 +147,46 @@ def read_spec(system: str, strict=True) -> SystemSpec:
     return read_system(p, strict)
 
 
-def ensure_fmus(names, fmu_dir=DEFAULT_FMU_DIR, log=None, fmi_version=None) -> dict:
-    """Build this project's FMUs ``names`` into ``fmu_dir`` when missing or older than their sources.
+def _ours(path) -> str | None:
+    """The name of this project's FMU a missing source ``path`` stands for (``<Name>.fmu``), else None."""
+    from models.components import COMPONENTS  # the FMUs this project builds: one per declared component
 
-    An FMU is rebuilt as the kind it was: a standalone FMU (``rendezvous build --standalone``) stays
-    standalone, an FMI 3.0 FMU stays FMI 3.0. ``fmi_version`` (2 or 3, ``--fmi-version``): the version
-    to build a missing FMU as, and to rebuild one of the other version as; None: FMI 2.0 when missing.
-    """
-    from fmus.build import build, fmi_version_of, is_standalone, sources_mtime
-
-    newest = sources_mtime()
-    out = {}
-    for n in names:
-        p = Path(fmu_dir) / f"{n}.fmu"
-        have = fmi_version_of(p) if p.exists() else None
-        want = fmi_version or have or 2
-        if not p.exists() or p.stat().st_mtime < newest or have != want:
-            standalone = p.exists() and is_standalone(p)
-            if log:
-                kind = ", ".join(k for k, on in (("FMI 3.0", want == 3), ("standalone", standalone)) if on)
-                log(f"building {p}" + (f" ({kind})" if kind else ""))
-            build(n, fmu_dir, standalone=standalone, fmi_version=want)
-        out[n] = str(p)
-    return out
+    p = Path(path)
+    return p.stem if not p.exists() and p.suffix == ".fmu" and p.stem in COMPONENTS else None
 
 
-def resolve_sources(spec: SystemSpec, fmu_dir=DEFAULT_FMU_DIR, log=None, fmi_version=None):
-    """Point every component at an existing FMU: its own source, or this project's FMU of that name."""
-    from fmus.build import FMUS
+def project_fmus(spec: SystemSpec | None, replaces=()) -> list:
+    """The names of this project's FMUs that ``spec`` (None: none) and its ``--replace`` texts take from the FMU
+    folder: its components whose source is missing and named after one of them, and the ``--replace`` targets
+    that name one. What a command builds (when stale) before it loads the system."""
+    from models.components import COMPONENTS
 
-    ours = {}
+    names = [n for n in (_ours(c.source) for c in spec.components.values()) if n] if spec is not None else []
+    names += [r.split("=", 1)[1].strip() for r in replaces if "=" in r and r.split("=", 1)[1].strip() in COMPONENTS]
+    return sorted(set(names))
+
+
+def resolve_sources(spec: SystemSpec, fmu_dir=DEFAULT_FMU_DIR):
+    """Point every component whose source is missing and named after one of this project's FMUs at that FMU in
+    ``fmu_dir`` (validation reports it when it is not there either)."""
     for c in spec.components.values():
-        p = Path(c.source)
-        if not p.exists() and p.suffix == ".fmu" and p.stem in FMUS:
-            ours[c.name] = p.stem
-    if ours:
-        paths = ensure_fmus(sorted(set(ours.values())), fmu_dir, log, fmi_version)
-        for cname, fmu in ours.items():
-            spec.components[cname].source = paths[fmu]
+        name = _ours(c.source)
+        if name:
+            c.source = str(Path(fmu_dir) / f"{name}.fmu")
 
 
-def resolve_fmu_argument(text: str, fmu_dir=DEFAULT_FMU_DIR, log=None, fmi_version=None) -> str:
-    """``--replace`` target: a path to an ``.fmu``, or the name of one of this project's FMUs."""
-    from fmus.build import FMUS
+def resolve_fmu_argument(text: str, fmu_dir=DEFAULT_FMU_DIR) -> str:
+    """``--replace`` target: a path to an ``.fmu``, or the name of one of this project's FMUs (in ``fmu_dir``)."""
+    from models.components import COMPONENTS
 
-    if text in FMUS:
-        return ensure_fmus([text], fmu_dir, log, fmi_version)[text]
+    if text in COMPONENTS:
+        p = Path(fmu_dir) / f"{text}.fmu"
+        if not p.exists():
+            raise SystemSpecError([f"--replace {text}: this project's FMU {text} is not in {fmu_dir} "
+                                   f"('rendezvous build --out {fmu_dir} {text}' builds it)"])
+        return str(p)
     if not Path(text).exists():
-        raise SystemSpecError([f"--replace: {text!r} is neither an FMU file nor one of {', '.join(FMUS)}"])
+        raise SystemSpecError([f"--replace: {text!r} is neither an FMU file nor one of {', '.join(COMPONENTS)}"])
     return text
 
 
@@ -215,8 +208,8 @@ def load_system(system, sets=(), replaces=(), fmu_dir=DEFAULT_FMU_DIR, log=None,
         Say nothing when the variables that a system parameter connects start with different values
         (``--allow-mismatch``: a model-error study); by default each such parameter is a warning.
     fmi_version : {None, 2, 3}
-        The FMI version of this project's FMUs the system uses (``--fmi-version``), built into ``fmu_dir``
-        when missing (:func:`ensure_fmus`); None: as they are there, FMI 2.0 when missing.
+        The FMI version of this project's FMUs the system uses (``--fmi-version``): what the command built into
+        ``fmu_dir`` before loading (``fmus.build.ensure_built``); not used here.
     sources : dict, optional
         ``{component: FMU path}``: where the components' FMUs are, instead of the sources the file gives
         (a reproduced run: the FMUs found by their recorded sha256, :mod:`orchestrator.results.reproduce`).
@@ -236,14 +229,14 @@ def load_system(system, sets=(), replaces=(), fmu_dir=DEFAULT_FMU_DIR, log=None,
             if cname in spec.components:
                 spec.components[cname].source = str(path)
         settings = parse_settings(sets, problems)
-        resolve_sources(spec, fmu_dir, log, fmi_version)
+        resolve_sources(spec, fmu_dir)
         for r in replaces:
             if "=" not in r:
                 problems.append(f"--replace {r!r}: expected COMPONENT=FMU")
                 continue
             cname, fmu = (x.strip() for x in r.split("=", 1))
             try:
-                path = resolve_fmu_argument(fmu, fmu_dir, log, fmi_version)
+                path = resolve_fmu_argument(fmu, fmu_dir)
             except SystemSpecError as exc:
                 problems += exc.problems
                 continue

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import os
 import tempfile
-import zipfile
+
+from fmus.ziparchive import write_zip
 
 from .spec import base_type
 from .loading import DEFAULT_FMU_DIR, load_system
@@ -37,14 +38,8 @@ def write_ssp(system, out_file) -> str:
         fd, tmp = tempfile.mkstemp(prefix=os.path.basename(out_file) + ".", suffix=".tmp", dir=parent)
         os.close(fd)
         try:
-            with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as z:
-                for arc, src in [("SystemStructure.ssd", ssd)] + sorted((f"resources/{f}", p)
-                                                                        for f, p in files.items()):
-                    info = zipfile.ZipInfo(arc, date_time=(1980, 1, 1, 0, 0, 0))
-                    info.compress_type = zipfile.ZIP_DEFLATED
-                    info.external_attr = 0o644 << 16
-                    with open(src, "rb") as fh:
-                        z.writestr(info, fh.read())
+            write_zip(tmp, {"SystemStructure.ssd": ssd, **{f"resources/{f}": p for f, p in files.items()}},
+                      first="SystemStructure.ssd")
             os.chmod(tmp, 0o644)
             os.replace(tmp, out_file)
         finally:

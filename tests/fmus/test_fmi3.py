@@ -15,12 +15,12 @@ import pytest
 from fmpy import read_model_description, simulate_fmu
 from fmpy.validation import validate_fmu
 
-from fmus.build import FMUS3, build
+from fmus.build import FMUS, build
 from orchestrator.engine import FMUCallError, FMUInstance
 from orchestrator.system import base_type
 from orchestrator.run import run_system
 
-NAMES = list(FMUS3)
+NAMES = list(FMUS)
 #: Trajectory tolerance, relative to each column's magnitude (the runs are expected to be bit-identical).
 RTOL = 1e-12
 
@@ -340,7 +340,7 @@ def test_fmi_version_3_runs_every_shipped_scenario_to_the_fmi2_results_csv(fmu_d
         assert ca == cb and len(a.columns["time"]) > 40
     names = {p.name for p in d3.iterdir()}
     assert {"RelativeMotionPlant.fmu", "SDREController.fmu", "ReactionWheelActuator.fmu"} <= names
-    assert names <= {f"{n}.fmu" for n in FMUS3}
+    assert names <= {f"{n}.fmu" for n in FMUS}
     assert all(read_model_description(str(p)).fmiVersion == "3.0" for p in d3.iterdir())
     assert any("(FMI 3.0)" in m for m in built), built
 
@@ -349,19 +349,24 @@ def test_a_stale_fmi3_fmu_is_rebuilt_as_fmi3_and_an_explicit_version_wins(fmu3_d
     import os
     import shutil
 
-    from fmus.build import fmi_version_of
-    from orchestrator.system import ensure_fmus
+    from fmus.build import ensure_built, fmi_version_of, platforms_of
 
     shutil.copy(fmu3_dir / "ThrusterActuator.fmu", tmp_path)
     p = tmp_path / "ThrusterActuator.fmu"
     os.utime(p, (0, 0))  # older than every source
     logs = []
-    ensure_fmus(["ThrusterActuator"], tmp_path, logs.append)  # no version asked: as the kind it was
-    assert fmi_version_of(p) == 3 and p.stat().st_mtime > 0 and logs == [f"building {p} (FMI 3.0)"]
-    ensure_fmus(["ThrusterActuator"], tmp_path, logs.append)  # up to date: left alone
+    ensure_built(["ThrusterActuator"], tmp_path, log=logs.append)  # no version asked: as the kind it was
+    assert fmi_version_of(p) == 3 and p.stat().st_mtime > 0, logs
+    assert logs == [f"building ThrusterActuator (older than its sources) into {tmp_path} as FMI 3.0 with the "
+                    "linux64 binary only ('rendezvous build' builds every platform's)"]
+    assert platforms_of(p) == ("linux64",)  # for a run here: this machine's binary only
+    ensure_built(["ThrusterActuator"], tmp_path, log=logs.append)  # up to date: left alone
     assert len(logs) == 1
-    ensure_fmus(["ThrusterActuator"], tmp_path, logs.append, fmi_version=2)  # asked for FMI 2.0: rebuilt so
-    assert fmi_version_of(p) == 2 and logs[-1] == f"building {p}"
+    ensure_built(["ThrusterActuator"], tmp_path, 2, log=logs.append)  # asked for FMI 2.0: rebuilt so
+    assert fmi_version_of(p) == 2 and logs[-1].startswith("building ThrusterActuator (FMI 3.0, not the FMI 2.0 asked)")
+    ensure_built(["ThrusterActuator"], tmp_path, 2, export=True, log=logs.append)  # an export: every platform
+    assert platforms_of(p) == ("linux64", "win64") and logs[-1] == \
+        f"building ThrusterActuator (no win64 binary) into {tmp_path}", logs
 
 
 def test_cli_run_fmi_version_3(fmu_dir, tmp_path):

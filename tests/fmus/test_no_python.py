@@ -304,8 +304,7 @@ def test_a_stale_standalone_fmu_is_rebuilt_standalone(standalone, fmu_dir, tmp_p
     """`run`/`pack` rebuild an FMU older than its sources as the kind it was, not as a default FMU."""
     import shutil
 
-    from fmus.build import is_standalone
-    from orchestrator.system import ensure_fmus
+    from fmus.build import ensure_built, is_standalone, platforms_of
 
     d, _, _ = standalone
     shutil.copy(d / "ThrusterActuator.fmu", tmp_path / "ThrusterActuator.fmu")
@@ -313,10 +312,14 @@ def test_a_stale_standalone_fmu_is_rebuilt_standalone(standalone, fmu_dir, tmp_p
     for n in ("ThrusterActuator", "LQRController"):
         os.utime(tmp_path / f"{n}.fmu", (0, 0))  # 1970: older than every source
     logged = []
-    ensure_fmus(["ThrusterActuator", "LQRController"], tmp_path, log=logged.append)
-    assert logged == [f"building {tmp_path / 'ThrusterActuator.fmu'} (standalone)",
-                      f"building {tmp_path / 'LQRController.fmu'}"]
+    ensure_built(["ThrusterActuator", "LQRController"], tmp_path, log=logged.append)
+    assert logged == [f"building ThrusterActuator (older than its sources), LQRController (older than its sources) "
+                      f"into {tmp_path} as standalone, the default ones with the linux64 binary only "
+                      "('rendezvous build' builds every platform's)"]
     assert is_standalone(tmp_path / "ThrusterActuator.fmu") and not is_standalone(tmp_path / "LQRController.fmu")
+    # an export's kind keeps every platform; the default FMU, built for a run here, this machine's binary only
+    assert platforms_of(tmp_path / "ThrusterActuator.fmu") == ("linux64", "win64")
+    assert platforms_of(tmp_path / "LQRController.fmu") == ("linux64",)
     assert (tmp_path / "ThrusterActuator.fmu").read_bytes() == (d / "ThrusterActuator.fmu").read_bytes()
 
 

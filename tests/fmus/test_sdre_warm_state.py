@@ -9,9 +9,12 @@ import json
 import numpy as np
 import pytest
 
-from fmus.SDREController import SDREController
 from models.riccati import WarmRiccati
 from orchestrator.engine import FMUInstance
+
+from . import slave_class
+
+SDREController = slave_class("SDREController")
 
 H = 0.04
 NAMES = ["F[1]", "F[2]", "F[3]", "tau[1]", "tau[2]", "tau[3]", "riccati_ok"]

@@ -5,10 +5,13 @@ import math
 import numpy as np
 import pytest
 
-from fmus.RelativeMotionPlant import RelativeMotionPlant
-from fmus.SDREController import SDREController
-from fmus.ReactionWheelActuator import ReactionWheelActuator
 from pythonfmu import Boolean, Real
+
+from . import slave_class
+
+RelativeMotionPlant = slave_class("RelativeMotionPlant")
+SDREController = slave_class("SDREController")
+ReactionWheelActuator = slave_class("ReactionWheelActuator")
 
 SLAVES = [RelativeMotionPlant, SDREController, ReactionWheelActuator]
 

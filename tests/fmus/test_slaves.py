@@ -5,18 +5,21 @@ import xml.etree.ElementTree as ET
 import numpy as np
 import pytest
 
-from fmus.LQRController import LQRController
 from fmus.modeldescription import UNITS, model_description, variables_table
-from fmus.ReactionWheelActuator import ReactionWheelActuator
-from fmus.RelativeMotionPlant import RelativeMotionPlant
-from fmus.SDREController import SDREController
-from fmus.ThrusterActuator import ThrusterActuator
 from models import paper
 from models.components import ACTUATOR_PORTS, COMPONENTS, CONTROLLER_PORTS
 from models.constants import MU_EARTH
 from models.plant import PlantParams
 from models.plant import RelativeMotionPlant as Plant
 from models.sdre import SDREAttitudeController, SDREPositionController
+
+from . import slave_class
+
+LQRController = slave_class("LQRController")
+ReactionWheelActuator = slave_class("ReactionWheelActuator")
+RelativeMotionPlant = slave_class("RelativeMotionPlant")
+SDREController = slave_class("SDREController")
+ThrusterActuator = slave_class("ThrusterActuator")
 
 SLAVES = [RelativeMotionPlant, SDREController, ReactionWheelActuator, LQRController, ThrusterActuator]
 

@@ -156,11 +156,11 @@ def test_build_help_lists_every_fmu_and_the_export_options():
     from fmus.build import FMUS
     from orchestrator.cli import FMU_NAMES
 
-    assert FMU_NAMES == tuple(FMUS)
     p = run_cli("build", "--help")
     assert p.returncode == 0, p.stderr
     text = " ".join(p.stdout.split())
     assert all(n in text for n in FMUS) and "--standalone" in text and "--cross-check DIR" in text
+    assert FMU_NAMES not in text  # the names are filled in from the declaration, the stand-in never shows
 
 
 @pytest.mark.parametrize("args, message", [
