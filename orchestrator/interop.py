@@ -12,7 +12,7 @@ with its own master:
     Ecos in this process through ``ecospy`` (``EcosSimulation``): Jacobi,
     bindings applied (Ecos applies the parameter sets of one name, which
     :data:`orchestrator.system.ssd.PARAMETER_SET_NAME` gives them all). Needs the shared library ``libtbb.so.12`` (Debian
-    package ``libtbb12``; ``.ci/setup`` installs it).
+    package ``libtbb12``; ``bash .ci/setup --test`` installs it).
 ``ecos-cli``
     Ecos' native command-line simulator ``ecos simulate`` (a C++ program),
     started with an empty environment (no ``LD_PRELOAD``, no ``PYTHONPATH``):
@@ -168,7 +168,7 @@ def import_ecospy():
         raise ToolUnavailableError(f"ecos: {exc}; install it with `pip install ecospy`") from exc
     except OSError as exc:  # the shared library's dependencies
         raise ToolUnavailableError(f"ecos: {exc}; on Debian install the package libtbb12 "
-                                   "(`apt-get install libtbb12`; .ci/setup does it)") from exc
+                                   "(`apt-get install libtbb12`; bash .ci/setup --test does it)") from exc
 
 
 #: The prefix of the lines this project's FMU binary writes on stderr when an instance could not be created
