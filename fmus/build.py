@@ -173,42 +173,63 @@ def _check_platforms(platforms) -> tuple:
 
 
 def fmu_binary(platform: str, model_process: bool = False) -> bytes:
-    """This project's FMU binary for ``platform`` (a key of :data:`TARGETS`), compiled once per process.
+    """This project's FMU binary for ``platform`` (a key of :data:`TARGETS`), compiled once per process
+    (:func:`fmu_binaries`); ``model_process``: the model process's program instead of the shared library."""
+    return fmu_binaries([(platform, model_process)])[(platform, model_process)]
+
+
+def fmu_binaries(wanted) -> dict:
+    """``{(platform, model_process): bytes}`` of :func:`fmu_binary` for every pair in ``wanted``, those not yet
+    compiled in this process compiled at the same time (one zig process each).
 
     One translation unit (fmi2_python.c with the platform layer for the target), compiled with zig
     (:func:`zig_cc`) in a temporary folder from copies of the sources, so that no path of the
     building machine can end up in it; ``-s`` leaves no symbol table. The Windows DLL imports only
     KERNEL32.dll and the Universal CRT; Python is loaded at run time on both.
     """
-    import fmpy
-
-    target, suffix, flags = TARGETS[platform]
     sources = {p.name: p.read_bytes() for p in NATIVE_SOURCES}
-    digest = hashlib.sha256(b"".join(k.encode() + b"\0" + v for k, v in sorted(sources.items())))
-    key = f"{platform}:{model_process}:{digest.hexdigest()}"
-    if key in _native_cache:
-        return _native_cache[key]
-    headers = Path(fmpy.__file__).resolve().parent / "c-code"  # the standard FMI 2.0 and 3.0 headers
-    missing = [h for h in FMI_HEADERS if not (headers / h).exists()]
-    if missing:
-        raise BuildError(f"FMI headers {', '.join(missing)} not found in {headers}")
-    cc = zig_cc(target)
-    out = MODEL_PROCESS if model_process else "fmi2_python" + suffix
-    with tempfile.TemporaryDirectory(prefix=f"rdv_{platform}_") as d:
-        for h in FMI_HEADERS:
-            shutil.copy(headers / h, Path(d) / h)
-        for name, data in sources.items():
-            (Path(d) / name).write_bytes(data)
-        kind = ["-DRENDEZVOUS_MODEL_PROCESS"] if model_process else ["-shared"]
-        # the build's identity: copies of one build in a host share a model process (remote.c, Shared)
-        kind.append(f'-DRENDEZVOUS_BUILD_ID="{digest.hexdigest()[:32]}"')
-        cmd = cc + ["-std=c99", "-O2"] + kind + ["-s", "-Wall", "-I", ".", "fmi2_python.c", "-o", out] + flags
-        r = subprocess.run(cmd, capture_output=True, text=True, cwd=d)
-        if r.returncode != 0:
-            raise BuildError(f"compiling the FMU binary for {platform} failed ({' '.join(cmd)}):\n{r.stderr}")
-        data = (Path(d) / out).read_bytes()
-    _native_cache[key] = data
-    return data
+    digest = hashlib.sha256(b"".join(k.encode() + b"\0" + v for k, v in sorted(sources.items()))).hexdigest()
+    keys = {w: f"{w[0]}:{w[1]}:{digest}" for w in dict.fromkeys(wanted)}
+    todo = [w for w, k in keys.items() if k not in _native_cache]
+    if todo:
+        import fmpy
+
+        headers = Path(fmpy.__file__).resolve().parent / "c-code"  # the standard FMI 2.0 and 3.0 headers
+        missing = [h for h in FMI_HEADERS if not (headers / h).exists()]
+        if missing:
+            raise BuildError(f"FMI headers {', '.join(missing)} not found in {headers}")
+        with tempfile.TemporaryDirectory(prefix="rdv_native_") as root:
+            jobs = []
+            try:
+                for platform, model_process in todo:
+                    target, suffix, flags = TARGETS[platform]
+                    d = Path(root) / f"{platform}-{int(model_process)}"
+                    d.mkdir()
+                    for h in FMI_HEADERS:
+                        shutil.copy(headers / h, d / h)
+                    for name, data in sources.items():
+                        (d / name).write_bytes(data)
+                    out = MODEL_PROCESS if model_process else "fmi2_python" + suffix
+                    kind = ["-DRENDEZVOUS_MODEL_PROCESS"] if model_process else ["-shared"]
+                    # the build's identity: copies of one build in a host share a model process (remote.c, Shared)
+                    kind.append(f'-DRENDEZVOUS_BUILD_ID="{digest[:32]}"')
+                    cmd = zig_cc(target) + ["-std=c99", "-O2"] + kind + ["-s", "-Wall", "-I", ".", "fmi2_python.c",
+                                                                         "-o", out] + flags
+                    log = open(d / "compiler.log", "w+")  # noqa: SIM115 (closed below)
+                    jobs.append(((platform, model_process), cmd, d / out, log,
+                                 subprocess.Popen(cmd, cwd=d, stdout=log, stderr=subprocess.STDOUT, text=True)))
+                for w, cmd, out, log, proc in jobs:
+                    if proc.wait() != 0:
+                        log.seek(0)
+                        raise BuildError(f"compiling the FMU binary for {w[0]} failed ({' '.join(cmd)}):\n{log.read()}")
+                    _native_cache[keys[w]] = out.read_bytes()
+            finally:
+                for _, _, _, log, proc in jobs:
+                    if proc.poll() is None:
+                        proc.kill()
+                        proc.wait()
+                    log.close()
+    return {w: _native_cache[k] for w, k in keys.items()}
 
 
 def windows_binary() -> bytes:
@@ -230,13 +251,15 @@ def _binaries(model_identifier: str, fmi_version: int = 2, platforms=None) -> di
     """This project's binary (fmus/native/), compiled from its sources, in the FMI version's platform folders
     (FMI 2.0: linux64, win64; FMI 3.0: x86_64-linux, x86_64-windows), with the model process's program beside
     it; ``platforms``: those of :data:`TARGETS` only (None: every one)."""
+    platforms = _check_platforms(platforms)
+    compiled = fmu_binaries([(p, mp) for p in platforms for mp in (False, True)])  # all at once
     files = {}
-    for platform in _check_platforms(platforms):
+    for platform in platforms:
         suffix = TARGETS[platform][1]
         folder = platform if fmi_version == 2 else PLATFORMS3[platform]
-        files[f"binaries/{folder}/{model_identifier}{suffix}"] = fmu_binary(platform)
+        files[f"binaries/{folder}/{model_identifier}{suffix}"] = compiled[(platform, False)]
         exe = ".exe" if platform == "win64" else ""
-        files[f"binaries/{folder}/{MODEL_PROCESS}{exe}"] = fmu_binary(platform, model_process=True)
+        files[f"binaries/{folder}/{MODEL_PROCESS}{exe}"] = compiled[(platform, True)]
     return files
 
 
@@ -290,6 +313,7 @@ def fmu_contents(name: str, standalone: bool = False, fmi_version: int = 2, plat
 
 #: Where the bytecode of a bundled module goes, beside it (Python's own layout).
 PYCACHE = "/__pycache__/"
+_pyc_cache: dict = {}
 
 
 def with_bytecode(files: dict) -> dict:
@@ -316,11 +340,14 @@ def with_bytecode(files: dict) -> dict:
                     or arc == "resources/probe_python.py":  # the standalone runtime's own; a script, not imported
                 continue
             folder, _, fname = arc.rpartition("/")
-            source.write_bytes(src)
-            # dfile: the file name the code objects carry, the module's own name only (no path of this machine)
-            py_compile.compile(str(source), cfile=str(pyc), dfile=fname, doraise=True,
-                               invalidation_mode=py_compile.PycInvalidationMode.CHECKED_HASH)
-            out[f"{folder}{PYCACHE}{fname[:-3]}.{tag}.pyc"] = pyc.read_bytes()
+            key = (fname, hashlib.sha256(src).digest())
+            if key not in _pyc_cache:  # each FMU of a build carries the same bundle: compiled once
+                source.write_bytes(src)
+                # dfile: the file name the code objects carry, the module's own name only (no path of this machine)
+                py_compile.compile(str(source), cfile=str(pyc), dfile=fname, doraise=True,
+                                   invalidation_mode=py_compile.PycInvalidationMode.CHECKED_HASH)
+                _pyc_cache[key] = pyc.read_bytes()
+            out[f"{folder}{PYCACHE}{fname[:-3]}.{tag}.pyc"] = _pyc_cache[key]
     return out
 
 

@@ -66,7 +66,8 @@ def _positive(name):
     return conv
 
 
-FMU_DIR_HELP = "where this project's FMUs are built, and rebuilt when older than their sources (default build/fmus)"
+FMU_DIR_HELP = ("an existing folder where this project's FMUs are built, and rebuilt when older than their sources, "
+                "with this machine's binary only (default build/fmus, made when missing)")
 SET_HELP = ("set a parameter or an input's start value (repeatable): NAME=VALUE sets a system parameter and "
             "every component variable connected to it (e.g. chaser_mass=1100: the plant's and the controller's), "
             "COMPONENT.VARIABLE=VALUE one component's only; a vector at once as NAME=[x,y,z]; values are "
@@ -593,6 +594,10 @@ def _main(argv) -> int:
             for p in exc.problems:
                 print(f"  {p}", file=sys.stderr)
             return 2
+        build = sys.modules.get("fmus.build")  # loaded by whatever raised one of its errors
+        if build is not None and isinstance(exc, build.BuildError):  # building the FMUs failed (e.g. no zig)
+            print(f"rendezvous: error: building the FMUs failed: {shorten(str(exc), 2000)}", file=sys.stderr)
+            return 1
         from .system.archive import LimitsError
 
         if isinstance(exc, LimitsError):  # a RENDEZVOUS_MAX_* variable with a bad value

@@ -327,14 +327,17 @@ SCENARIO_STOPS = {"paper-position": 1500.0, "paper-attitude-thrusters": 4.0, "pa
 def test_fmi_version_3_runs_every_shipped_scenario_to_the_fmi2_results_csv(fmu_dir, tmp_path):
     """``fmi_version=3`` (``rendezvous run --fmi-version 3``): this project's FMUs built as FMI 3.0 into an empty
     folder, and every shipped scenario's results.csv, byte for byte the FMI 2.0 run's."""
+    from fmus.build import ensure_built
     from orchestrator.scenarios import SCENARIOS
+    from orchestrator.system import project_fmus, read_spec
 
     assert set(SCENARIO_STOPS) == set(SCENARIOS)
     d3 = tmp_path / "fmus3"
     built = []
     for name, stop in SCENARIO_STOPS.items():
         a = run(tmp_path, f"{name}-2", name, fmu_dir, stop_time=stop)
-        b = run(tmp_path, f"{name}-3", name, d3, stop_time=stop, fmi_version=3, log=built.append)
+        ensure_built(project_fmus(read_spec(name)), d3, 3, log=built.append)  # as the CLI does before loading
+        b = run(tmp_path, f"{name}-3", name, d3, stop_time=stop, fmi_version=3)
         ca, cb = (Path(o.out_dir, "results.csv").read_bytes() for o in (a, b))
         print(f"\n{name} to {stop:g} s: {len(a.columns['time'])} rows; results.csv FMI 3.0 == FMI 2.0: {ca == cb}")
         assert ca == cb and len(a.columns["time"]) > 40
@@ -342,7 +345,7 @@ def test_fmi_version_3_runs_every_shipped_scenario_to_the_fmi2_results_csv(fmu_d
     assert {"RelativeMotionPlant.fmu", "SDREController.fmu", "ReactionWheelActuator.fmu"} <= names
     assert names <= {f"{n}.fmu" for n in FMUS}
     assert all(read_model_description(str(p)).fmiVersion == "3.0" for p in d3.iterdir())
-    assert any("(FMI 3.0)" in m for m in built), built
+    assert any(" as FMI 3.0 " in m for m in built), built
 
 
 def test_a_stale_fmi3_fmu_is_rebuilt_as_fmi3_and_an_explicit_version_wins(fmu3_dir, tmp_path):
@@ -376,13 +379,14 @@ def test_cli_run_fmi_version_3(fmu_dir, tmp_path):
 
     exe = os.path.join(os.path.dirname(sys.executable), "rendezvous")
     outs = {}
+    (tmp_path / "f3").mkdir()  # an --fmu-dir of one's own exists (only the default one is made when missing)
     for v, d in (("2", fmu_dir), ("3", tmp_path / "f3")):
         p = subprocess.run([exe, "run", "paper-attitude-hr12", "--fmi-version", v, "--fmu-dir", str(d),
                             "--stop-time", "2", "--out", str(tmp_path / v), "--no-plots", "--quiet"],
                            capture_output=True, text=True, timeout=300)
         assert p.returncode == 0, p.stderr
         outs[v] = (tmp_path / v / "results.csv").read_bytes()
-    assert "(FMI 3.0)" in p.stderr and outs["3"] == outs["2"]
+    assert " as FMI 3.0 " in p.stderr and outs["3"] == outs["2"]
     p = subprocess.run([exe, "validate", "paper-attitude-hr12", "--fmu-dir", str(tmp_path / "f3")],
                        capture_output=True, text=True, timeout=300)
     assert p.returncode == 0 and "building" not in p.stderr, p.stderr  # FMI 3.0 FMUs there are used as they are

@@ -246,3 +246,18 @@ def test_the_quick_start_says_exactly_which_fmus_its_first_command_builds():
     spec = read_system(ssd_path("paper-position"))
     assert named == {Path(c.source_text).stem for c in spec.components.values()}
     assert "libtbb12" in text.split("## Layout")[0]  # the set-up's one system package is said
+
+
+def test_an_fmu_dir_that_does_not_exist_is_an_error_naming_it_and_nothing_is_made(tmp_path):
+    """A mistyped --fmu-dir is not made and built into (issue 28): exit 2, the folder named; only the default
+    folder is made when missing (and the build's message says so)."""
+    missing = tmp_path / "no" / "fmsu"
+    ssp = tmp_path / "x.ssp"
+    for cmd in (("run", "paper-position", "--out", tmp_path / "out"), ("validate", "paper-position"),
+                ("pack", "paper-position", "--out", ssp), ("montecarlo", "paper-position", "--runs", 1),
+                ("crosscheck", "paper-position")):
+        p = run_cli(*cmd, "--fmu-dir", missing)
+        assert p.returncode == 2, (cmd, p.stderr)
+        assert p.stderr.strip() == (f"rendezvous: error: --fmu-dir {missing}: no such folder (only the default one, "
+                                    "build/fmus, is made when missing: create it, or correct the name)"), p.stderr
+    assert not (tmp_path / "no").exists() and not ssp.exists() and not (tmp_path / "out").exists()
