@@ -184,7 +184,8 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--force", action="store_true",
                    help="run into an --out folder that holds files no earlier run there wrote (they are kept)")
     r.add_argument("--copy-fmus", action="store_true",
-                   help="copy the FMUs into OUT/fmus: the folder reproduces itself anywhere (rendezvous run OUT)")
+                   help="copy the FMUs into OUT/fmus: the folder reproduces itself anywhere (rendezvous run OUT); "
+                        "this project's FMUs are then built with every platform's binary first, as for pack")
     r.add_argument("--stop-time", type=_positive("--stop-time"), default=None, help="stop time [s]")
     r.add_argument("--step", type=_positive("--step"), default=None, help="communication step [s]")
     r.add_argument("--algorithm", choices=["gauss-seidel", "jacobi"], default=None,
@@ -293,7 +294,8 @@ def _cmd_run(args) -> int:
     if unknown or not formats:
         raise UsageError(f"--format {args.format!r}: use csv, mat or csv,mat")
     fmu_dir, version = _system_args(args)
-    _build_fmus(args.system, args.replace, fmu_dir, version)
+    # --copy-fmus: the folder reproduces itself on other machines too, so its FMUs carry every platform's binary
+    _build_fmus(args.system, args.replace, fmu_dir, version, export=args.copy_fmus)
     out = run_system(args.system, args.out, args.stop_time, args.step, args.algorithm, args.set, args.replace,
                      fmu_dir, progress=not args.quiet, plots=not args.no_plots, allow_mismatch=args.allow_mismatch,
                      stop_when_docked=args.stop_when_docked, decimation=args.decimation, logging_on=args.debug,
