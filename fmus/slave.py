@@ -1,6 +1,6 @@
 """The one shared pythonfmu base class: registers a component's declared ports as FMI variables.
 
-An FMU file is then a few lines::
+An FMU's script is then a few lines, generated from the declaration (``fmus.build.fmu_script``)::
 
     class RelativeMotionPlant(ComponentSlave):
         component = PlantComponent
@@ -88,7 +88,7 @@ class ComponentMixin:
     attributes below. It calls no FMI type of its own.
     """
 
-    component = None  # the Component class, set by each FMU file
+    component = None  # the Component class, set by each FMU's script
     #: declared type -> the version's variable class
     _TYPES: dict = {}
     #: the version's causality, variability and initial enumerations (looked up by FMI name) and error status
