@@ -51,7 +51,7 @@ The C binary sets ``PYTHONHOME=<resources>/python`` before
 What is carried, and how it is found
 ------------------------------------
 The set is computed when the runtime is built, from a trace
-(:data:`TRACE_SCRIPT`): the five FMU slave classes of :mod:`fmus` are run
+(:data:`TRACE_SCRIPT`): the five FMU slave classes (as their generated scripts define them) are run
 in a subprocess of the build interpreter through their real code paths (the
 FMI calls of the C binary through ``ComponentSlave._fmi``: instantiate,
 parameters, initialisation, steps, FMU state get/set, reset; the error
@@ -223,6 +223,7 @@ import traceback
 import numpy as np
 import scipy
 
+from fmus.slave import ComponentSlave
 from models.components import COMPONENTS
 
 digest = hashlib.sha256()
@@ -254,7 +255,8 @@ def vrs_of(s):
 
 
 def new(name):
-    cls = getattr(importlib.import_module("fmus." + name), name)
+    # the class the FMU's script defines (fmus.build.fmu_script): the slave over the component's declaration
+    cls = type(name, (ComponentSlave,), {"component": COMPONENTS[name], "__module__": "trace"})
     return cls(instance_name="trace", resources=None, visible=False)
 
 
