@@ -26,8 +26,7 @@ import scipy
 from fmus import standalone as sa
 
 ROOT = Path(__file__).resolve().parents[2]
-FMU_SCRIPTS = ["__init__.py", "slave.py", "RelativeMotionPlant.py", "SDREController.py", "LQRController.py",
-               "ReactionWheelActuator.py", "ThrusterActuator.py"]
+FMU_SCRIPTS = ["__init__.py", "slave.py"]  # what the trace imports of fmus/ (the FMU scripts are generated)
 BUILD_PATHS = sorted({sys.prefix, sys.base_prefix, os.path.realpath(sys.prefix), os.path.realpath(sys.base_prefix),
                       str(ROOT)}, key=len, reverse=True)
 
