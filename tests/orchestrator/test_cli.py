@@ -156,11 +156,11 @@ def test_build_help_lists_every_fmu_and_the_export_options():
     from fmus.build import FMUS
     from orchestrator.cli import FMU_NAMES
 
-    assert FMU_NAMES == tuple(FMUS)
     p = run_cli("build", "--help")
     assert p.returncode == 0, p.stderr
     text = " ".join(p.stdout.split())
     assert all(n in text for n in FMUS) and "--standalone" in text and "--cross-check DIR" in text
+    assert FMU_NAMES not in text  # the names are filled in from the declaration, the stand-in never shows
 
 
 @pytest.mark.parametrize("args, message", [
@@ -264,3 +264,18 @@ def test_quiet_hides_the_progress_bar_only_never_a_warning(fmu_dir, tmp_path, co
     assert any(ln.startswith("warning: --set plant.chaser_mass") for ln in outputs[1]), outputs[1]
     assert outputs[1] == outputs[0]
     assert "montecarlo [" not in p.stderr and "%" not in p.stderr  # no bar
+
+
+def test_an_fmu_dir_that_does_not_exist_is_an_error_naming_it_and_nothing_is_made(tmp_path):
+    """A mistyped --fmu-dir is not made and built into (issue 28): exit 2, the folder named; only the default
+    folder is made when missing (and the build's message says so)."""
+    missing = tmp_path / "no" / "fmsu"
+    ssp = tmp_path / "x.ssp"
+    for cmd in (("run", "paper-position", "--out", tmp_path / "out"), ("validate", "paper-position"),
+                ("pack", "paper-position", "--out", ssp), ("montecarlo", "paper-position", "--runs", 1),
+                ("crosscheck", "paper-position")):
+        p = run_cli(*cmd, "--fmu-dir", missing)
+        assert p.returncode == 2, (cmd, p.stderr)
+        assert p.stderr.strip() == (f"rendezvous: error: --fmu-dir {missing}: no such folder (only the default one, "
+                                    "build/fmus, is made when missing: create it, or correct the name)"), p.stderr
+    assert not (tmp_path / "no").exists() and not ssp.exists() and not (tmp_path / "out").exists()
