@@ -56,6 +56,17 @@ def _fmt(v, typ):
     return str(v)
 
 
+def _limits(var) -> list:
+    """The ``min``/``max`` attributes of a declared variable (its limits, :class:`models.components.Var`).
+
+    A choice (``items``) stays an Integer with ``min``/``max``, its items' meanings in its description,
+    not an FMI Enumeration: FMI 3.0 reads and writes an Enumeration with ``fmi3GetInt64``/``fmi3SetInt64``,
+    which this project's binary does not implement, pythonfmu has no Enumeration variable, and an SSP binding
+    of an Enumeration takes an item's name (``ssv:Enumeration``), not the Integer the shipped scenarios give.
+    """
+    return [f"{k}={quoteattr(_fmt(b, var.type))}" for k, b in (("min", var.min), ("max", var.max)) if b is not None]
+
+
 def scalar_variables(component):
     """``[(index, name, var, element_index)]`` in value-reference order (index = vr + 1)."""
     rows = []
@@ -114,6 +125,7 @@ def model_description(component, guid: str = "{00000000-0000-0000-0000-000000000
         t = []
         if var.type == "Real" and var.unit:
             t.append(f"unit={quoteattr(var.unit)}")
+        t += _limits(var)
         if var.causality != "output":
             t.append(f"start={quoteattr(_fmt(var.start_values()[i], var.type))}")
         L.append(f"    <ScalarVariable {a}><{var.type} {' '.join(t)}/></ScalarVariable>"
@@ -199,10 +211,12 @@ def model_description3(component, token: str = "{00000000-0000-0000-0000-0000000
         if initial:
             a += f' initial="{initial}"'
         start = None if var.causality == "output" else _fmt(var.start_values()[i], var.type)
-        if start is not None and var.type != "String":
-            a += f" start={quoteattr(start)}"
         if var.type == "Real" and var.unit:
             a += f" declaredType={quoteattr(var.unit)}"
+        for x in _limits(var):
+            a += f" {x}"
+        if start is not None and var.type != "String":
+            a += f" start={quoteattr(start)}"
         if var.type == "String" and start is not None:
             L.append(f"    <{tag} {a}><Start value={quoteattr(start)}/></{tag}>")
         else:
@@ -232,7 +246,7 @@ def deterministic_guid(*parts: bytes) -> str:
 
 def variables_table(component, fmt: str = "markdown") -> str:
     """The component's variables as a table (``"markdown"`` or ``"html"``)."""
-    head = ("name", "causality", "type", "unit", "start", "description")
+    head = ("name", "causality", "type", "unit", "start", "valid values", "description")
     rows = []
     for v in component.VARIABLES:
         name = v.name + (f"[{','.join(str(n) for n in v.shape)}]" if v.shape else "")
@@ -240,7 +254,7 @@ def variables_table(component, fmt: str = "markdown") -> str:
         extra = ""
         if v.causality == "output":
             extra = f" (depends on {', '.join(v.depends)})" if v.depends else " (state only)"
-        rows.append((name, v.causality, v.type, v.unit or "", start, v.description + extra))
+        rows.append((name, v.causality, v.type, v.unit or "", start, v.limits_text(), v.description + extra))
     if fmt == "html":
         out = ["<table>", "<tr>" + "".join(f"<th>{h}</th>" for h in head) + "</tr>"]
         for r in rows:

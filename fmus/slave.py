@@ -45,9 +45,13 @@ Behaviour, as FMI 2.0 co-simulation asks
   stale, getting an output recomputes them once. Outputs that depend on
   inputs declare it in the model description; plant outputs depend on the
   state only.
-* Parameters are validated when the component is built (on leaving
-  initialisation mode, or on the first output read in initialisation mode);
-  an invalid value is logged with its name and the FMU call fails.
+* A parameter value outside its declared ``min``/``max`` (or not one of a
+  choice's values) is refused when it is set: the setter logs the parameter,
+  the value and the valid range, and fails (``fmi2Error``); the value is not
+  kept. The parameters are validated together (their relations, a strict
+  ``> 0``) when the component is built (on leaving initialisation mode, or on
+  the first output read in initialisation mode); an invalid value is logged
+  with its name and the FMU call fails.
 * ``doStep`` checks the communication point and the step, rejects NaN or
   infinite inputs, and on any model error logs the message and returns
   ``fmi2Discard`` (pythonfmu's status for a failed step); the instance keeps
@@ -146,6 +150,17 @@ class ComponentMixin:
         return ports
 
     def _accessors(self, var, i):
+        get, set_ = self._plain_accessors(var, i)
+        if set_ is None or (var.min is None and var.max is None and not var.items):
+            return get, set_
+        element, check, plain_set = var.element_names()[i], var.check, set_
+
+        def set_checked(x):  # the model description's min/max (or items): a value outside is refused, not kept
+            check(element, x)
+            plain_set(x)
+        return get, set_checked
+
+    def _plain_accessors(self, var, i):
         c = self.c
         name = var.name
         out = var.causality == "output"

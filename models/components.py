@@ -31,7 +31,7 @@ from .constants import MU_EARTH, R_EARTH, RPM
 from .errors import NonFiniteError, ParameterError
 from .integrate import DormandPrince
 from .lqr import LQRAttitudeController, LQRPositionController
-from .plant import PlantParams, RelativeMotionPlant
+from .plant import RTOL_RANGE, PlantParams, RelativeMotionPlant
 from .sdre import SDREAttitudeController, SDREPositionController
 from .sdre import _norm as _quaternion_norm
 from .wheels import ReactionWheelAssembly, ThrusterActuator, preset
@@ -55,9 +55,17 @@ class Var:
         Start value (scalar, or nested sequence of the shape); required for
         parameters and inputs.
     description : str
+        Of a choice (``items``), followed by the items' meanings (``0 = ..., 1 = ...``).
     depends : tuple of str
         For outputs: the inputs it depends on directly at a communication
         point (direct feedthrough); ``()`` when it depends only on the state.
+    min, max : float or int or None
+        The smallest and the largest valid value of every element (Real and Integer parameters), inclusive,
+        as FMI's ``min``/``max``; None: no bound. A bound that only the model can check (a strict ``> 0``,
+        a relation between parameters) is the model's own, checked when it is built.
+    items : tuple of (int, str)
+        Of an Integer that is a choice: ``(value, meaning)`` for each valid value (``min``/``max`` are then
+        the smallest and the largest value).
     """
 
     name: str
@@ -68,6 +76,9 @@ class Var:
     start: object = None
     description: str = ""
     depends: tuple = ()
+    min: object = None
+    max: object = None
+    items: tuple = ()
 
     @property
     def size(self) -> int:
@@ -87,10 +98,42 @@ class Var:
             return [self.start]
         return list(np.asarray(self.start, dtype=object).reshape(-1))
 
+    def limits_text(self) -> str:
+        """What a valid value is, in words (``"in [0, 0.99]"``, ``"0 or 1"``; ``""``: any value)."""
+        if self.items:
+            vals = [str(v) for v, _ in self.items]
+            return vals[0] if len(vals) == 1 else ", ".join(vals[:-1]) + " or " + vals[-1]
+        lo, hi = (None if b is None else _fmt_bound(b, self.type) for b in (self.min, self.max))
+        if lo is not None and hi is not None:
+            return f"in [{lo}, {hi}]"
+        return f">= {lo}" if lo is not None else f"<= {hi}" if hi is not None else ""
 
-def P(name, shape=(), unit=None, start=None, description="", type="Real"):
-    """A parameter."""
-    return Var(name, "parameter", type, shape, unit, start, description)
+    def check(self, element: str, x):
+        """Raise :class:`ParameterError` naming ``element`` when ``x`` is outside :attr:`min`/:attr:`max`
+        or not one of :attr:`items` (the FMU's side of the model description's limits)."""
+        if self.items:
+            ok = x in {v for v, _ in self.items}
+        elif self.min is None and self.max is None:
+            return
+        else:
+            ok = (self.min is None or x >= self.min) and (self.max is None or x <= self.max)
+        if not ok:
+            raise ParameterError(element, x, f"must be {self.limits_text()} ({self.description})")
+
+
+def _fmt_bound(b, typ):
+    return str(int(b)) if typ == "Integer" else repr(float(b))
+
+
+def P(name, shape=(), unit=None, start=None, description="", type="Real", min=None, max=None, items=()):
+    """A parameter. ``items``: ``{value: meaning}`` of an Integer that is a choice (its description then ends
+    with the meanings, ``0 = ..., 1 = ...``, and its ``min``/``max`` are the smallest and the largest value)."""
+    items = tuple(sorted(dict(items).items()))
+    if items:
+        meanings = ", ".join(f"{v} = {m}" for v, m in items)
+        description = f"{description}: {meanings}" if description else meanings
+        min, max = items[0][0], items[-1][0]
+    return Var(name, "parameter", type, shape, unit, start, description, (), min, max, items)
 
 
 def I(name, shape=(), unit=None, start=None, description="", type="Real"):
@@ -232,22 +275,25 @@ class PlantComponent(Component):
                    "scalar last); Navabi & Akhromadi eqs. 3-29.")
     DEFAULT_EXPERIMENT = (0.0, 1000.0, 10.0)
     VARIABLES = (
-        P("mu", (), "m3/s2", MU_EARTH, "gravitational parameter of the Earth"),
-        P("earth_radius", (), "m", R_EARTH, "Earth radius (altitudes are above it)"),
+        P("mu", (), "m3/s2", MU_EARTH, "gravitational parameter of the Earth", min=0.0),
+        P("earth_radius", (), "m", R_EARTH, "Earth radius (altitudes are above it)", min=0.0),
         P("perigee_altitude", (), "m", paper.PERIGEE_ALTITUDE, "target orbit perigee altitude"),
         P("apogee_altitude", (), "m", paper.APOGEE_ALTITUDE, "target orbit apogee altitude"),
         P("theta0", (), "rad", paper.THETA0, "target true anomaly at the start time"),
-        P("chaser_mass", (), "kg", paper.CHASER_MASS, "chaser mass"),
+        P("chaser_mass", (), "kg", paper.CHASER_MASS, "chaser mass", min=0.0),
         P("I_C", (3, 3), "kg.m2", _I0, "chaser inertia, chaser body frame"),
         P("I_T", (3, 3), "kg.m2", _mat(paper.INERTIA_T), "target inertia, target body frame"),
         P("r0", (3,), "m", list(paper.TABLE1_R0), "initial relative position, LVLH"),
         P("v0", (3,), "m/s", list(paper.TABLE1_V0), "initial relative velocity (in the rotating LVLH frame)"),
-        P("q0", (4,), "1", list(paper.TABLE2_Q0), "initial relative quaternion, scalar last (unit norm)"),
+        P("q0", (4,), "1", list(paper.TABLE2_Q0), "initial relative quaternion, scalar last (unit norm)", min=-1.0,
+          max=1.0),
         P("w0", (3,), "rad/s", list(paper.TABLE2_W0), "initial relative angular velocity, target frame"),
         P("wT0", (3,), "rad/s", [0.0, 0.0, 0.0], "initial target angular velocity, target frame (0: non-rotating)"),
-        P("translation_model", (), None, 0, "0 = exact nonlinear (eq. 3), 1 = Clohessy-Wiltshire (eq. 4)",
-          type="Integer"),
-        P("rtol", (), "1", 1e-11, "relative tolerance of the integrator inside a communication step"),
+        P("translation_model", (), None, 0, type="Integer",
+          items={0: "exact nonlinear (eq. 3)", 1: "Clohessy-Wiltshire (eq. 4)"}),
+        P("rtol", (), "1", 1e-11, "relative tolerance of the integrator inside a communication step (below 1e-13 "
+          "double precision cannot honour it; above 1e-3 the error control no longer resolves the dynamics)",
+          min=RTOL_RANGE[0], max=RTOL_RANGE[1]),
         I("F", (3,), "N", [0.0] * 3, "control force on the chaser, LVLH"),
         I("tau", (3,), "N.m", [0.0] * 3, "control torque on the chaser body, chaser frame"),
         I("h_w", (3,), "N.m.s", [0.0] * 3, "wheel angular momentum relative to the chaser body, chaser frame"),
@@ -336,17 +382,17 @@ CONTROLLER_PORTS = (
 )
 
 _CONTROLLER_PARAMS = (
-    P("mu", (), "m3/s2", MU_EARTH, "gravitational parameter used by the controller"),
-    P("mass", (), "kg", paper.CHASER_MASS, "chaser mass used by the controller"),
+    P("mu", (), "m3/s2", MU_EARTH, "gravitational parameter used by the controller", min=0.0),
+    P("mass", (), "kg", paper.CHASER_MASS, "chaser mass used by the controller", min=0.0),
     P("I_C", (3, 3), "kg.m2", _I0, "chaser inertia used by the controller"),
-    P("Q_r", (), "1", paper.Q_R, "position weight (eq. 70)"),
-    P("Q_v", (), "1", paper.Q_V, "velocity weight (eq. 70)"),
-    P("R_F", (), "1", paper.R_F, "force weight (eq. 70)"),
-    P("Q_q", (), "1", paper.Q_ATT, "quaternion weight (eq. 71; 100 for HR12, eq. 72)"),
-    P("Q_w", (), "1", paper.Q_ATT, "angular velocity weight (eq. 71; 100 for HR12, eq. 72)"),
-    P("R_tau", (), "1", paper.R_TAU, "torque weight (eqs. 71-72)"),
-    P("F_max", (), "N", 0.0, "per-axis force limit, eq. (62) (0 = unlimited)"),
-    P("tau_max", (), "N.m", 0.0, "per-axis torque limit, eq. (62) (0 = unlimited)"),
+    P("Q_r", (), "1", paper.Q_R, "position weight (eq. 70)", min=0.0),
+    P("Q_v", (), "1", paper.Q_V, "velocity weight (eq. 70)", min=0.0),
+    P("R_F", (), "1", paper.R_F, "force weight (eq. 70)", min=0.0),
+    P("Q_q", (), "1", paper.Q_ATT, "quaternion weight (eq. 71; 100 for HR12, eq. 72)", min=0.0),
+    P("Q_w", (), "1", paper.Q_ATT, "angular velocity weight (eq. 71; 100 for HR12, eq. 72)", min=0.0),
+    P("R_tau", (), "1", paper.R_TAU, "torque weight (eqs. 71-72)", min=0.0),
+    P("F_max", (), "N", 0.0, "per-axis force limit, eq. (62) (0 = unlimited)", min=0.0),
+    P("tau_max", (), "N.m", 0.0, "per-axis torque limit, eq. (62) (0 = unlimited)", min=0.0),
     P("control_position", (), None, True, "compute the force command", type="Boolean"),
     P("control_attitude", (), None, True, "compute the torque command", type="Boolean"),
     P("wheels", (), None, False, "the chaser has reaction wheels (h_w enters the SDC model)", type="Boolean"),
@@ -382,8 +428,8 @@ class SDREControllerComponent(_ControllerBase):
     DESCRIPTION = ("SDRE relative-position and relative-attitude controller: exact SDC factorisation, "
                    "Riccati from the Hamiltonian's stable subspace, per-axis constraint (eqs. 30-62).")
     VARIABLES = _CONTROLLER_PARAMS + (
-        P("riccati_method", (), None, 0, "Riccati solver: 0 = auto, 1 = eigenvectors (the paper's), "
-          "2 = ordered Schur", type="Integer"),
+        P("riccati_method", (), None, 0, "Riccati solver", type="Integer",
+          items={0: "auto", 1: "eigenvectors (the paper's)", 2: "ordered Schur"}),
     ) + CONTROLLER_PORTS
 
     METHODS = {0: "auto", 1: "eigen", 2: "schur"}
@@ -460,7 +506,7 @@ class LQRControllerComponent(_ControllerBase):
     VARIABLES = tuple(replace(v, description=_LQR_DESCRIPTIONS.get(v.name, v.description))
                       for v in _CONTROLLER_PARAMS + (
         P("orbit_rate", (), "rad/s", 0.0, "orbit rate of the CW model (0: the omega_T input at the first "
-          "evaluation)"),
+          "evaluation)", min=0.0),
     ) + CONTROLLER_PORTS)
 
     def initialize(self, t0=0.0):
@@ -522,12 +568,12 @@ class ReactionWheelComponent(Component):
     DEFAULT_EXPERIMENT = (0.0, 10.0, 0.1)
     VARIABLES = (
         P("preset", (), None, "HR0610", "wheel type: HR0610, HR12 or custom", type="String"),
-        P("tau_max", (), "N.m", 0.0, "motor torque limit per wheel (0: the preset's)"),
-        P("h_max", (), "N.m.s", 0.0, "momentum limit per wheel (0: the preset's; HR12: 12, 25 or 50)"),
-        P("omega_max", (), "rad/s", 6000.0 * RPM, "wheel speed at h_max"),
-        P("time_constant", (), "s", 0.0, "first-order motor lag (0: ideal motor)"),
-        P("viscous_friction", (), "N.m.s/rad", 0.0, "viscous friction coefficient"),
-        P("coulomb_friction", (), "N.m", 0.0, "Coulomb friction torque"),
+        P("tau_max", (), "N.m", 0.0, "motor torque limit per wheel (0: the preset's)", min=0.0),
+        P("h_max", (), "N.m.s", 0.0, "momentum limit per wheel (0: the preset's; HR12: 12, 25 or 50)", min=0.0),
+        P("omega_max", (), "rad/s", 6000.0 * RPM, "wheel speed at h_max", min=0.0),
+        P("time_constant", (), "s", 0.0, "first-order motor lag (0: ideal motor)", min=0.0),
+        P("viscous_friction", (), "N.m.s/rad", 0.0, "viscous friction coefficient", min=0.0),
+        P("coulomb_friction", (), "N.m", 0.0, "Coulomb friction torque", min=0.0),
         P("h_w0", (3,), "N.m.s", [0.0] * 3, "initial wheel momentum, chaser frame"),
         P("spin_axes", (3, 4), "1", _AXES, "spin axes of up to 4 wheels (columns, chaser frame; a zero "
           "column is no wheel)"),
@@ -597,7 +643,7 @@ class ThrusterComponent(Component):
     NAME = "ThrusterActuator"
     DESCRIPTION = "Ideal attitude thrusters: the commanded torque, clipped per axis; no wheel momentum."
     DEFAULT_EXPERIMENT = (0.0, 10.0, 0.1)
-    VARIABLES = (P("tau_max", (), "N.m", 0.0, "per-axis torque limit (0 = unlimited)"),) + ACTUATOR_PORTS
+    VARIABLES = (P("tau_max", (), "N.m", 0.0, "per-axis torque limit (0 = unlimited)", min=0.0),) + ACTUATOR_PORTS
     OUTPUTS_KEPT_OVER_STEP = True  # no state: tau is the clipped tau_cmd
 
     def initialize(self, t0=0.0):

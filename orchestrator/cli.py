@@ -421,7 +421,10 @@ def _cmd_monolithic(args) -> int:
 
     scenarios = scenarios()
     if args.scenario not in scenarios:
-        raise UsageError(f"unknown scenario {args.scenario!r}; known: {', '.join(scenarios)}")
+        from .system.spec import did_you_mean
+
+        raise UsageError(f"unknown scenario {args.scenario!r}{did_you_mean(args.scenario, scenarios)}; known: "
+                         f"{', '.join(scenarios)}")
     sc = scenarios[args.scenario]
     changes = {}
     if args.stop_time is not None:

@@ -88,9 +88,7 @@ def _vector_elements(system):
 
 def _nominals(disp, loops, system, problems):
     """Nominal value of every dispersed name (binding, ``--set`` or start value), checking each name."""
-    import difflib
-
-    from ..system.spec import base_type
+    from ..system.spec import base_type, did_you_mean
 
     spec, mds = system.spec, system.model_descriptions
     connected = {(c.end_element, c.end_connector): f"{c.start_element}.{c.start_connector}"
@@ -106,9 +104,8 @@ def _nominals(disp, loops, system, problems):
                 continue
             vs = {x.name: x for x in mds[comp].modelVariables}
             if var not in vs:
-                close = difflib.get_close_matches(var, list(vs), n=3)
                 problems.append(f"{where}: {comp} ({mds[comp].modelName}) has no variable {var!r}"
-                                + (f" (did you mean {', '.join(close)}?)" if close else ""))
+                                + did_you_mean(var, vs))
                 continue
             mv = vs[var]
             if mv.causality not in ("parameter", "input"):

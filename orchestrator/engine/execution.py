@@ -272,6 +272,38 @@ class Execution:
 
     # -- set-up ------------------------------------------------------------------
     def _initialize(self):
+        """Instantiate, set the values, initialise; an FMU that refuses its values (when they are set, or on
+        leaving initialisation mode: its own checks, e.g. a relation between parameters) is bad input, a
+        :class:`SystemSpecError` naming the component, the ``--set`` arguments its message names (else the
+        system's file) and the FMU's own message."""
+        try:
+            self._initialize_fmus()
+        except FMUCallError:
+            problems = self._refused()
+            if not problems:
+                raise
+            raise SystemSpecError(problems) from None
+
+    def _refused(self) -> list:
+        """One line per instance that failed a call during initialisation, with its first error message."""
+        import re
+
+        out = []
+        for name, inst in self.instances.items():
+            msgs = [m for s, _, m in inst.log if s in ("error", "fatal")]
+            if not msgs and inst.worst not in ("error", "fatal"):
+                continue
+            model = getattr(self.mds[name], "modelName", "") or "?"
+            msg = msgs[0] if msgs else f"status {inst.worst}, nothing logged"
+            own = f"{name} ({model}), "
+            msg = msg[len(own):] if msg.startswith(own) else msg
+            given = [pv.where for var, pv in self.system.values.get(name, {}).items() if pv.origin == "--set"
+                     and pv.where and re.search(rf"\b{re.escape(var.split('[', 1)[0])}\b", msg)]
+            blame = "; ".join(dict.fromkeys(given)) or self.spec.file
+            out.append(f"{blame}: component {name!r} ({model}) refused its parameters when initialised: {msg}")
+        return out
+
+    def _initialize_fmus(self):
         for name, comp in self.spec.components.items():
             self.instances[name] = FMUInstance(comp.source, name, logging_on=self.logging_on,
                                                unzipdir=self.system.unzipdir(name),

@@ -18,10 +18,10 @@ import tempfile
 from pathlib import Path
 
 from ..interrupts import deferred, remove_tree
-from .parameters import convert, parse_settings
-from .spec import SystemSpec, SystemSpecError, group_indexed
+from .parameters import convert, parse_settings, repeated_settings
+from .spec import SystemSpec, SystemSpecError, did_you_mean, group_indexed
 from .ssd import read_system
-from .validation import check_parameters, replace_component, validate
+from .validation import check_limits, replace_component, validate
 
 DEFAULT_FMU_DIR = "build/fmus"
 
@@ -139,7 +139,8 @@ def read_spec(system: str, strict=True) -> SystemSpec:
         return read_system(ssd_path(system), strict)
     p = Path(system)
     if not p.exists():
-        raise SystemSpecError([f"{system}: neither a scenario ({', '.join(SCENARIOS)}) nor an existing file"])
+        raise SystemSpecError([f"{system}: neither a scenario ({', '.join(SCENARIOS)}) nor an existing file"
+                               + did_you_mean(system, SCENARIOS)])
     if p.is_dir():
         raise SystemSpecError([f"{system}: a folder without run.json: neither a system file nor a results folder "
                                "that rendezvous run wrote"])
@@ -236,6 +237,8 @@ def load_system(system, sets=(), replaces=(), fmu_dir=DEFAULT_FMU_DIR, log=None,
             if cname in spec.components:
                 spec.components[cname].source = str(path)
         settings = parse_settings(sets, problems)
+        for m in repeated_settings(settings):
+            log(f"warning: {m}")
         resolve_sources(spec, fmu_dir, log, fmi_version)
         for r in replaces:
             if "=" not in r:
@@ -256,7 +259,7 @@ def load_system(system, sets=(), replaces=(), fmu_dir=DEFAULT_FMU_DIR, log=None,
         except SystemSpecError as exc:
             problems += exc.problems
         else:
-            problems += check_parameters(spec, checked.model_descriptions, checked.values)
+            problems += check_limits(spec, checked.model_descriptions, checked.values)
         if problems:
             raise SystemSpecError(group_indexed(problems))  # a vector's elements reported once, as a range
     except BaseException:

@@ -17,7 +17,7 @@ The path of a value, from the user to the physics:
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from .spec import base_type
 
@@ -66,6 +66,9 @@ class ParameterValue:
         (:func:`~orchestrator.system.spec.base_type`) for a ``--set``.
     origin : str
         ``"--set"``, or the file that holds the binding.
+    where : str
+        What gave the value, as a message starts with it (``--set plant.chaser_mass=-5``, or the
+        binding's file, component and text); not compared.
     """
 
     component: str
@@ -73,6 +76,7 @@ class ParameterValue:
     value: object
     type: str
     origin: str = ""
+    where: str = field(default="", compare=False)
 
 
 def convert(var, text, where):
@@ -155,6 +159,21 @@ def parse_vector(text: str) -> list:
     if not items:
         raise ValueError("an empty vector")
     return items
+
+
+def repeated_settings(settings) -> list:
+    """One warning line per ``--set NAME`` given more than once (the last one is used)."""
+    seen = {}
+    for s in settings:
+        seen.setdefault((s.component, s.variable), []).append(s)
+    out = []
+    for (comp, var), ss in seen.items():
+        if len(ss) > 1:
+            name = f"{comp}.{var}" if comp else var
+            out.append(f"--set {shorten(name)} is given {len(ss)} times ("
+                       + ", then ".join(shorten(s.text, 40) for s in ss) + f"): the last one, "
+                       f"{shorten(ss[-1].text, 40)}, is used")
+    return out
 
 
 def parse_settings(texts, problems: list) -> list:

@@ -75,6 +75,16 @@ def summarise_names(names) -> list:
     return [b if r is None else (f"{b}[{r[0]}]" if r[0] == r[1] else f"{b}[{r[0]}..{r[1]}]") for b, r in out.items()]
 
 
+def did_you_mean(name: str, names) -> str:
+    """``" (did you mean a, b?)"``: the names among ``names`` closest to the mistyped ``name`` (``""``: none
+    is close); a vector's elements count as its name too (``w0`` for ``w0[1]``)."""
+    import difflib
+
+    names = list(dict.fromkeys(list(names) + [n.split("[", 1)[0] for n in names if "[" in n]))
+    close = difflib.get_close_matches(name, names, n=3)
+    return f" (did you mean {', '.join(close)}?)" if close else ""
+
+
 class SystemSpecError(Exception):
     """The system description is invalid; ``problems`` lists every problem found (one line each)."""
 

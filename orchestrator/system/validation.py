@@ -18,9 +18,8 @@ from dataclasses import dataclass, field
 from types import SimpleNamespace
 from pathlib import Path
 
-import numpy as np
 
-from .spec import base_type, group_indexed, summarise_names
+from .spec import base_type, did_you_mean, group_indexed, summarise_names
 from .parameters import ParameterValue, Setting, convert, parse_vector, shorten, vector_elements
 from .spec import ComponentSpec, SystemSpec, SystemSpecError
 #: The types the master exchanges over connections (as FMI 2.0 / SSP types).
@@ -158,7 +157,7 @@ def validate(spec: SystemSpec, settings=(), replaced=()) -> Validation:
                 problems.append(f"{where}: unit {par.unit!r} does not match the FMU's {v.unit!r}")
             try:
                 values[name][pname] = ParameterValue(name, pname, convert(v, par.value, where), par.type,
-                                                     par.origin or f)
+                                                     par.origin or f, par.origin or f)
             except ValueError as exc:
                 problems.append(str(exc))
     expanded = _expand_vectors(settings, {**vars_, "": spec.parameters}, problems)
@@ -170,20 +169,22 @@ def validate(spec: SystemSpec, settings=(), replaced=()) -> Validation:
         if not cname:
             continue
         if cname not in spec.components:
-            problems.append(f"--set: no component {shorten(repr(cname))} (components: {', '.join(spec.components)})")
+            problems.append(f"{s.where}: no component {shorten(repr(cname))}{did_you_mean(cname, spec.components)} "
+                            f"(components: {', '.join(spec.components)})")
             continue
         if cname not in vars_:
             continue
         v = vars_[cname].get(vname)
         if v is None:
-            problems.append(f"{s.where}: component {cname!r} has no variable {shorten(repr(vname))}")
+            problems.append(f"{s.where}: component {cname!r} has no variable {shorten(repr(vname))}"
+                            + did_you_mean(vname, vars_[cname]))
             continue
         if v.causality not in ("parameter", "input"):
             problems.append(f"{s.where}: {vname!r} is an {v.causality}; only parameters and inputs can be set")
             continue
         try:
             values[cname][vname] = ParameterValue(cname, vname, convert(v, s.text, s.where), base_type(v.type),
-                                                  "--set")
+                                                  "--set", s.where)
             set_names.add((cname, vname))
         except ValueError as exc:
             problems.append(str(exc))
@@ -250,21 +251,23 @@ def _system_values(spec: SystemSpec, settings, problems) -> dict:
         where = f"{sp.origin or spec.file}: the system's parameter binding {shorten(name)} = {shorten(repr(sp.value))}"
         try:
             out[name] = ParameterValue("", name, convert(SimpleNamespace(type=sp.type), sp.value, where), sp.type,
-                                       sp.origin or spec.file)
+                                       sp.origin or spec.file, f"{sp.origin or spec.file}: the system's parameter "
+                                       f"binding {shorten(name)}")
         except ValueError as exc:
             problems.append(str(exc))
     for s in settings:
         sp = spec.parameters.get(s.variable)
         if sp is None:
             have = summarise_names(spec.parameters)
-            problems.append(f"{s.where}: the system has no parameter {shorten(repr(s.variable))} "
+            problems.append(f"{s.where}: the system has no parameter {shorten(repr(s.variable))}"
+                            + did_you_mean(s.variable, spec.parameters) + " "
                             + (f"(its parameters: {', '.join(have)}); " if have else "(it declares none); ")
                             + f"a component's variable is set as COMPONENT.VARIABLE=VALUE (components: "
                             f"{', '.join(spec.components)})")
             continue
         try:
             out[s.variable] = ParameterValue("", s.variable, convert(SimpleNamespace(type=sp.type), s.text, s.where),
-                                             sp.type, "--set")
+                                             sp.type, "--set", s.where)
         except ValueError as exc:
             problems.append(str(exc))
     return out
@@ -302,7 +305,8 @@ def _connect_parameters(spec: SystemSpec, vars_, system_values, values, replaced
             continue  # no value: the component keeps its own
         x = pc.factor * pv.value + pc.offset if transformed else pv.value
         origin = "--set" if pv.origin == "--set" else f"{pv.origin}: system parameter {pc.parameter}"
-        values[pc.component][pc.variable] = ParameterValue(pc.component, pc.variable, x, vt, origin)
+        values[pc.component][pc.variable] = ParameterValue(pc.component, pc.variable, x, vt, origin,
+                                                           f"{pv.where}, connected to {pc.component}.{pc.variable}")
 
 
 def _start_value(spec, vars_, values, comp, var):
@@ -456,49 +460,82 @@ def replace_component(spec: SystemSpec, name: str, source: str, warn, label=None
     return problems
 
 
-def check_parameters(spec: SystemSpec, mds: dict, values: dict) -> list[str]:
-    """This project's own parameter checks, in this process, before any FMU is instantiated.
+def check_limits(spec: SystemSpec, mds: dict, values: dict) -> list[str]:
+    """Every parameter and start value against its FMU's model description: its ``min``/``max`` (the
+    variable's own, else its declared type's) and, for an Enumeration, its items.
 
-    For every component whose FMU is one of this project's (its model name is
-    in :data:`models.components.COMPONENTS` and it declares exactly that
-    component's variables), the component is built here with the system's
-    typed values (``{component: {variable: ParameterValue}}``, bindings and
-    ``--set``), as the FMU would build it on leaving initialisation mode.
-    Returns one problem per component that rejects its parameters (naming the
-    parameter and the value), so that all of them are reported together and
-    nothing is run. Other FMUs check their own parameters when they are
-    initialised.
+    ``values``: ``{component: {variable: ParameterValue}}`` (bindings, system parameters, ``--set``). A value
+    is blamed on what gave it (the ``--set`` argument, or the binding's file); an FMU's own start value on the
+    FMU. Returns one line per value outside its limits, naming the component, the variable, the value and
+    the valid values (with the variable's description, which says what a choice's values mean). Any FMU,
+    this project's or another's: what only the model can check (a relation between parameters) it checks
+    itself when it is initialised.
     """
-    from models.components import COMPONENTS
-    from models.errors import ParameterError
-
     problems = []
-    for name in spec.components:
-        md = mds.get(name)
-        cls = COMPONENTS.get(getattr(md, "modelName", None))
-        if cls is None:
-            continue
-        elements = {e: (v, i) for v in cls.VARIABLES for i, e in enumerate(v.element_names())}
-        vs = {v.name for v in md.modelVariables}
-        if vs - {"time"} != set(elements):
-            continue  # same name, other variables: not our build of it
-        c = cls()
-        try:
-            for elem, pv in values.get(name, {}).items():
-                var, i = elements[elem]
-                x = pv.value
-                if var.shape:
-                    a = np.array(c.values[var.name], dtype=float if var.type == "Real" else object)
-                    a.reshape(-1)[i] = x
-                    c.values[var.name] = a
-                else:
-                    c.values[var.name] = np.array(float(x)) if var.type == "Real" else x
-            c.initialize(spec.start_time or 0.0)
-        except ParameterError as exc:
-            problems.append(f"{spec.file}: component {name!r} ({md.modelName}): {exc}")
-        except Exception:  # noqa: BLE001 - anything else is the FMU's to report when it initialises
-            continue
+    for name, md in mds.items():
+        given = values.get(name, {})
+        for v in md.modelVariables:
+            if v.causality not in ("parameter", "input"):
+                continue
+            pv = given.get(v.name)
+            if pv is not None:
+                x, where = pv.value, pv.where or pv.origin
+            elif v.start is not None:
+                try:  # the FMU's own start value (not a value of the system: not converted as one)
+                    x = float(v.start)
+                    x = int(x) if base_type(v.type) != "Real" and x.is_integer() else x
+                except (TypeError, ValueError, OverflowError):
+                    continue
+                where = f"{spec.file}: FMU {spec.components[name].source}, its own start value"
+            else:
+                continue
+            reason = _outside(v, x)
+            if reason:
+                problems.append(f"{where}: component {name!r} ({shorten(md.modelName, 60)}): {v.name} = {x!r}: "
+                                f"{reason}")
     return problems
 
 
-__all__ = ["Validation", "check_parameters", "load_model_descriptions", "replace_component", "validate"]
+def _outside(v, x):
+    """Why ``x`` is outside the limits of the model-description variable ``v`` (None: it is inside)."""
+    if isinstance(x, bool) or not isinstance(x, (int, float)):
+        return None
+    declared = getattr(v, "declaredType", None)
+    items = list(getattr(declared, "items", None) or [])
+    about = f" ({shorten(v.description, 300)})" if v.description else ""
+    if base_type(v.type) == "Enumeration" and items:
+        allowed = []
+        for it in items:
+            try:
+                allowed.append((int(it.value), it.name))
+            except (TypeError, ValueError):
+                continue
+        if allowed and x not in {a for a, _ in allowed}:
+            names = [f"{a} ({shorten(n, 40)})" for a, n in allowed[:12]]
+            more = f" or one of {len(allowed) - 12} more" if len(allowed) > 12 else ""
+            return "must be " + (", ".join(names[:-1]) + " or " + names[-1] if len(names) > 1 else names[0]) + \
+                more + about
+        return None
+    integer = base_type(v.type) in ("Integer", "Enumeration") or base_type(v.type).startswith(("Int", "UInt"))
+    bounds = []
+    for key in ("min", "max"):
+        b = getattr(v, key, None)
+        if b is None and declared is not None:
+            b = getattr(declared, key, None)
+        try:
+            b = None if b is None else (int(float(b)) if integer else float(b))
+        except (TypeError, ValueError, OverflowError):
+            b = None  # a bound that is no number: fmpy's validation reports it, not ours
+        bounds.append(b)
+    lo, hi = bounds
+    if (lo is None or x >= lo) and (hi is None or x <= hi):
+        return None
+    if integer and lo is not None and hi is not None and 0 <= hi - lo < 8:
+        vals = [str(k) for k in range(lo, hi + 1)]
+        return "must be " + (", ".join(vals[:-1]) + " or " + vals[-1] if len(vals) > 1 else vals[0]) + about
+    if lo is not None and hi is not None:
+        return f"must be in [{lo!r}, {hi!r}]{about}"
+    return (f"must be >= {lo!r}" if lo is not None else f"must be <= {hi!r}") + about
+
+
+__all__ = ["Validation", "check_limits", "load_model_descriptions", "replace_component", "validate"]
