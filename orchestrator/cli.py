@@ -143,7 +143,9 @@ def _parser() -> argparse.ArgumentParser:
     pl.add_argument("--out", default=None, help="where to write the PNG files (default: the results' folder)")
     v = sub.add_parser("validate", help="validate a system against its FMUs, without running it",
                        description="Check a system against its FMUs' model descriptions (every problem "
-                                   "reported together), without running it.")
+                                   "reported together: types, units, connections, min/max), then initialise "
+                                   "its FMUs with its values (what only an FMU can check, such as a relation "
+                                   "between its parameters), without a step.")
     _system_options(v, SYSTEM_HELP + ", to check")
     pk = sub.add_parser("pack", help="write a system as a standard .ssp archive (SSD + FMUs in resources/)",
                         description="Write a system as a self-contained SSP archive that libcosim, Ecos and "
@@ -302,6 +304,9 @@ def _cmd_validate(args) -> int:
     path, sources = load_arguments(args.system, fmu_dir)
     with load_system(path, args.set, args.replace, fmu_dir, allow_mismatch=args.allow_mismatch,
                      fmi_version=version, sources=sources) as system:
+        from .engine import Execution
+
+        Execution(system).check_initialisation()  # what only the FMUs can check: their parameters' relations
         spec = system.spec
         params = (f", {len(summarise_names(spec.parameters))} system parameters connected {len(spec.parameter_connections)} "
                   "times" if spec.parameters else "")

@@ -284,6 +284,18 @@ class Execution:
                 raise
             raise SystemSpecError(problems) from None
 
+    def check_initialisation(self):
+        """Instantiate and initialise every FMU with the system's values, then free them, without a step
+        (``rendezvous validate``): raise :class:`SystemSpecError` as :meth:`run` would for an FMU that refuses
+        its values, or :class:`FMUCallError` for any other failure."""
+        try:
+            self._initialize()
+        finally:
+            with interrupts.deferred():
+                for inst in self.instances.values():
+                    inst.free()
+                self.instances.clear()
+
     def _refused(self) -> list:
         """One line per instance that failed a call during initialisation, with its first error message."""
         import re

@@ -185,9 +185,10 @@ class FmiMachine(RuleBasedStateMachine):
         def done():
             self.m.params_valid = math.isfinite(value) and value >= 0
 
-        # tau_max is a fixed parameter: settable before fmi2ExitInitializationMode only
+        # tau_max is a fixed parameter: settable before fmi2ExitInitializationMode only, and refused outside its
+        # declared min (0) or NaN
         self.call(f"fmi2SetReal(tau_max={value})", M_SET, lib.fmi2SetReal, (vrs([VR["tau_max"]]), 1, reals([value])),
-                  ERROR if self.m.state == SC else OK, done)
+                  ERROR if self.m.state == SC or not value >= 0 else OK, done)
 
     @rule(which=st.lists(st.integers(0, 2), min_size=1, max_size=3, unique=True),
           values=st.lists(st.sampled_from([0.5, -2.0, 1e3, math.nan]), min_size=3, max_size=3))
@@ -548,9 +549,11 @@ class FmiMachine3(RuleBasedStateMachine):
         def done():
             self.m.params_valid = math.isfinite(value) and value >= 0
 
-        # tau_max is a fixed parameter: settable before fmi3ExitInitializationMode only
+        # tau_max is a fixed parameter: settable before fmi3ExitInitializationMode only, and refused outside its
+        # declared min (0) or NaN
         self.call(f"fmi3SetFloat64(tau_max={value})", M_SET3, lib.fmi3SetFloat64,
-                  (vrs([VR["tau_max"]]), 1, reals([value]), 1), ERROR if self.m.state in (SC, EV) else OK, done)
+                  (vrs([VR["tau_max"]]), 1, reals([value]), 1),
+                  ERROR if self.m.state in (SC, EV) or not value >= 0 else OK, done)
 
     @rule(which=st.lists(st.integers(0, 2), min_size=1, max_size=3, unique=True),
           values=st.lists(st.sampled_from([0.5, -2.0, 1e3, math.nan]), min_size=3, max_size=3),
