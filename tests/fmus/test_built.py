@@ -141,13 +141,23 @@ def test_500_instantiate_free_cycles_without_growth(fmu_dir):
 
 
 def test_invalid_parameter_is_rejected_at_initialisation_naming_it(fmu_dir):
-    cases = [("RelativeMotionPlant", {"chaser_mass": -5.0}, "chaser_mass = -5.0"),
+    # a value outside its declared min/max: refused when it is set, naming the limit
+    for name, params, words in [("RelativeMotionPlant", {"chaser_mass": -5.0}, "chaser_mass = -5.0: must be >= 0.0"),
+                                ("RelativeMotionPlant", {"q0[4]": 2.0}, "q0[4] = 2.0: must be in [-1.0, 1.0]"),
+                                ("SDREController", {"Q_q": -1.0}, "Q_q = -1.0: must be >= 0.0"),
+                                ("SDREController", {"riccati_method": 3}, "riccati_method = 3: must be 0, 1 or 2")]:
+        with FMUInstance(path(fmu_dir, name), "bad") as f:
+            with pytest.raises(FMUCallError) as ei:
+                f.initialize(0.0, parameters=params)
+            msg = str(ei.value)
+            assert "returned error" in msg and "fmi2Set" in msg and words in msg, msg
+    # inside the limits, invalid together (or strictly > 0): refused when the component is built
+    cases = [("RelativeMotionPlant", {"chaser_mass": 0.0}, "chaser_mass = 0.0"),
              ("RelativeMotionPlant", {"apogee_altitude": 100e3}, "apogee_altitude"),
-             ("RelativeMotionPlant", {"q0[4]": 2.0}, "q0"),
+             ("RelativeMotionPlant", {"q0[4]": 0.5}, "q0"),
              ("RelativeMotionPlant", {"I_C[1,2]": 50.0}, "I_C"),
              ("RelativeMotionPlant", {"I_C[2,2]": -520.0}, "I_C"),
              ("SDREController", {"R_F": 0.0}, "R_F = 0.0"),
-             ("SDREController", {"Q_q": -1.0}, "Q_q = -1.0"),
              ("SDREController", {"mass": 0.0}, "mass"),
              ("ReactionWheelActuator", {"preset": "HR99"}, "preset = 'HR99'"),
              ("ReactionWheelActuator", {"preset": "HR12", "h_max": 30.0}, "h_max")]

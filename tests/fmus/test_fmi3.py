@@ -192,15 +192,18 @@ def test_nan_input_fails_the_step_with_a_message_and_keeps_the_state(fmu3_dir):
 
 
 def test_invalid_parameter_is_an_error_naming_it(fmu3_dir):
-    """As in FMI 2.0: fmi3Error (not fmi3Fatal), and the log line names the variable and its value."""
-    f = FMUInstance(p3(fmu3_dir, "RelativeMotionPlant"), "bad")
-    try:
-        with pytest.raises(FMUCallError) as ei:
-            f.initialize(0.0, parameters={"chaser_mass": -5.0})
-        msg = str(ei.value)
-        assert "fmi3ExitInitializationMode returned error" in msg and "chaser_mass = -5.0" in msg, msg
-    finally:
-        f.free()
+    """As in FMI 2.0: fmi3Error (not fmi3Fatal), and the log line names the variable and its value: when it is
+    set, for a value outside its declared min; on leaving initialisation mode, for one the model refuses."""
+    for value, call, words in ((-5.0, "fmi3SetFloat64", "chaser_mass = -5.0: must be >= 0.0"),
+                               (0.0, "fmi3ExitInitializationMode", "chaser_mass = 0.0: must be > 0")):
+        f = FMUInstance(p3(fmu3_dir, "RelativeMotionPlant"), "bad")
+        try:
+            with pytest.raises(FMUCallError) as ei:
+                f.initialize(0.0, parameters={"chaser_mass": value})
+            msg = str(ei.value)
+            assert f"{call} returned error" in msg and words in msg, msg
+        finally:
+            f.free()
 
 
 # -- whole systems in our master ---------------------------------------------------------------------------
