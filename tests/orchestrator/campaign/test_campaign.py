@@ -229,7 +229,7 @@ def test_serial_campaign_records_failures_and_summarises(serial):
     done = [r for r in rows if r["status"] == "completed"]
     assert failed and done, "the seed must give both (failure injection through a negative mass)"
     for r in failed:
-        assert r["plant.chaser_mass"] < 0 and "chaser_mass" in r["error"] and "must be > 0" in r["error"]
+        assert r["plant.chaser_mass"] < 0 and "chaser_mass" in r["error"] and "must be >= 0" in r["error"]
         assert r["success"] is False and r["torque_effort_Nms"] is None
     for r in done:
         assert r["plant.chaser_mass"] > 0 and r["error"] is None and r["torque_effort_Nms"] > 0
