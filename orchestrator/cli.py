@@ -306,7 +306,7 @@ def _cmd_validate(args) -> int:
                      fmi_version=version, sources=sources) as system:
         from .engine import Execution
 
-        Execution(system).check_initialisation()  # what only the FMUs can check: their parameters' relations
+        Execution.check_initialisation(system)  # what only the FMUs can check: their parameters' relations
         spec = system.spec
         params = (f", {len(summarise_names(spec.parameters))} system parameters connected {len(spec.parameter_connections)} "
                   "times" if spec.parameters else "")

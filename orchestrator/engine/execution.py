@@ -284,10 +284,19 @@ class Execution:
                 raise
             raise SystemSpecError(problems) from None
 
-    def check_initialisation(self):
-        """Instantiate and initialise every FMU with the system's values, then free them, without a step
+    @classmethod
+    def check_initialisation(cls, system):
+        """Instantiate and initialise every FMU of ``system`` with its values, then free them, without a step
         (``rendezvous validate``): raise :class:`SystemSpecError` as :meth:`run` would for an FMU that refuses
-        its values, or :class:`FMUCallError` for any other failure."""
+        its values, or :class:`FMUCallError` for any other failure. The system needs no step or algorithm here:
+        the FMUs are initialised in the order of its components, with its stop time when it has one."""
+        spec = system.spec
+        t0 = float(spec.start_time or 0.0)
+        stop = float(spec.stop_time) if spec.stop_time is not None and spec.stop_time > t0 else t0 + 1.0
+        periods = math.lcm(*(int(c.step_multiple) for c in spec.components.values())) if spec.components else 1
+        cls(system, (stop - t0) / periods, stop, "jacobi")._initialise_and_free()
+
+    def _initialise_and_free(self):
         try:
             self._initialize()
         finally:

@@ -171,12 +171,18 @@ def test_a_set_value_is_blamed_on_the_set_argument_not_the_shipped_file(fmu_dir)
 def test_a_relation_between_parameters_is_the_fmus_to_report_at_initialisation(fmu_dir):
     from orchestrator.engine import Execution
 
+    want = ["--set plant.apogee_altitude=100: component 'plant' (RelativeMotionPlant) refused its parameters when "
+            "initialised: initialisation: invalid parameter: parameter apogee_altitude = 100.0: must be >= "
+            "perigee_altitude (500000.0)"]
     with load_system("paper-attitude-thrusters", ["plant.apogee_altitude=100"], fmu_dir=str(fmu_dir)) as system:
         with pytest.raises(SystemSpecError) as e:
             Execution(system, stop_time=0.2).run()
-    assert e.value.problems == ["--set plant.apogee_altitude=100: component 'plant' (RelativeMotionPlant) refused "
-                                "its parameters when initialised: initialisation: invalid parameter: parameter "
-                                "apogee_altitude = 100.0: must be >= perigee_altitude (500000.0)"]
+        assert e.value.problems == want
+        with pytest.raises(SystemSpecError) as e:  # rendezvous validate's check: the same, without a step
+            Execution.check_initialisation(system)
+        assert e.value.problems == want
+    with load_system("paper-attitude-thrusters", fmu_dir=str(fmu_dir)) as system:
+        Execution.check_initialisation(system)  # the shipped values: nothing refused
 
 
 @pytest.mark.parametrize("version", [2, 3])
