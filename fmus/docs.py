@@ -42,6 +42,12 @@ marked "state only" do not depend on the inputs at the same communication point 
 loop through them); the others are computed from the inputs at the communication point
 (sample-and-hold).
 
+"Valid values" are the `min`/`max` of the model descriptions (inclusive; a choice is an Integer with
+`min`/`max`, its values' meanings in its description). The master checks every value against them before
+it instantiates anything, and the FMU refuses a value outside them when a host sets it. What only the
+model can check (a strict `> 0`, a relation between parameters, such as the apogee above the perigee)
+the FMU checks when it is initialised.
+
 Drop-in alternatives have exactly the same ports: `LQRController` for `SDREController`,
 `ThrusterActuator` for `ReactionWheelActuator`.
 
