@@ -151,6 +151,9 @@ def execute(system, settings: RunSettings | None = None, **options) -> RunOutput
     out_dir = None
     if s.files:
         out_dir = s.out_dir or os.path.join("results", spec.name)
+        # what only the FMUs check (their parameters' relations), before the folder is made or emptied: values
+        # they refuse leave a previous run's results where they are
+        Execution.check_initialisation(system)
         _prepare(out_dir, s, log)
     path = (lambda name: os.path.join(out_dir, name)) if out_dir else None
     started = now_utc()

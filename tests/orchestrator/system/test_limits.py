@@ -224,3 +224,21 @@ def test_a_mistyped_name_gets_a_did_you_mean_and_a_repeated_set_a_warning(fmu_di
                                 "(did you mean chaser_mass?)"]
     assert warnings == ["warning: --set plant.chaser_mass is given 2 times (1100, then 1200): the last one, 1200, "
                         "is used"]
+
+
+def test_values_an_fmu_refuses_leave_the_previous_results_where_they_are(fmu_dir, tmp_path):
+    from orchestrator.run import run_system
+
+    out = tmp_path / "out"
+    run_system("paper-attitude-thrusters", str(out), stop_time=0.4, fmu_dir=str(fmu_dir), progress=False, plots=False,
+               log=lambda m: None)
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    assert "results.csv" in before
+    with pytest.raises(SystemSpecError, match="refused its parameters when initialised"):
+        run_system("paper-attitude-thrusters", str(out), stop_time=0.4, fmu_dir=str(fmu_dir), progress=False,
+                   plots=False, sets=["plant.apogee_altitude=100"], log=lambda m: None)
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+    with pytest.raises(SystemSpecError):
+        run_system("paper-attitude-thrusters", str(tmp_path / "new"), stop_time=0.4, fmu_dir=str(fmu_dir),
+                   progress=False, plots=False, sets=["plant.apogee_altitude=100"], log=lambda m: None)
+    assert not (tmp_path / "new").exists()
