@@ -151,10 +151,8 @@ def execute(system, settings: RunSettings | None = None, **options) -> RunOutput
     out_dir = None
     if s.files:
         out_dir = s.out_dir or os.path.join("results", spec.name)
-        # what only the FMUs check (their parameters' relations), before the folder is made or emptied: values
-        # they refuse leave a previous run's results where they are
-        Execution.check_initialisation(system)
-        _prepare(out_dir, s, log)
+        if os.path.exists(out_dir) and not os.path.isdir(out_dir):
+            raise SystemSpecError([f"--out {out_dir}: exists and is not a folder"])
     path = (lambda name: os.path.join(out_dir, name)) if out_dir else None
     started = now_utc()
     rec = Recorder(path("results.csv") if out_dir and "csv" in s.formats else None,
@@ -162,8 +160,21 @@ def execute(system, settings: RunSettings | None = None, **options) -> RunOutput
     ex.observers.append(rec)
     if s.progress:
         ex.observers.append(ProgressObserver(spec.name))
-    fmus = _copy_fmus(system, out_dir) if out_dir and s.copy_fmus else None
-    res = ex.run()
+    copied = {}
+
+    def prepare():  # once the FMUs have accepted their values: values they refuse leave the folder as it was
+        if out_dir and "done" not in copied:
+            copied["done"] = True
+            try:
+                _prepare(out_dir, s, log)
+            except OSError as exc:
+                raise SystemSpecError([f"--out {out_dir}: {exc.strerror or exc}"]) from None
+            if s.copy_fmus:
+                copied["fmus"] = _copy_fmus(system, out_dir)
+
+    res = ex.run(initialised=prepare)
+    prepare()  # an interrupt before it: the folder still gets the run's record
+    fmus = copied.get("fmus")
     if rec.error and res.status != "failed":  # rows could not be written: the file is not the run's
         res.status, res.error = "failed", f"results.csv is incomplete: {rec.error}"
     cols = rec.columns()

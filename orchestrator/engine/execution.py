@@ -399,8 +399,12 @@ class Execution:
                 w.values = g.array[start:start + len(w.vrs)]
 
     # -- the run ------------------------------------------------------------------
-    def run(self) -> RunResult:
-        """Initialise, step to the stop time (or a stop condition), terminate and free every FMU."""
+    def run(self, initialised=None) -> RunResult:
+        """Initialise, step to the stop time (or a stop condition), terminate and free every FMU.
+
+        ``initialised``: called with no argument once every FMU has accepted its values and left
+        initialisation mode, before the observers start (the run's results folder is prepared then: values
+        an FMU refuses leave it as it was); a :class:`SystemSpecError` it raises ends the run as bad input."""
         wall0 = _time.perf_counter()
         status, error = "failed", None
         self._k = 0  # the macro step reached (a failure's time)
@@ -408,6 +412,8 @@ class Execution:
         started = []
         try:
             self._initialize()
+            if initialised is not None:
+                initialised()
             self._watch_groups = {}
             self._observer_errors = []
             for ob in self.observers:

@@ -460,15 +460,14 @@ class {NAME}(Fmi2Slave):
 
     def do_step(self, current_time, step_size):
         if current_time >= 1.0:
-            self.boomed = True
             raise RuntimeError("boom")
         for i in (1, 2, 3):
             self.vals[f"tau[{{i}}]"] = self.vals[f"tau_cmd[{{i}}]"]
         return True
 
-    def terminate(self):  # after the boom (a fatal error): a call the master must not make
+    def terminate(self):
         marker = os.environ.get("BOOM_MARKER")
-        if marker and getattr(self, "boomed", False):
+        if marker:
             with open(marker, "a") as fh:
                 fh.write("fmi2Terminate\\n")
 '''
