@@ -9,8 +9,8 @@ from contextlib import contextmanager
 from .errors import UsageError
 
 
-def output_folder(path, option: str = "--out") -> str:
-    """Make the output folder ``path`` (and its parents) and return it.
+def output_folder(path, option: str = "--out", make: bool = True) -> str:
+    """Make the output folder ``path`` (and its parents) and return it (``make=False``: only check it).
 
     Raises
     ------
@@ -21,6 +21,8 @@ def output_folder(path, option: str = "--out") -> str:
     path = os.fspath(path)
     if os.path.exists(path) and not os.path.isdir(path):
         raise UsageError(f"{option} {path}: exists and is not a folder")
+    if not make:
+        return path
     try:
         os.makedirs(path, exist_ok=True)
     except OSError as exc:  # a parent is a file, no permission, a read-only file system

@@ -272,6 +272,59 @@ class Execution:
 
     # -- set-up ------------------------------------------------------------------
     def _initialize(self):
+        """Instantiate, set the values, initialise; an FMU that refuses its values (when they are set, or on
+        leaving initialisation mode: its own checks, e.g. a relation between parameters) is bad input, a
+        :class:`SystemSpecError` naming the component, the ``--set`` arguments its message names (else the
+        system's file) and the FMU's own message."""
+        try:
+            self._initialize_fmus()
+        except FMUCallError:
+            problems = self._refused()
+            if not problems:
+                raise
+            raise SystemSpecError(problems) from None
+
+    @classmethod
+    def check_initialisation(cls, system):
+        """Instantiate and initialise every FMU of ``system`` with its values, then free them, without a step
+        (``rendezvous validate``): raise :class:`SystemSpecError` as :meth:`run` would for an FMU that refuses
+        its values, or :class:`FMUCallError` for any other failure. The system needs no step or algorithm here:
+        the FMUs are initialised in the order of its components, with its stop time when it has one."""
+        spec = system.spec
+        t0 = float(spec.start_time or 0.0)
+        stop = float(spec.stop_time) if spec.stop_time is not None and spec.stop_time > t0 else t0 + 1.0
+        periods = math.lcm(*(int(c.step_multiple) for c in spec.components.values())) if spec.components else 1
+        cls(system, (stop - t0) / periods, stop, "jacobi")._initialise_and_free()
+
+    def _initialise_and_free(self):
+        try:
+            self._initialize()
+        finally:
+            with interrupts.deferred():
+                for inst in self.instances.values():
+                    inst.free()
+                self.instances.clear()
+
+    def _refused(self) -> list:
+        """One line per instance that failed a call during initialisation, with its first error message."""
+        import re
+
+        out = []
+        for name, inst in self.instances.items():
+            msgs = [m for s, _, m in inst.log if s in ("error", "fatal")]
+            if not msgs and inst.worst not in ("error", "fatal"):
+                continue
+            model = getattr(self.mds[name], "modelName", "") or "?"
+            msg = msgs[0] if msgs else f"status {inst.worst}, nothing logged"
+            own = f"{name} ({model}), "
+            msg = msg[len(own):] if msg.startswith(own) else msg
+            given = [pv.where for var, pv in self.system.values.get(name, {}).items() if pv.origin == "--set"
+                     and pv.where and re.search(rf"\b{re.escape(var.split('[', 1)[0])}\b", msg)]
+            blame = "; ".join(dict.fromkeys(given)) or self.spec.file
+            out.append(f"{blame}: component {name!r} ({model}) refused its parameters when initialised: {msg}")
+        return out
+
+    def _initialize_fmus(self):
         for name, comp in self.spec.components.items():
             self.instances[name] = FMUInstance(comp.source, name, logging_on=self.logging_on,
                                                unzipdir=self.system.unzipdir(name),
@@ -346,8 +399,12 @@ class Execution:
                 w.values = g.array[start:start + len(w.vrs)]
 
     # -- the run ------------------------------------------------------------------
-    def run(self) -> RunResult:
-        """Initialise, step to the stop time (or a stop condition), terminate and free every FMU."""
+    def run(self, initialised=None) -> RunResult:
+        """Initialise, step to the stop time (or a stop condition), terminate and free every FMU.
+
+        ``initialised``: called with no argument once every FMU has accepted its values and left
+        initialisation mode, before the observers start (the run's results folder is prepared then: values
+        an FMU refuses leave it as it was); a :class:`SystemSpecError` it raises ends the run as bad input."""
         wall0 = _time.perf_counter()
         status, error = "failed", None
         self._k = 0  # the macro step reached (a failure's time)
@@ -355,6 +412,8 @@ class Execution:
         started = []
         try:
             self._initialize()
+            if initialised is not None:
+                initialised()
             self._watch_groups = {}
             self._observer_errors = []
             for ob in self.observers:
