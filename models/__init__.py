@@ -14,6 +14,7 @@ wheels       reaction-wheel assembly (presets HR0610, HR12) and ideal thrusters
 integrate    the shared adaptive integrator
 plant        the relative-motion plant (orbit + translation + attitude)
 metrics      run metrics
+elements     structured names of vector and matrix elements (r[1], I_C[1,2])
 timegrid     the step count of a run, t_k = t0 + k h
 closedloop   monolithic closed-loop runs and the shipped cases
 paper        the paper's set-up and the choices made where it is silent

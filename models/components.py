@@ -28,6 +28,7 @@ import numpy as np
 
 from . import paper
 from .constants import MU_EARTH, R_EARTH, RPM
+from .elements import element_names
 from .errors import NonFiniteError, ParameterError
 from .integrate import DormandPrince
 from .lqr import LQRAttitudeController, LQRPositionController
@@ -86,9 +87,7 @@ class Var:
 
     def element_names(self) -> list[str]:
         """FMI structured names of the scalar elements, row-major (``I_C[1,1], I_C[1,2], ...``)."""
-        if not self.shape:
-            return [self.name]
-        return [f"{self.name}[{','.join(str(i + 1) for i in idx)}]" for idx in np.ndindex(*self.shape)]
+        return element_names(self.name, self.shape)
 
     def start_values(self) -> list:
         """The start value of every scalar element (flattened, row-major)."""

@@ -32,17 +32,18 @@ def _scenarios() -> dict:
 
 
 def _fmus() -> dict:
-    from fmus.docs import OUT, markdown
+    from .fmus_md import OUT, markdown
 
     return {OUT: markdown()}
 
 
 def _errors() -> dict:
-    from fmus.build import build_all
-    from tests.orchestrator.test_errors_catalog import DOC, generate
+    from fmus.build import FMUS, ensure_built
+
+    from .errors_md import DOC, generate
 
     d = ROOT / "build" / "fmus"
-    build_all(d)
+    ensure_built(FMUS, d, log=print)
     return {DOC: generate(d)}
 
 

@@ -41,6 +41,7 @@ import numpy as np
 from fmpy.fmi1 import FMICallException
 
 from .. import interrupts
+from ..errors import InputError
 from ..system.spec import SystemSpecError
 from .algorithms import ALGORITHMS, AlgebraicLoopError, execution_order
 from .instance import FMUCallError, FMUInstance
@@ -404,7 +405,8 @@ class Execution:
 
         ``initialised``: called with no argument once every FMU has accepted its values and left
         initialisation mode, before the observers start (the run's results folder is prepared then: values
-        an FMU refuses leave it as it was); a :class:`SystemSpecError` it raises ends the run as bad input."""
+        an FMU refuses leave it as it was); an :class:`~orchestrator.errors.InputError` it raises ends the run as bad
+        input."""
         wall0 = _time.perf_counter()
         status, error = "failed", None
         self._k = 0  # the macro step reached (a failure's time)
@@ -419,7 +421,7 @@ class Execution:
             for ob in self.observers:
                 try:
                     ob.start(self.view)
-                except SystemSpecError:  # bad input (a --record name the system has not): before any step
+                except InputError:  # bad input, before any step
                     raise
                 except Exception as exc:  # noqa: BLE001 - an observer cannot end a run
                     self._observer_failed(ob, exc)
@@ -434,7 +436,7 @@ class Execution:
             status, error = self._loop(raw)
         except KeyboardInterrupt:
             status, error = "interrupted", f"interrupted at t = {self._seen_time()!r} s"
-        except SystemSpecError:
+        except InputError:  # bad input (a value an FMU refuses, an --out that cannot be used): exit status 2
             raise
         except Exception as exc:  # noqa: BLE001 - any FMU-side failure must still free everything
             if interrupts.requested() is not None:  # an FMU turned the user's interrupt into an FMI error

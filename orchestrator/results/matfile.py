@@ -21,6 +21,7 @@ import re
 
 import numpy as np
 from ..files import replacing
+from models.elements import split_element
 
 #: MATLAB's ``namelengthmax``.
 MAX_NAME = 63
@@ -31,7 +32,6 @@ RESULTS_MAT = "results.mat"
 #: The struct mapping the file's names back to the FMI names.
 FMI_NAMES = "fmi_names"
 
-_VECTOR_ELEMENT = re.compile(r"^(.*)\[(\d+)\]$")
 
 
 def _base(fmi_name: str) -> str:
@@ -63,9 +63,9 @@ def _vectors(names) -> dict:
     """``{prefix: [column names in index order]}`` for the vectors recorded whole (indices 1..n, n >= 2)."""
     groups = {}
     for n in names:
-        m = _VECTOR_ELEMENT.match(n)
-        if m:
-            groups.setdefault(m.group(1), {})[int(m.group(2))] = n
+        base, idx = split_element(n)
+        if len(idx) == 1:
+            groups.setdefault(base, {})[idx[0]] = n
     return {p: [g[i] for i in range(1, len(g) + 1)] for p, g in groups.items()
             if len(g) >= 2 and set(g) == set(range(1, len(g) + 1))}
 

@@ -21,6 +21,7 @@ from dataclasses import dataclass, field
 
 from ..errors import QUOTE_LIMIT, shorten  # noqa: F401 - shorten: also for the modules that quote values
 from .spec import base_type
+from models.elements import split_element
 
 #: Bits of the FMI 3.0 integer types (negative: unsigned), whose values are range-checked.
 _INT_RANGE = {"Integer": 32, "Enumeration": 32, "Int8": 8, "Int16": 16, "Int32": 32, "Int64": 64, "UInt8": -8, "UInt16": -16,
@@ -126,13 +127,11 @@ def parse_binding(text: str) -> Setting:
 def vector_elements(variables, base: str) -> list:
     """The names of the elements of the vector (or matrix) ``base`` among ``variables`` (names), in index
     order, row by row: ``r0`` -> ``["r0[1]", "r0[2]", "r0[3]"]``; ``[]`` when there is no such vector."""
-    import re
-
     found = []
     for name in variables:
-        m = re.fullmatch(re.escape(base) + r"\[(\d+(?:,\d+)*)\]", name)
-        if m:
-            found.append((tuple(int(i) for i in m.group(1).split(",")), name))
+        b, idx = split_element(name)
+        if idx and b == base:
+            found.append((idx, name))
     return [name for _, name in sorted(found)]
 
 

@@ -7,6 +7,7 @@ from __future__ import annotations
 from ..errors import InputError
 
 from dataclasses import dataclass, field
+from models.elements import split_element
 
 #: FMI 3.0 types -> the FMI 2.0 (and SSP) type their values are exchanged as.
 FMI3_BASE_TYPES = {"Float64": "Real", "Float32": "Real", "Int8": "Integer", "UInt8": "Integer", "Int16": "Integer",
@@ -68,10 +69,11 @@ def summarise_names(names) -> list:
     """Names with each vector's elements as one: ``I_C[1,1]``, ..., ``I_C[3,3]`` -> ``I_C[1,1..3,3]``."""
     out = {}
     for n in names:
-        base, br, idx = n.partition("[")
-        if br:
-            first, _ = out.get(base, (idx[:-1], None))
-            out[base] = (first, idx[:-1])
+        base, idx = split_element(n)
+        if idx:
+            text = ",".join(map(str, idx))
+            first, _ = out.get(base, (text, None))
+            out[base] = (first, text)
         else:
             out.setdefault(n, None)
     return [b if r is None else (f"{b}[{r[0]}]" if r[0] == r[1] else f"{b}[{r[0]}..{r[1]}]") for b, r in out.items()]
@@ -82,7 +84,7 @@ def did_you_mean(name: str, names) -> str:
     is close); a vector's elements count as its name too (``w0`` for ``w0[1]``)."""
     import difflib
 
-    names = list(dict.fromkeys(list(names) + [n.split("[", 1)[0] for n in names if "[" in n]))
+    names = list(dict.fromkeys(list(names) + [split_element(n)[0] for n in names if split_element(n)[1]]))
     close = difflib.get_close_matches(name, names, n=3)
     return f" (did you mean {', '.join(close)}?)" if close else ""
 

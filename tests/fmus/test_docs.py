@@ -5,7 +5,7 @@ from dataclasses import replace
 
 import pytest
 
-from fmus import docs
+from tools import fmus_md as docs
 from models.components import COMPONENTS
 
 EXAMPLE_HEADING = "## A complete fmpy master loop"

@@ -155,9 +155,9 @@ def test_wheel_slave_momentum_exchange():
 
 
 def test_docs_fmus_md_is_up_to_date():
-    from fmus.docs import OUT, markdown
+    from tools.fmus_md import OUT, markdown
 
-    assert OUT.read_text() == markdown(), "run: python -m fmus.docs"
+    assert OUT.read_text() == markdown(), "run: .venv/bin/python -m tools.generate"
 
 
 def test_lqr_slave_matches_scipy_lqr_on_cw_and_linear_attitude():

@@ -87,3 +87,23 @@ def test_the_forbidden_check_would_see_an_fmi_import():
     p = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=120)
     assert p.returncode == 0, p.stderr
     assert "fmus" in p.stdout.splitlines()[-1]
+
+
+def test_element_names_and_their_parser_are_inverse():
+    from hypothesis import given, strategies as st
+
+    from models.elements import element_names, split_element
+
+    @given(st.from_regex(r"[A-Za-z_][A-Za-z0-9_.]{0,12}", fullmatch=True),
+           st.lists(st.integers(1, 4), min_size=0, max_size=3))
+    def check(base, shape):
+        names = element_names(base, tuple(shape))
+        assert len(names) == (1 if not shape else __import__("math").prod(shape))
+        idx = [split_element(n) for n in names]
+        assert all(b == base for b, _ in idx)
+        assert [i for _, i in idx] == (sorted(i for _, i in idx) if shape else [()])
+
+    check()
+    assert split_element("a[1].b[2]") == ("a[1].b", (2,))
+    for scalar in ("mu", "x[]", "x[0]", "x[1,]", "x[a]", "[1]", "x[١]"):
+        assert split_element(scalar) == (scalar, ()), scalar

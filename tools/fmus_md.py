@@ -1,6 +1,6 @@
 """Generate docs/fmus.md, the FMUs' reference, from the component declarations and the shipped scenarios.
 
-Run ``python -m fmus.docs`` after changing a declaration or a scenario; a test checks the committed
+Run ``python -m tools.generate`` after changing a declaration or a scenario; a test checks the committed
 file is up to date. Everything in it comes from data: the variable tables from the declarations in
 ``models/components.py``; the scenarios' wiring, parameter bindings and master settings from their
 SSD files (``orchestrator/scenarios/*.ssd``, read as the master reads them); the Gauss-Seidel order
@@ -12,14 +12,14 @@ declarations (no FMU needs to be built). The fmpy example at the end is run by
 from __future__ import annotations
 
 import io
-import re
-import sys
 import zipfile
 from pathlib import Path
 
 from models.components import COMPONENTS
+from models.elements import split_element
+from orchestrator.system.spec import summarise_names
 
-from .modeldescription import model_description, variables_table
+from fmus.modeldescription import model_description, variables_table
 
 OUT = Path(__file__).resolve().parent.parent / "docs" / "fmus.md"
 
@@ -33,7 +33,7 @@ EXAMPLE_TEST_STOP_TIME = 2.0
 HEADER = """# The FMUs
 
 Generated from the declarations in `models/components.py` and the scenarios in `orchestrator/scenarios/`
-by `python -m fmus.docs`; do not edit.
+by `python -m tools.generate`; do not edit.
 
 All five are FMI 2.0 co-simulation FMUs built by `rendezvous build` (default `build/fmus/`). Units are
 SI; vectors use FMI structured names (`r[1]`, `I_C[1,2]`, row-major). `tau` is the control torque
@@ -96,12 +96,9 @@ def gauss_seidel_order(spec) -> list:
     return execution_order(spec, model_descriptions(spec))
 
 
-_ELEMENT = re.compile(r"^(.*)\[(\d+)\]$")
-
-
 def _split(name):
-    m = _ELEMENT.match(name)
-    return (m.group(1), int(m.group(2))) if m else (name, None)
+    base, idx = split_element(name)
+    return (base, idx[0]) if len(idx) == 1 else (name, None)
 
 
 def _join(base, first, last):
@@ -203,8 +200,8 @@ def system_parameters(spec) -> list:
     """The system's own parameters, the elements of a vector or matrix as one row: ``[(name, unit,
     [value text, ...], [target, ...], description)]``, a target as ``component.variable`` (``I_C[1,1..3,3]``)."""
     def parts(name):
-        base, br, idx = name.partition("[")
-        return base, (idx[:-1] if br else None)
+        base, idx = split_element(name)
+        return base, (",".join(map(str, idx)) if idx else None)
 
     groups = []
     for name, sp in spec.parameters.items():
@@ -358,14 +355,9 @@ def replacement_ports(spec, component) -> dict:
             outs.setdefault(out, []).append(f"{dst}.{inp}")
         if dst == component:
             ins.setdefault(inp, []).append(f"{src}.{out}")
-    spans = {}  # base name -> (first index text, last index text), in the order met
     raw = list(spec.components[component].parameters) + [pc.variable for pc in spec.parameter_connections
                                                          if pc.component == component]
-    for n in raw:
-        base, br, idx = n.partition("[")
-        first = spans.get(base, (idx[:-1], None))[0] if br else None
-        spans[base] = (first, idx[:-1] if br else None)
-    params = [b if a is None else (f"{b}[{a}]" if a == z else f"{b}[{a}..{z}]") for b, (a, z) in spans.items()]
+    params = summarise_names(raw)
     return {"outputs": [(k, ", ".join(v)) for k, v in outs.items()],
             "inputs": [(k, ", ".join(v)) for k, v in ins.items()], "parameters": params}
 
@@ -600,14 +592,14 @@ def example_code(systems) -> str:
     order = tuple(gauss_seidel_order(s))
     if order != EXAMPLE_ORDER:
         raise RuntimeError(f"{EXAMPLE_SCENARIO}: Gauss-Seidel order {order}, the example is written for "
-                           f"{EXAMPLE_ORDER}: update fmus/docs.py's EXAMPLE")
+                           f"{EXAMPLE_ORDER}: update tools/fmus_md.py's EXAMPLE")
     ws = wires(s.connections)
     if any(w[4] != 1.0 or w[5] != 0.0 for w in ws):
         raise RuntimeError(f"{EXAMPLE_SCENARIO}: a connection converts its value; the example does not")
     pairs = {(w[0], w[2]) for w in ws}
     if pairs != EXAMPLE_PAIRS:
         raise RuntimeError(f"{EXAMPLE_SCENARIO}: connected pairs {sorted(pairs)}, the example transfers "
-                           f"{sorted(EXAMPLE_PAIRS)}: update fmus/docs.py's EXAMPLE")
+                           f"{sorted(EXAMPLE_PAIRS)}: update tools/fmus_md.py's EXAMPLE")
     fmus = repr(scenario_fmus(s))
     bindings_text = repr(scenario_bindings(s))
     wires_text = "\n".join(f"    ({a!r}, {b!r}, {c!r}, {d!r})," for a, b, c, d, _f, _o in ws)
@@ -639,14 +631,3 @@ def markdown() -> str:
     systems = scenario_systems()
     return "\n".join([HEADER, components_section(), scenarios_section(systems), replacement_section(systems),
                       master_section(systems), example_section(systems)])
-
-
-def main(argv=None) -> int:
-    OUT.parent.mkdir(parents=True, exist_ok=True)
-    OUT.write_text(markdown())
-    print(f"wrote {OUT}")
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())
