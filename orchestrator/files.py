@@ -31,12 +31,14 @@ def output_folder(path, option: str = "--out", make: bool = True) -> str:
 
 
 @contextmanager
-def replacing(path):
+def replacing(path, keep_extension: bool = False):
     """A temporary path beside ``path`` to write to; moved onto ``path`` when the block ends.
 
     Readers of ``path`` see the old file or the new one, whole, never a part. When the block raises,
     the temporary file is removed and ``path`` is left as it was. The temporary name is hidden and
-    unique (``.NAME.<pid>.<random>.tmp``), so concurrent writers of the same file do not mix.
+    unique (``.NAME.<pid>.<random>.tmp``), so concurrent writers of the same file do not mix;
+    ``keep_extension``: ``.STEM.<pid>.<random>.tmp.EXT``, for a writer or reader that goes by the extension
+    (an ``.ssp`` archive).
 
     Examples
     --------
@@ -46,7 +48,8 @@ def replacing(path):
     """
     path = os.fspath(path)
     folder, name = os.path.split(path)
-    tmp = os.path.join(folder, f".{name}.{os.getpid()}.{secrets.token_hex(4)}.tmp")
+    stem, ext = os.path.splitext(name) if keep_extension else (name, "")
+    tmp = os.path.join(folder, f".{stem}.{os.getpid()}.{secrets.token_hex(4)}.tmp{ext}")
     try:
         yield tmp
         os.replace(tmp, path)

@@ -13,7 +13,7 @@ from ..system.spec import SystemSpecError
 from .common import (CAMPAIGN_FILE, FORMAT, META_COLUMNS, SYSTEM_FILE, TAIL_COLUMNS, CampaignError,
                      metric_names)
 from .table import _cell
-from ..files import output_folder
+from ..files import output_folder, replacing
 
 
 @dataclass
@@ -158,8 +158,7 @@ def plan_campaign(system, runs, seed, dispersion=None, out_dir=None, stop_time=N
     out_dir = out_dir or os.path.join("results", "montecarlo", os.path.splitext(os.path.basename(str(system)))[0])
     output_folder(out_dir)
     ssp_path = os.path.join(out_dir, SYSTEM_FILE)
-    tmp = os.path.join(out_dir, f".system.{os.getpid()}.tmp.ssp")
-    try:
+    with replacing(ssp_path, keep_extension=True) as tmp:  # moved into place once the campaign is checked
         pack(system, tmp, fmu_dir, (), replaces, log)
         with open(tmp, "rb") as fh:
             sha = hashlib.sha256(fh.read()).hexdigest()
@@ -207,10 +206,6 @@ def plan_campaign(system, runs, seed, dispersion=None, out_dir=None, stop_time=N
                                      + "; ".join(what.get(k, f"{k}: {_short(old.get('identity', {}).get(k))} -> "
                                                              f"{_short(identity[k])}") for k in diff)
                                      + ". Use another --out, or delete the folder to start again."])
-        os.replace(tmp, ssp_path)
-    finally:
-        if os.path.exists(tmp):
-            os.remove(tmp)
     zero = sorted(n for n in disp.needs_nominal(loops) if nominal.get(n) == 0.0)
     if zero:
         log(f"montecarlo: note: relative dispersion of a zero nominal leaves {', '.join(zero)} at 0")

@@ -8,6 +8,7 @@ import tempfile
 from fmus.ziparchive import write_zip
 
 from ..errors import UsageError
+from ..files import replacing
 from .spec import base_type
 from .loading import DEFAULT_FMU_DIR, load_system
 from .ssd import write_ssd
@@ -35,16 +36,9 @@ def write_ssp(system, out_file) -> str:
         ssd = os.path.join(d, "SystemStructure.ssd")
         files = write_system_ssd(system, ssd, "resources")
         os.makedirs(parent, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=os.path.basename(out_file) + ".", suffix=".tmp", dir=parent)
-        os.close(fd)
-        try:
+        with replacing(out_file) as tmp:
             write_zip(tmp, {"SystemStructure.ssd": ssd, **{f"resources/{f}": p for f, p in files.items()}},
                       first="SystemStructure.ssd")
-            os.chmod(tmp, 0o644)
-            os.replace(tmp, out_file)
-        finally:
-            if os.path.exists(tmp):
-                os.remove(tmp)
     return out_file
 
 

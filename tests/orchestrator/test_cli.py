@@ -164,7 +164,7 @@ def test_build_help_lists_every_fmu_and_the_export_options():
 
 
 @pytest.mark.parametrize("args, message", [
-    (("--out", "/etc/hostname", "ThrusterActuator"), "cannot write /etc/hostname: File exists"),
+    (("--out", "/etc/hostname", "ThrusterActuator"), "--out /etc/hostname: exists and is not a folder"),
     (("--cross-check", "/etc/hostname/x"), "cannot write /etc/hostname/x/"),
     (("--cross-check", "x", "--standalone"), "--cross-check writes the five default FMI 2.0 FMUs"),
     (("NoSuchFMU",), "unknown FMU 'NoSuchFMU'"),

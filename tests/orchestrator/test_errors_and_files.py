@@ -112,3 +112,10 @@ def test_output_folder(tmp_path):
         output_folder(tmp_path / "f")
     with pytest.raises(UsageError, match=r"--out-dir .*/f/sub: cannot make the folder: Not a directory"):
         output_folder(tmp_path / "f" / "sub", "--out-dir")
+
+
+def test_replacing_can_keep_the_extension_for_readers_that_go_by_it(tmp_path):
+    with replacing(tmp_path / "system.ssp", keep_extension=True) as tmp:
+        assert tmp.endswith(".tmp.ssp") and os.path.basename(tmp).startswith(".system.")
+        open(tmp, "wb").close()
+    assert os.listdir(tmp_path) == ["system.ssp"]
