@@ -169,21 +169,6 @@ def bench_sdre(quick: bool = False, fmu_dir="build/fmus", sequences: bool = True
     return rows
 
 
-def main():  # pragma: no cover - a quick look from the command line
-    for r in bench_sdre(quick=True, sequences=False):
-        if r["error"]:
-            print(f"{r['case']:22s} {r['impl']:12s} fails: {r['error']}")
-        elif r["residual"] is None:
-            print(f"{r['case']:22s} {r['impl']:12s} {r['us_per_solve']:8.1f} us  x{r['scipy_over_this']:.1f} vs scipy")
-        else:
-            print(f"{r['case']:22s} {r['impl']:12s} {r['us_per_solve']:8.1f} us  residual {r['residual']:.1e}  "
-                  f"x{r['scipy_over_this']:.1f} vs scipy")
-
-
-if __name__ == "__main__":
-    main()
-
-
 #: The issue's goal: at least this many times faster than scipy, at a residual no worse than scipy's.
 GOAL_SPEEDUP = 20.0
 

@@ -21,8 +21,6 @@ INTERNAL = {"orchestrator.system.xmlsafe._Doctype", "orchestrator.campaign.worke
 
 def _modules():
     for m in pkgutil.walk_packages(orchestrator.__path__, "orchestrator."):
-        if m.name.startswith("orchestrator.bench.") and m.name.endswith("__main__"):
-            continue
         yield importlib.import_module(m.name)
 
 
