@@ -40,6 +40,27 @@ STDERR = {
     "instantiate_wrong_guid": "is not this FMU's GUID",
 }
 SANITIZER_REPORTS = ("ERROR: AddressSanitizer", "runtime error:", "ERROR: LeakSanitizer", "UndefinedBehaviorSanitizer")
+#: The environment of a battery under the sanitizers (both FMI versions' batteries). instantiate_free_cycles: no
+#: memory bound (ASan's quarantine keeps freed memory), so its cycles check for memory errors only, and 60 find
+#: what 300 would (each cycle runs the same code).
+SANITIZER_ENV = {"PYTHONMALLOC": "malloc",
+                 "ASAN_OPTIONS": "detect_leaks=0:halt_on_error=1:abort_on_error=0:handle_segv=1",
+                 "UBSAN_OPTIONS": "halt_on_error=1:print_stacktrace=1", "RSS_UNBOUNDED": "1", "CYCLES": "60"}
+
+
+def sanitized_battery(cases, check, run_all):
+    """``(fixture, test)`` of a battery under the sanitizers, for a module of its own (``pytest --dist loadfile``
+    runs it beside the battery as shipped): ``sanitized_results`` runs every case once under
+    :data:`SANITIZER_ENV`, the test checks each, any report of either sanitizer failing it."""
+    @pytest.fixture(scope="module")
+    def sanitized_results(sanitized, fmus):
+        return run_all(*sanitized, fmus, SANITIZER_ENV)
+
+    @pytest.mark.parametrize("case", cases)
+    def test_under_sanitizers(sanitized_results, case):
+        check(sanitized_results[case], sanitizers=True)
+
+    return sanitized_results, test_under_sanitizers
 
 
 def test_the_battery_has_at_least_40_cases():
